@@ -1,0 +1,204 @@
+"""The cost grid: named 2-D layers on one square-cell geometry (in the spirit of grid_map).
+
+Geometry, written once here: cell (i, j) -- row i along y, column j along x -- covers
+``x in [origin_x + j*res, origin_x + (j+1)*res)`` and ``y in [origin_y + i*res, origin_y + (i+1)*res)``.
+
+File contract (NPZ): ``origin`` (2,) float64 m, ``resolution`` () float64 m, one (H, W) array per
+layer under its name, ``vehicle``, ``cost_rule`` and ``frame_id`` as strings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+
+from perception import InputError, atomic_path
+
+__all__ = ["LAYERS", "LETHAL", "CostGrid", "load_grid", "save_grid"]
+
+#: Cost of a lethal cell. Unknown cells have cost NaN.
+LETHAL = float("inf")
+
+#: Layer name -> (dtype, unit and meaning).
+LAYERS: dict[str, tuple[np.dtype, str]] = {
+    "traversability": (np.dtype(np.float32), "aggregate T of the cell's surface points, [0, 1]; NaN unknown"),
+    "cost": (np.dtype(np.float32), "cost per metre, >= 1 where traversable; +inf lethal; NaN unknown"),
+    "slope_deg": (np.dtype(np.float32), "surface slope, degrees"),
+    "step_m": (np.dtype(np.float32), "step height, m"),
+    "roughness": (np.dtype(np.float32), "surface roughness, m"),
+    "gap_m": (np.dtype(np.float32), "free height between ground and the lowest overhead point, m; NaN none"),
+    "max_height": (np.dtype(np.float32), "height the vehicle must not exceed here, m; NaN no limit"),
+    "class_id": (np.dtype(np.int16), "most frequent RUGD class id, -1 unknown"),
+    "count": (np.dtype(np.int32), "number of analysed points in the cell"),
+    "last_seen": (np.dtype(np.int32), "latest scan index of the cell's points, -1 never"),
+}
+
+
+@dataclass(frozen=True)
+class CostGrid:
+    """A multi-layer grid.
+
+    Attributes
+    ----------
+    origin_xy_m : (2,) float64 ndarray
+        x, y of the grid's lower-left corner, m, in ``frame_id``.
+    resolution_m : float
+        Cell edge length, m.
+    layers : mapping of str to (H, W) ndarray
+        All layers have the same shape; row = y, column = x.
+    vehicle : str
+        Name of the vehicle the costs were computed for.
+    cost_rule : str
+        A one-line description of the cost rule (stored in files).
+    frame_id : str
+    """
+
+    origin_xy_m: np.ndarray
+    resolution_m: float
+    layers: Mapping[str, np.ndarray] = field(default_factory=dict)
+    vehicle: str = ""
+    cost_rule: str = ""
+    frame_id: str = "world"
+
+    def __post_init__(self) -> None:
+        origin = np.asarray(self.origin_xy_m, dtype=np.float64).reshape(-1)
+        if origin.shape != (2,) or not np.all(np.isfinite(origin)):
+            raise InputError(f"grid origin must be two finite numbers (x, y), got {self.origin_xy_m!r}")
+        res = float(self.resolution_m)
+        if not np.isfinite(res) or res <= 0:
+            raise InputError(f"grid resolution must be > 0 m, got {self.resolution_m!r}")
+        shape = None
+        layers = {}
+        for name, arr in self.layers.items():
+            a = np.asarray(arr)
+            if a.ndim != 2:
+                raise InputError(f"grid layer '{name}' must be 2-D, got shape {a.shape}")
+            if shape is None:
+                shape = a.shape
+            elif a.shape != shape:
+                raise InputError(f"grid layer '{name}' has shape {a.shape}, other layers {shape}")
+            layers[name] = a
+        object.__setattr__(self, "origin_xy_m", origin)
+        object.__setattr__(self, "resolution_m", res)
+        object.__setattr__(self, "layers", MappingProxyType(layers))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) = (H, W)."""
+        for a in self.layers.values():
+            return a.shape  # type: ignore[return-value]
+        return (0, 0)
+
+    @property
+    def cost(self) -> np.ndarray:
+        """The ``cost`` layer, (H, W) float32, per metre."""
+        if "cost" not in self.layers:
+            raise InputError("grid has no 'cost' layer")
+        return self.layers["cost"]
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) of the grid, m."""
+        h, w = self.shape
+        x0, y0 = self.origin_xy_m
+        return (x0, x0 + w * self.resolution_m, y0, y0 + h * self.resolution_m)
+
+    def world_to_index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cells of world points.
+
+        Parameters
+        ----------
+        xy : (N, 2) or (2,) float ndarray, m
+
+        Returns
+        -------
+        rows, cols : (N,) int64 ndarray
+        inside : (N,) bool ndarray
+            True where the point lies in the grid.
+        """
+        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        ij = np.floor((p - self.origin_xy_m) / self.resolution_m).astype(np.int64)
+        cols, rows = ij[:, 0], ij[:, 1]
+        h, w = self.shape
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w) & np.all(np.isfinite(p), axis=1)
+        return rows, cols, inside
+
+    def index_to_world(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Centres of cells, (N, 2) float64, m."""
+        rows = np.asarray(rows, dtype=np.float64).reshape(-1)
+        cols = np.asarray(cols, dtype=np.float64).reshape(-1)
+        return self.origin_xy_m + (np.stack([cols, rows], axis=1) + 0.5) * self.resolution_m
+
+    def sample(self, layer: str, xy: np.ndarray, *, outside: float = np.nan) -> np.ndarray:
+        """Values of ``layer`` at world points (nearest cell); ``outside`` beyond the grid."""
+        rows, cols, inside = self.world_to_index(xy)
+        src = self.layers[layer]
+        out = np.full(len(rows), outside, dtype=np.float64)
+        out[inside] = src[rows[inside], cols[inside]]
+        return out
+
+    def with_layers(self, **layers: np.ndarray) -> CostGrid:
+        """A new grid with some layers replaced or added."""
+        merged = dict(self.layers)
+        merged.update(layers)
+        return CostGrid(
+            self.origin_xy_m, self.resolution_m, merged, self.vehicle, self.cost_rule, self.frame_id
+        )
+
+
+def save_grid(path: str | Path, grid: CostGrid) -> Path:
+    """Write ``grid`` as NPZ (the contract above) atomically; returns the path."""
+    path = Path(path)
+    if path.suffix.lower() != ".npz":
+        raise InputError(f"grid output {path}: use the .npz suffix")
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(
+            fh,
+            origin=grid.origin_xy_m,
+            resolution=np.float64(grid.resolution_m),
+            vehicle=np.str_(grid.vehicle),
+            cost_rule=np.str_(grid.cost_rule),
+            frame_id=np.str_(grid.frame_id),
+            **dict(grid.layers),
+        )
+    return path
+
+
+def load_grid(path: str | Path) -> CostGrid:
+    """Read a grid written by :func:`save_grid`.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, or one without ``origin``, ``resolution`` and ``cost``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"grid {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in ("origin", "resolution", "cost") if k not in z.files]
+            if missing:
+                raise InputError(f"{path}: not a cost grid, missing {', '.join(missing)}")
+            meta = {k: str(z[k]) if k in z.files else "" for k in ("vehicle", "cost_rule", "frame_id")}
+            layers = {
+                k: z[k]
+                for k in z.files
+                if k not in ("origin", "resolution", "vehicle", "cost_rule", "frame_id")
+            }
+            return CostGrid(
+                z["origin"],
+                float(z["resolution"]),
+                layers,
+                meta["vehicle"],
+                meta["cost_rule"],
+                meta["frame_id"] or "world",
+            )
+    except InputError:
+        raise
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputError(f"{path}: unreadable grid NPZ ({exc})") from None

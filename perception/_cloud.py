@@ -1,0 +1,225 @@
+"""The analysed cloud: the per-point result of the traversability analysis, and its files.
+
+One row per voxel of the persistent database (the mean point of the voxel's latest measurement).
+Written as NPZ (arrays by field name, ``xyz`` as (N, 3)) or as binary PLY (the same fields as
+per-vertex properties; bools as uchar, small ints as int, readable by Open3D and CloudCompare).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from ._atomic import atomic_path
+from ._errors import InputError
+
+__all__ = ["FIELDS", "AnalysedCloud", "load_analysed", "save_analysed"]
+
+#: Field name -> (dtype, meaning). Order is the file order.
+FIELDS: dict[str, tuple[np.dtype, str]] = {
+    "xyz": (np.dtype(np.float64), "(N, 3) mean point of the voxel, m, world frame (z up)"),
+    "traversability": (
+        np.dtype(np.float32),
+        "T in [0, 1] (Eq. 2, corrected); NaN where not assessed (not surface)",
+    ),
+    "slope_deg": (
+        np.dtype(np.float32),
+        "surface inclination against the vertical, degrees; NaN where not computed",
+    ),
+    "roughness": (
+        np.dtype(np.float32),
+        "sqrt of the smallest PCA eigenvalue, m (RMS distance to the local plane)",
+    ),
+    "step_m": (
+        np.dtype(np.float32),
+        "step height read across an edge through this column, m; 0 where no edge",
+    ),
+    "layer": (
+        np.dtype(np.int8),
+        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max",
+    ),
+    "surface": (np.dtype(np.bool_), "True for the driving surface (assessed); False for overhead points"),
+    "gap_m": (np.dtype(np.float32), "free height of the column above the ground surface, m; NaN where none"),
+    "class_id": (np.dtype(np.int16), "RUGD class id, -1 unknown"),
+    "updated": (np.dtype(np.bool_), "Point-Update-State of the last update: True if (re)analysed"),
+    "last_seen": (np.dtype(np.int32), "index of the last scan that measured this voxel"),
+}
+
+
+@dataclass(frozen=True)
+class AnalysedCloud:
+    """A snapshot of the analysed cloud. Arrays are (N,) unless noted; see :data:`FIELDS`.
+
+    Attributes
+    ----------
+    voxel_m : float
+        Voxel edge length of the database, m.
+    vehicle : str
+        Name of the vehicle the analysis was made for.
+    frame_id : str
+        Frame of ``xyz`` (z must point up, against gravity).
+    """
+
+    xyz: np.ndarray
+    traversability: np.ndarray
+    slope_deg: np.ndarray
+    roughness: np.ndarray
+    step_m: np.ndarray
+    layer: np.ndarray
+    surface: np.ndarray
+    gap_m: np.ndarray
+    class_id: np.ndarray
+    updated: np.ndarray
+    last_seen: np.ndarray
+    voxel_m: float = 0.1
+    vehicle: str = ""
+    frame_id: str = "world"
+
+    def __post_init__(self) -> None:
+        n = None
+        for name, (dtype, _) in FIELDS.items():
+            arr = np.asarray(getattr(self, name))
+            if arr.dtype != dtype:
+                arr = arr.astype(dtype)
+            expected_ndim = 2 if name == "xyz" else 1
+            if arr.ndim != expected_ndim or (name == "xyz" and arr.shape[1] != 3):
+                raise InputError(
+                    f"analysed cloud field '{name}' has shape {arr.shape}, expected "
+                    f"{'(N, 3)' if name == 'xyz' else '(N,)'}"
+                )
+            if n is None:
+                n = len(arr)
+            elif len(arr) != n:
+                raise InputError(f"analysed cloud field '{name}' has {len(arr)} rows, 'xyz' has {n}")
+            object.__setattr__(self, name, arr)
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+    @classmethod
+    def empty(cls, *, voxel_m: float = 0.1, vehicle: str = "", frame_id: str = "world") -> AnalysedCloud:
+        """A cloud with no points."""
+        arrays = {k: np.zeros((0, 3) if k == "xyz" else (0,), dtype=d) for k, (d, _) in FIELDS.items()}
+        return cls(**arrays, voxel_m=voxel_m, vehicle=vehicle, frame_id=frame_id)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The per-point arrays by field name."""
+        return {k: getattr(self, k) for k in FIELDS}
+
+    def select(self, mask_or_index: np.ndarray) -> AnalysedCloud:
+        """A new cloud with the rows chosen by a boolean mask or an index array."""
+        return AnalysedCloud(
+            **{k: v[mask_or_index] for k, v in self.arrays().items()},
+            voxel_m=self.voxel_m,
+            vehicle=self.vehicle,
+            frame_id=self.frame_id,
+        )
+
+
+_META = [f.name for f in fields(AnalysedCloud) if f.name not in FIELDS]
+
+
+def save_analysed(path: str | Path, cloud: AnalysedCloud) -> Path:
+    """Write ``cloud`` to ``path`` (``.npz`` or ``.ply``) atomically; returns the path."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".npz", ".ply"):
+        raise InputError(f"output {path}: unsupported suffix {path.suffix!r}; use .npz or .ply")
+    with atomic_path(path) as tmp:
+        if suffix == ".npz":
+            meta = {k: np.asarray(getattr(cloud, k)) for k in _META}
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, **cloud.arrays(), **meta)
+        else:
+            _write_ply(tmp, cloud)
+    return path
+
+
+def _ply_dtype(dtype: np.dtype) -> np.dtype:
+    if dtype == np.bool_:
+        return np.dtype(np.uint8)
+    if dtype in (np.int8, np.int16):
+        return np.dtype(np.int32)
+    return dtype
+
+
+def _write_ply(path: Path, cloud: AnalysedCloud) -> None:
+    import open3d as o3d
+
+    pc = o3d.t.geometry.PointCloud()
+    pc.point.positions = o3d.core.Tensor(np.ascontiguousarray(cloud.xyz))
+    for name, arr in cloud.arrays().items():
+        if name != "xyz":
+            col = np.ascontiguousarray(arr.astype(_ply_dtype(arr.dtype)).reshape(-1, 1))
+            setattr(pc.point, name, o3d.core.Tensor(col))
+    if not o3d.t.io.write_point_cloud(str(path), pc, write_ascii=False, compressed=False):
+        raise InputError(f"could not write PLY {path}")
+    # Open3D has no PLY comments for metadata: keep it in a sidecar-free way by a header comment.
+    data = path.read_bytes()
+    head = b"comment Created by Open3D\n"
+    meta = f"comment trav-stack voxel_m={cloud.voxel_m} vehicle={cloud.vehicle} frame_id={cloud.frame_id}\n"
+    path.write_bytes(data.replace(head, head + meta.encode(), 1))
+
+
+def load_analysed(path: str | Path) -> AnalysedCloud:
+    """Read an analysed cloud written by :func:`save_analysed` (NPZ or PLY).
+
+    Raises
+    ------
+    InputError
+        When the file is missing, unreadable or lacks a field.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"analysed cloud {path} does not exist")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in FIELDS if k not in z.files]
+                if missing:
+                    raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
+                arrays = {k: z[k] for k in FIELDS}
+                meta = {k: z[k].item() if k in z.files else None for k in _META}
+        except (OSError, ValueError, EOFError) as exc:
+            if isinstance(exc, InputError):
+                raise
+            raise InputError(f"{path}: unreadable NPZ ({exc})") from None
+        kw = {k: (float(v) if k == "voxel_m" else str(v)) for k, v in meta.items() if v is not None}
+        return AnalysedCloud(**arrays, **kw)
+    if suffix == ".ply":
+        return _read_ply(path)
+    raise InputError(f"analysed cloud {path}: unsupported suffix {path.suffix!r}; use .npz or .ply")
+
+
+def _read_ply(path: Path) -> AnalysedCloud:
+    import open3d as o3d
+
+    head = path.read_bytes()[:4096]
+    if not head.startswith(b"ply"):
+        raise InputError(f"{path}: not a PLY file")
+    pc = o3d.t.io.read_point_cloud(str(path))
+    names = set(pc.point)
+    missing = [k for k in FIELDS if k != "xyz" and k not in names]
+    if "positions" not in names or missing:
+        raise InputError(
+            f"{path}: not an analysed cloud, missing field(s) {', '.join(missing or ['x, y, z'])}"
+        )
+    arrays = {"xyz": pc.point.positions.numpy().astype(np.float64)}
+    for k in FIELDS:
+        if k != "xyz":
+            arrays[k] = pc.point[k].numpy().reshape(-1)
+    if any(len(a) != len(arrays["xyz"]) for a in arrays.values()):
+        raise InputError(f"{path}: truncated PLY (fields of different lengths)")
+    meta: dict[str, object] = {}
+    for line in head.split(b"end_header")[0].decode("latin-1").splitlines():
+        if line.startswith("comment trav-stack "):
+            for item in line.split()[2:]:
+                key, _, value = item.partition("=")
+                if key == "voxel_m":
+                    meta[key] = float(value)
+                elif key in ("vehicle", "frame_id"):
+                    meta[key] = value
+    return AnalysedCloud(**arrays, **meta)  # type: ignore[arg-type]

@@ -1,0 +1,1 @@
+"""One module per ``trav`` verb (see ``scenarios/cli.py`` for the contract)."""

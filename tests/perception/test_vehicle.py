@@ -1,0 +1,88 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from perception import ConfigError, class_id, load_vehicle, preset_names, vehicle_from_mapping
+
+BASE = {
+    "name": "tall",
+    "height_min": 2.0,
+    "height_max": 2.0,
+    "theta_max_deg": 30.0,
+    "h_max": 0.25,
+    "w_theta": 0.5,
+    "w_h": 0.5,
+    "ground": {"unknown": 0.0},
+}
+
+
+def test_presets_load_and_contrast():
+    names = preset_names()
+    assert {"rover", "tractor", "forklift", "tall"} <= set(names)
+    vs = {n: load_vehicle(n) for n in names}
+    assert vs["forklift"].is_variable_height
+    assert not vs["rover"].is_variable_height
+    assert vs["rover"].height_max < vs["tall"].height_max < vs["tractor"].height_max
+    assert vs["tractor"].drive == "car" and vs["tractor"].min_turning_radius > 0
+
+
+def test_issue_example_loads(tmp_path):
+    p = tmp_path / "tall.toml"
+    p.write_text(
+        'name = "tall"\nheight_min = 2.0\nheight_max = 2.0\ntheta_max_deg = 30.0\nh_max = 0.25\n'
+        "w_theta = 0.5\nw_h = 0.5\n[ground]\nunknown = 0.0\n"
+    )
+    v = load_vehicle(p)
+    assert v.name == "tall" and v.h_max == 0.25 and v.ground["unknown"] == 0.0
+
+
+def test_round_trip_through_toml(tmp_path):
+    for name in preset_names():
+        v = load_vehicle(name)
+        p = tmp_path / f"{name}.toml"
+        p.write_text(v.to_toml())
+        assert load_vehicle(p) == v
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ({"h_max": -0.1}, "h_max"),
+        ({"h_max": "high"}, "h_max"),
+        ({"theta_max_deg": 95.0}, "theta_max_deg"),
+        ({"w_h": 0.7}, "w_h"),
+        ({"height_min": 3.0}, "height_min"),
+        ({"colour": "red"}, "colour"),
+        ({"drive": "hover"}, "drive"),
+        ({"drive": "car"}, "min_turning_radius"),
+        ({"ground": {"lava": 0.5}}, "ground.lava"),
+        ({"ground": {"grass": 1.5}}, "ground.grass"),
+        ({"v_max": float("nan")}, "v_max"),
+    ],
+)
+def test_bad_values_name_the_key(change, key):
+    with pytest.raises(ConfigError, match=f"'{key}'"):
+        vehicle_from_mapping({**BASE, **change})
+
+
+def test_missing_key_is_named():
+    data = dict(BASE)
+    del data["h_max"]
+    with pytest.raises(ConfigError, match="'h_max'"):
+        vehicle_from_mapping(data)
+
+
+def test_unknown_name_and_broken_file(tmp_path):
+    with pytest.raises(ConfigError, match="neither a preset"):
+        load_vehicle("no-such-vehicle")
+    p = tmp_path / "bad.toml"
+    p.write_text("name = \n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_vehicle(p)
+
+
+def test_ground_factor_lookup():
+    v = vehicle_from_mapping({**BASE, "ground": {"unknown": 0.1, "water": 1.0, "asphalt": 0.0}})
+    ids = np.array([-1, class_id("water"), class_id("asphalt"), class_id("grass"), 99])
+    np.testing.assert_allclose(v.ground_factor(ids), [0.1, 1.0, 0.0, 0.1, 0.1])
