@@ -1,21 +1,33 @@
-"""Point cloud readers: PLY, PCD, XYZ/TXT, NPY, NPZ (including monoforce's structured clouds), KITTI .bin.
+"""Point cloud files: PLY, PCD, LAS/LAZ, XYZ/TXT/PTS, NPY, NPZ (monoforce's structured clouds), KITTI .bin.
 
-Every reader returns raw points as (N, 3) float64 in the file's frame. "No return" markers of a
-format (all-zero rows of an organised Ouster cloud) become NaN rows, so that the analysis drops
-and counts them together with NaN and inf rows.
+:func:`read_cloud` returns the points, (N, 3) float64 in the file's frame; :func:`read_cloud_fields`
+returns them with every per-point field the format carries (intensity, ring, t, rgb, ...).
+"No return" markers become NaN rows, so that the analysis drops and counts them with NaN and inf
+rows: in organised clouds (structured NPY/NPZ as monoforce's Ouster scans, PCD with ``HEIGHT`` > 1)
+a point at exactly (0, 0, 0) or with a NaN coordinate. Unorganised files keep (0, 0, 0) as a point.
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import InputError
+from ._las import read_las_fields
+from ._plypcd import read_pcd_fields, read_ply_fields
+from ._points import _one_line, xyz_from_columns
 
-__all__ = ["CLOUD_SUFFIXES", "read_cloud"]
+__all__ = ["CLOUD_SUFFIXES", "read_cloud", "read_cloud_fields"]
 
-CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".txt", ".npy", ".npz", ".bin")
+#: File suffixes :func:`read_cloud` understands (case-insensitive).
+CLOUD_SUFFIXES = (
+    ".bin", ".las", ".laz", ".npy", ".npz", ".pcd", ".ply", ".pts", ".txt", ".xyz", ".xyzn", ".xyzrgb",
+)  # fmt: skip
+
+#: Names of the extra columns of plain-text formats, after x y z.
+_TEXT_EXTRA = {".xyzn": "normal", ".xyzrgb": "rgb"}
 
 
 def read_cloud(path: str | Path) -> np.ndarray:
@@ -34,7 +46,32 @@ def read_cloud(path: str | Path) -> np.ndarray:
     Raises
     ------
     InputError
-        Missing file, unknown suffix, unreadable or malformed content, wrong array shape.
+        Missing file, unknown suffix, truncated or mislabelled content, no x/y/z, wrong shape;
+        the message names the file and the problem.
+    """
+    return read_cloud_fields(path)["xyz"]
+
+
+def read_cloud_fields(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a cloud file with its per-point fields.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file with one of :data:`CLOUD_SUFFIXES`.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``"xyz"``: (N, 3) float64, m, as :func:`read_cloud`; then each other field of the file by
+        its own name and dtype, (N,) or (N, k): ``intensity``, ``ring``, ``t``, ``rgb``, ... For
+        KITTI ``.bin`` the fourth column is ``intensity``; for numeric tables with more than three
+        columns the rest are ``extra`` (N, k - 3) (``normal``/``rgb`` for ``.xyzn``/``.xyzrgb``).
+
+    Raises
+    ------
+    InputError
+        As :func:`read_cloud`.
     """
     path = Path(path)
     if not path.is_file():
@@ -44,43 +81,54 @@ def read_cloud(path: str | Path) -> np.ndarray:
         raise InputError(
             f"cloud {path}: unsupported format {path.suffix!r} (supported: {', '.join(CLOUD_SUFFIXES)})"
         )
+    if suffix == ".ply":
+        return read_ply_fields(path)
+    if suffix == ".pcd":
+        return read_pcd_fields(path)
+    if suffix in (".las", ".laz"):
+        return read_las_fields(path)
     if suffix == ".npy":
         return _from_array(_load_npy(path), path)
     if suffix == ".npz":
         return _read_npz(path)
     if suffix == ".bin":
         return _read_kitti(path)
-    if suffix == ".txt":
-        return _read_text(path)
-    return _read_open3d(path)
+    return _read_text(path, _TEXT_EXTRA.get(suffix, "extra"))
 
 
-def _from_array(arr: np.ndarray, path: Path) -> np.ndarray:
+def _from_array(arr: np.ndarray, path: Path, extra: str = "extra") -> dict[str, np.ndarray]:
     if arr.dtype.names:
         missing = [k for k in ("x", "y", "z") if k not in arr.dtype.names]
         if missing:
-            raise InputError(f"cloud {path}: structured array has no field(s) {', '.join(missing)}")
-        xyz = np.stack([arr["x"].ravel(), arr["y"].ravel(), arr["z"].ravel()], axis=1).astype(np.float64)
-        no_return = np.all(xyz == 0.0, axis=1)
-        xyz[no_return] = np.nan
-        return xyz
+            raise InputError(
+                f"cloud {path}: structured array has no field(s) {', '.join(missing)} "
+                f"(fields: {', '.join(arr.dtype.names)})"
+            )
+        flat = arr.reshape(-1)
+        xyz = xyz_from_columns(flat["x"], flat["y"], flat["z"], organised=True)
+        out = {"xyz": xyz}
+        out.update({k: np.array(flat[k]) for k in arr.dtype.names if k not in ("x", "y", "z")})
+        return out
     if arr.ndim != 2 or arr.shape[1] < 3:
         raise InputError(
             f"cloud {path}: array must be (N, 3) or (N, >3) with x, y, z first, got shape {arr.shape}"
         )
-    if not np.issubdtype(arr.dtype, np.number):
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
         raise InputError(f"cloud {path}: array must be numeric, got dtype {arr.dtype}")
-    return np.ascontiguousarray(arr[:, :3], dtype=np.float64)
+    out = {"xyz": np.ascontiguousarray(arr[:, :3], dtype=np.float64)}
+    if arr.shape[1] > 3:
+        out[extra] = np.ascontiguousarray(arr[:, 3:])
+    return out
 
 
 def _load_npy(path: Path) -> np.ndarray:
     try:
         return np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"cloud {path}: unreadable NPY ({exc})") from None
+        raise InputError(f"cloud {path}: unreadable NPY ({_one_line(exc)})") from None
 
 
-def _read_npz(path: Path) -> np.ndarray:
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as z:
             for key in ("cloud", "xyz", "points", "positions"):
@@ -94,41 +142,33 @@ def _read_npz(path: Path) -> np.ndarray:
     except InputError:
         raise
     except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"cloud {path}: unreadable NPZ ({exc})") from None
+        raise InputError(f"cloud {path}: unreadable NPZ ({_one_line(exc)})") from None
 
 
-def _read_kitti(path: Path) -> np.ndarray:
+def _read_kitti(path: Path) -> dict[str, np.ndarray]:
     size = path.stat().st_size
     if size % 16:
         raise InputError(
             f"cloud {path}: KITTI .bin must hold float32 x 4 per point; {size} bytes is not a multiple of 16"
         )
-    return np.fromfile(path, dtype="<f4").reshape(-1, 4)[:, :3].astype(np.float64)
+    arr = np.fromfile(path, dtype="<f4").reshape(-1, 4)
+    return {"xyz": arr[:, :3].astype(np.float64), "intensity": arr[:, 3].copy()}
 
 
-def _read_text(path: Path) -> np.ndarray:
-    import warnings
-
+def _read_text(path: Path, extra: str) -> dict[str, np.ndarray]:
+    lines = path.read_text(errors="replace").splitlines()
+    # .pts (and some .xyz writers) start with a line holding only the point count
+    first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
+    if first is not None and path.suffix.lower() == ".pts" and lines[first].strip().isdigit():
+        lines = lines[first + 1 :]
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # empty file warning: an empty scan is valid
-            arr = np.loadtxt(path, ndmin=2, comments=("#", "//"), delimiter=None)
+            warnings.simplefilter("ignore")  # "empty input" warning: an empty scan is valid
+            arr = np.loadtxt(lines, ndmin=2, comments=("#", "//"), delimiter=None)
     except ValueError as exc:
-        raise InputError(f"cloud {path}: not a whitespace-separated numeric table ({exc})") from None
+        raise InputError(
+            f"cloud {path}: not a whitespace-separated numeric table ({str(exc).splitlines()[0]})"
+        ) from None
     if arr.size == 0:
-        return np.zeros((0, 3))
-    return _from_array(arr, path)
-
-
-def _read_open3d(path: Path) -> np.ndarray:
-    import open3d as o3d
-
-    head = path.read_bytes()[:16]
-    if path.suffix.lower() == ".ply" and not head.startswith(b"ply"):
-        raise InputError(f"cloud {path}: not a PLY file (no 'ply' magic)")
-    pc = o3d.t.io.read_point_cloud(str(path))
-    if "positions" not in pc.point:
-        if path.stat().st_size > 0 and path.suffix.lower() in (".ply", ".pcd"):
-            raise InputError(f"cloud {path}: Open3D could not read any points (broken or truncated file?)")
-        return np.zeros((0, 3))
-    return pc.point.positions.numpy().astype(np.float64)
+        return {"xyz": np.zeros((0, 3))}
+    return _from_array(arr, path, extra)
