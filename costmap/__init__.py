@@ -1,5 +1,68 @@
-"""Cost grids from analysed clouds: multi-layer, continuous cost, height-gap limits."""
+"""Cost grids from analysed clouds: multi-layer, continuous cost, height-gap limits.
 
-from ._grid import LAYERS, LETHAL, CostGrid, load_grid, save_grid
+``build_costmap(cloud, vehicle)`` rasterises an :class:`perception.AnalysedCloud` into a
+:class:`CostGrid`; :class:`CostmapBuilder` keeps one in step with the perception's updates. The rules
+(:data:`RULES`) are small pure functions; files: NPZ (:func:`save_grid`), ROS map_server YAML + PGM
+(:func:`save_ros_map`), PNG (:func:`save_png`). See ``docs/costmap.md``.
+"""
 
-__all__ = ["LAYERS", "LETHAL", "CostGrid", "load_grid", "save_grid"]
+from ._api import costmap_from_file
+from ._builder import FULL_REBUILD_FRACTION, MAX_CELLS, CostmapBuilder, build_costmap
+from ._grid import LAYERS, LETHAL, UNKNOWN, CostGrid, LethalReason, load_grid, save_grid, world_to_cell
+from ._params import Combine, CostmapParams, UnknownPolicy
+from ._png import save_png
+from ._raster import STAT_LAYERS, cell_stats
+from ._ros import ROS_MODES, RosMap, load_ros_map, occupancy_from_cost, save_ros_map
+from ._rules import (
+    RULES,
+    combine,
+    compose,
+    footprint_disk,
+    height_gap_lethal,
+    inflation_decay,
+    inflation_lethal,
+    max_height_limit,
+    obstacle_distance,
+    traversability_cost,
+    unknown_cost,
+)
+from ._update import CostmapUpdate
+
+__all__ = [
+    "FULL_REBUILD_FRACTION",
+    "LAYERS",
+    "LETHAL",
+    "MAX_CELLS",
+    "ROS_MODES",
+    "RULES",
+    "STAT_LAYERS",
+    "UNKNOWN",
+    "Combine",
+    "CostGrid",
+    "CostmapBuilder",
+    "CostmapParams",
+    "CostmapUpdate",
+    "LethalReason",
+    "RosMap",
+    "UnknownPolicy",
+    "build_costmap",
+    "cell_stats",
+    "combine",
+    "compose",
+    "costmap_from_file",
+    "footprint_disk",
+    "height_gap_lethal",
+    "inflation_decay",
+    "inflation_lethal",
+    "load_grid",
+    "load_ros_map",
+    "max_height_limit",
+    "obstacle_distance",
+    "occupancy_from_cost",
+    "save_grid",
+    "save_png",
+    "save_ros_map",
+    "traversability_cost",
+    "unknown_cost",
+    "world_to_cell",
+]

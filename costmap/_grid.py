@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import IntFlag
 from pathlib import Path
 from types import MappingProxyType
 
@@ -18,10 +19,32 @@ import numpy as np
 
 from perception import InputError, atomic_path
 
-__all__ = ["LAYERS", "LETHAL", "CostGrid", "load_grid", "save_grid"]
+__all__ = [
+    "LAYERS",
+    "LETHAL",
+    "UNKNOWN",
+    "CostGrid",
+    "LethalReason",
+    "load_grid",
+    "save_grid",
+    "world_to_cell",
+]
 
-#: Cost of a lethal cell. Unknown cells have cost NaN.
+#: Cost of a lethal cell.
 LETHAL = float("inf")
+
+#: Value of an unknown cell in a float layer (``np.isnan`` tests for it).
+UNKNOWN = float("nan")
+
+
+class LethalReason(IntFlag):
+    """Bits of the ``lethal`` layer (uint8): why a cell's cost is +inf. 0 = not lethal."""
+
+    TRAVERSABILITY = 1  #: the cell's aggregate T is at or below the lethal threshold (T = 0)
+    HEIGHT_GAP = 2  #: the free height under an overhang is below the vehicle's height_min
+    INFLATION = 4  #: within the inflation radius (half the vehicle width) of an obstacle cell
+    UNKNOWN = 8  #: unknown cell made lethal by the unknown policy ``lethal``
+
 
 #: Layer name -> (dtype, unit and meaning).
 LAYERS: dict[str, tuple[np.dtype, str]] = {
@@ -35,7 +58,41 @@ LAYERS: dict[str, tuple[np.dtype, str]] = {
     "class_id": (np.dtype(np.int16), "most frequent RUGD class id, -1 unknown"),
     "count": (np.dtype(np.int32), "number of analysed points in the cell"),
     "last_seen": (np.dtype(np.int32), "latest scan index of the cell's points, -1 never"),
+    "lethal": (np.dtype(np.uint8), "why the cell is lethal: bit mask of LethalReason, 0 not lethal"),
 }
+
+
+def world_to_cell(
+    xy: np.ndarray, origin_xy_m: np.ndarray, resolution_m: float, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cell formula of the file contract, vectorised.
+
+    Parameters
+    ----------
+    xy : (N, 2) float ndarray, m
+    origin_xy_m : (2,) float ndarray, m
+        Lower-left corner of the grid.
+    resolution_m : float
+    shape : (H, W)
+
+    Returns
+    -------
+    rows, cols : (N,) int64 ndarray
+        ``rows = floor((y - origin_y) / res)``, ``cols = floor((x - origin_x) / res)``.
+    inside : (N,) bool ndarray
+        True where the point is finite and lies in the grid.
+    """
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    h, w = shape
+    out = []
+    for axis, size in ((1, h), (0, w)):  # one column at a time: (N, 2) strided ops are slow
+        f = np.floor((p[:, axis] - float(origin_xy_m[axis])) / resolution_m)
+        np.fmax(f, -1, out=f)  # NaN -> -1 (fmax ignores NaN); far-away points cannot overflow the cast
+        np.fmin(f, size + 1, out=f)
+        out.append(f.astype(np.int64))
+    rows, cols = out
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    return rows, cols, inside
 
 
 @dataclass(frozen=True)
@@ -120,12 +177,7 @@ class CostGrid:
         inside : (N,) bool ndarray
             True where the point lies in the grid.
         """
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        ij = np.floor((p - self.origin_xy_m) / self.resolution_m).astype(np.int64)
-        cols, rows = ij[:, 0], ij[:, 1]
-        h, w = self.shape
-        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w) & np.all(np.isfinite(p), axis=1)
-        return rows, cols, inside
+        return world_to_cell(xy, self.origin_xy_m, self.resolution_m, self.shape)
 
     def index_to_world(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Centres of cells, (N, 2) float64, m."""
@@ -140,6 +192,14 @@ class CostGrid:
         out = np.full(len(rows), outside, dtype=np.float64)
         out[inside] = src[rows[inside], cols[inside]]
         return out
+
+    def lethal_mask(self, *, inflated: bool = True) -> np.ndarray:
+        """(H, W) bool: cells whose cost is lethal; with ``inflated=False`` only the obstacles
+        themselves (T = 0 or a too-low height gap), as a simulator scores collisions."""
+        if not inflated and "lethal" in self.layers:
+            bits = LethalReason.TRAVERSABILITY | LethalReason.HEIGHT_GAP
+            return (self.layers["lethal"] & bits) != 0
+        return np.isposinf(self.cost)
 
     def with_layers(self, **layers: np.ndarray) -> CostGrid:
         """A new grid with some layers replaced or added."""

@@ -48,3 +48,23 @@ def test_bad_grids(tmp_path):
     np.savez(bad, cost=np.zeros((2, 2)))
     with pytest.raises(InputError, match="origin"):
         load_grid(bad)
+
+
+def test_world_to_cell_handles_nonfinite_and_far_points():
+    from costmap import world_to_cell
+
+    xy = np.array([[np.nan, 0.5], [0.5, np.inf], [1e300, -1e300], [0.5, 0.5], [-0.01, 0.0]])
+    rows, cols, inside = world_to_cell(xy, np.zeros(2), 0.5, (4, 4))
+    assert inside.tolist() == [False, False, False, True, False]
+    assert rows[3] == 1 and cols[3] == 1 and cols[4] == -1
+    assert rows.dtype == np.int64
+
+
+def test_lethal_mask_inflated_or_not():
+    from costmap import LethalReason
+
+    cost = np.array([[np.inf, np.inf, 1.0, np.nan]], np.float32)
+    lethal = np.array([[LethalReason.HEIGHT_GAP, LethalReason.INFLATION, 0, 0]], np.uint8)
+    g = CostGrid([0, 0], 1.0, {"cost": cost, "lethal": lethal})
+    assert g.lethal_mask().tolist() == [[True, True, False, False]]
+    assert g.lethal_mask(inflated=False).tolist() == [[True, False, False, False]]

@@ -70,3 +70,17 @@ def test_broken_files(tmp_path):
     np.savez(other, xyz=np.zeros((3, 3)))
     with pytest.raises(InputError, match="missing field"):
         load_analysed(other)
+
+
+def test_atomic_write_uses_umask_mode(tmp_path):
+    import os
+
+    from perception import write_text_atomic
+
+    old = os.umask(0o022)
+    try:
+        p = tmp_path / "a.txt"
+        write_text_atomic(p, "x")
+        assert (p.stat().st_mode & 0o777) == 0o644
+    finally:
+        os.umask(old)

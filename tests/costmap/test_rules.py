@@ -1,0 +1,164 @@
+"""The cost rules, their order, the unknown policy and the parameters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from costmap_synth import make_cloud, plane
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from costmap import (
+    RULES,
+    Combine,
+    CostmapParams,
+    LethalReason,
+    UnknownPolicy,
+    build_costmap,
+    combine,
+    footprint_disk,
+    inflation_lethal,
+    obstacle_distance,
+    traversability_cost,
+    unknown_cost,
+)
+from perception import ConfigError, load_vehicle
+
+unit = st.floats(0.0, 1.0, allow_nan=False, width=32)  # the T layer is float32
+
+
+@settings(max_examples=200, deadline=None)
+@given(a=unit, b=unit, weight=st.floats(0.01, 50.0), exponent=st.floats(0.1, 4.0))
+def test_cost_is_monotone_in_t(a, b, weight, exponent):
+    lo, hi = min(a, b), max(a, b)
+    c = traversability_cost(np.array([lo, hi, 1.0], np.float32), weight=weight, exponent=exponent)
+    assert c[0] >= c[1]  # higher T, lower (or equal) cost
+    assert c[2] == pytest.approx(1.0)  # perfect ground costs 1 per metre
+    if hi > 0:
+        assert np.isfinite(c[1]) and c[1] >= 1.0
+    if lo == 0:
+        assert np.isposinf(c[0])
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_cost_values_and_unknown(dtype):
+    t = np.array([[1.0, 0.5, 0.25], [0.0, np.nan, 0.1]], dtype)
+    c = traversability_cost(t)
+    assert c.dtype == np.float32 and c.shape == t.shape
+    np.testing.assert_allclose(c[0], [1.0, 2.0, 4.0])
+    assert np.isposinf(c[1, 0]) and np.isnan(c[1, 1])
+    c2 = traversability_cost(t, weight=2.0, exponent=2.0, lethal_at=0.2)
+    np.testing.assert_allclose(c2[0], [1.0, 7.0, 31.0])
+    assert np.isposinf(c2[1, 2])  # T = 0.1 <= 0.2
+    assert not np.shares_memory(c, t)
+
+
+@pytest.mark.parametrize(
+    ("policy", "expected"),
+    [
+        (UnknownPolicy.KEEP, np.nan),
+        (UnknownPolicy.LETHAL, np.inf),
+        (UnknownPolicy.FIXED, 4.5),
+        (UnknownPolicy.FREE, 1.0),
+    ],
+)
+def test_unknown_policy(policy, expected):
+    ground = plane(0, 4, 0, 4)
+    known = ground[:, 0] < 2.0  # the right half has no points at all
+    cloud = make_cloud(ground[known], traversability=0.5)
+    params = CostmapParams(unknown_policy=policy, unknown_cost_per_m=4.5, decay_radius_m=0.0)
+    grid = build_costmap(cloud, "rover", params, origin_xy_m=(0, 0), shape=(20, 20))
+    np.testing.assert_array_equal(grid.cost[:, 15:], np.full((20, 5), expected, np.float32))
+    np.testing.assert_allclose(grid.cost[:, :8], 2.0)  # known cells untouched by the policy
+    bit = (grid.layers["lethal"][:, 15:] & LethalReason.UNKNOWN) != 0
+    assert bit.all() == (policy is UnknownPolicy.LETHAL) and bit.any() == (policy is UnknownPolicy.LETHAL)
+    layer = unknown_cost(grid.layers["traversability"], policy=policy, fixed_cost=4.5)
+    assert np.isnan(layer[:, :10]).all()
+
+
+def test_inflate_unknown_only_when_asked():
+    ground = plane(0, 4, 0, 4)
+    cloud = make_cloud(ground[ground[:, 0] < 2.0])
+    lethal = CostmapParams(unknown_policy="lethal", decay_radius_m=0.0)
+    plain = build_costmap(cloud, "tall", lethal, origin_xy_m=(0, 0), shape=(20, 20))
+    assert np.isfinite(plain.cost[:, :10]).all()
+    inflated = build_costmap(
+        cloud, "tall", CostmapParams(unknown_policy="lethal", inflate_unknown=True, decay_radius_m=0.0),
+        origin_xy_m=(0, 0), shape=(20, 20),
+    )  # fmt: skip
+    k = int(0.8 / 0.2)  # tall: half-width 0.8 m
+    assert np.isposinf(inflated.cost[:, 10 - k : 10]).all() and np.isfinite(inflated.cost[:, : 10 - k]).all()
+
+
+def test_rule_order_is_pinned():
+    assert [name for name, _ in RULES] == ["traversability", "unknown", "height_gap", "inflation", "decay"]
+    assert [how for _, how in RULES] == [None, Combine.MAX, Combine.MAX, Combine.MAX, Combine.ADD]
+
+
+def test_rule_order_regression():
+    """Decay is added after the unknown policy (an unknown cell near a wall costs fixed + decay),
+    and height-gap obstacles are inflated like T = 0 ones."""
+    ground = plane(0, 6, 0, 2)
+    gap = np.where((ground[:, 0] >= 3.0) & (ground[:, 0] < 3.2), 0.4, np.nan)  # rover: 0.6 m
+    keep = (ground[:, 0] < 2.0) | (ground[:, 0] >= 3.0)  # x in [2, 3) unknown
+    cloud = make_cloud(ground[keep], gap_m=gap[keep])
+    params = CostmapParams(unknown_policy="fixed", unknown_cost_per_m=3.0, decay_radius_m=1.0,
+                           decay_cost_per_m=1.0, decay_rate_per_m=3.0)  # fmt: skip
+    grid = build_costmap(cloud, "rover", params, origin_xy_m=(0, 0), shape=(10, 30))
+    r = load_vehicle("rover").half_width
+    assert grid.layers["lethal"][5, 15] == LethalReason.HEIGHT_GAP
+    assert grid.layers["lethal"][5, 14] == LethalReason.INFLATION  # 0.2 m <= r from the gap cell
+    d = 0.2 * (15 - 12)  # cell 12: unknown, 0.6 m from the gap obstacle
+    assert grid.cost[5, 12] == pytest.approx(3.0 + np.exp(-3.0 * (d - r)), rel=1e-5)
+
+
+def test_combine_semantics():
+    cost = np.array([1.0, np.nan, np.inf, 2.0], np.float32)
+    layer = np.array([np.nan, 3.0, 1.0, np.inf], np.float32)
+    np.testing.assert_array_equal(combine(cost, layer, Combine.MAX), [1.0, 3.0, np.inf, np.inf])
+    add = np.array([0.5, 0.5, 0.5, np.nan], np.float32)
+    np.testing.assert_array_equal(combine(cost, add, Combine.ADD), [1.5, np.nan, np.inf, 2.0])
+
+
+def test_distance_and_disk_agree():
+    obstacle = np.zeros((21, 21), bool)
+    obstacle[10, 10] = True
+    d = obstacle_distance(obstacle, resolution_m=0.2)
+    assert d[10, 10] == 0 and d[10, 13] == pytest.approx(0.6) and d[13, 14] == pytest.approx(1.0)
+    disk = footprint_disk(0.65, 0.2)
+    within = inflation_lethal(d, radius_m=0.65) | obstacle
+    np.testing.assert_array_equal(within[7:14, 7:14], disk.astype(bool))
+    assert np.isposinf(obstacle_distance(np.zeros((3, 3), bool), resolution_m=0.2)).all()
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("resolution_m", 0.0),
+        ("resolution_m", float("nan")),
+        ("margin_m", -1.0),
+        ("cost_weight", 0.0),
+        ("cost_exponent", -1.0),
+        ("lethal_traversability", 1.0),
+        ("unknown_policy", "maybe"),
+        ("unknown_cost_per_m", 0.5),
+        ("inflation_radius_m", -0.1),
+        ("decay_radius_m", -1.0),
+        ("grow_step_cells", 0),
+        ("inflate_unknown", "yes"),
+    ],
+)
+def test_params_validation_names_the_field(field, value):
+    with pytest.raises(ConfigError, match=field):
+        CostmapParams(**{field: value}).validate()
+
+
+def test_params_from_mapping():
+    p = CostmapParams.from_mapping({"resolution_m": 0.1, "unknown_policy": "lethal"}, source="scenario.toml")
+    assert p.resolution_m == 0.1 and p.unknown_policy is UnknownPolicy.LETHAL
+    with pytest.raises(ConfigError, match=r"scenario\.toml: unknown key 'resolution'"):
+        CostmapParams.from_mapping({"resolution": 0.1}, source="scenario.toml")
+    with pytest.raises(ConfigError, match=r"scenario\.toml: costmap parameter 'decay_cost_per_m'"):
+        CostmapParams.from_mapping({"decay_cost_per_m": -2}, source="scenario.toml")
+    assert CostmapParams().inflation_radius_for(load_vehicle("tall")) == pytest.approx(0.8)
+    assert CostmapParams(inflation_radius_m=1.2).inflation_radius_for(load_vehicle("tall")) == 1.2
