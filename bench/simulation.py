@@ -1,0 +1,90 @@
+"""Benchmark of the simulator (issue 5): world build, BVH, LiDAR scans, camera images, truth.
+
+Run: ``python bench/simulation.py [--repeats 15] [--scenario forest_trail]``. Prints medians over
+repeats, in ms, and the load (``os.getloadavg``).
+
+1. Build the scenario's world (heightfield + objects -> one mesh) and its BVH (first cast).
+2. One scan of each preset from the middle of the trajectory: the full ``simulate_scan`` (cast, noise,
+   world-frame points) and the bare ``RaycastingScene.cast_rays``; target: 64 x 1024 in <= 20 ms.
+3. One 480 x 300 camera image (RGB + class mask, sun shadows) and the truth of the first vehicle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+# Run as a script, this file's folder comes first on sys.path and its name would hide the package.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import numpy as np  # noqa: E402
+
+from scenarios import LIDAR_PRESETS, compute_truth, load_scenario, render_view, simulate_scan  # noqa: E402
+from scenarios._lidar import lidar_directions  # noqa: E402
+from scenarios._rig import camera_in_world  # noqa: E402
+from scenarios._trajectory import trajectory_poses  # noqa: E402
+
+
+def _median_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--scenario", default="forest_trail")
+    args = ap.parse_args()
+    import open3d as o3d
+
+    sc = load_scenario(args.scenario)
+    print(
+        f"scenario {sc.name}: {sc.world.size_m[0]:g} x {sc.world.size_m[1]:g} m at {sc.world.resolution_m} m"
+    )
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min)")
+    t0 = time.perf_counter()
+    world = sc.build_world(0)
+    t_build = (time.perf_counter() - t0) * 1e3
+    _, poses = trajectory_poses(sc.passes[0].trajectory, world.heightfield)
+    pose = poses[len(poses) // 2] @ sc.rig.T_base_lidar
+    t0 = time.perf_counter()
+    world.cast(pose[:3, 3], np.array([[0.0, 0.0, -1.0]]))
+    t_bvh = (time.perf_counter() - t0) * 1e3
+    print(
+        f"world build: {t_build:.0f} ms ({len(world.triangles):,} triangles); BVH build + first cast: {t_bvh:.0f} ms"
+    )
+
+    rng = np.random.default_rng(0)
+    print(f"{'lidar':<8} {'rays':>7} {'points':>7} {'scan ms':>8} {'cast_rays ms':>13}")
+    for name, spec in LIDAR_PRESETS.items():
+        dirs = lidar_directions(spec) @ pose[:3, :3].T
+        rays = o3d.core.Tensor(
+            np.concatenate([np.broadcast_to(pose[:3, 3], dirs.shape), dirs], 1).astype(np.float32)
+        )
+        scan = simulate_scan(world, spec, pose, rng)
+        ms_scan = _median_ms(lambda spec=spec: simulate_scan(world, spec, pose, rng), args.repeats)
+        ms_cast = _median_ms(lambda rays=rays: world.scene.cast_rays(rays), args.repeats)
+        print(f"{name:<8} {spec.rays:>7} {len(scan):>7} {ms_scan:>8.1f} {ms_cast:>13.1f}")
+
+    if sc.rig.cameras:
+        cam = sc.rig.camera_models(sc.base_dir)[0]
+        placed = camera_in_world(cam, poses[len(poses) // 2] @ sc.rig.T_base_camera(sc.rig.cameras[0]))
+        render_view(world, placed)
+        ms = _median_ms(lambda: render_view(world, placed), max(3, args.repeats // 3))
+        print(f"camera {cam.width} x {cam.height}: {ms:.0f} ms per image (RGB + mask, shadows)")
+    v = sc.vehicles[0]
+    ms = _median_ms(lambda: compute_truth(world, v, params=sc.truth), 3)
+    print(f"truth for {v.name} at {sc.truth.resolution_m} m: {ms:.0f} ms")
+    print(f"load average at end: {os.getloadavg()[0]:.2f} (1 min)")
+
+
+if __name__ == "__main__":
+    main()
