@@ -1,3 +1,58 @@
-"""Planning over cost grids (OMPL) and terrain-aware, jerk-limited speed profiles (Ruckig, CasADi)."""
+"""Planning over cost grids (OMPL) and terrain-aware, jerk-limited speed profiles (Ruckig, CasADi).
 
-__all__: list[str] = []
+``plan(grid, start, goal, vehicle=...)`` fronts it all, as OMPL's SimpleSetup does: the state space
+from the vehicle's drive, the exact cell-cost objective and motion validator, BIT* by default, the
+post-processing, the speed limits from terrain, curvature and slope, Ruckig's online profile and
+CasADi's time optimum. See ``docs/planner.md``.
+"""
+
+from ._casadi import OptimalProfile, jerk_limited_optimum, time_optimal_profile
+from ._movingai import PASSABLE, MovingAIQuery, read_movingai_map, read_movingai_scenarios
+from ._ompl import EXCLUDED_PLANNERS, PLANNERS, SPACES
+from ._plan import PLAN_FORMAT, Plan, PlanStatus, load_plan, plan, plan_to_dict, save_plan
+from ._profile import SpeedProfile, speed_profile
+from ._reference import CONNECTIVITIES, GridPath, grid_optimum
+from ._ruckig import ProfileCase, RuckigProfile, brake_distance, ruckig_profile
+from ._smooth import SmoothParams, smooth_polyline
+from ._speed import SpeedLimits, SpeedParams, phi, speed_limits
+from ._synthetic import random_cost_grid
+from ._traverse import CellCosts, Traversal, traverse
+
+__all__ = [
+    "CONNECTIVITIES",
+    "EXCLUDED_PLANNERS",
+    "PASSABLE",
+    "PLANNERS",
+    "PLAN_FORMAT",
+    "SPACES",
+    "CellCosts",
+    "GridPath",
+    "MovingAIQuery",
+    "OptimalProfile",
+    "Plan",
+    "PlanStatus",
+    "ProfileCase",
+    "RuckigProfile",
+    "SmoothParams",
+    "SpeedLimits",
+    "SpeedParams",
+    "SpeedProfile",
+    "Traversal",
+    "brake_distance",
+    "grid_optimum",
+    "jerk_limited_optimum",
+    "load_plan",
+    "phi",
+    "plan",
+    "plan_to_dict",
+    "random_cost_grid",
+    "read_movingai_map",
+    "read_movingai_scenarios",
+    "ruckig_profile",
+    "save_plan",
+    "smooth_polyline",
+    "speed_limits",
+    "speed_profile",
+    "time_optimal_profile",
+    "traverse",
+]

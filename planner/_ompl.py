@@ -1,0 +1,412 @@
+"""OMPL 2.0.1 (nanobind bindings) over a cost grid: the only module of trav-stack that imports ompl.
+
+State spaces, in *planning units* (cell units divided by ``scale`` so that the space stays at most
+:data:`MAX_EXTENT` units wide):
+
+- ``"2d"``: ``RealVectorStateSpace(2)`` for skid-steer and omnidirectional vehicles;
+- ``"reeds_shepp"`` / ``"dubins"``: SE(2) with the vehicle's minimum turning radius, for car-like ones.
+
+The objective subclasses ``PathLengthOptimizationObjective`` and overrides ``motionCost`` with the
+exact cell-cost integral of the motion (:class:`planner._traverse.CellCosts`) and ``stateCost``
+with the cost of the state's cell. Measured traps of 2.0.1 it works around:
+
+- ``StateCostIntegralObjective.stateCost`` overridden in Python is never called;
+- ``setCostToGoHeuristic`` cannot be set from Python, and a plain ``OptimizationObjective`` has no
+  cost-to-go (BIT* and the informed samplers then degrade to blind search). The path-length base
+  brings goal-distance cost-to-go and the ellipse-informed sampler; both are admissible because the
+  cheapest cell costs 1 per unit length;
+- the path-length base's ``motionCostHeuristic`` calls the (overridden) ``motionCost``: a
+  non-admissible "heuristic" that also stopped BIT* after its first solution, so the heuristics are
+  overridden with the space's distance;
+- PRM and PRM* deadlock with Python callbacks (their roadmap grows in a second thread); AORRTC
+  crashes on spaces wider than ~200 units and ignores a custom cost;
+  ``PlannerTerminationCondition(fn, period)`` with a Python fn can hang, so ``solve(seconds)`` (a
+  C++ timer) is used.
+
+A motion is valid when every cell it crosses or touches is traversable (straight motions exactly;
+curves on chords of at most :data:`CURVE_STEP` cell whose sagitta ``step**2 / (8 R)`` is at most
+0.01 cell).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import ompl.base as ob
+import ompl.geometric as og
+import ompl.util as ou
+
+from perception import InputError
+
+from ._traverse import CellCosts
+
+__all__ = ["CURVE_STEP", "EXCLUDED_PLANNERS", "MAX_EXTENT", "PLANNERS", "SPACES", "OmplResult", "solve_ompl"]
+
+#: Planner name (as given to :func:`planner.plan`) -> OMPL geometric planner class.
+PLANNERS = {
+    "bitstar": "BITstar",
+    "bfmt": "BFMT",
+    "bkpiece": "BKPIECE1",
+    "fmt": "FMT",
+    "informedrrtstar": "InformedRRTstar",
+    "kpiece": "KPIECE1",
+    "lbkpiece": "LBKPIECE1",
+    "rrt": "RRT",
+    "rrtconnect": "RRTConnect",
+    "rrtstar": "RRTstar",
+    "sorrtstar": "SORRTstar",
+}
+
+#: Planners of OMPL 2.0.1's bindings that are refused, with the reason.
+EXCLUDED_PLANNERS = {
+    "prm": "PRM deadlocks with Python validity callbacks (its roadmap grows in a second thread)",
+    "prmstar": "PRM* deadlocks with Python validity callbacks (its roadmap grows in a second thread)",
+    "aorrtc": "AORRTC crashes on spaces wider than ~200 units and ignores a custom cost",
+}
+
+#: State spaces.
+SPACES = ("2d", "reeds_shepp", "dubins")
+
+#: Largest width of the planning space, planning units (cell units are scaled down beyond it).
+MAX_EXTENT = 400.0
+
+#: Longest chord, cell units, on which curved motions are checked and costed (shorter for tight
+#: turning radii R, so that the chord's sagitta ``step**2 / (8 R)`` stays below 0.01 cell).
+CURVE_STEP = 1.0
+
+_CACHE_SIZE = 200_000
+_COARSE_STEP = 4.0  # cells: curves are first screened on samples this far apart
+_SHAVE = 1.0 - 1e-9
+
+
+@dataclass(frozen=True)
+class OmplResult:
+    """What OMPL returned.
+
+    Attributes
+    ----------
+    solved : bool
+        An exact solution was found.
+    vertices : (K, 3) float64 ndarray, cell units (u, v, yaw rad)
+        The planner's path vertices (yaw 0 in the 2-D space); empty when not solved.
+    cost : float
+        The path's cost integral, cost x cell units (inf when not solved).
+    status : str
+        OMPL's ``PlannerStatus`` text.
+    statistics : dict
+        Planner name, time, seed, motion checks, iterations, first-solution time and cost, ...
+    """
+
+    solved: bool
+    vertices: np.ndarray
+    cost: float
+    status: str
+    statistics: dict[str, Any] = field(default_factory=dict)
+
+
+class _Validity(ob.StateValidityChecker):
+    def __init__(self, si: ob.SpaceInformation, problem: _Problem) -> None:
+        super().__init__(si)
+        self._p = problem
+
+    def isValid(self, state: ob.State) -> bool:
+        return self._p.state_valid(state)
+
+
+class _Motion(ob.MotionValidator):
+    def __init__(self, si: ob.SpaceInformation, problem: _Problem) -> None:
+        super().__init__(si)
+        self._p = problem
+
+    def checkMotion(self, a: ob.State, b: ob.State) -> bool:
+        ok = math.isfinite(self._p.motion_cost(a, b))
+        self._p.counts["motion_checks"] += 1
+        self._p.counts["invalid_motions"] += not ok
+        return ok
+
+
+class _Objective(ob.PathLengthOptimizationObjective):
+    def __init__(self, si: ob.SpaceInformation, problem: _Problem) -> None:
+        super().__init__(si)
+        self._p = problem
+
+    def stateCost(self, s: ob.State) -> ob.Cost:
+        return ob.Cost(self._p.state_cost(s))
+
+    def motionCost(self, a: ob.State, b: ob.State) -> ob.Cost:
+        return ob.Cost(self._p.motion_cost(a, b))
+
+    def motionCostHeuristic(self, a: ob.State, b: ob.State) -> ob.Cost:
+        return ob.Cost(self._p.distance(a, b))
+
+    def motionCostBestEstimate(self, a: ob.State, b: ob.State) -> ob.Cost:
+        return ob.Cost(self._p.distance(a, b))
+
+
+class _Problem:
+    """Space, validity, objective and caches of one planning query (planning units inside OMPL)."""
+
+    def __init__(
+        self,
+        costs: CellCosts,
+        space: str,
+        turning_radius_cells: float,
+        bounds: tuple[float, float, float, float] | None = None,
+    ) -> None:
+        h, w = costs.shape
+        u_lo, v_lo, u_hi, v_hi = bounds if bounds is not None else (0.0, 0.0, float(w), float(h))
+        u_hi, v_hi = min(u_hi, float(w)), min(v_hi, float(h))
+        self.costs = costs
+        self.scale = max(1.0, max(u_hi - u_lo, v_hi - v_lo) / MAX_EXTENT)  # cell units per planning unit
+        self.kind = space
+        self.curve_step = min(CURVE_STEP, math.sqrt(8.0 * max(turning_radius_cells, 1e-6) * 0.01))
+        if space == "2d":
+            self.space = ob.RealVectorStateSpace(2)
+        elif space == "reeds_shepp":
+            self.space = ob.ReedsSheppStateSpace(turning_radius_cells / self.scale)
+        else:
+            self.space = ob.DubinsStateSpace(turning_radius_cells / self.scale, False)
+        rv = ob.RealVectorBounds(2)
+        # keep states strictly inside the grid: u = W maps to column W, outside
+        rv.setLow(0, max(u_lo, 0.0) / self.scale)
+        rv.setLow(1, max(v_lo, 0.0) / self.scale)
+        rv.setHigh(0, u_hi / self.scale * (1.0 - 1e-12))
+        rv.setHigh(1, v_hi / self.scale * (1.0 - 1e-12))
+        self.space.setBounds(rv)
+        self.si = ob.SpaceInformation(self.space)
+        self._validity = _Validity(self.si, self)
+        self._motion = _Motion(self.si, self)
+        self.si.setStateValidityChecker(self._validity)
+        self.si.setMotionValidator(self._motion)
+        self.si.setup()
+        self.objective = _Objective(self.si, self)
+        self._out = self.space.allocState()  # scratch state for interpolation
+        self.counts = {"state_checks": 0, "motion_checks": 0, "invalid_motions": 0, "cost_evaluations": 0}
+        self._cache: dict[tuple[float, ...], float] = {}
+
+    def close(self) -> None:
+        """Break the reference cycles through OMPL (callback -> problem -> space information ->
+        callback) so that everything is freed; the problem cannot plan afterwards."""
+        for cb in (self._validity, self._motion, self.objective):
+            cb._p = None
+        self._cache.clear()
+
+    # -- states -----------------------------------------------------------------------------
+    def make_state(self, u: float, v: float, yaw: float) -> ob.State:
+        s = self.space.allocState()
+        if self.kind == "2d":
+            s[0], s[1] = u / self.scale, v / self.scale
+        else:
+            s.setXY(u / self.scale, v / self.scale)
+            s.setYaw((yaw + math.pi) % (2.0 * math.pi) - math.pi)  # SO(2) bounds exclude +pi
+        return s
+
+    def _key(self, s: ob.State) -> tuple[float, ...]:
+        if self.kind == "2d":
+            return (s[0], s[1])
+        return (s.getX(), s.getY(), s.getYaw())
+
+    def state_valid(self, s: ob.State) -> bool:
+        self.counts["state_checks"] += 1
+        k = self._key(s)
+        return bool(self.costs.point_valid(np.array([[k[0] * self.scale, k[1] * self.scale]]))[0])
+
+    def state_cost(self, s: ob.State) -> float:
+        k = self._key(s)
+        u, v = k[0] * self.scale, k[1] * self.scale
+        return float(self.costs.cell_cost(np.array([math.floor(v)]), np.array([math.floor(u)]))[0])
+
+    def distance(self, a: ob.State, b: ob.State) -> float:
+        """Admissible cost heuristic: the space's distance (cost >= 1 per unit), shaved by 1e-9."""
+        if self.kind == "2d":
+            return math.hypot(a[0] - b[0], a[1] - b[1]) * _SHAVE
+        return self.si.distance(a, b) * _SHAVE
+
+    # -- motions ----------------------------------------------------------------------------
+    def curve(self, a: ob.State, b: ob.State, step: float | None = None, with_yaw: bool = True) -> np.ndarray:
+        """Points of the motion a -> b, (n, 3) cell units and yaw (or (n, 2) without).
+
+        Samples are evenly spaced along the curve, at most ``step`` cells apart; a Reeds-Shepp cusp
+        (reversal) that falls between two samples is inserted exactly, so that no chord spans one.
+        """
+        ka, kb = self._key(a), self._key(b)
+        if self.kind == "2d":
+            return np.array([[ka[0], ka[1], 0.0], [kb[0], kb[1], 0.0]]) * (self.scale, self.scale, 1.0)
+        length = self.si.distance(a, b)
+        n = max(2, math.ceil(length * self.scale / (step or self.curve_step)) + 1)
+        out = self._out
+        pts = np.empty((n, 3))
+        for k in range(n):  # the spaces interpolate by fraction of arc length
+            self.space.interpolate(a, b, k / (n - 1), out)
+            pts[k] = (out.getX(), out.getY(), out.getYaw())
+        if self.kind == "reeds_shepp" and length > 0:
+            # without a cusp a chord is at least 0.996 of its arc (arcs of <= 0.3 rad)
+            chord = np.hypot(*np.diff(pts[:, :2], axis=0).T)
+            folded = np.flatnonzero(chord < 0.99 * length / (n - 1))
+            found = [(k, self._cusp(a, b, k / (n - 1), (k + 1) / (n - 1))) for k in folded]
+            found = [(k, c) for k, c in found if c is not None]
+            if found:
+                pts = np.insert(pts, [k + 1 for k, _ in found], [c for _, c in found], axis=0)
+        pts = pts * (self.scale, self.scale, 1.0)
+        return pts if with_yaw else pts[:, :2]
+
+    def _cusp(self, a: ob.State, b: ob.State, t0: float, t1: float) -> tuple[float, float, float] | None:
+        """The reversal of the motion between fractions t0 and t1 (None when there is none), by
+        bisection on the direction of travel relative to the heading."""
+        out = self._out
+        eps = 1e-9
+
+        def forward(t: float) -> bool:
+            self.space.interpolate(a, b, t, out)
+            x, y, yaw = out.getX(), out.getY(), out.getYaw()
+            self.space.interpolate(a, b, min(t + eps, 1.0), out)
+            return (out.getX() - x) * math.cos(yaw) + (out.getY() - y) * math.sin(yaw) >= 0.0
+
+        lo, hi = t0, max(t1 - eps, t0)
+        first = forward(lo)
+        if forward(hi) == first:
+            return None
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            if forward(mid) == first:
+                lo = mid
+            else:
+                hi = mid
+        self.space.interpolate(a, b, hi, out)
+        return out.getX(), out.getY(), out.getYaw()
+
+    def motion_cost(self, a: ob.State, b: ob.State) -> float:
+        """Exact cost of a motion, planning units (inf when invalid); cached."""
+        key = self._key(a) + self._key(b)
+        c = self._cache.get(key)
+        if c is not None:
+            return c
+        self.counts["cost_evaluations"] += 1
+        if self.kind == "2d":
+            c = self.costs.segment(
+                key[0] * self.scale, key[1] * self.scale, key[2] * self.scale, key[3] * self.scale
+            )
+        elif not self.costs.point_valid(self.curve(a, b, _COARSE_STEP, with_yaw=False)).all():
+            c = math.inf  # a coarse sample already lies in an invalid cell
+        else:
+            pts = self.curve(a, b, with_yaw=False)
+            seg_cost, ok = self.costs.segments(pts[:-1, :2], pts[1:, :2])
+            # chords are shorter than their arcs: charge each chord's mean cost over its arc, so that
+            # the cost never drops below the curve length (BIT* crashes on a heuristic above the cost)
+            chord = np.hypot(*(pts[1:, :2] - pts[:-1, :2]).T)
+            arc = self.si.distance(a, b) * self.scale / max(len(chord), 1)
+            c = float(np.sum(seg_cost * (arc / np.maximum(chord, 1e-12)))) if ok.all() else math.inf
+        c /= self.scale
+        if len(self._cache) >= _CACHE_SIZE:
+            self._cache.clear()
+        self._cache[key] = c
+        return c
+
+    def pose_cost(self, a: np.ndarray, b: np.ndarray) -> float:
+        """Exact cost of the motion between poses (u, v, yaw) in cell units (inf when invalid)."""
+        return self.motion_cost(self.make_state(*a), self.make_state(*b)) * self.scale
+
+    def dense_poses(self, vertices: np.ndarray) -> np.ndarray:
+        """Poses (u, v, yaw) along the motions between vertices, (K, 3) cell units and rad."""
+        return self.dense_path([self.make_state(*p) for p in np.asarray(vertices, dtype=np.float64)])
+
+    def dense_path(self, states: list[ob.State]) -> np.ndarray:
+        """The solution as (K, 3) cell-unit points (u, v, yaw); curved motions sampled on chords."""
+        if self.kind == "2d":
+            pts = np.array([self._key(s) for s in states]) * self.scale
+            return np.column_stack([pts, np.zeros(len(pts))])
+        last = np.array([self._key(states[-1])]) * (self.scale, self.scale, 1.0)
+        return np.vstack([*(self.curve(a, b)[:-1] for a, b in itertools.pairwise(states)), last])
+
+
+def _seed_ompl(seed: int) -> None:
+    """Seed OMPL's seed generator; RNGs created afterwards (this query's) are deterministic."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)  # setSeed logs an error once any RNG exists; it still reseeds
+    try:
+        ou.RNG.setSeed(int(seed))
+    finally:
+        ou.setLogLevel(level)
+
+
+def _make_planner(name: str, si: ob.SpaceInformation) -> ob.Planner:
+    key = name.lower()
+    if key in EXCLUDED_PLANNERS:
+        raise InputError(f"planner '{name}' is not supported: {EXCLUDED_PLANNERS[key]}")
+    if key not in PLANNERS:
+        raise InputError(f"unknown planner '{name}' (choose one of {', '.join(sorted(PLANNERS))})")
+    return getattr(og, PLANNERS[key])(si)
+
+
+def solve_ompl(
+    costs: CellCosts,
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    *,
+    space: str = "2d",
+    turning_radius_cells: float = 0.0,
+    planner: str = "bitstar",
+    time_limit_s: float = 1.0,
+    seed: int = 1,
+    bounds: tuple[float, float, float, float] | None = None,
+) -> tuple[OmplResult, _Problem]:
+    """Plan from ``start`` to ``goal`` (cell units u, v and yaw rad) with one OMPL planner.
+
+    ``bounds`` (u_lo, v_lo, u_hi, v_hi), cell units, restrict the sampled region (default: the grid).
+
+    Returns
+    -------
+    OmplResult
+    problem : the query's space and exact motion costs (used by the post-processing of curves).
+    """
+    if space not in SPACES:
+        raise InputError(f"state space must be one of {SPACES}, got {space!r}")
+    _seed_ompl(seed)
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_ERROR)
+    prob = None
+    try:
+        prob = _Problem(costs, space, turning_radius_cells, bounds)
+        pdef = ob.ProblemDefinition(prob.si)
+        pdef.setStartAndGoalStates(prob.make_state(*start), prob.make_state(*goal))
+        pdef.setOptimizationObjective(prob.objective)
+        pl = _make_planner(planner, prob.si)
+        pl.setProblemDefinition(pdef)
+        pl.setup()
+        t0 = time.perf_counter()
+        status = pl.solve(float(time_limit_s))
+        solve_time = time.perf_counter() - t0
+        solved = bool(pdef.hasExactSolution())
+        stats: dict[str, Any] = {
+            "ompl_planner": pl.getName(),
+            "state_space": space,
+            "seed": int(seed),
+            "time_limit_s": float(time_limit_s),
+            "solve_time_s": solve_time,
+            "planning_units_per_cell": 1.0 / prob.scale,
+            **prob.counts,
+        }
+        if hasattr(pl, "numIterations"):
+            stats["iterations"] = int(pl.numIterations())
+        if hasattr(pl, "numBatches"):
+            stats["batches"] = int(pl.numBatches())
+        if not solved:
+            return OmplResult(False, np.zeros((0, 3)), math.inf, status.asString(), stats), prob
+        states = list(pdef.getSolutionPath().getStates())
+        verts = np.array([prob._key(s) for s in states], dtype=np.float64)
+        if space == "2d":
+            verts = np.column_stack([verts, np.zeros(len(verts))])
+        verts[:, :2] *= prob.scale
+        cost = sum(prob.motion_cost(a, b) for a, b in itertools.pairwise(states)) * prob.scale
+        return OmplResult(True, verts, cost, status.asString(), stats), prob
+    except BaseException:
+        if prob is not None:
+            prob.close()  # the caller never gets it: break the cycles through OMPL now
+        raise
+    finally:
+        ou.setLogLevel(level)

@@ -1,0 +1,453 @@
+"""``plan()``: OMPL over the cost grid, post-processing and the speed profile, in front of everything
+the way OMPL's SimpleSetup fronts SpaceInformation, ProblemDefinition and Planner."""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from costmap import CostGrid
+from perception import InputError, Vehicle, load_vehicle, write_json_atomic
+
+from ._ompl import EXCLUDED_PLANNERS, PLANNERS, solve_ompl
+from ._profile import SpeedProfile, speed_profile
+from ._reference import grid_optimum
+from ._smooth import SmoothParams, shortcut_curved, smooth_polyline
+from ._speed import SpeedParams, speed_limits
+from ._traverse import CellCosts
+
+__all__ = ["PLAN_FORMAT", "Plan", "PlanStatus", "load_plan", "plan", "plan_to_dict", "save_plan"]
+
+#: ``format`` tag of PLAN.json files.
+PLAN_FORMAT = "trav-stack/plan"
+_VERSION = 1
+
+
+class PlanStatus(enum.Enum):
+    """Outcome of :func:`plan` (an expected failure is a status, never an exception)."""
+
+    OK = "ok"
+    NO_PATH = "no_path"
+    INVALID_START = "invalid_start"
+    INVALID_GOAL = "invalid_goal"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned, speed-limited path.
+
+    Attributes
+    ----------
+    status : PlanStatus
+    poses : (K, 3) float64 ndarray, m, m, rad, grid frame
+        x, y, yaw from start to goal (empty unless OK). Yaw is the vehicle's heading: the direction
+        of travel for 2-D vehicles, the car's heading (also when reversing) for car-like ones.
+    length_m : float
+    cost : float
+        Cost integral along the path, cost per metre x m (equals the length on the cheapest ground).
+    profile : SpeedProfile or None
+    traversal_time_s : float
+        The profile's time from start to stop at the goal (inf unless OK).
+    planner : str
+    statistics : mapping
+        OMPL's numbers (iterations, motion checks, ...), timings, seed, costs before and after
+        post-processing, the grid bound.
+    reason : str
+        Why the status is not OK ("" when it is).
+    start, goal : (3,) float64 ndarray
+        As requested (yaw NaN when not given).
+    vehicle : str
+    frame_id : str
+    """
+
+    status: PlanStatus
+    poses: np.ndarray
+    length_m: float
+    cost: float
+    profile: SpeedProfile | None
+    traversal_time_s: float
+    planner: str
+    statistics: Mapping[str, Any] = field(default_factory=dict)
+    reason: str = ""
+    start: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    goal: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    vehicle: str = ""
+    frame_id: str = "world"
+
+    @property
+    def ok(self) -> bool:
+        """True when a path was found (like OMPL's ``PlannerStatus`` in a boolean context)."""
+        return self.status is PlanStatus.OK
+
+
+def _pose(name: str, value: Any) -> np.ndarray:
+    p = np.asarray(value, dtype=np.float64).ravel()
+    if p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)):
+        raise InputError(f"{name} must be x, y or x, y, yaw (finite, m and rad), got {value!r}")
+    return np.append(p, np.nan) if len(p) == 2 else p
+
+
+def _failed(
+    status: PlanStatus,
+    reason: str,
+    planner: str,
+    start: np.ndarray,
+    goal: np.ndarray,
+    vehicle: Vehicle,
+    grid: CostGrid,
+    stats: dict[str, Any],
+) -> Plan:
+    return Plan(
+        status,
+        np.zeros((0, 3)),
+        math.inf,
+        math.inf,
+        None,
+        math.inf,
+        planner,
+        MappingProxyType(stats),
+        reason,
+        start,
+        goal,
+        vehicle.name,
+        grid.frame_id,
+    )
+
+
+def _check_endpoint(name: str, p: np.ndarray, grid: CostGrid, cost: np.ndarray, unknown_ok: bool) -> str:
+    """'' when the endpoint's cell is traversable, else the reason."""
+    rows, cols, inside = grid.world_to_index(p[:2])
+    x0, x1, y0, y1 = grid.extent_m
+    if not inside[0]:
+        return (
+            f"{name} ({p[0]:g}, {p[1]:g}) is outside the grid (x in [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}))"
+        )
+    c = cost[rows[0], cols[0]]
+    if np.isnan(c) and not unknown_ok:
+        return (
+            f"{name} ({p[0]:g}, {p[1]:g}) is in an unknown cell (row {rows[0]}, col {cols[0]}); "
+            "pass unknown_cost to plan through unknown cells"
+        )
+    if np.isinf(c):
+        return f"{name} ({p[0]:g}, {p[1]:g}) is in a lethal cell (row {rows[0]}, col {cols[0]})"
+    return ""
+
+
+def _headings(xy: np.ndarray) -> np.ndarray:
+    d = np.diff(xy, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    return np.append(h, h[-1])
+
+
+def plan(
+    grid: CostGrid,
+    start: Any,
+    goal: Any,
+    *,
+    vehicle: Vehicle | str,
+    time_limit_s: float = 1.0,
+    planner: str = "bitstar",
+    seed: int | None = None,
+    unknown_cost: float | None = None,
+    simplify: bool = True,
+    smoothing: SmoothParams | None = None,
+    speed: SpeedParams | None = None,
+    with_profile: bool = True,
+    raise_on_invalid: bool = True,
+) -> Plan:
+    """Plan a path over ``grid`` with OMPL and give it a terrain-aware, jerk-limited speed profile.
+
+    Parameters
+    ----------
+    grid : CostGrid
+        ``cost`` layer: cost per metre (>= 1, the cheapest cell 1), ``inf`` lethal, NaN unknown;
+        ``traversability`` and ``slope_deg`` set speed limits when present.
+    start, goal : (2,) or (3,) float, m, m, rad
+        x, y and optionally yaw. Yaw matters for car-like vehicles (default: facing the other end);
+        a 2-D vehicle turns on the spot, so its yaw is ignored.
+    vehicle : Vehicle or str
+        A vehicle or a preset name; ``drive`` picks the space (diff/omni: 2-D; car: Reeds-Shepp if
+        ``reverse`` else Dubins, with ``min_turning_radius``), and the motion limits set the speed.
+    time_limit_s : float
+        OMPL's planning time, s (like ``SimpleSetup.solve(time)``; the grid bound, post-processing
+        and the profile come on top and are timed in ``statistics``).
+    planner : str
+        One of :data:`planner.PLANNERS` (default BIT*).
+    seed : int, optional
+        Seed of OMPL's random numbers (a random one, recorded in ``statistics``, when None).
+    unknown_cost : float, optional
+        Cost per metre of unknown cells (>= 1); None (default) treats them as not traversable.
+    simplify : bool
+        Post-process the path (never raising its cost nor entering an invalid cell).
+    smoothing : SmoothParams, optional
+    speed : SpeedParams, optional
+    with_profile : bool
+        Compute the speed profile (default); without it ``profile`` is None and the traversal time
+        NaN (for benchmarks of the path alone).
+    raise_on_invalid : bool
+        Raise InputError for a start or goal outside the grid, in a lethal or an unknown cell
+        (default); when False, return a Plan with status INVALID_START / INVALID_GOAL instead.
+
+    Returns
+    -------
+    Plan
+        Status OK with poses and a profile, or NO_PATH with the reason (walled off, or nothing
+        found within the time).
+
+    Raises
+    ------
+    InputError
+        Bad arguments, a grid without a usable ``cost`` layer, an unknown planner.
+    """
+    t_begin = time.perf_counter()
+    if not isinstance(grid, CostGrid):
+        raise InputError(f"grid must be a costmap.CostGrid, got {type(grid).__name__}")
+    veh = load_vehicle(vehicle)
+    if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
+        raise InputError(f"time_limit_s must be a finite number > 0, got {time_limit_s!r}")
+    key = str(planner).lower()
+    if key in EXCLUDED_PLANNERS:
+        raise InputError(f"planner '{planner}' is not supported: {EXCLUDED_PLANNERS[key]}")
+    if key not in PLANNERS:
+        raise InputError(f"unknown planner '{planner}' (choose one of {', '.join(sorted(PLANNERS))})")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 1):
+        raise InputError(f"seed must be an integer >= 1, got {seed!r}")
+    if unknown_cost is not None and not (math.isfinite(unknown_cost) and unknown_cost >= 1):
+        raise InputError(f"unknown_cost must be a finite cost per metre >= 1, got {unknown_cost!r}")
+    smoothing = smoothing or SmoothParams()
+    smoothing.validate()
+    (speed or SpeedParams()).validate()
+    s_pose, g_pose = _pose("start", start), _pose("goal", goal)
+    cost = np.asarray(grid.cost, dtype=np.float64)
+    finite = cost[np.isfinite(cost)]
+    if finite.size and finite.min() < 1.0 - 1e-6:
+        raise InputError(
+            f"grid 'cost' layer has a traversable cell costing {finite.min():g} < 1 per metre "
+            "(costs are per metre with the cheapest cell = 1)"
+        )
+    if np.any(cost <= 0):
+        raise InputError("grid 'cost' layer has values <= 0")
+    seed = int(seed) if seed is not None else int(np.random.SeedSequence().entropy % (2**31 - 1)) + 1
+    stats: dict[str, Any] = {"seed": seed, "time_limit_s": float(time_limit_s)}
+    for name, p, status in (
+        ("start", s_pose, PlanStatus.INVALID_START),
+        ("goal", g_pose, PlanStatus.INVALID_GOAL),
+    ):
+        why = _check_endpoint(name, p, grid, cost, unknown_cost is not None)
+        if why:
+            if raise_on_invalid:
+                raise InputError(why)
+            return _failed(status, why, key, s_pose, g_pose, veh, grid, stats)
+
+    res = grid.resolution_m
+    costs = CellCosts(cost, unknown_cost)
+    su = (s_pose[:2] - grid.origin_xy_m) / res
+    gu = (g_pose[:2] - grid.origin_xy_m) / res
+    # reachability on the grid (4-connected: exactly the moves the validity rule allows)
+    free = np.isfinite(np.where(np.isnan(cost), unknown_cost if unknown_cost is not None else np.inf, cost))
+    labels, _ = ndimage.label(free)
+    cells = np.floor(np.stack([su, gu])).astype(np.int64)
+    if labels[cells[0, 1], cells[0, 0]] != labels[cells[1, 1], cells[1, 0]]:
+        reason = "the goal is walled off: no traversable cells connect it to the start"
+        return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
+
+    car = veh.drive == "car"
+    heading = math.atan2(gu[1] - su[1], gu[0] - su[0])
+    s_yaw = heading if np.isnan(s_pose[2]) or not car else float(s_pose[2])
+    g_yaw = heading if np.isnan(g_pose[2]) or not car else float(g_pose[2])
+    bounds = None
+    if not car:
+        # every path cheaper than the 8-connected grid path lies in the ellipse |x-s| + |x-g| <= c
+        # (cost >= length): plan inside its bounding box -- a warm start that loses nothing
+        tick = time.perf_counter()
+        ref = grid_optimum(grid, s_pose[:2], g_pose[:2], connectivity=8, unknown_cost=unknown_cost)
+        stats["grid8_cost"] = ref.cost
+        stats["bound_time_s"] = time.perf_counter() - tick
+        bounds = _ellipse_box(su, gu, ref.cost / res, costs.shape)
+    space = "2d" if not car else ("reeds_shepp" if veh.reverse else "dubins")
+    poses, path_cost, ompl_stats = _solve_path(
+        costs,
+        (float(su[0]), float(su[1]), s_yaw),
+        (float(gu[0]), float(gu[1]), g_yaw),
+        space=space,
+        turning_radius_cells=veh.min_turning_radius / res,
+        planner=key,
+        time_limit_s=float(time_limit_s),
+        seed=seed,
+        bounds=bounds,
+        smoothing=smoothing if simplify else None,
+    )
+    for k in ("raw_cost_cells", "cost_cells"):  # report costs in cost x m, like Plan.cost
+        if k in ompl_stats:
+            ompl_stats[k[: -len("_cells")]] = ompl_stats.pop(k) * res
+    stats.update(ompl_stats)
+    if poses is None:
+        reason = (
+            f"{key} found no path within {time_limit_s:g} s ({stats['status']}); a longer time may find one"
+        )
+        return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
+    poses[:, :2] = poses[:, :2] * res + grid.origin_xy_m
+    poses[0, :2], poses[-1, :2] = s_pose[:2], g_pose[:2]
+    length = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
+    profile = None
+    if with_profile:
+        tick = time.perf_counter()
+        profile = speed_profile(speed_limits(grid, poses, veh, speed), veh, speed)
+        stats["profile_time_s"] = time.perf_counter() - tick
+    stats["total_time_s"] = time.perf_counter() - t_begin
+    return Plan(
+        PlanStatus.OK,
+        poses,
+        length,
+        path_cost * res,
+        profile,
+        profile.traversal_time_s if profile is not None else math.nan,
+        key,
+        MappingProxyType(stats),
+        "",
+        s_pose,
+        g_pose,
+        veh.name,
+        grid.frame_id,
+    )
+
+
+def _solve_path(
+    costs: CellCosts,
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    *,
+    smoothing: SmoothParams | None,
+    **ompl_args: Any,
+) -> tuple[np.ndarray | None, float, dict[str, Any]]:
+    """OMPL, then post-processing: (poses (K, 3) in cell units and rad or None, cost in cell units, stats)."""
+    result, problem = solve_ompl(costs, start, goal, **ompl_args)
+    stats = dict(result.statistics)
+    stats["status"] = result.status
+    try:
+        if not result.solved:
+            return None, math.inf, stats
+        stats["raw_cost_cells"] = result.cost
+        tick = time.perf_counter()
+        if ompl_args["space"] == "2d":
+            uv = result.vertices[:, :2]
+            if smoothing is not None:
+                uv = smooth_polyline(costs, uv, smoothing)
+            cost, ok = costs.polyline(uv)
+            poses = np.column_stack([uv, _headings(uv)])
+        else:
+            verts = result.vertices
+            if smoothing is not None:
+                verts = shortcut_curved(verts, problem.pose_cost, time_limit_s=smoothing.time_limit_s)
+            poses = problem.dense_poses(verts)
+            cost = sum(problem.pose_cost(a, b) for a, b in itertools.pairwise(verts))
+            ok = math.isfinite(cost)
+        stats["simplify_time_s"] = time.perf_counter() - tick
+        stats["cost_cells"] = cost
+        if not ok:  # OMPL's path is valid and the post-processing keeps validity
+            raise RuntimeError("internal error: the planned path crosses an invalid cell")
+        return poses, float(cost), stats
+    finally:
+        problem.close()
+
+
+def _ellipse_box(
+    s: np.ndarray, g: np.ndarray, c: float, shape: tuple[int, int]
+) -> tuple[float, float, float, float]:
+    """Bounding box (u_lo, v_lo, u_hi, v_hi) of {x : |x - s| + |x - g| <= c} in the grid, cell units."""
+    h, w = shape
+    a = 0.5 * c
+    f = 0.5 * float(np.hypot(*(g - s)))
+    b = math.sqrt(max(a * a - f * f, 0.0))
+    th = math.atan2(g[1] - s[1], g[0] - s[0])
+    hx = math.sqrt((a * math.cos(th)) ** 2 + (b * math.sin(th)) ** 2) + 1.0
+    hy = math.sqrt((a * math.sin(th)) ** 2 + (b * math.cos(th)) ** 2) + 1.0
+    m = 0.5 * (s + g)
+    return (max(0.0, m[0] - hx), max(0.0, m[1] - hy), min(float(w), m[0] + hx), min(float(h), m[1] + hy))
+
+
+def plan_to_dict(p: Plan) -> dict[str, Any]:
+    """The PLAN.json object (plain lists and numbers; inf and NaN become null when written)."""
+    return {
+        "format": PLAN_FORMAT,
+        "version": _VERSION,
+        "status": p.status.value,
+        "reason": p.reason,
+        "planner": p.planner,
+        "vehicle": p.vehicle,
+        "frame_id": p.frame_id,
+        "start": p.start.tolist(),
+        "goal": p.goal.tolist(),
+        "length_m": p.length_m,
+        "cost": p.cost,
+        "traversal_time_s": p.traversal_time_s,
+        "poses": p.poses.tolist(),
+        "speed_profile": p.profile.to_dict() if p.profile is not None else None,
+        "statistics": dict(p.statistics),
+    }
+
+
+def save_plan(path: str | Path, p: Plan) -> Path:
+    """Write ``p`` as PLAN.json atomically; returns the path."""
+    path = Path(path)
+    write_json_atomic(path, plan_to_dict(p))
+    return path
+
+
+def _num(v: Any) -> float:
+    return math.inf if v is None else float(v)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read a PLAN.json written by :func:`save_plan`."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"plan {path}: cannot read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"plan {path}: not JSON ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != PLAN_FORMAT:
+        raise InputError(f"plan {path}: not a {PLAN_FORMAT} file")
+    try:
+        sp = d["speed_profile"]
+        prof = None
+        if sp is not None:
+            prof = SpeedProfile(
+                *(np.asarray(sp[k], dtype=np.float64) for k in ("s", "t", "v", "a", "v_limit")),
+                _num(sp["traversal_time_s"]),
+                _num(sp["optimum_time_s"]),
+                _num(sp.get("lp_bound_time_s")),
+                _num(sp["time_ratio"]),
+                _num(sp["max_overspeed_mps"]),
+                dict(sp.get("statistics", {})),
+            )
+        nan3 = [math.nan] * 3
+        return Plan(
+            PlanStatus(d["status"]),
+            np.asarray(d["poses"], dtype=np.float64).reshape(-1, 3),
+            _num(d["length_m"]),
+            _num(d["cost"]),
+            prof,
+            _num(d["traversal_time_s"]),
+            str(d["planner"]),
+            MappingProxyType(dict(d.get("statistics", {}))),
+            str(d.get("reason", "")),
+            np.array([math.nan if v is None else v for v in d.get("start", nan3)], dtype=np.float64),
+            np.array([math.nan if v is None else v for v in d.get("goal", nan3)], dtype=np.float64),
+            str(d.get("vehicle", "")),
+            str(d.get("frame_id", "world")),
+        )
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"plan {path}: bad or missing field ({exc})") from None

@@ -1,0 +1,257 @@
+"""Path post-processing that never enters an invalid cell and never raises the cost.
+
+Every step proposes changes, costs them exactly (:class:`planner._traverse.CellCosts`) and keeps a
+change only when it is valid and not costlier than what it replaces; so the result's cost is at most
+the input's and its cells are all traversable.
+
+Polylines (2-D vehicles), in this order:
+
+1. **shortcut**: from each kept vertex, jump to the farthest later vertex whose straight segment is
+   valid and not costlier than the path it replaces (one batch of segments per kept vertex);
+2. **relax**: densify to vertices at most ``spacing`` cells apart, then move every other vertex
+   (odd, then even: their moves are independent) by ``step`` in 8 directions, keep the best move that
+   lowers the cost of its two segments, and halve ``step`` when a sweep gains less than 1e-5 of the
+   cost (an elastic band on the exact cost, in the spirit of OMPL's ``perturbPath``);
+3. **round corners**: replace a vertex by two points a quarter of the way along its segments
+   (Chaikin), where that is valid and not costlier, then drop vertices whose removal is not costlier.
+
+Curved paths (car-like vehicles) are only shortcut, through the planner's own connections.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._traverse import CellCosts
+
+__all__ = ["SmoothParams", "shortcut_curved", "smooth_polyline"]
+
+_EPS = 1e-9  # relative cost tolerance: a change must not raise the cost by more than this
+_STALL = 1e-5  # relative gain of a relaxation sweep below which the step is halved
+
+
+@dataclass(frozen=True)
+class SmoothParams:
+    """Post-processing settings (lengths in cell units).
+
+    Attributes
+    ----------
+    time_limit_s : float
+        Wall-clock budget of the whole post-processing, s.
+    spacing : float
+        Densification spacing before relaxing, cells.
+    step : float
+        First relaxation step, cells; halved down to ``min_step``.
+    min_step : float
+        Smallest relaxation step, cells.
+    corner_passes : int
+        Rounds of corner rounding.
+    """
+
+    time_limit_s: float = 0.25
+    spacing: float = 3.0
+    step: float = 1.0
+    min_step: float = 1.0 / 64.0
+    corner_passes: int = 3
+
+    def validate(self) -> None:
+        """Raise ValueError naming a bad field."""
+        for name in ("time_limit_s", "spacing", "step", "min_step"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SmoothParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.corner_passes < 0:
+            raise ValueError(f"SmoothParams.corner_passes must be >= 0, got {self.corner_passes!r}")
+
+
+def _segment_costs(costs: CellCosts, p: np.ndarray) -> np.ndarray:
+    c, _ = costs.segments(p[:-1], p[1:])
+    return c
+
+
+def _shortcut(costs: CellCosts, p: np.ndarray) -> np.ndarray:
+    seg = _segment_costs(costs, p)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    keep = [0]
+    i = 0
+    n = len(p)
+    while i < n - 1:
+        js = np.arange(i + 1, n)
+        direct, ok = costs.segments(np.repeat(p[i : i + 1], len(js), axis=0), p[js])
+        better = ok & (direct <= (cum[js] - cum[i]) * (1.0 + _EPS))
+        better[0] = True  # the next vertex is always reachable along the path itself
+        i = int(js[np.flatnonzero(better)[-1]])
+        keep.append(i)
+    return p[keep]
+
+
+def _densify(p: np.ndarray, spacing: float) -> np.ndarray:
+    d = np.hypot(*np.diff(p, axis=0).T)
+    k = np.maximum(1, np.ceil(d / spacing).astype(np.int64))
+    seg = np.repeat(np.arange(len(d)), k)
+    frac = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    out = p[seg] + frac[:, None] * (p[seg + 1] - p[seg])
+    return np.vstack([out, p[-1:]])
+
+
+_DIRS = (
+    np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]])
+    / np.array([1, 1, 1, 1, np.sqrt(2), np.sqrt(2), np.sqrt(2), np.sqrt(2)])[:, None]
+)
+
+
+def _relax_pass(costs: CellCosts, p: np.ndarray, seg: np.ndarray, step: float, parity: int) -> int:
+    """Move the interior vertices of one parity in place; returns how many moved."""
+    idx = np.arange(1 + parity, len(p) - 1, 2)
+    if len(idx) == 0:
+        return 0
+    cand = (p[idx][:, None, :] + step * _DIRS[None]).reshape(-1, 2)
+    prev = np.repeat(p[idx - 1], len(_DIRS), axis=0)
+    nxt = np.repeat(p[idx + 1], len(_DIRS), axis=0)
+    c1, ok1 = costs.segments(prev, cand)
+    c2, ok2 = costs.segments(cand, nxt)
+    total = np.where(ok1 & ok2, c1 + c2, np.inf).reshape(len(idx), len(_DIRS))
+    best = np.argmin(total, axis=1)
+    best_cost = total[np.arange(len(idx)), best]
+    current = seg[idx - 1] + seg[idx]
+    move = best_cost < current * (1.0 - 1e-12)
+    if not move.any():
+        return 0
+    m = idx[move]
+    p[m] = cand.reshape(len(idx), len(_DIRS), 2)[move, best[move]]
+    c1 = c1.reshape(len(idx), len(_DIRS))[move, best[move]]
+    c2 = c2.reshape(len(idx), len(_DIRS))[move, best[move]]
+    seg[m - 1] = c1
+    seg[m] = c2
+    return int(move.sum())
+
+
+def _relax(costs: CellCosts, p: np.ndarray, params: SmoothParams, deadline: float) -> np.ndarray:
+    p = _densify(p, params.spacing)
+    seg = _segment_costs(costs, p)
+    step = params.step
+    while step >= params.min_step and time.perf_counter() < deadline:
+        before = float(seg.sum())
+        _relax_pass(costs, p, seg, step, 0)
+        _relax_pass(costs, p, seg, step, 1)
+        if before - float(seg.sum()) <= _STALL * before:  # (almost) nothing gained: finer steps
+            step *= 0.5
+    return p
+
+
+def _round_corners(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
+    idx = np.arange(1 + parity, len(p) - 1, 2)
+    if len(idx) == 0:
+        return p
+    a, b, c = p[idx - 1], p[idx], p[idx + 1]
+    q1 = b + 0.25 * (a - b)
+    q2 = b + 0.25 * (c - b)
+    old, _ = costs.segments(np.vstack([a, b]), np.vstack([b, c]))
+    new, ok_new = costs.segments(np.vstack([a, q1, q2]), np.vstack([q1, q2, c]))
+    k = len(idx)
+    old_c = old[:k] + old[k:]
+    new_c = new[:k] + new[k : 2 * k] + new[2 * k :]
+    ok = ok_new[:k] & ok_new[k : 2 * k] & ok_new[2 * k :] & (new_c <= old_c * (1.0 + _EPS))
+    if not ok.any():
+        return p
+    counts = np.ones(len(p), np.int64)
+    counts[idx[ok]] = 2
+    out = np.repeat(p, counts, axis=0)
+    at = (np.cumsum(counts) - counts)[idx[ok]]
+    out[at] = q1[ok]
+    out[at + 1] = q2[ok]
+    return out
+
+
+def _drop_vertices(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
+    idx = np.arange(1 + parity, len(p) - 1, 2)
+    if len(idx) == 0:
+        return p
+    seg = _segment_costs(costs, p)
+    direct, ok = costs.segments(p[idx - 1], p[idx + 1])
+    drop = ok & (direct <= (seg[idx - 1] + seg[idx]) * (1.0 + _EPS))
+    keep = np.ones(len(p), bool)
+    keep[idx[drop]] = False
+    return p[keep]
+
+
+def smooth_polyline(costs: CellCosts, uv: np.ndarray, params: SmoothParams | None = None) -> np.ndarray:
+    """Shortcut, relax and round a valid polyline without raising its cost.
+
+    Parameters
+    ----------
+    costs : CellCosts
+    uv : (K, 2) float ndarray, cell units
+        A valid path (first and last points are kept exactly).
+    params : SmoothParams, optional
+
+    Returns
+    -------
+    (M, 2) float64 ndarray
+        A valid path with ``cost <= cost(uv)`` (the input itself when nothing helps).
+    """
+    params = params or SmoothParams()
+    params.validate()
+    p0 = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    base_cost, base_ok = costs.polyline(p0)
+    if len(p0) < 3 or not base_ok:
+        return p0.copy()
+    deadline = time.perf_counter() + params.time_limit_s
+    p = _shortcut(costs, p0)
+    p = _relax(costs, p, params, deadline)
+    for _ in range(params.corner_passes):
+        if time.perf_counter() >= deadline:
+            break
+        p = _round_corners(costs, p, 0)
+        p = _round_corners(costs, p, 1)
+    p = _drop_vertices(costs, p, 0)
+    p = _drop_vertices(costs, p, 1)
+    cost, ok = costs.polyline(p)
+    # guard the promise exactly (each step keeps it, tolerance aside)
+    return p if ok and cost <= base_cost * (1.0 + 1e-9) else p0.copy()
+
+
+def shortcut_curved(
+    vertices: np.ndarray,
+    connect: Callable[[np.ndarray, np.ndarray], float],
+    *,
+    time_limit_s: float = 0.25,
+) -> np.ndarray:
+    """Greedy shortcut of a curved path through the planner's own connections.
+
+    Parameters
+    ----------
+    vertices : (K, 3) float ndarray
+        Poses (u, v, yaw) of the planner's path.
+    connect : callable
+        ``connect(a, b) -> cost`` of the planner's curve between two poses, inf when invalid.
+    time_limit_s : float
+
+    Returns
+    -------
+    (M, 3) float64 ndarray
+        A subset of the vertices whose connections are valid and cost no more.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    n = len(v)
+    if n < 3:
+        return v.copy()
+    seg = np.array([connect(v[k], v[k + 1]) for k in range(n - 1)])
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    deadline = time.perf_counter() + time_limit_s
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        nxt = i + 1
+        for j in range(n - 1, i + 1, -1):
+            if time.perf_counter() >= deadline:
+                break
+            if connect(v[i], v[j]) <= (cum[j] - cum[i]) * (1.0 + _EPS):
+                nxt = j
+                break
+        keep.append(nxt)
+        i = nxt
+    return v[keep]

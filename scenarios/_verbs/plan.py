@@ -1,0 +1,64 @@
+"""``trav plan``: plan a speed-limited path over a cost grid and write PLAN.json."""
+
+from __future__ import annotations
+
+import argparse
+
+from perception import InputError
+
+NAME = "plan"
+HELP = "plan a path over a cost grid (OMPL) with a terrain-aware speed profile (Ruckig) -> PLAN.json"
+
+
+def _pose(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y or X,Y,YAW (m, m, rad), got {text!r}") from None
+    if len(values) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected X,Y or X,Y,YAW (m, m, rad), got {text!r}")
+    return values
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("grid", metavar="GRID.npz", help="cost grid written by 'trav costmap'")
+    parser.add_argument("--vehicle", required=True, help="preset name or vehicle TOML file")
+    parser.add_argument(
+        "--start",
+        required=True,
+        type=_pose,
+        metavar="X,Y[,YAW]",
+        help="start, m (yaw rad); --start=-3,1 for x < 0",
+    )
+    parser.add_argument("--goal", required=True, type=_pose, metavar="X,Y[,YAW]", help="goal, m (yaw rad)")
+    parser.add_argument("-o", "--output", required=True, metavar="PLAN.json", help="where to write the plan")
+    parser.add_argument("--time", type=float, default=1.0, metavar="S", help="OMPL planning time, s (1.0)")
+    parser.add_argument("--planner", default="bitstar", help="OMPL planner (bitstar)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of OMPL's random numbers")
+
+
+def run(args: argparse.Namespace) -> int:
+    from costmap import load_grid
+    from planner import plan, save_plan
+
+    if not args.output.lower().endswith(".json"):
+        raise InputError(f"plan output {args.output}: use the .json suffix")
+    grid = load_grid(args.grid)
+    result = plan(
+        grid,
+        args.start,
+        args.goal,
+        vehicle=args.vehicle,
+        time_limit_s=args.time,
+        planner=args.planner,
+        seed=args.seed,
+    )
+    save_plan(args.output, result)
+    if not result.ok:
+        print(f"trav plan: {result.status.value}: {result.reason} (written to {args.output})")
+        return 1
+    print(
+        f"trav plan: {result.length_m:.2f} m, cost {result.cost:.2f}, {result.traversal_time_s:.1f} s "
+        f"({result.profile.time_ratio:.3f} x the optimum) -> {args.output}"
+    )
+    return 0

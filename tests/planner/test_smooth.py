@@ -1,0 +1,66 @@
+"""Post-processing never raises the cost and never enters an invalid cell."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import CellCosts, SmoothParams, smooth_polyline
+from planner._smooth import shortcut_curved
+
+
+def _random_valid_polyline(costs: CellCosts, rng: np.random.Generator, n: int) -> np.ndarray:
+    """A random walk through valid cells (each step checked exactly)."""
+    h, w = costs.shape
+    pts = [np.array([w / 2, h / 2]) + rng.uniform(-0.4, 0.4, 2)]
+    while len(pts) < n:
+        q = pts[-1] + rng.normal(0, 2.5, 2)
+        if costs.segments(pts[-1][None], q[None])[1][0]:
+            pts.append(q)
+    return np.array(pts)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_never_costlier_never_invalid(seed):
+    rng = np.random.default_rng(seed)
+    cost = 1.0 + 4.0 * rng.random((40, 40))
+    cost[rng.random((40, 40)) < 0.12] = np.inf
+    cost[18:22, 18:22] = 1.0  # the walk starts in free cells
+    costs = CellCosts(cost)
+    raw = _random_valid_polyline(costs, rng, 25)
+    before, ok = costs.polyline(raw)
+    assert ok
+    out = smooth_polyline(costs, raw, SmoothParams(time_limit_s=0.2))
+    after, ok = costs.polyline(out)
+    assert ok and after <= before * (1 + 1e-9)
+    np.testing.assert_array_equal(out[0], raw[0])
+    np.testing.assert_array_equal(out[-1], raw[-1])
+
+
+def test_straightens_a_detour_on_uniform_ground():
+    costs = CellCosts(np.ones((20, 20)))
+    zigzag = np.array([[1.5, 1.5], [5.0, 9.0], [9.0, 2.0], [14.0, 12.0], [18.5, 1.5]])
+    out = smooth_polyline(costs, zigzag)
+    assert costs.polyline(out)[0] == pytest.approx(17.0, abs=1e-6)  # the straight line
+
+
+def test_keeps_round_an_obstacle_corner():
+    cost = np.ones((20, 20))
+    cost[0:15, 9:11] = np.inf
+    costs = CellCosts(cost)
+    around = np.array([[2.5, 2.5], [2.5, 17.0], [17.5, 17.0], [17.5, 2.5]])
+    out = smooth_polyline(costs, around)
+    c, ok = costs.polyline(out)
+    assert ok and c < costs.polyline(around)[0]
+    # taut round the wall's end (9..11, 15): at least the length through its corners
+    assert c >= np.hypot(9 - 2.5, 15 - 2.5) + 2 + np.hypot(17.5 - 11, 15 - 2.5) - 1e-6
+
+
+def test_curved_shortcut_only_takes_cheaper_connections():
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+
+    def connect(a, b):  # straight-line cost, except that (0 -> 3) is invalid
+        return np.inf if a[0] == 0.0 and b[0] == 3.0 else float(np.hypot(*(b[:2] - a[:2])))
+
+    out = shortcut_curved(v, connect)
+    assert out[:, 0].tolist() == [0.0, 2.0, 3.0]
