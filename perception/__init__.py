@@ -5,6 +5,9 @@ environments" (voxelisation with Point-Update-States, layer recognition, edges a
 by PCA, ground types from images, final assessment), see ``docs/method.md``.
 """
 
+from ._analyse_files import analyse_files
+from ._analyser import TraversabilityAnalyser
+from ._assess import assess
 from ._atomic import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
 from ._camera import CameraModel
 from ._classes import (
@@ -19,6 +22,26 @@ from ._classes import (
 )
 from ._cloud import FIELDS, AnalysedCloud, load_analysed, save_analysed
 from ._errors import ConfigError, InputError, ModelError, TravStackError
+from ._labels import (
+    ClassVotes,
+    ProjectionParams,
+    apply_camera_labels,
+    fuse_votes,
+    project_labels,
+    visible_pixels,
+)
+from ._params import AnalysisParams
+from ._results import ScanStats, UpdateResult
+from ._segmentation import (
+    MODEL_FORMAT,
+    ModelInfo,
+    Segmentation,
+    Segmenter,
+    overlay,
+    read_image,
+    segment_file,
+    shipped_model_path,
+)
 from ._vehicle import DRIVES, Vehicle, load_vehicle, preset_names, vehicle_from_mapping
 
 __all__ = [
@@ -26,25 +49,45 @@ __all__ = [
     "CLASS_NAMES",
     "DRIVES",
     "FIELDS",
+    "MODEL_FORMAT",
     "NUM_CLASSES",
     "UNKNOWN_CLASS",
     "AnalysedCloud",
+    "AnalysisParams",
     "CameraModel",
+    "ClassVotes",
     "ConfigError",
     "InputError",
     "ModelError",
+    "ModelInfo",
+    "ProjectionParams",
+    "ScanStats",
+    "Segmentation",
+    "Segmenter",
     "TravStackError",
+    "TraversabilityAnalyser",
+    "UpdateResult",
     "Vehicle",
+    "analyse_files",
+    "apply_camera_labels",
+    "assess",
     "atomic_path",
     "class_id",
     "colors_to_ids",
+    "fuse_votes",
     "ids_to_colors",
     "load_analysed",
     "load_vehicle",
+    "overlay",
     "preset_names",
+    "project_labels",
     "read_colormap",
+    "read_image",
     "save_analysed",
+    "segment_file",
+    "shipped_model_path",
     "vehicle_from_mapping",
+    "visible_pixels",
     "write_bytes_atomic",
     "write_json_atomic",
     "write_text_atomic",

@@ -1,0 +1,210 @@
+"""Benchmark of the traversability analysis (issue 2, section 6) on the real Ouster scans of monoforce.
+
+For each scan (marv, tradr, tradr_2022; 131,072 rows, 60-95k valid points) at 0.1 m voxels:
+
+1. ``full``: one update into an empty database (a fresh analyser each repeat);
+2. ``same``: the same scan again into that database (must analyse nothing);
+3. ``sequence``: 50 overlapping scans of one area, fused in turn: the scan shifted by small
+   offsets, seeded Gaussian jitter of ``--jitter`` m per axis around one pose (centimetre pose noise
+   when a robot re-scans an area), plus an optional drift of ``--step`` m per scan along x (a stress
+   case: a static scan shifted in the world smears every surface over the drift); reports the first
+   and the 50th update (and the median of updates 41-50).
+
+Medians over ``--repeats`` (>= 5) runs, in milliseconds, per stage and in total; CPU time
+(``time.process_time``) beside wall time, because this machine is shared. Targets: full <= 100 ms,
+same <= 0.2 x full, 50th <= 1.5 x first.
+
+Usage: ``python bench/perception.py [--repeats 5] [--scans marv tradr tradr_2022] [--jitter 0.02] [--step 0]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+# Run as a script, this file's folder comes first on sys.path and its name would hide the package.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import numpy as np  # noqa: E402
+
+from perception import AnalysisParams, TraversabilityAnalyser  # noqa: E402
+from perception.io import read_cloud  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("TRAV_SHARED_DATA", ROOT.parent / "shared" / "data")) / "monoforce"
+
+
+_NOT_STAGES = ("total", "cpu", "analysed")
+
+
+def _timed_update(analyser: TraversabilityAnalyser, points: np.ndarray) -> dict[str, float]:
+    c0 = time.process_time()
+    res = analyser.update(points)
+    cpu = (time.process_time() - c0) * 1e3
+    row = dict(res.stats.timings_ms)
+    row["total"] = res.stats.total_ms
+    row["cpu"] = cpu
+    row["analysed"] = res.stats.analysed
+    return row
+
+
+def _median(rows: list[dict[str, float]]) -> dict[str, float]:
+    return {k: float(np.median([r[k] for r in rows])) for k in rows[0]}
+
+
+def _line(label: str, m: dict[str, float]) -> str:
+    stages = " ".join(f"{k}={v:.1f}" for k, v in m.items() if k not in _NOT_STAGES and v >= 0.05)
+    return (
+        f"  {label:<9} total {m['total']:7.1f} ms  cpu {m['cpu']:7.1f} ms  analysed {int(m['analysed']):6d}  "
+        f"[{stages}]"
+    )
+
+
+def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: int, params: AnalysisParams):
+    path = next((DATA / name / "clouds").glob("*.npz"))
+    pts = read_cloud(path)
+    valid = int(np.isfinite(pts).all(axis=1).sum())
+    print(f"{name}: {path.name}, {len(pts)} rows, {valid} valid points")
+    full, same, first, last, tail = [], [], [], [], []
+    TraversabilityAnalyser("tall", params).update(pts)  # warm-up (imports, caches)
+    for _ in range(repeats):
+        ana = TraversabilityAnalyser("tall", params)
+        full.append(_timed_update(ana, pts))
+        same.append(_timed_update(ana, pts))
+    rng = np.random.default_rng(0)
+    for _ in range(repeats):
+        ana = TraversabilityAnalyser("tall", params)
+        rows = []
+        for k in range(n_seq):
+            offset = np.array([k * step_m, 0.0, 0.0]) + rng.normal(0.0, jitter_m, 3)
+            rows.append(_timed_update(ana, pts + offset))
+        first.append(rows[0])
+        last.append(rows[-1])
+        tail.append(_median(rows[-10:]))
+        db = len(ana)
+    mf, ms, m1, mn, mt = (_median(x) for x in (full, same, first, last, tail))
+    print(_line("full", mf))
+    print(_line("same", ms))
+    print(_line("seq #1", m1))
+    print(_line(f"seq #{n_seq}", mn))
+    print(_line("seq 41-50", mt))
+    print(
+        f"  -> full {mf['total']:.1f} ms (target <= 100: {'met' if mf['total'] <= 100 else 'NOT met'}); "
+        f"same/full {ms['total'] / mf['total']:.3f} (<= 0.2: {'met' if ms['total'] <= 0.2 * mf['total'] else 'NOT met'}); "
+        f"#{n_seq}/#1 {mn['total'] / m1['total']:.2f} (<= 1.5: {'met' if mn['total'] <= 1.5 * m1['total'] else 'NOT met'}); "
+        f"database after the sequence {db} voxels"
+    )
+    return mf, ms, m1, mn
+
+
+def _best_of(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t) * 1e3)
+    return float(np.median(times))
+
+
+def bench_slope_methods(name: str, repeats: int, params: AnalysisParams) -> None:
+    """The slope options of issue 2 on one scan's surface voxels: median ms for all of them."""
+    import open3d as o3d
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    from perception._fusion import unpack_keys, voxelise
+    from perception._slope import disc_offsets, local_pca
+
+    pts = read_cloud(next((DATA / name / "clouds").glob("*.npz")))
+    vox = voxelise(pts[np.isfinite(pts).all(axis=1)], params.voxel_m)
+    xyz, r = vox.means, params.slope_radius_m
+    i, j, k = unpack_keys(vox.keys)
+    pad = params.slope_radius_px + 1
+    b = j.max() - j.min() + 1 + 2 * pad
+    pix = (i - i.min() + pad) * b + (j - j.min() + pad)
+    n_pix = int((i.max() - i.min() + 1 + 2 * pad) * b)
+    disc = disc_offsets(r / params.voxel_m)
+    offsets = disc[:, 0] * b + disc[:, 1]
+
+    def moments():
+        local_pca(pix, k, xyz, pix, k, n_pix=n_pix, offsets=offsets, kz=params.slope_radius_px,
+                  min_neighbours=params.min_neighbours, min_spread_m=params.min_spread_m)  # fmt: skip
+
+    def o3d_normals():
+        pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(xyz))
+        pc.estimate_normals(max_nn=64, radius=r)
+
+    def o3d_radius_search():
+        nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(xyz))
+        nns.fixed_radius_index(r)
+        nns.fixed_radius_search(o3d.core.Tensor(xyz), r)
+
+    def kdtree_pairs():
+        pairs = cKDTree(xyz).query_pairs(r, output_type="ndarray")
+        n = len(xyz)
+        rows = np.r_[pairs[:, 0], pairs[:, 1], np.arange(n)]
+        cols = np.r_[pairs[:, 1], pairs[:, 0], np.arange(n)]
+        a = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        x, y, z = (xyz - xyz[0]).T
+        a @ np.stack([np.ones(n), x, y, z, x * x, x * y, x * z, y * y, y * z, z * z], 1)
+
+    print(f"slope methods on {name}: {len(xyz)} voxels, radius {r} m (median ms of {repeats})")
+    for label, fn in [
+        ("summed voxel moments (used)", moments),
+        ("open3d estimate_normals", o3d_normals),
+        ("open3d fixed_radius_search only", o3d_radius_search),
+        ("scipy cKDTree query_pairs + sparse moments", kdtree_pairs),
+    ]:
+        print(f"  {label:<44} {_best_of(fn, repeats):8.1f} ms")
+
+
+def bench_change_rates(name: str, params: AnalysisParams) -> None:
+    """Share of voxels a static re-scan with pose noise flags as changed, per threshold."""
+    from perception._fusion import voxelise
+
+    pts = read_cloud(next((DATA / name / "clouds").glob("*.npz")))
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    ref = voxelise(pts, params.voxel_m)
+    rng = np.random.default_rng(1)
+    print(f"false changes on {name} (static scene re-scanned with Gaussian pose noise, 5 draws):")
+    for sigma in (0.01, 0.02):
+        rates = {t: [] for t in (0.03, 0.05, 0.07, 0.1)}
+        for _ in range(5):
+            other = voxelise(pts + rng.normal(0.0, sigma, 3), params.voxel_m)
+            _, a, b = np.intersect1d(ref.keys, other.keys, return_indices=True)
+            d = np.linalg.norm(ref.means[a] - other.means[b], axis=1)
+            for t in rates:
+                rates[t].append(np.mean(d > t))
+        cells = ", ".join(f"{t:.2f} m: {100 * np.mean(v):.1f}%" for t, v in rates.items())
+        print(f"  sigma {sigma:.2f} m -> {cells}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--scans", nargs="+", default=["marv", "tradr", "tradr_2022"])
+    ap.add_argument("--step", type=float, default=0.0, help="drift per scan along x, m (0)")
+    ap.add_argument("--jitter", type=float, default=0.02, help="seeded jitter per axis, m (0.02)")
+    ap.add_argument("--sequence", type=int, default=50, help="scans in the sequence (50)")
+    ap.add_argument("--slope-methods", action="store_true", help="also compare the slope methods")
+    ap.add_argument("--change-rates", action="store_true", help="also measure false change rates")
+    args = ap.parse_args(argv)
+    if args.repeats < 5:
+        ap.error("--repeats must be >= 5")
+    params = AnalysisParams(voxel_m=0.1)
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {params}")
+    if args.slope_methods:
+        bench_slope_methods(args.scans[0], args.repeats, params)
+    if args.change_rates:
+        bench_change_rates(args.scans[0], params)
+    for name in args.scans:
+        bench_scan(name, args.repeats, args.step, args.jitter, args.sequence, params)
+    print(f"load average {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,321 @@
+"""The incremental traversability analyser: one persistent analysed cloud, updated scan by scan.
+
+Per update: validate, voxelise and fuse the scan (new / old / same / changed voxels), fuse class
+votes, then re-analyse what the new and changed voxels affect (``_region.py``: layers of their
+columns, edges and steps where the max-height image changed, slopes where a neighbourhood changed,
+T where any input changed). Everything else keeps its values; the same scan twice analyses nothing.
+``docs/method.md`` gives every rule and its reason.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ._classes import NUM_CLASSES
+from ._cloud import FIELDS, AnalysedCloud
+from ._errors import InputError
+from ._fusion import fuse, unpack_keys, voxelise
+from ._params import AnalysisParams
+from ._region import analyse_region
+from ._results import STAGES, ScanStats, UpdateResult
+from ._slope import disc_offsets
+from ._store import VoxelStore
+from ._vehicle import Vehicle, load_vehicle
+
+__all__ = ["TraversabilityAnalyser"]
+
+_EMPTY = np.zeros(0, dtype=np.int64)
+
+
+def _finite_rows(pts: np.ndarray) -> np.ndarray:
+    """Rows without NaN or inf; (N, 3) -> (N,) bool.
+
+    A row sum is NaN when a coordinate is NaN (or +inf and -inf meet), and +-inf when a coordinate
+    is infinite or finite ones overflow; only those rare infinite sums are checked coordinate-wise.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = pts[:, 0] + pts[:, 1] + pts[:, 2]
+    ok = np.isfinite(total)
+    suspect = np.flatnonzero(np.isinf(total))
+    if len(suspect):
+        ok[suspect] = np.isfinite(pts[suspect]).all(axis=1)
+    return ok
+
+
+class _Clock:
+    """Milliseconds per stage."""
+
+    def __init__(self) -> None:
+        self.t0 = self.t = time.perf_counter()
+        self.ms = dict.fromkeys(STAGES, 0.0)
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.ms[stage] += (now - self.t) * 1e3
+        self.t = now
+
+    def total(self) -> float:
+        return (time.perf_counter() - self.t0) * 1e3
+
+
+class TraversabilityAnalyser:
+    """Vehicle-specific traversability of a fused, persistent point database.
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        The vehicle (or a preset name / TOML path for :func:`load_vehicle`).
+    params : AnalysisParams
+        Analysis settings; validated here.
+
+    Notes
+    -----
+    Database indices are stable: new voxels are appended, changed ones keep their index. After each
+    update, ``updated`` is True exactly for the points that update (re)analysed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from perception import TraversabilityAnalyser
+    >>> xy = np.stack(np.meshgrid(np.arange(0, 3, 0.05), np.arange(0, 3, 0.05)), -1).reshape(-1, 2)
+    >>> ana = TraversabilityAnalyser("tall")
+    >>> res = ana.update(np.c_[xy, np.zeros(len(xy))])   # a flat 3 m x 3 m floor
+    >>> res.stats.new, ana.update(np.c_[xy, np.zeros(len(xy))]).stats.analysed
+    (900, 0)
+    >>> float(np.nanmin(ana.cloud.traversability))
+    1.0
+    """
+
+    def __init__(self, vehicle: Vehicle | str, params: AnalysisParams | None = None) -> None:
+        self.vehicle = load_vehicle(vehicle)
+        self.params = (params if params is not None else AnalysisParams()).validate()
+        self._store = VoxelStore()
+        self._scan = 0
+        self._prev_updated = _EMPTY
+        self._g_table = self.vehicle.ground_factor_table()
+        self._disc = disc_offsets(self.params.slope_radius_m / self.params.voxel_m)
+
+    def __len__(self) -> int:
+        return self._store.n
+
+    def __repr__(self) -> str:
+        return f"TraversabilityAnalyser(vehicle={self.vehicle.name!r}, params={self.params!r}) with {len(self)} points"
+
+    @property
+    def cloud(self) -> AnalysedCloud:
+        """A snapshot (copies) of the analysed database."""
+        s = self._store
+        return AnalysedCloud(
+            **{name: s.view(name).copy() for name in FIELDS},
+            voxel_m=self.params.voxel_m,
+            vehicle=self.vehicle.name,
+        )
+
+    # -- inputs ---------------------------------------------------------------------------------
+
+    @staticmethod
+    def _check_points(points: np.ndarray) -> np.ndarray:
+        arr = np.asarray(points)
+        if arr.size == 0 and arr.ndim <= 2 and (arr.ndim < 2 or arr.shape[1] in (0, 3)):
+            return np.zeros((0, 3))  # an empty scan, however it is spelt
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise InputError(f"points must be an (N, 3) array of x, y, z, got shape {arr.shape}")
+        if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+            raise InputError(f"points must be numeric, got dtype {arr.dtype}")
+        return arr.astype(np.float64, copy=False)
+
+    @staticmethod
+    def _check_classes(class_ids: np.ndarray, n: int, name: str = "class_ids") -> np.ndarray:
+        ids = np.asarray(class_ids)
+        if ids.shape != (n,):
+            raise InputError(f"{name} must have shape ({n},) like the points, got {ids.shape}")
+        if not np.issubdtype(ids.dtype, np.integer):
+            raise InputError(f"{name} must be integers (RUGD ids, -1 unknown), got dtype {ids.dtype}")
+        if n and (ids.min() < -1 or ids.max() >= NUM_CLASSES):
+            bad = ids[(ids < -1) | (ids >= NUM_CLASSES)][0]
+            raise InputError(f"{name} must be in [-1, {NUM_CLASSES - 1}], got {int(bad)}")
+        return ids.astype(np.int64)
+
+    # -- the update -----------------------------------------------------------------------------
+
+    def update(self, points: np.ndarray, *, class_ids: np.ndarray | None = None) -> UpdateResult:
+        """Fuse one scan and re-analyse what it changed.
+
+        Parameters
+        ----------
+        points : (N, 3) float ndarray, m, world frame (z up)
+            The scan. Rows with a NaN or infinite coordinate are dropped and counted; an empty scan
+            is a valid no-op (it only clears the ``updated`` flags).
+        class_ids : (N,) int ndarray, optional
+            RUGD class per point (-1 unknown), e.g. from a simulator; counted as votes of the voxels.
+
+        Returns
+        -------
+        UpdateResult
+
+        Raises
+        ------
+        InputError
+            Wrong shape or dtype of ``points`` or ``class_ids``, points beyond the grid's range.
+        """
+        clock = _Clock()
+        pts = self._check_points(points)
+        ids = None if class_ids is None else self._check_classes(class_ids, len(pts))
+        finite = _finite_rows(pts)
+        n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite))
+        if n_drop:
+            pts = np.compress(finite, pts, axis=0)
+            ids = None if ids is None else ids[finite]
+        clock.lap("validate")
+        vox = voxelise(pts, self.params.voxel_m, inverse=ids is not None)  # may raise: no state changed yet
+        clock.lap("voxelise")
+
+        scan_index = self._scan
+        self._scan += 1
+        s = self._store
+        s.updated[self._prev_updated] = False
+        self._prev_updated = _EMPTY
+        fu = fuse(s, vox, self.params.change_threshold_m)
+        s.last_seen[fu.index] = scan_index
+        dirty = np.concatenate([fu.changed, fu.new])  # both sorted; new rows come after all others
+        clock.lap("fuse")
+
+        relabelled = self._fuse_classes(fu, vox, ids)
+        clock.lap("classes")
+
+        analysed = _EMPTY
+        if len(dirty):
+            analysed = analyse_region(
+                s, dirty, self.vehicle, self.params, self._disc, self._g_table, lap=clock.lap
+            )
+        # points whose only change is their class: T re-assessed from the stored slope and step
+        if len(relabelled):
+            only = np.setdiff1d(relabelled, analysed, assume_unique=True)
+            self._reassess(only)
+            analysed = np.union1d(analysed, only)
+        s.updated[analysed] = True
+        self._prev_updated = analysed
+        clock.lap("write")
+
+        stats = ScanStats(
+            scan_index=scan_index,
+            points_in=n_in,
+            points_dropped=n_drop,
+            voxels=len(vox),
+            new=len(fu.new),
+            old=fu.old,
+            same=len(fu.same),
+            changed=len(fu.changed),
+            analysed=len(analysed),
+            database=s.n,
+            timings_ms=clock.ms,
+            total_ms=clock.total(),
+        )
+        return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed))
+
+    def add_class_votes(
+        self, indices: np.ndarray, class_ids: np.ndarray, weights: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Add camera labels to existing database points.
+
+        ``votes[index, class] += weight`` for each pair; a point's ``class_id`` is its most-voted class
+        (ties: the lower id). Points whose class changed get T re-assessed (g from the vehicle's
+        ``ground`` table) and ``updated`` set True, in addition to the flags of the last update.
+
+        Parameters
+        ----------
+        indices : (M,) int ndarray
+            Database indices (``0 <= index < len(self)``); repeats add up.
+        class_ids : (M,) int ndarray
+            RUGD class of each vote; -1 (unknown) votes are ignored.
+        weights : (M,) float ndarray, optional
+            Non-negative weight of each vote (default 1), e.g. the segmentation confidence.
+
+        Returns
+        -------
+        (K,) int64 ndarray
+            Sorted indices whose class changed.
+
+        Raises
+        ------
+        InputError
+            Shapes that differ, indices out of range, class ids outside [-1, 24], bad weights.
+        """
+        idx = np.asarray(indices)
+        if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+            raise InputError(f"indices must be a 1-D integer array, got shape {idx.shape} dtype {idx.dtype}")
+        n = len(idx)
+        if n and (idx.min() < 0 or idx.max() >= len(self)):
+            bad = idx[(idx < 0) | (idx >= len(self))][0]
+            raise InputError(f"indices must be in [0, {len(self)}) (database size), got {int(bad)}")
+        cls = self._check_classes(class_ids, n)
+        if weights is None:
+            w = np.ones(n)
+        else:
+            w = np.asarray(weights, dtype=np.float64)
+            if w.shape != (n,):
+                raise InputError(f"weights must have shape ({n},) like indices, got {w.shape}")
+            if not np.all(np.isfinite(w)) or np.any(w < 0):
+                raise InputError("weights must be finite and >= 0")
+        keep = cls >= 0
+        if not keep.any():
+            return _EMPTY
+        votes = self._store.ensure_votes()
+        urows, inv = np.unique(idx[keep].astype(np.int64), return_inverse=True)
+        add = np.bincount(inv * NUM_CLASSES + cls[keep], weights=w[keep], minlength=len(urows) * NUM_CLASSES)
+        votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
+        changed = self._relabel(urows)
+        if len(changed):
+            self._reassess(changed)
+            self._store.updated[changed] = True
+            self._prev_updated = np.union1d(self._prev_updated, changed)
+        return changed
+
+    def _bbox(self, rows: np.ndarray) -> np.ndarray | None:
+        if len(rows) == 0:
+            return None
+        i, j, _ = unpack_keys(self._store.keys[rows])
+        v = self.params.voxel_m
+        return np.array([i.min() * v, j.min() * v, (i.max() + 1) * v, (j.max() + 1) * v])
+
+    def _fuse_classes(self, fu, vox, ids: np.ndarray | None) -> np.ndarray:
+        """Reset the votes of changed voxels, add this scan's votes; rows of *same* voxels relabelled."""
+        s = self._store
+        if s.votes is None and ids is None:
+            return _EMPTY
+        votes = s.ensure_votes()
+        votes[fu.changed] = 0.0
+        touched = fu.changed
+        if ids is not None:
+            labelled = ids >= 0
+            rows = fu.index[vox.inverse[labelled]]
+            if len(rows):
+                urows, inv = np.unique(rows, return_inverse=True)
+                add = np.bincount(inv * NUM_CLASSES + ids[labelled], minlength=len(urows) * NUM_CLASSES)
+                votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
+                touched = np.union1d(touched, urows)
+        if len(touched) == 0:
+            return _EMPTY
+        changed_class = self._relabel(touched)
+        return np.intersect1d(changed_class, fu.same)
+
+    def _relabel(self, rows: np.ndarray) -> np.ndarray:
+        """Set class_id = most-voted class (-1 without votes) for ``rows``; rows whose class changed."""
+        s = self._store
+        v = s.votes[rows]
+        new = np.where(v.sum(axis=1) > 0, np.argmax(v, axis=1), -1).astype(np.int16)
+        diff = new != s.class_id[rows]
+        s.class_id[rows] = new
+        return np.sort(rows[diff])
+
+    def _reassess(self, rows: np.ndarray) -> None:
+        """T from the stored slope and step and the current class, for the surface points of ``rows``."""
+        from ._assess import assess
+
+        s = self._store
+        rows = rows[s.surface[rows]]
+        if len(rows):
+            g = self._g_table[s.class_id[rows].astype(np.int64) + 1]
+            s.traversability[rows] = assess(s.slope_deg[rows], s.step_m[rows], g, self.vehicle)

@@ -1,0 +1,74 @@
+"""The final assessment (the paper's Section 3.5, Eq. 2 as corrected in ``docs/method.md``).
+
+The printed Eq. 2, ``T = 1 - (1 - g)(w_theta theta/theta_max + w_h h/h_max)``, gives T = 1 on the worst
+ground (g = 1) whatever the slope and step, the opposite of the text ("1 = bad ground"). We implement
+the text's intent::
+
+    T = (1 - g) (1 - w_theta theta/theta_max - w_h h/h_max),   T = 0 if theta > theta_max or h > h_max,
+
+clipped to [0, 1]: perfect ground, flat and without a step, gives 1; bad ground (g = 1) gives 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._errors import InputError
+from ._vehicle import Vehicle
+
+__all__ = ["assess"]
+
+
+def assess(slope_deg: np.ndarray, step_m: np.ndarray, g: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """Traversability T of each point.
+
+    Parameters
+    ----------
+    slope_deg : (N,) float ndarray, degrees
+        Surface slope theta; NaN = unknown.
+    step_m : (N,) float ndarray, m
+        Step height h (0 where no edge); NaN = unknown.
+    g : (N,) float ndarray or scalar
+        Ground factor in [0, 1] (1 bad ground, 0 perfect), e.g. ``vehicle.ground_factor(class_id)``.
+    vehicle : Vehicle
+        Supplies theta_max_deg, h_max, w_theta and w_h.
+
+    Returns
+    -------
+    (N,) float32 ndarray
+        T in [0, 1]; 0 where the slope exceeds theta_max_deg or the step exceeds h_max (even if the
+        other is unknown); NaN where a needed input is unknown.
+
+    Raises
+    ------
+    InputError
+        When the arrays do not broadcast to one shape or g is outside [0, 1].
+
+    Examples
+    --------
+    >>> from perception import load_vehicle
+    >>> tall = load_vehicle("tall")  # theta_max 30 deg, h_max 0.25 m, w_theta = w_h = 0.5
+    >>> assess(np.array([0.0, 15.0, 31.0]), np.array([0.0, 0.125, 0.0]), 0.0, tall).tolist()
+    [1.0, 0.5, 0.0]
+    """
+    try:
+        theta, h, gg = np.broadcast_arrays(
+            np.asarray(slope_deg, dtype=np.float64),
+            np.asarray(step_m, dtype=np.float64),
+            np.asarray(g, dtype=np.float64),
+        )
+    except ValueError:
+        raise InputError(
+            f"assess: slope_deg {np.shape(slope_deg)}, step_m {np.shape(step_m)} and g {np.shape(g)} "
+            "do not broadcast to one shape"
+        ) from None
+    if np.any((gg < 0) | (gg > 1)):
+        raise InputError("assess: g must be in [0, 1]")
+    with np.errstate(invalid="ignore"):
+        t = (1.0 - gg) * (
+            1.0 - vehicle.w_theta * theta / vehicle.theta_max_deg - vehicle.w_h * h / vehicle.h_max
+        )
+        t = np.clip(t, 0.0, 1.0)  # keeps NaN
+        lethal = (theta > vehicle.theta_max_deg) | (h > vehicle.h_max)
+    t = np.where(lethal, 0.0, t)
+    return t.astype(np.float32)

@@ -1,0 +1,230 @@
+"""Re-analysis of the region a scan changed: the Point-Update-State rule, change by change.
+
+Sources and what depends on them (``docs/method.md``, "Which points are re-analysed"):
+
+- new and changed voxels (their point moved) -> their whole column's layers (Eq. 1);
+- rows whose layer, surface flag or free height changed -> neighbour candidates changed;
+- max-height pixels whose value changed -> edges and steps within ``edge_reach_px`` are recomputed;
+  pixels whose step changed -> T of their surface points; whose edge flag flipped -> neighbour
+  candidates changed (edge points are not neighbours);
+- moved points and changed candidates -> the slope of every surface point whose neighbourhood (the
+  columns within ``slope_radius_m``, +-``slope_radius_px`` layers) may hold one.
+
+All work is on a window of columns around the dirty ones: a dense image for edges, per-row arrays
+in key order (by pixel, bottom-up) for the rest. Nothing outside the window is read or written.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ._assess import assess
+from ._edges import detect_edges
+from ._fusion import KEY_BITS, KEY_OFFSET, column_keys, unpack_keys
+from ._layers import recognise_layers
+from ._params import AnalysisParams
+from ._slope import local_pca
+from ._store import VoxelStore
+from ._vehicle import Vehicle
+
+__all__ = ["analyse_region"]
+
+_MASK = (1 << KEY_BITS) - 1
+
+
+def _changed(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """Elementwise ``new != old`` where NaN equals NaN."""
+    return (new != old) & ~(np.isnan(new) & np.isnan(old))
+
+
+def analyse_region(
+    store: VoxelStore,
+    dirty: np.ndarray,
+    vehicle: Vehicle,
+    params: AnalysisParams,
+    disc: np.ndarray,
+    g_table: np.ndarray,
+    lap=lambda stage: None,
+) -> np.ndarray:
+    """Re-analyse what the ``dirty`` rows (new and changed voxels) affect; returns the analysed rows.
+
+    Parameters
+    ----------
+    store : VoxelStore
+        The database, updated in place.
+    dirty : (D,) int64 ndarray
+        Rows of the new and changed voxels, sorted, non-empty.
+    vehicle, params
+        Vehicle limits and analysis settings.
+    disc : (K, 2) int64 ndarray
+        Column offsets of the slope neighbourhood.
+    g_table : (NUM_CLASSES + 1,) float32 ndarray
+        Ground factor per class id + 1.
+    lap : callable
+        ``lap(stage)`` is called after each stage (timing).
+
+    Returns
+    -------
+    (M,) int64 ndarray
+        Sorted rows (re)analysed.
+    """
+    s, p = store, params
+    reach, kr = p.edge_reach_px, p.slope_radius_px
+    # Edges can change within `reach` of a dirty column and read the image `reach` further; slopes
+    # can change within `kr` of those and read candidates `kr` further. Two more pixels give Canny's
+    # hysteresis some context beyond the pixels it decides.
+    halo = max(2 * reach, reach + 2 * kr) + 2
+    cols = np.sort(column_keys(s.keys[dirty]))  # (new rows come in key order: nearly sorted)
+    cols = cols[np.r_[True, cols[1:] != cols[:-1]]]
+    ci = (cols >> KEY_BITS) - KEY_OFFSET
+    cj = (cols & _MASK) - KEY_OFFSET
+    i0, i1 = int(ci.min()) - halo, int(ci.max()) + halo
+    j0, j1 = int(cj.min()) - halo, int(cj.max()) + halo
+    a, b = i1 - i0 + 1, j1 - j0 + 1
+    n_pix = a * b
+    dirty_img = np.zeros((a, b), dtype=np.uint8)
+    dirty_img[ci - i0, cj - j0] = 1
+    near = cv2.dilate(dirty_img, np.ones((2 * halo + 1, 2 * halo + 1), np.uint8)).ravel().astype(bool)
+    rows = s.rows_in_rect(i0, i1, j0, j1)  # key order: by pixel, bottom-up within a pixel
+    wi, wj, wk = unpack_keys(s.keys[rows])
+    pix = (wi - i0) * b + (wj - j0)
+    keep = near[pix]
+    rows, pix, wk = rows[keep], pix[keep], wk[keep]
+    dirty_pix = dirty_img.ravel().astype(bool)
+    in_dirty = dirty_pix[pix]
+    mark = np.zeros(s.n, dtype=bool)
+    mark[dirty] = True
+    is_src = mark[rows]  # the window holds every dirty row
+    xyz = s.xyz[rows]
+    starts = np.flatnonzero(np.r_[True, pix[1:] != pix[:-1]])
+    upix = pix[starts]
+
+    # -- layers of the dirty columns --------------------------------------------------------------
+    rc = rows[in_dirty]
+    old_layer, old_surface, old_gap = s.layer[rc], s.surface[rc], s.gap_m[rc]
+    lay = recognise_layers(
+        pix[in_dirty],
+        xyz[in_dirty, 2],
+        height_min=vehicle.height_min,
+        height_max=vehicle.height_max,
+        gap_min_m=p.gap_min_m,
+    )
+    s.layer[rc], s.surface[rc], s.gap_m[rc] = lay.layer, lay.surface, lay.gap_m
+    layer_changed = np.zeros(len(rows), dtype=bool)
+    layer_changed[in_dirty] = (
+        (lay.layer != old_layer) | (lay.surface != old_surface) | _changed(lay.gap_m, old_gap)
+    )
+    layer_changed |= is_src
+    surface = s.surface[rows]
+    lap("layers")
+
+    # -- max-height image, edges and steps (per occupied pixel u; images only for OpenCV) ----------
+    grp = np.cumsum(np.r_[True, pix[1:] != pix[:-1]]) - 1  # row -> its pixel's index in upix
+    sp_idx = np.flatnonzero(surface)
+    top = sp_idx[np.r_[grp[sp_idx][1:] != grp[sp_idx][:-1], True]] if len(sp_idx) else sp_idx
+    height_u = np.full(len(upix), np.nan, dtype=np.float32)
+    height_u[grp[top]] = xyz[top, 2]  # the highest surface point of each pixel
+    old_height_u = np.fmax.reduceat(s.col_height[rows], starts)
+    moved = np.zeros(n_pix, dtype=np.uint8)
+    moved[upix[_changed(height_u, old_height_u)]] = 1
+    square = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+    dep_u = cv2.dilate(moved.reshape(a, b), square).ravel()[upix].astype(bool)
+    height = np.full(n_pix, np.nan, dtype=np.float32)
+    height[upix] = height_u
+    edges = detect_edges(
+        height.reshape(a, b),
+        voxel_m=p.voxel_m,
+        low_grad=p.edge_grad[0],
+        high_grad=p.edge_grad[1],
+        sample_px=p.step_sample_px,
+        min_step_m=p.edge_min_step_m,
+        fill_px=p.hole_fill_px,
+    )
+    old_step_u = np.fmax.reduceat(s.col_step[rows], starts)
+    step_u = np.where(dep_u, edges.step_m.ravel()[upix], np.nan_to_num(old_step_u, nan=0.0))
+    step_changed_u = dep_u & _changed(step_u, old_step_u)
+    with np.errstate(invalid="ignore"):
+        flipped_u = dep_u & ((step_u > 0) != (old_step_u > 0))
+        relieved_u = step_changed_u & (old_step_u > vehicle.h_max) & (step_u <= vehicle.h_max)
+    step_pt = step_u[grp]
+    edge_pt = surface & (step_pt > 0)
+    lethal_pt = surface & (step_pt > vehicle.h_max)
+    s.col_height[rows] = height_u[grp]
+    s.col_step[rows] = step_pt
+    lap("edges")
+
+    # -- slopes where a neighbourhood changed -------------------------------------------------------
+    kernel = np.zeros((2 * kr + 1, 2 * kr + 1), np.uint8)
+    kernel[disc[:, 0] + kr, disc[:, 1] + kr] = 1
+    src = layer_changed | (surface & flipped_u[grp])
+    dependent = _within_neighbourhood(src, pix, wk, (a, b), kr, kernel)
+    query = surface & ~lethal_pt & (dependent | relieved_u[grp])
+    cand = surface & ~edge_pt & _near_columns(pix[query], pix, (a, b), kernel)
+    offsets = disc[:, 0] * b + disc[:, 1]
+    slope = local_pca(
+        pix[cand],
+        wk[cand],
+        xyz[cand],
+        pix[query],
+        wk[query],
+        n_pix=n_pix,
+        offsets=offsets,
+        kz=kr,
+        min_neighbours=p.min_neighbours,
+        min_spread_m=p.min_spread_m,
+    )
+    lap("slope")
+
+    # -- assessment and write-back --------------------------------------------------------------
+    reassess = query | (surface & (step_changed_u[grp] | layer_changed))
+    ra = rows[reassess]
+    qrows = rows[query]
+    s.slope_deg[qrows], s.roughness[qrows] = slope.slope_deg, slope.roughness
+    lethal_rows = rows[reassess & lethal_pt]
+    s.slope_deg[lethal_rows] = np.nan  # not evaluated: the step already decides
+    s.roughness[lethal_rows] = np.nan
+    s.step_m[ra] = step_pt[reassess]
+    g = g_table[s.class_id[ra].astype(np.int64) + 1]
+    s.traversability[ra] = assess(s.slope_deg[ra], s.step_m[ra], g, vehicle)
+    overhead = rows[layer_changed & ~surface]
+    for name in ("traversability", "slope_deg", "roughness", "step_m"):
+        getattr(s, name)[overhead] = np.nan
+    lap("assess")
+    return np.sort(rows[layer_changed | reassess])
+
+
+def _within_neighbourhood(
+    src: np.ndarray, pix: np.ndarray, iz: np.ndarray, shape: tuple[int, int], kr: int, kernel: np.ndarray
+) -> np.ndarray:
+    """Rows (``pix``, ``iz``; key order) that may have a ``src`` row within their neighbourhood.
+
+    Per pixel the lowest and highest source layer, spread over the disc ``kernel`` by a min/max
+    filter: a row depends when that interval comes within ``kr`` layers of its own (a superset of
+    the exact rule when a pixel's sources are far apart in height).
+    """
+    si = np.flatnonzero(src)
+    if len(si) == 0:
+        return np.zeros(len(pix), dtype=bool)
+    n_pix = shape[0] * shape[1]
+    sp = pix[si]
+    first = np.r_[True, sp[1:] != sp[:-1]]
+    last = np.r_[sp[1:] != sp[:-1], True]
+    z0 = int(iz[si].min())
+    lo = np.full(n_pix, np.inf, dtype=np.float32)
+    hi = np.full(n_pix, -np.inf, dtype=np.float32)
+    lo[sp[first]] = iz[si[first]] - z0  # key order: bottom-up within a pixel
+    hi[sp[last]] = iz[si[last]] - z0
+    lo = cv2.erode(lo.reshape(shape), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf).ravel()
+    hi = cv2.dilate(hi.reshape(shape), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf).ravel()
+    z = (iz - z0).astype(np.float32)
+    return (lo[pix] <= z + kr) & (hi[pix] >= z - kr)
+
+
+def _near_columns(
+    query_pix: np.ndarray, pix: np.ndarray, shape: tuple[int, int], kernel: np.ndarray
+) -> np.ndarray:
+    """Rows whose pixel lies within the disc of some query pixel (the candidates worth summing)."""
+    img = np.zeros(shape[0] * shape[1], dtype=np.uint8)
+    img[query_pix] = 1
+    return cv2.dilate(img.reshape(shape), kernel).ravel().astype(bool)[pix]

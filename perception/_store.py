@@ -1,0 +1,135 @@
+"""The persistent database of the analysis: one row per voxel, append-only, with a sorted key index.
+
+Rows never move: a new voxel is appended, a changed one is rewritten in place, so other components
+can keep per-point state by index. Arrays grow by doubling (amortised O(1) per appended voxel). A
+sorted copy of the keys with the row of each (``np.insert`` of the new keys, a memmove) finds the
+rows of a scan's voxels, of a set of columns or of a rectangle of columns by ``searchsorted``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._classes import NUM_CLASSES
+from ._cloud import FIELDS
+from ._fusion import KEY_BITS, KEY_OFFSET
+
+__all__ = ["VoxelStore"]
+
+_MASK = (1 << KEY_BITS) - 1
+# Initial values of a new row, per field (NaN = not assessed).
+_INIT = {
+    "traversability": np.nan,
+    "slope_deg": np.nan,
+    "roughness": np.nan,
+    "step_m": np.nan,
+    "layer": 1,
+    "surface": True,
+    "gap_m": np.nan,
+    "class_id": -1,
+    "updated": False,
+    "last_seen": -1,
+}
+# Internal per-row state: the column's max-height and step at the row's last analysis (NaN: never),
+# so that an update can tell which image pixels and steps really changed.
+_EXTRA = {"col_height": np.nan, "col_step": np.nan}
+
+
+class VoxelStore:
+    """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, class votes and
+    the column state of the last analysis (``col_height``, ``col_step``)."""
+
+    def __init__(self, capacity: int = 1 << 17) -> None:
+        self.n = 0
+        self._cap = capacity
+        self.keys = np.zeros(capacity, dtype=np.int64)
+        self.xyz = np.zeros((capacity, 3), dtype=np.float64)
+        for name, (dtype, _) in FIELDS.items():
+            if name != "xyz":
+                setattr(self, name, np.full(capacity, _INIT[name], dtype=dtype))
+        for name, init in _EXTRA.items():
+            setattr(self, name, np.full(capacity, init, dtype=np.float32))
+        self.votes: np.ndarray | None = None  # (capacity, NUM_CLASSES) float32, made on first use
+        self._sorted_keys = np.zeros(0, dtype=np.int64)
+        self._sorted_rows = np.zeros(0, dtype=np.int64)
+
+    # -- growth ---------------------------------------------------------------------------------
+
+    def _grow(self, need: int) -> None:
+        cap = self._cap
+        while cap < need:
+            cap *= 2
+        if cap == self._cap:
+            return
+        for name in ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_EXTRA):
+            old = getattr(self, name)
+            init = 0 if name in ("keys", "xyz") else {**_INIT, **_EXTRA}[name]
+            new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
+            new[: self.n] = old[: self.n]
+            setattr(self, name, new)
+        if self.votes is not None:
+            votes = np.zeros((cap, NUM_CLASSES), dtype=np.float32)
+            votes[: self.n] = self.votes[: self.n]
+            self.votes = votes
+        self._cap = cap
+
+    def ensure_votes(self) -> np.ndarray:
+        """The class-vote array, (capacity, NUM_CLASSES) float32, made on first use."""
+        if self.votes is None:
+            self.votes = np.zeros((self._cap, NUM_CLASSES), dtype=np.float32)
+        return self.votes
+
+    def append(self, keys: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+        """Append voxels with new (sorted, unique, absent) keys; returns their rows."""
+        m = len(keys)
+        rows = np.arange(self.n, self.n + m, dtype=np.int64)
+        if m == 0:
+            return rows
+        self._grow(self.n + m)
+        self.keys[self.n : self.n + m] = keys
+        self.xyz[self.n : self.n + m] = xyz
+        pos = np.searchsorted(self._sorted_keys, keys)
+        self._sorted_keys = np.insert(self._sorted_keys, pos, keys)
+        self._sorted_rows = np.insert(self._sorted_rows, pos, rows)
+        self.n += m
+        return rows
+
+    # -- look-ups -------------------------------------------------------------------------------
+
+    def lookup(self, keys: np.ndarray) -> np.ndarray:
+        """Row of each key, -1 where absent; (M,) int64 -> (M,) int64."""
+        if self.n == 0:
+            return np.full(len(keys), -1, dtype=np.int64)
+        pos = np.searchsorted(self._sorted_keys, keys)
+        pos = np.minimum(pos, self.n - 1)
+        found = self._sorted_keys[pos] == keys
+        return np.where(found, self._sorted_rows[pos], -1)
+
+    def _ranges(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Rows of the keys in the union of the disjoint, ascending closed ranges ``[lo, hi]``."""
+        a = np.searchsorted(self._sorted_keys, lo, side="left")
+        b = np.searchsorted(self._sorted_keys, hi, side="right")
+        lengths = b - a
+        total = int(lengths.sum())
+        if total == 0:
+            return np.zeros(0, dtype=np.int64)
+        starts = np.repeat(a - (np.cumsum(lengths) - lengths), lengths)
+        return self._sorted_rows[starts + np.arange(total)]
+
+    def rows_in_columns(self, cols: np.ndarray) -> np.ndarray:
+        """Rows of every voxel in the given (sorted, unique) column keys, in key order."""
+        cols = np.asarray(cols, dtype=np.int64)
+        return self._ranges(cols << KEY_BITS, (cols << KEY_BITS) | _MASK)
+
+    def rows_in_rect(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
+        """Rows of every voxel with column index ``i0 <= i <= i1``, ``j0 <= j <= j1``, in key order."""
+        lim = KEY_OFFSET - 1
+        i0, i1, j0, j1 = (min(max(int(v), -KEY_OFFSET), lim) for v in (i0, i1, j0, j1))
+        i = np.arange(i0, i1 + 1, dtype=np.int64) + KEY_OFFSET
+        lo = (i << (2 * KEY_BITS)) | ((j0 + KEY_OFFSET) << KEY_BITS)
+        hi = (i << (2 * KEY_BITS)) | ((j1 + KEY_OFFSET) << KEY_BITS) | _MASK
+        return self._ranges(lo, hi)
+
+    def view(self, name: str) -> np.ndarray:
+        """The first ``n`` rows of a field (a view, not a copy)."""
+        return getattr(self, name)[: self.n]

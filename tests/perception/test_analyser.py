@@ -1,0 +1,190 @@
+"""The analyser's API: inputs, class votes, statistics, parameters, and a real monoforce scan."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from analysis_synth import column_mask, surface
+
+from perception import (
+    CLASS_NAMES,
+    FIELDS,
+    AnalysisParams,
+    ConfigError,
+    InputError,
+    TraversabilityAnalyser,
+    load_vehicle,
+)
+from perception.io import read_cloud
+
+GRASS, TREE = CLASS_NAMES.index("grass"), CLASS_NAMES.index("tree")
+
+
+def _floor():
+    return surface(0, 3, 0, 3, 0.0)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int32])
+def test_points_of_any_numeric_dtype(dtype):
+    pts = (_floor() * (100 if dtype == np.int32 else 1)).astype(dtype)
+    ana = TraversabilityAnalyser("rover", AnalysisParams(voxel_m=10.0 if dtype == np.int32 else 0.1))
+    res = ana.update(pts)
+    assert res.stats.voxels == len(ana) > 0
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.zeros((5, 2)), r"\(N, 3\)"),
+        (np.zeros(6), r"\(N, 3\)"),
+        (np.zeros((2, 3, 1)), r"\(N, 3\)"),
+        (np.array([["a", "b", "c"]]), "numeric"),
+        (np.array([[1e9, 0.0, 0.0]]), "beyond the voxel grid"),
+        (np.array([[1e308, 1e308, 0.0]]), "beyond the voxel grid"),  # finite, but its row sum is not
+    ],
+)
+def test_bad_points(bad, match):
+    with pytest.raises(InputError, match=match):
+        TraversabilityAnalyser("tall").update(bad)
+
+
+def test_a_failed_update_changes_nothing():
+    ana = TraversabilityAnalyser("tall")
+    ana.update(_floor())
+    before = ana.cloud
+    with pytest.raises(InputError):
+        ana.update(np.array([[0.0, 0.0, 0.0], [5e5, 0.0, 0.0]]))
+    assert len(ana) == len(before) and np.array_equal(ana.cloud.updated, before.updated)
+    assert ana.update(np.zeros(0)).stats.scan_index == 1 and ana.update([]).stats.points_in == 0
+
+
+def test_bad_class_ids():
+    ana = TraversabilityAnalyser("tall")
+    pts = _floor()
+    with pytest.raises(InputError, match="shape"):
+        ana.update(pts, class_ids=np.zeros(3, int))
+    with pytest.raises(InputError, match="integers"):
+        ana.update(pts, class_ids=np.zeros(len(pts)))
+    with pytest.raises(InputError, match=r"\[-1, 24\]"):
+        ana.update(pts, class_ids=np.full(len(pts), 25))
+    ana.update(pts)
+    with pytest.raises(InputError, match="database size"):
+        ana.add_class_votes(np.array([len(ana)]), np.array([GRASS]))
+    with pytest.raises(InputError, match="weights"):
+        ana.add_class_votes(np.array([0]), np.array([GRASS]), np.array([-1.0]))
+
+
+def test_class_ids_with_the_scan_set_g():
+    tall = load_vehicle("tall")
+    pts = _floor()
+    ids = np.where(pts[:, 0] < 1.5, GRASS, -1)
+    ana = TraversabilityAnalyser(tall)
+    ana.update(pts, class_ids=ids)
+    c = ana.cloud
+    left, right = c.xyz[:, 0] < 1.5, c.xyz[:, 0] >= 1.5
+    assert np.all(c.class_id[left] == GRASS) and np.all(c.class_id[right] == -1)
+    np.testing.assert_allclose(c.traversability[left], 1 - tall.ground["grass"], rtol=1e-6)
+    np.testing.assert_allclose(c.traversability[right], 1 - tall.ground["unknown"], rtol=1e-6)
+
+
+def test_camera_votes_relabel_reassess_and_reset_on_change():
+    tall = load_vehicle("tall")
+    pts = _floor()
+    ana = TraversabilityAnalyser(tall, AnalysisParams(change_threshold_m=0.05))
+    ana.update(pts)
+    ana.update(pts)  # analyses nothing: every updated flag is False
+    idx = np.arange(0, len(ana), 2)
+    changed = ana.add_class_votes(idx, np.full(len(idx), GRASS))
+    np.testing.assert_array_equal(changed, idx)
+    c = ana.cloud
+    assert np.all(c.class_id[idx] == GRASS) and np.all(c.updated[idx]) and not c.updated[1::2].any()
+    np.testing.assert_allclose(c.traversability[idx], 1 - tall.ground["grass"], rtol=1e-6)
+    # more, heavier votes for tree on the first point: it changes, grass points without new votes do not
+    changed = ana.add_class_votes(
+        np.array([0, 0, 2]), np.array([TREE, TREE, GRASS]), np.array([0.7, 0.7, 1.0])
+    )
+    np.testing.assert_array_equal(changed, [0])
+    assert ana.cloud.class_id[0] == TREE and ana.cloud.traversability[0] == 0.0
+    assert len(ana.add_class_votes(np.array([4]), np.array([-1]))) == 0  # unknown votes are ignored
+    # the terrain under point 0 changes: its votes are reset, its class is unknown again
+    moved = pts.copy()
+    near0 = np.all(np.floor(moved / 0.1) == np.floor(ana.cloud.xyz[0] / 0.1), axis=1)
+    moved[near0, 2] += 0.08
+    res = ana.update(moved)
+    np.testing.assert_array_equal(res.changed, [0])
+    assert ana.cloud.class_id[0] == -1 and ana.cloud.class_id[2] == GRASS
+
+
+def test_stats_and_result_agree_with_the_cloud(tmp_path):
+    ana = TraversabilityAnalyser("tall")
+    res = ana.update(np.concatenate([_floor(), [[np.nan, 0, 0]]]))
+    d = res.stats.to_dict()
+    json.dumps(d)  # JSON-ready
+    assert d["points_dropped"] == 1 and d["new"] == d["voxels"] == d["analysed"] == d["database"] == 900
+    assert set(d["timings_ms"]) >= {"voxelise", "fuse", "layers", "edges", "slope", "assess"}
+    assert d["total_ms"] >= sum(d["timings_ms"].values()) * 0.99
+    np.testing.assert_array_equal(res.analysed, np.flatnonzero(ana.cloud.updated))
+    np.testing.assert_allclose(res.bbox_xy_m, [0, 0, 3, 3])
+    assert len(ana) == 900 and "tall" in repr(ana)
+
+
+def test_cloud_is_a_snapshot():
+    ana = TraversabilityAnalyser("tall")
+    ana.update(_floor())
+    c = ana.cloud
+    c.traversability[:] = -5
+    assert np.all(ana.cloud.traversability == 1.0)
+    assert set(c.arrays()) == set(FIELDS) and c.vehicle == "tall" and c.voxel_m == 0.1
+
+
+@pytest.mark.parametrize(
+    "kw, key",
+    [
+        ({"voxel_m": 0.0}, "voxel_m"),
+        ({"voxel_m": float("nan")}, "voxel_m"),
+        ({"change_threshold_m": -1.0}, "change_threshold_m"),
+        ({"slope_radius_m": 0.0}, "slope_radius_m"),
+        ({"min_neighbours": 2}, "min_neighbours"),
+        ({"edge_low_m": 0.1, "edge_high_m": 0.05}, "edge_low_m"),
+        ({"hole_fill_m": -0.1}, "hole_fill_m"),
+        ({"gap_min_m": "1"}, "gap_min_m"),
+    ],
+)
+def test_params_validate_names_the_field(kw, key):
+    with pytest.raises(ConfigError, match=key):
+        TraversabilityAnalyser("tall", AnalysisParams(**kw))
+
+
+def test_voxel_size_changes_the_grid():
+    ana = TraversabilityAnalyser("tall", AnalysisParams(voxel_m=0.2, slope_radius_m=0.5))
+    ana.update(_floor())
+    assert len(ana) == 225 and np.all(
+        ana.cloud.traversability[column_mask(ana.cloud, 0.5, 2.5, 0.5, 2.5)] == 1
+    )
+
+
+def test_real_monoforce_scan_is_plausible(shared_data):
+    """A grass field with dirt mounds (husky): a person would expect most of the ground drivable."""
+    path = next((shared_data / "monoforce" / "husky" / "clouds").glob("*.npz"))
+    pts = read_cloud(path)
+    ana = TraversabilityAnalyser("tall")
+    res = ana.update(pts)
+    assert res.stats.points_dropped == np.count_nonzero(~np.isfinite(pts).all(axis=1)) > 0
+    c = ana.cloud
+    x, y, z = c.xyz.T
+    # near-ground points: within 0.15 m of the lowest point of their 0.5 m cell, within 8 m
+    cell = np.floor(c.xyz[:, :2] / 0.5).astype(np.int64)
+    _, inv = np.unique(cell[:, 0] * 1_000_003 + cell[:, 1], return_inverse=True)
+    zmin = np.full(inv.max() + 1, np.inf)
+    np.minimum.at(zmin, inv, z)
+    near_ground = c.surface & (z - zmin[inv] < 0.15) & (np.hypot(x, y) < 8.0)
+    t = c.traversability[near_ground]
+    assessed = ~np.isnan(t)
+    assert near_ground.sum() > 3000 and assessed.mean() > 0.7
+    assert np.mean(t[assessed] > 0) > 0.75
+    t_all = c.traversability[c.surface]
+    lethal = np.mean(t_all[~np.isnan(t_all)] == 0)
+    assert 0.05 < lethal < 0.6
+    assert np.all((t_all[~np.isnan(t_all)] >= 0) & (t_all[~np.isnan(t_all)] <= 1))

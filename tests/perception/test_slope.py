@@ -1,0 +1,111 @@
+"""Slope and roughness by PCA from summed voxel moments: exactness, planes, lines and poles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from analysis_synth import column_mask, surface
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from perception import AnalysisParams, TraversabilityAnalyser
+from perception._fusion import unpack_keys, voxelise
+from perception._slope import disc_offsets, local_pca
+
+
+def test_disc_offsets():
+    assert len(disc_offsets(2.0)) == 13 and len(disc_offsets(2.5)) == 21 and len(disc_offsets(3.0)) == 29
+    assert {tuple(o) for o in disc_offsets(1.0)} == {(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)}
+
+
+def _brute_force(xyz, ijk, q, radius, kz):
+    """Covariance-based slope and roughness of query ``q`` over the same discrete cylinder."""
+    d = ijk[:, :2] - ijk[q, :2]
+    inside = (d[:, 0] ** 2 + d[:, 1] ** 2 <= radius**2 + 1e-9) & (np.abs(ijk[:, 2] - ijk[q, 2]) <= kz)
+    pts = xyz[inside]
+    w, v = np.linalg.eigh(np.cov(pts.T, bias=True))
+    return len(pts), np.degrees(np.arccos(abs(v[2, 0]))), np.sqrt(max(w[0], 0.0)), w
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1.5, 2.0, 2.5, 3.0]))
+def test_summed_moments_equal_brute_force_pca(seed, radius):
+    rng = np.random.default_rng(seed)
+    n = 400
+    xy = rng.uniform(0, 1.5, (n, 2))
+    z = 0.3 * xy[:, 0] + 0.1 * np.sin(5 * xy[:, 1]) + rng.normal(0, 0.02, n)
+    extra = rng.uniform([0, 0, -0.3], [1.5, 1.5, 1.0], (60, 3))  # clutter at other heights
+    vox = voxelise(np.concatenate([np.c_[xy, z], extra]), 0.1)
+    i, j, k = unpack_keys(vox.keys)
+    ijk = np.stack([i, j, k], 1)
+    pad = 4
+    shape = (i.max() - i.min() + 1 + 2 * pad, j.max() - j.min() + 1 + 2 * pad)
+    pix = (i - i.min() + pad) * shape[1] + (j - j.min() + pad)
+    offs = disc_offsets(radius)
+    kz = int(np.floor(radius))
+    res = local_pca(pix, k, vox.means, pix, k, n_pix=shape[0] * shape[1],
+                    offsets=offs[:, 0] * shape[1] + offs[:, 1], kz=kz, min_neighbours=3, min_spread_m=0.0)  # fmt: skip
+    for q in rng.choice(len(pix), 15, replace=False):
+        n_q, slope, rough, w = _brute_force(vox.means, ijk, q, radius, kz)
+        assert res.count[q] == n_q
+        if n_q >= 3 and w[1] > 1e-6 and w[1] - w[0] > 1e-6:  # a well-defined normal
+            assert res.slope_deg[q] == pytest.approx(slope, abs=0.05)
+            assert res.roughness[q] == pytest.approx(rough, abs=1e-4)
+
+
+@pytest.mark.parametrize("deg", [10.0, 25.0])
+def test_tilted_plane_slope_within_one_degree(deg):
+    rng = np.random.default_rng(1)
+    t = np.tan(np.radians(deg))
+    pts = surface(0, 4, 0, 4, lambda x, y: t * (0.8 * x + 0.6 * y))
+    pts[:, 2] += rng.normal(0, 0.005, len(pts))
+    ana = TraversabilityAnalyser("tall")
+    ana.update(pts)
+    c = ana.cloud
+    inner = column_mask(c, 0.5, 3.5, 0.5, 3.5) & c.surface
+    assert np.all(np.abs(c.slope_deg[inner] - deg) < 1.0)
+    v = ana.vehicle
+    expected = 1 - v.w_theta * deg / v.theta_max_deg
+    flat = inner & (c.step_m == 0)
+    assert flat.sum() > 0.95 * inner.sum()
+    np.testing.assert_allclose(c.traversability[flat], expected, atol=v.w_theta / v.theta_max_deg)
+    assert np.all(c.roughness[inner] < 0.02)
+
+
+def test_roughness_is_the_rms_distance_to_the_plane():
+    rng = np.random.default_rng(2)
+    pts = surface(0, 4, 0, 4, 0.0, spacing=0.1)  # one sample per voxel, at its centre
+    pts[:, 2] = rng.choice([-0.02, 0.02], len(pts)) + 0.05
+    ana = TraversabilityAnalyser("tall", AnalysisParams(slope_radius_m=0.3))
+    ana.update(pts)
+    c = ana.cloud
+    inner = column_mask(c, 0.5, 3.5, 0.5, 3.5)
+    assert np.median(c.roughness[inner]) == pytest.approx(0.02, abs=0.003)
+    assert np.all(c.slope_deg[inner] < 10)
+
+
+def test_a_single_ring_has_no_slope_but_a_pole_is_vertical():
+    ring = np.c_[np.linspace(0, 3, 300), np.full(300, 1.05), np.zeros(300)]  # one LiDAR line on flat ground
+    ana = TraversabilityAnalyser("tall")
+    ana.update(ring)
+    c = ana.cloud
+    assert np.all(np.isnan(c.slope_deg)) and np.all(np.isnan(c.traversability))
+    pole = np.c_[np.full(200, 1.05), np.full(200, 1.05), np.linspace(0, 1.0, 200)]
+    ana = TraversabilityAnalyser("tall")
+    ana.update(np.concatenate([pole, surface(0, 2, 0, 2, 0.0)]))
+    c = ana.cloud
+    in_pole = column_mask(c, 1.0, 1.1, 1.0, 1.1) & (c.xyz[:, 2] > 0.35) & (c.xyz[:, 2] < 0.75)
+    assert in_pole.sum() >= 3  # (its ends have fewer than min_neighbours points: unknown)
+    np.testing.assert_allclose(c.slope_deg[in_pole], 90.0, atol=1.0)
+    assert np.all(c.traversability[in_pole] == 0.0)
+    around = column_mask(c, 0.9, 1.2, 0.9, 1.2) & ~column_mask(c, 1.0, 1.1, 1.0, 1.1)
+    assert (
+        np.all(c.traversability[around & (c.step_m > 0.9)] == 0.0) and (around & (c.step_m > 0.9)).sum() >= 4
+    )
+
+
+def test_too_few_neighbours_give_nan():
+    pts = np.array([[0.05, 0.05, 0.0], [0.15, 0.05, 0.0], [0.05, 0.15, 0.01]])
+    ana = TraversabilityAnalyser("tall")
+    ana.update(pts)
+    assert np.all(np.isnan(ana.cloud.slope_deg)) and np.all(np.isnan(ana.cloud.roughness))
