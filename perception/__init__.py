@@ -5,7 +5,7 @@ environments" (voxelisation with Point-Update-States, layer recognition, edges a
 by PCA, ground types from images, final assessment), see ``docs/method.md``.
 """
 
-from ._analyse_files import analyse_files
+from ._analyse_files import AnalyseOptions, ScanReport, analyse_bag, analyse_files, analyse_frames
 from ._analyser import TraversabilityAnalyser
 from ._assess import assess
 from ._atomic import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
@@ -52,6 +52,7 @@ __all__ = [
     "MODEL_FORMAT",
     "NUM_CLASSES",
     "UNKNOWN_CLASS",
+    "AnalyseOptions",
     "AnalysedCloud",
     "AnalysisParams",
     "CameraModel",
@@ -61,6 +62,7 @@ __all__ = [
     "ModelError",
     "ModelInfo",
     "ProjectionParams",
+    "ScanReport",
     "ScanStats",
     "Segmentation",
     "Segmenter",
@@ -68,7 +70,9 @@ __all__ = [
     "TraversabilityAnalyser",
     "UpdateResult",
     "Vehicle",
+    "analyse_bag",
     "analyse_files",
+    "analyse_frames",
     "apply_camera_labels",
     "assess",
     "atomic_path",

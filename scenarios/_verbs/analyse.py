@@ -1,42 +1,94 @@
-"""``trav analyse``: fuse cloud files into one analysed traversability cloud (NPZ or PLY)."""
+"""``trav analyse``: fuse scans (cloud files or a ROS bag, with camera images and poses) into one
+analysed traversability cloud (NPZ or PLY)."""
 
 from __future__ import annotations
 
 import argparse
 
 NAME = "analyse"
-HELP = "fuse LiDAR/stereo clouds (world frame) into a per-point traversability cloud (NPZ or PLY)"
+HELP = "fuse LiDAR/stereo scans (files or a ROS bag; images, poses) into a per-point traversability cloud"
+_BAG_ONLY = ("cloud_topic", "image_topic", "camera_info_topic", "pose_topic", "tf")
+_FILES_ONLY = ("image", "poses", "stamp")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "clouds", nargs="+", metavar="CLOUD", help="scans in fusion order (PLY, PCD, NPY, NPZ, ...)"
-    )
-    parser.add_argument("--vehicle", required=True, help="preset name or vehicle TOML")
-    parser.add_argument("-o", "--out", required=True, metavar="OUT", help="analysed cloud, .npz or .ply")
-    parser.add_argument("--voxel", type=float, default=0.1, metavar="M", help="voxel edge, m (0.1)")
-    parser.add_argument("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
+    # fmt: off
+    add = parser.add_argument
+    add("clouds", nargs="*", metavar="CLOUD", help="scans in fusion order (PLY, PCD, LAS, NPY, NPZ, ...)")
+    add("--vehicle", required=True, help="preset name or vehicle TOML")
+    add("-o", "--out", required=True, metavar="OUT", help="analysed cloud, .npz or .ply")
+    add("--voxel", type=float, default=0.1, metavar="M", help="voxel edge, m (0.1)")
+    add("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
+    add = parser.add_argument_group("camera labels (images go to the scan of the stamp in their name, else in order)").add_argument
+    add("--image", action="append", default=[], metavar="IMG", help="camera image (repeat)")
+    add("--camera", action="append", default=[], metavar="CAM.yaml",
+        help="ROS camera_info YAML, once for all images or once per image")
+    add("--camera-frame", action="append", default=[], metavar="F",
+        help="its optical frame in the extrinsics (default: camera_name, file stem)")
+    add("--extrinsics", metavar="TF.yaml",
+        help="T_<parent>__<child> transforms (default: transformations.yaml beside the cameras/ folder)")
+    add("--lidar-frame", metavar="F", help="the clouds' frame in the extrinsics (os_sensor)")
+    add("--model", metavar="MODEL.onnx", help="segmentation model (default: the shipped UNet)")
+    add("--threads", type=int, default=2, help="onnxruntime threads (2)")
+    add("--label-width", type=int, default=640, metavar="PX", help="shrink wider images before labelling (640; 0: no)")
+    add("--image-tolerance", type=float, default=0.05, metavar="S", help="largest image-scan stamp difference, s")
+    add = parser.add_argument_group("poses").add_argument
+    add("--poses", metavar="CSV", help="stamp + 3x4 pose CSV of the sensor in the world")
+    add("--stamp", action="append", default=[], metavar="SEC", help="scan stamp, s, one per cloud (default: file names)")
+    add("--pose-tolerance", type=float, default=0.1, metavar="S", help="stamp slack beyond the poses, s (0.1)")
+    add("--pose-max-gap", type=float, metavar="S", help="largest gap between two poses, s (5; bags 1)")
+    add("--world-frame", metavar="F", help="the poses' frame; without poses, the extrinsics' frame to put scans in")
+    add = parser.add_argument_group("ROS bag (instead of CLOUD files)").add_argument
+    add("--bag", metavar="BAG", help="ROS 1 .bag, ROS 2 folder, .db3 or .mcap")
+    add("--cloud-topic", metavar="T", help="sensor_msgs/PointCloud2 topic")
+    add("--image-topic", metavar="T", help="Image or CompressedImage topic")
+    add("--camera-info-topic", metavar="T", help="CameraInfo topic (or --camera CAM.yaml)")
+    add("--pose-topic", metavar="T", help="Odometry, PoseStamped or TransformStamped topic")
+    add("--tf", action="store_true", help="poses from the bag's tf")
+    # fmt: on
 
 
 def run(args: argparse.Namespace) -> int:
+    from perception import AnalyseOptions, InputError, analyse_bag, analyse_files
+    from perception.io import parse_stamp
+
+    wrong = [o for o in (_FILES_ONLY if args.bag else _BAG_ONLY) if getattr(args, o)]
+    if wrong:
+        raise InputError(
+            f"--{wrong[0].replace('_', '-')} does not go with {'--bag' if args.bag else 'cloud files'}"
+        )
+    if bool(args.bag) == bool(args.clouds):
+        raise InputError("give CLOUD files or --bag, one of them")
+    if args.bag and max(len(args.camera), len(args.camera_frame)) > 1:
+        raise InputError("with --bag give at most one --camera and one --camera-frame")
+    reports: list = []
+    opts = AnalyseOptions(pose_tolerance_s=args.pose_tolerance, pose_max_gap_s=args.pose_max_gap, threads=args.threads,
+                          image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None)  # fmt: skip
+    common = dict(extrinsics=args.extrinsics, world_frame=args.world_frame, model=args.model, voxel_m=args.voxel,
+                  stats_path=args.stats, options=opts, on_scan=reports.append)  # fmt: skip
+    if args.bag:
+        cloud = analyse_bag(args.bag, args.vehicle, args.out, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
+                            camera_info_topic=args.camera_info_topic, camera=next(iter(args.camera), None),
+                            camera_frame=next(iter(args.camera_frame), None), pose_topic=args.pose_topic,
+                            use_tf=args.tf, lidar_frame=args.lidar_frame or "os_sensor", **common)  # fmt: skip
+    else:
+        cloud = analyse_files(args.clouds, args.vehicle, args.out, images=args.image, cameras=args.camera,
+                              camera_frames=args.camera_frame, lidar_frame=args.lidar_frame, poses=args.poses,
+                              stamps_ns=[parse_stamp(s) for s in args.stamp] or None, **common)  # fmt: skip
+    print(_summary(args.out, cloud, reports))
+    return 0
+
+
+def _summary(out: str, cloud, reports: list) -> str:
     import numpy as np
 
-    from perception import analyse_files
-
-    total = {"points": 0, "ms": 0.0}
-
-    def progress(i, path, stats):
-        total["points"] += stats.points_in - stats.points_dropped
-        total["ms"] += stats.total_ms
-
-    cloud = analyse_files(args.clouds, args.vehicle, args.out, voxel_m=args.voxel, stats_path=args.stats,
-                          on_scan=progress)  # fmt: skip
-    t = cloud.traversability[cloud.surface]
-    n = max(len(t), 1)
-    print(
-        f"{args.out}: {len(args.clouds)} scan(s), {total['points']} points -> {len(cloud)} voxels "
-        f"({cloud.surface.sum()} surface); traversable (T > 0) {np.count_nonzero(t > 0) / n:.1%}, "
-        f"lethal (T = 0) {np.count_nonzero(t == 0) / n:.1%}, unknown {np.count_nonzero(np.isnan(t)) / n:.1%}; "
-        f"{total['ms']:.0f} ms analysis"
+    t, n = cloud.traversability[cloud.surface], max(int(cloud.surface.sum()), 1)
+    points = sum(r.stats.points_in - r.stats.points_dropped for r in reports)
+    labelled = np.count_nonzero(cloud.class_id >= 0) / max(len(cloud), 1)
+    return (
+        f"{out}: {len(reports)} scan(s), {points} points -> {len(cloud)} voxels ({cloud.surface.sum()} surface) "
+        f"in frame {cloud.frame_id}; {sum(len(r.images) for r in reports)} image(s), {labelled:.1%} of the "
+        f"voxels with a class; traversable (T > 0) {np.count_nonzero(t > 0) / n:.1%}, lethal (T = 0) "
+        f"{np.count_nonzero(t == 0) / n:.1%}, unknown {np.count_nonzero(np.isnan(t)) / n:.1%}; "
+        f"{sum(r.stats.total_ms for r in reports):.0f} ms analysis + {sum(r.label_ms for r in reports):.0f} ms labels"
     )
-    return 0
