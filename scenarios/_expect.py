@@ -1,0 +1,201 @@
+"""A scenario's expectations (``[expect]``, with the vehicle's overrides) checked against one run.
+
+Each check is a :class:`Check`: its name (the ``[expect]`` key, ``speed_limit`` or
+``avoid:<region>``), whether it holds, the value, the bound and a one-line message. Checks that
+need a path (traversal time, T, safety, speed, regions) are only made when a path was found; a
+missing path is the ``path_exists`` check's failure. ``path_exists = false`` holds when the planner
+found the goal unreachable (``no_path``), or refused a start or goal that is truly blocked (a
+clearly lethal truth cell within the vehicle's half-width); refusing a truly free endpoint is a
+failure, not the expected "no path".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from costmap import CostGrid
+from planner import Plan, PlanStatus
+
+from ._safety import PathSafety
+from ._scenario import Expectations
+from ._score import Scores
+
+__all__ = ["OVERSPEED_TOLERANCE_MPS", "Check", "check_expectations", "endpoint_blocked"]
+
+#: Largest speed above the planned limit that still counts as "never above", m/s (float rounding).
+OVERSPEED_TOLERANCE_MPS = 1e-6
+
+
+@dataclass(frozen=True)
+class Check:
+    """One expectation checked.
+
+    Attributes
+    ----------
+    name : str
+        The ``[expect]`` key, ``speed_limit`` or ``avoid:<region name>``.
+    ok : bool
+    value : float, bool, str or None
+        What was measured (None when it could not be).
+    bound : str
+        The expectation, e.g. ``">= 0.98"``.
+    message : str
+        ``"<scenario>/<vehicle>: <what> <value> (expected <bound>)"``.
+    """
+
+    name: str
+    ok: bool
+    value: float | bool | str | None
+    bound: str
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return {
+            "name": self.name,
+            "ok": self.ok,
+            "value": self.value,
+            "bound": self.bound,
+            "message": self.message,
+        }
+
+
+def endpoint_blocked(truth: CostGrid, xy: np.ndarray, radius_m: float) -> bool:
+    """True when a clearly lethal truth cell's centre lies within ``radius_m`` (+ half a cell) of ``xy`` (m)."""
+    res = truth.resolution_m
+    reach = radius_m + 0.5 * res
+    h, w = truth.shape
+    x, y = float(xy[0]), float(xy[1])
+    c0, c1 = (int(np.floor((v - truth.origin_xy_m[0]) / res)) for v in (x - reach, x + reach))
+    r0, r1 = (int(np.floor((v - truth.origin_xy_m[1]) / res)) for v in (y - reach, y + reach))
+    rows, cols = np.mgrid[max(r0, 0) : min(r1, h - 1) + 1, max(c0, 0) : min(c1, w - 1) + 1]
+    if rows.size == 0:
+        return False
+    centres = truth.index_to_world(rows.ravel(), cols.ravel())
+    near = np.hypot(centres[:, 0] - x, centres[:, 1] - y) <= reach
+    lethal = np.asarray(truth.layers["lethal"], dtype=bool) & ~np.asarray(
+        truth.layers["lethal_dont_care"], dtype=bool
+    )
+    return bool(np.any(lethal[rows.ravel()[near], cols.ravel()[near]]))
+
+
+def _fmt(v: float) -> str:
+    return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g}"
+
+
+def check_expectations(
+    ex: Expectations,
+    *,
+    label: str,
+    plan: Plan,
+    scores: Scores,
+    safety: PathSafety | None,
+    min_traversability: float,
+    truth: CostGrid,
+    half_width_m: float,
+) -> tuple[Check, ...]:
+    """Check ``ex`` against a run's outcome.
+
+    Parameters
+    ----------
+    ex : Expectations
+        The vehicle's expectations (``Scenario.expectations_for``).
+    label : str
+        ``"<scenario>/<vehicle>"``, the start of every message.
+    plan : Plan
+    scores : Scores
+        Perception scores of the run.
+    safety : PathSafety or None
+        None when no path was found.
+    min_traversability : float
+        Lowest predicted T of the cells the path crosses.
+    truth : CostGrid
+        Truth layers (for refused endpoints).
+    half_width_m : float, m
+        Radius within which a refused endpoint must be truly blocked.
+
+    Returns
+    -------
+    tuple of Check
+    """
+    out: list[Check] = []
+
+    def add(name: str, ok: bool, value: Any, bound: str, what: str) -> None:
+        shown = (
+            value if isinstance(value, str) else _fmt(value) if not isinstance(value, bool) else str(value)
+        )
+        out.append(Check(name, bool(ok), value, bound, f"{label}: {what} {shown} (expected {bound})"))
+
+    if ex.path_exists is not None:
+        if ex.path_exists:
+            add(
+                "path_exists",
+                plan.ok,
+                plan.status.value,
+                "ok",
+                "plan status" + (f" [{plan.reason}]" if plan.reason else ""),
+            )
+        else:
+            ok = plan.status is PlanStatus.NO_PATH
+            if plan.status is PlanStatus.INVALID_START:
+                ok = endpoint_blocked(truth, plan.start, half_width_m)
+            elif plan.status is PlanStatus.INVALID_GOAL:
+                ok = endpoint_blocked(truth, plan.goal, half_width_m)
+            what = "plan status" + (f" [{plan.reason}]" if plan.reason else "")
+            if not ok and not plan.ok:
+                what += " but the refused endpoint is free in the truth;"
+            add("path_exists", ok, plan.status.value, "no_path", what)
+    if plan.ok and safety is not None:
+        if ex.max_traversal_time_s is not None:
+            t = plan.traversal_time_s
+            add(
+                "max_traversal_time_s",
+                t <= ex.max_traversal_time_s,
+                t,
+                f"<= {ex.max_traversal_time_s:g} s",
+                "traversal time",
+            )
+        if ex.min_traversability is not None:
+            ok = math.isfinite(min_traversability) and min_traversability >= ex.min_traversability
+            add(
+                "min_traversability",
+                ok,
+                min_traversability,
+                f">= {ex.min_traversability:g}",
+                "lowest T on the path",
+            )
+        add(
+            "max_safety_violations",
+            safety.violations <= ex.max_safety_violations,
+            float(safety.violations),
+            f"<= {ex.max_safety_violations}",
+            "truly lethal cells under the footprint",
+        )
+        over = plan.profile.max_overspeed_mps if plan.profile is not None else math.nan
+        add(
+            "speed_limit",
+            over <= OVERSPEED_TOLERANCE_MPS,
+            over,
+            f"<= {OVERSPEED_TOLERANCE_MPS:g} m/s",
+            "speed above the limit, m/s:",
+        )
+        for region in ex.avoid:
+            name = region.name or "region"
+            metres = safety.avoid_m.get(name, 0.0)
+            add(f"avoid:{name}", metres == 0.0, metres, "0 m", f"path inside '{name}', m:")
+    perception = (
+        ("lethal_recall_min", "lethal recall", scores.lethal_recall, ex.lethal_recall_min, ">="),
+        ("false_lethal_max", "false-lethal rate", scores.false_lethal_rate, ex.false_lethal_max, "<="),
+        ("t_mae_max", "T MAE", scores.t_mae, ex.t_mae_max, "<="),
+        ("slope_mae_max_deg", "slope MAE", scores.slope_mae_deg, ex.slope_mae_max_deg, "<="),
+    )
+    for key, what, value, bound, op in perception:
+        if bound is None or not math.isfinite(value):
+            continue
+        ok = value >= bound if op == ">=" else value <= bound
+        add(key, ok, float(value), f"{op} {bound:g}", what)
+    return tuple(out)

@@ -1,0 +1,58 @@
+"""``trav run``: a scenario end to end (simulate, perceive, map, plan, profile, score) -> run.rrd, report.md."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "run"
+HELP = "run a scenario end to end: scans + camera -> cost grid -> path + speed profile, scored against truth"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "scenario", nargs="?", default="small", metavar="SCENARIO", help="built-in name or TOML (small)"
+    )
+    parser.add_argument(
+        "-o", "--output", metavar="OUTDIR", help="output folder (build/run/<scenario>_<vehicle>)"
+    )
+    parser.add_argument("--vehicle", metavar="V", help="vehicle (default: the scenario's first)")
+    parser.add_argument(
+        "--labels", choices=["model", "truth", "none"], default="model", help="ground classes (model)"
+    )
+    parser.add_argument("--view", action="store_true", help="also stream the recording to a rerun viewer")
+    parser.add_argument("--planner", default="rrtconnect", help="OMPL planner of each attempt (rrtconnect)")
+    parser.add_argument(
+        "--attempts", type=int, default=4, metavar="N", help="planning attempts, best kept (4)"
+    )
+    parser.add_argument(
+        "--plan-time",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="OMPL time per attempt, s (10; BIT* uses all of it)",
+    )
+    parser.add_argument("--seed", type=int, metavar="N", help="first planning seed (scenario seed + 1)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from scenarios import RunParams, load_scenario, print_run_summary, run_scenario
+
+    from .._console import stage_progress
+
+    sc = load_scenario(args.scenario)
+    vehicle = sc.vehicle(args.vehicle).name
+    out = args.output or f"build/run/{sc.name}_{vehicle}"
+    params = RunParams(
+        labels=args.labels,
+        planner=args.planner,
+        attempts=args.attempts,
+        seed=args.seed,
+        plan_time_s=args.plan_time,
+    )
+    with stage_progress() as progress:
+        result = run_scenario(
+            sc, vehicle=vehicle, out_dir=out, params=params, view=args.view, progress=progress
+        )
+    print_run_summary([result])
+    print(f"trav run: wrote {out}/run.rrd, report.md, metrics.json (open with: rerun {out}/run.rrd)")
+    return 0 if result.ok else 1

@@ -1,0 +1,62 @@
+"""``trav study``: speed adaptation over (scenario, vehicle) pairs -> results.csv, results.json, plots."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "study"
+DEFAULT_LABELS = "model"
+HELP = "speed-adaptation study over scenarios x vehicles (local process pool or Ray) -> CSV + plots"
+
+
+def _names(text: str) -> list[str]:
+    return [t for t in text.replace(",", " ").split() if t]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scenarios", nargs="+", required=True, metavar="S", help="scenario names or TOML files"
+    )
+    parser.add_argument(
+        "--vehicles", nargs="+", metavar="V", help="vehicles paired with every scenario (its own)"
+    )
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="study folder")
+    parser.add_argument("--workers", type=int, metavar="N", help="parallel tasks (min(pairs, CPUs))")
+    parser.add_argument(
+        "--backend", choices=["local", "ray"], default="local", help="process pool or Ray (local)"
+    )
+    parser.add_argument(
+        "--ray-address", metavar="ADDR", help="Ray cluster address (default: a local instance)"
+    )
+    parser.add_argument(
+        "--labels",
+        choices=["model", "truth", "none"],
+        default=DEFAULT_LABELS,
+        help=f"ground classes ({DEFAULT_LABELS})",
+    )
+    parser.add_argument(
+        "--attempts", type=int, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
+    )
+    parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from scenarios import RunParams, run_study
+
+    scenarios = [n for s in args.scenarios for n in _names(s)]
+    vehicles = [n for v in args.vehicles for n in _names(v)] if args.vehicles else None
+    with Progress() as bar:
+        task = bar.add_task("study pairs", total=None)
+        result = run_study(
+            scenarios, vehicles, out_dir=args.output, params=RunParams(labels=args.labels, attempts=args.attempts), workers=args.workers,
+            backend=args.backend, ray_address=args.ray_address, keep_runs=args.runs,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )  # fmt: skip
+    found = sum(r["path_found"] for r in result.rows)
+    print(
+        f"trav study: {len(result.rows)} pairs ({found} with a path) in {result.wall_s:.1f} s on "
+        f"{result.workers} {result.backend} worker(s) -> {args.output}/results.csv"
+    )
+    return 0

@@ -1,0 +1,83 @@
+"""The regression suite: every built-in scenario's expectations, end to end (``trav run`` per vehicle).
+
+Cases run with the simulator's classes (``labels="truth"``, a perfect segmentation, as ``trav eval``
+does by default), so that a retrained UNet does not move them; the demo scenario also runs with the
+shipped model. Scenarios marked ``slow`` in their file are ``@pytest.mark.slow``.
+
+:data:`KNOWN` marks expectations that fail because a lower layer is wrong (named in the reason and in
+docs/running.md). Such a case xfails while exactly those checks fail; any other failing check fails
+the test, and a known failure that starts to hold fails it too (remove the mark).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import pytest
+
+from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
+
+_CANOPY = (
+    "perception: voxel columns under the 2.4 m canopy in which no ground was measured hold only canopy "
+    "points, which become surface at 2.4 m; their edges are 2.4 m steps, lethal blobs under the canopy"
+)
+_DISK = (
+    "planner/costmap: obstacles are inflated by the half-width (a disk) and the planner checks the "
+    "centre only; the body's corners sweep beyond that when it turns, and no larger inflation leaves a path"
+)
+_FAR_EDGE = (
+    "perception: the causeway's north edge (a 0.3 m drop to the water) is seen only from the south and "
+    "not marked lethal, so neither the planner nor the body check on the robot's own map keeps the 3 m "
+    "body off it where the path turns onto the causeway"
+)
+
+_WORLD_END = (
+    "segmentation model: where the simulated terrain ends against the sky (x = 12 m) the UNet labels the "
+    "ground fence or building (g = 1, lethal); the tall vehicle's 0.8 m inflation of it covers the goal "
+    "(x = 11 m). The same run in a 14 m long copy of the yard finds its path"
+)
+
+#: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
+KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
+    ("small", "tall", "model"): {"path_exists": _WORLD_END},
+    ("forklift_canopy", "forklift", "truth"): {"max_safety_violations": f"{_CANOPY}; {_DISK}"},
+    ("forklift_canopy", "tall", "truth"): {"path_exists": _CANOPY},
+    ("switchback", "tall", "truth"): {"max_safety_violations": _DISK},
+    ("water_crossing", "tall", "truth"): {"max_safety_violations": _FAR_EDGE},
+}
+
+
+def _cases() -> list:
+    out = []
+    for name in scenario_names():
+        sc = load_scenario(name)
+        marks = [pytest.mark.slow] if sc.slow else []
+        for v in sc.vehicles:
+            out.append(pytest.param(name, v.name, "truth", marks=marks, id=f"{name}-{v.name}-truth"))
+            if name == "small":
+                out.append(pytest.param(name, v.name, "model", marks=marks, id=f"{name}-{v.name}-model"))
+    return out
+
+
+@lru_cache(maxsize=1)
+def _frames(name: str, images: bool) -> tuple:
+    return tuple(simulate_frames(load_scenario(name), images=images))
+
+
+@pytest.mark.parametrize(("name", "vehicle", "labels"), _cases())
+def test_scenario_meets_its_expectations(name, vehicle, labels):
+    sc = load_scenario(name)
+    r = run_scenario(
+        sc, vehicle=vehicle, params=RunParams(labels=labels), frames=_frames(name, labels == "model")
+    )
+    failing = {c.name for c in r.checks if not c.ok}
+    known = KNOWN.get((name, vehicle, labels), {})
+    unexpected = failing - set(known)
+    assert not unexpected, "\n".join(r.failures)
+    fixed = set(known) - failing
+    assert not fixed, f"known failure(s) {sorted(fixed)} of {name}/{vehicle} now hold: remove them from KNOWN"
+    if known:
+        pytest.xfail("; ".join(f"{k}: {why}" for k, why in sorted(known.items())))
+    # every run checks the path's safety when it has a path
+    if r.plan.ok:
+        assert {"max_safety_violations", "speed_limit"} <= {c.name for c in r.checks}
