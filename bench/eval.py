@@ -1,13 +1,17 @@
-"""Perception scores on the built-in scenarios (issue 5), and the noise study.
+"""The noise study (issue 5): perception scores on the built-in scenarios, robustness stage off and on.
 
 Run: ``python bench/eval.py [--scenarios small forest_trail ...] [--noise 0 0.01 0.03]
-[--outliers 0 0.01] [--json build/bench/eval.json]``.
+[--outliers 0 0.001 0.01] [--set support_min_points=4 ...] [--json build/bench/eval.json]``.
 
-For every scenario, every vehicle of it, and every (range noise sigma, outlier rate) of the study,
-the scenario's scans are simulated with that LiDAR noise, fused by the perception and scored against
-the truth (``scenarios.evaluate``). Prints lethal recall, false-lethal rate and T / slope MAE, the
-worst vehicle per row, and which rows miss the targets (recall >= 0.98, false lethal <= 0.05). The
-scenarios' default sensor is the OS1-64 preset: range noise 0.01 m, no outliers.
+For every scenario and every (range noise sigma, outlier rate) cell, the scenario's scans are
+simulated once with that LiDAR noise; every vehicle of the scenario then fuses them twice, with the
+robustness stage off (``support_min_points = 0``: the analysis as in issue 2) and on (the default
+``AnalysisParams``, changed by ``--set``), each scan with its sensor origin, as ``trav eval`` does
+otherwise (``scenarios/_eval.py``: the simulator's classes as a perfect segmentation, the cost grid
+on the world's grid, scored after every pass against that pass's truth; the final pass counts). The
+truth is computed once per vehicle and pass. Prints per row lethal recall, false-lethal rate and T
+MAE before -> after, the worst vehicle per cell and which cells miss the targets (recall >= 0.98,
+false lethal <= 0.05). The scenarios' default sensor is the OS1-64: range noise 0.01 m, no outliers.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would hide the package.
@@ -24,65 +28,147 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import write_json_atomic  # noqa: E402
-from scenarios import evaluate, load_scenario, scenario_names  # noqa: E402
+from costmap import CostmapParams, build_costmap  # noqa: E402
+from perception import AnalysisParams, TraversabilityAnalyser, write_json_atomic  # noqa: E402
+from scenarios import (  # noqa: E402
+    compute_truth,
+    iter_frames,
+    load_scenario,
+    observed_mask,
+    predicted_lethal,
+    scenario_names,
+    score_maps,
+    surface_seen,
+)
 
 RECALL_MIN, FALSE_MAX = 0.98, 0.05
+VARIANTS = ("off", "on")
+
+
+def _params(pairs: list[str]) -> AnalysisParams:
+    """Default AnalysisParams with ``name=value`` overrides."""
+    types = {f.name: f.type for f in fields(AnalysisParams)}
+    kw = {}
+    for pair in pairs:
+        name, _, value = pair.partition("=")
+        if name not in types:
+            raise SystemExit(f"--set: unknown AnalysisParams field {name!r}")
+        kw[name] = int(value) if types[name] in (int, "int") else float(value)
+    return AnalysisParams(**kw).validate()
+
+
+class _Scenario:
+    """One scenario's grid geometry and truths (per vehicle and pass, computed on first use)."""
+
+    def __init__(self, name: str) -> None:
+        self.sc = sc = load_scenario(name)
+        self.res = sc.truth.resolution_m
+        self.origin = np.asarray(sc.world.origin_m, dtype=np.float64)
+        self.shape = (int(np.ceil(sc.world.size_m[1] / self.res - 1e-9)),
+                      int(np.ceil(sc.world.size_m[0] / self.res - 1e-9)))  # fmt: skip
+        self._truth: dict = {}
+        self._worlds: dict = {}
+
+    def truth(self, vehicle, p: int):
+        key = (vehicle.name, p)
+        if key not in self._truth:
+            if p not in self._worlds:
+                self._worlds[p] = self.sc.build_world(p)
+            self._truth[key] = compute_truth(
+                self._worlds[p], vehicle, origin_xy_m=self.origin, resolution_m=self.res, shape=self.shape,
+                params=self.sc.truth, use_classes=self.sc.eval.classes == "truth",
+            )  # fmt: skip
+        return self._truth[key]
+
+    def score(self, vehicle, frames, params: AnalysisParams):
+        """Final-pass Scores of one vehicle, its analyser and ms per scan."""
+        sc = self.sc
+        analyser = TraversabilityAnalyser(vehicle, replace(params, voxel_m=sc.eval.voxel_m))
+        cm = CostmapParams(resolution_m=self.res)
+        ms, scores = 0.0, None
+        for p in range(len(sc.passes)):
+            for fr in (f for f in frames if f.pass_index == p):
+                ids = fr.scan.labels if sc.eval.classes == "truth" else None
+                t0 = time.perf_counter()
+                analyser.update(fr.scan.points, class_ids=ids, origin=fr.scan.origin)
+                ms += (time.perf_counter() - t0) * 1e3
+            grid = build_costmap(analyser.cloud, vehicle, cm, origin_xy_m=self.origin, shape=self.shape)
+            truth = self.truth(vehicle, p)
+            pts = np.concatenate([f.scan.points for f in frames if f.pass_index <= p])
+            seen = surface_seen(pts, truth.layers["height"], self.origin, self.res,
+                                tolerance_m=sc.eval.surface_tolerance_m)  # fmt: skip
+            layers = grid.layers
+            scores, _, _ = score_maps(
+                dict(truth.layers), pred_lethal=predicted_lethal(grid), observed=observed_mask(grid),
+                pred_t=layers.get("traversability"), pred_slope=layers.get("slope_deg"),
+                pred_gap=layers.get("gap_m"), resolution_m=self.res, tolerance_m=sc.eval.tolerance_m,
+                surface_seen=seen,
+            )  # fmt: skip
+        return scores, analyser, ms / max(len(frames), 1)
+
+
+def _ok(s) -> bool:
+    return not (s.lethal_recall < RECALL_MIN or s.false_lethal_rate > FALSE_MAX)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", nargs="*", default=scenario_names())
     ap.add_argument("--noise", nargs="*", type=float, default=[0.0, 0.01, 0.03], help="range noise sigma, m")
-    ap.add_argument("--outliers", nargs="*", type=float, default=[0.0, 0.01], help="outlier rates")
+    ap.add_argument("--outliers", nargs="*", type=float, default=[0.0, 0.001, 0.01], help="outlier rates")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="AnalysisParams of 'on'")
     ap.add_argument("--json", type=Path, help="write all scores here")
     args = ap.parse_args()
-    print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min)")
-    head = f"{'scenario':<16} {'noise':>6} {'outl.':>6} {'vehicle':<9} {'recall':>7} {'false':>7} {'T MAE':>6} {'slope':>6} {'s':>5}"
-    print(head)
-    rows, failures = [], []
+    on = _params(args.set)
+    variants = {"off": replace(on, support_min_points=0), "on": on}
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min); 'on' = {on}")
+    print(f"{'scenario':<16} {'noise':>5} {'outl.':>6} {'vehicle':<9} {'recall off->on':>15} "
+          f"{'false off->on':>15} {'T MAE off->on':>14} {'held':>6} {'ms/scan':>11}")  # fmt: skip
+    rows = []
     for name in args.scenarios:
-        sc = load_scenario(name)
+        scn = _Scenario(name)
         for noise in args.noise:
             for rate in args.outliers:
-                lidar = replace(sc.rig.lidar, range_noise_m=noise, outlier_rate=rate)
-                t0 = time.perf_counter()
-                rep = evaluate(sc, lidar=lidar)
-                dt = time.perf_counter() - t0
-                for r in rep.results:
-                    s = r.scores
-                    row = {
-                        "scenario": name,
-                        "range_noise_m": noise,
-                        "outlier_rate": rate,
-                        "vehicle": r.vehicle,
-                        **s.to_dict(),
-                    }
-                    rows.append(row)
-                    ok = not (s.lethal_recall < RECALL_MIN or s.false_lethal_rate > FALSE_MAX)
-                    mark = "" if ok else "  <-- misses target"
-                    if not ok:
-                        failures.append(row)
-                    print(
-                        f"{name:<16} {noise:>6.3f} {rate:>6.3f} {r.vehicle:<9} {s.lethal_recall:>7.4f} "
-                        f"{s.false_lethal_rate:>7.4f} {s.t_mae:>6.3f} {s.slope_mae_deg:>6.2f} {dt:>5.0f}{mark}"
-                    )
-    print()
-    for noise in args.noise:
-        for rate in args.outliers:
-            sel = [r for r in rows if r["range_noise_m"] == noise and r["outlier_rate"] == rate]
-            rec = [r["lethal_recall"] for r in sel if np.isfinite(r["lethal_recall"])]
-            fal = [r["false_lethal_rate"] for r in sel if np.isfinite(r["false_lethal_rate"])]
-            print(
-                f"noise {noise * 100:g} cm, outliers {rate * 100:g} %: worst recall {min(rec):.4f}, "
-                f"worst false lethal {max(fal):.4f} over {len(sel)} scenario/vehicle pairs"
-            )
-    print(
-        f"{len(failures)} scenario/vehicle/noise rows miss recall >= {RECALL_MIN} or false lethal <= {FALSE_MAX}"
-    )
+                lidar = replace(scn.sc.rig.lidar, range_noise_m=noise, outlier_rate=rate)
+                frames = list(iter_frames(scn.sc, lidar=lidar, images=False))
+                for vehicle in scn.sc.vehicles:
+                    res = {v: scn.score(vehicle, frames, params) for v, params in variants.items()}
+                    (s0, _, ms0), (s1, ana, ms1) = res["off"], res["on"]
+                    held = int(np.count_nonzero(ana.cloud.layer == 0))
+                    rows.append({"scenario": name, "range_noise_m": noise, "outlier_rate": rate,
+                                 "vehicle": vehicle.name, "held": held, "voxels": len(ana),
+                                 **{f"{v}_{k}": val for v, (s, _, ms) in res.items()
+                                    for k, val in (*s.to_dict().items(), ("ms_per_scan", ms))}})  # fmt: skip
+                    marks = "".join(m for m, s in (("  off misses", s0), ("  ON MISSES", s1)) if not _ok(s))
+                    print(f"{name:<16} {noise:>5.3f} {rate:>6.3f} {vehicle.name:<9} "
+                          f"{s0.lethal_recall:>6.4f}->{s1.lethal_recall:.4f} "
+                          f"{s0.false_lethal_rate:>6.4f}->{s1.false_lethal_rate:.4f} "
+                          f"{s0.t_mae:>6.3f}->{s1.t_mae:.3f} {held:>6d} {ms0:>5.0f}->{ms1:<5.0f}{marks}", flush=True)  # fmt: skip
+    print("\nworst over the vehicles of each scenario: recall / false lethal, off -> on")
+    cells = [(n, r) for n in args.noise for r in args.outliers]
+    print(f"{'scenario':<16} " + " ".join(f"{f'{n * 100:g} cm/{r * 100:g} %':>23}" for n, r in cells))
+    for name in args.scenarios:
+        line = []
+        for noise, rate in cells:
+            sel = [
+                r
+                for r in rows
+                if r["scenario"] == name and r["range_noise_m"] == noise and r["outlier_rate"] == rate
+            ]
+            w = {v: (min(r[f"{v}_lethal_recall"] for r in sel), max(r[f"{v}_false_lethal_rate"] for r in sel))
+                 for v in VARIANTS}  # fmt: skip
+            line.append(f"{w['off'][0]:.3f}/{w['off'][1]:.3f}->{w['on'][0]:.3f}/{w['on'][1]:.3f}"
+                        + ("*" if w["on"][0] < RECALL_MIN or w["on"][1] > FALSE_MAX else " "))  # fmt: skip
+        print(f"{name:<16} " + " ".join(f"{c:>23}" for c in line))
+    print("* : stage on misses recall >= 0.98 or false lethal <= 0.05 for some vehicle")
+    for v in VARIANTS:
+        bad = [
+            r for r in rows if r[f"{v}_lethal_recall"] < RECALL_MIN or r[f"{v}_false_lethal_rate"] > FALSE_MAX
+        ]
+        print(f"stage {v}: {len(bad)} of {len(rows)} scenario/vehicle/noise rows miss a target")
     print(f"load average at end: {os.getloadavg()[0]:.2f} (1 min)")
     if args.json:
-        write_json_atomic(args.json, {"rows": rows})
+        write_json_atomic(args.json, {"on": repr(on), "rows": rows})
 
 
 if __name__ == "__main__":

@@ -14,7 +14,17 @@ Medians over ``--repeats`` (>= 5) runs, in milliseconds, per stage and in total;
 (``time.process_time``) beside wall time, because this machine is shared. Targets: full <= 100 ms,
 same <= 0.2 x full, 50th <= 1.5 x first.
 
-Usage: ``python bench/perception.py [--repeats 5] [--scans marv tradr tradr_2022] [--jitter 0.02] [--step 0]``
+``--moving SCENARIO``: a physically moving sensor: 50 simulated scans (the scenario's OS1-64, its
+noise) taken every ``--move-step`` m along the scenario's path in its static world, each fused with
+its sensor origin; reports the 1st and the 50th update, the database size and what the 50th update
+measured (new, same, changed voxels, analysed points).
+
+``--real``: the robustness stage on every monoforce scan: voxels held back (by range), and the
+lethal share (T = 0) of the assessed surface points with the stage off and on, after one scan and
+after the 50-scan jittered sequence (re-scans confirm what one scan could not).
+
+Usage: ``python bench/perception.py [--repeats 5] [--scans marv tradr tradr_2022] [--jitter 0.02] [--step 0]
+[--moving forest_trail] [--move-step 0.2] [--real]``
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ import argparse
 import os
 import sys
 import time
+from itertools import pairwise
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would hide the package.
@@ -84,7 +95,7 @@ def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: i
         first.append(rows[0])
         last.append(rows[-1])
         tail.append(_median(rows[-10:]))
-        db = len(ana)
+        db, held = len(ana), ana.update(np.zeros((0, 3))).stats.unconfirmed
     mf, ms, m1, mn, mt = (_median(x) for x in (full, same, first, last, tail))
     print(_line("full", mf))
     print(_line("same", ms))
@@ -95,9 +106,94 @@ def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: i
         f"  -> full {mf['total']:.1f} ms (target <= 100: {'met' if mf['total'] <= 100 else 'NOT met'}); "
         f"same/full {ms['total'] / mf['total']:.3f} (<= 0.2: {'met' if ms['total'] <= 0.2 * mf['total'] else 'NOT met'}); "
         f"#{n_seq}/#1 {mn['total'] / m1['total']:.2f} (<= 1.5: {'met' if mn['total'] <= 1.5 * m1['total'] else 'NOT met'}); "
-        f"database after the sequence {db} voxels"
+        f"database after the sequence {db} voxels ({held} held back)"
     )
     return mf, ms, m1, mn
+
+
+def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: AnalysisParams) -> None:
+    """50 scans of a sensor moving through a static simulated world (the scenario's first pass)."""
+    from dataclasses import replace
+
+    from scenarios import iter_frames, load_scenario
+
+    sc = load_scenario(name)
+    tr = sc.passes[0].trajectory
+    way = np.asarray(tr.waypoints_m, dtype=np.float64)
+    length = float(np.hypot(*np.diff(way, axis=0).T).sum())
+    step_m = min(step_m, length / (n_seq - 1))
+    moved = replace(sc, passes=(replace(sc.passes[0], trajectory=replace(tr, spacing_m=step_m)),))
+    frames = list(iter_frames(moved, images=False))[:n_seq]
+    print(f"moving sensor in {name}: {len(frames)} scans, {step_m:.2f} m apart "
+          f"({np.mean([len(f.scan) for f in frames]):.0f} points each), {sc.rig.lidar.name}")  # fmt: skip
+    for label, p in (("stage on", params), ("stage off", replace(params, support_min_points=0))):
+        first, last, tail, dbs, held, last_stats = [], [], [], [], [], None
+        for _ in range(repeats):
+            ana = TraversabilityAnalyser("tall", p)
+            rows = []
+            for fr in frames:
+                c0 = time.process_time()
+                res = ana.update(fr.scan.points, class_ids=fr.scan.labels, origin=fr.scan.origin)
+                row = dict(res.stats.timings_ms, total=res.stats.total_ms, cpu=(time.process_time() - c0) * 1e3,
+                           analysed=res.stats.analysed)  # fmt: skip
+                rows.append(row)
+                last_stats = res.stats
+            first.append(rows[0])
+            last.append(rows[-1])
+            tail.append(_median(rows[-10:]))
+            dbs.append(len(ana))
+            held.append(last_stats.unconfirmed)
+        m1, mn, mt = _median(first), _median(last), _median(tail)
+        print(f" {label}:")
+        print(_line("seq #1", m1))
+        print(_line(f"seq #{len(frames)}", mn))
+        print(_line("seq 41-50", mt))
+        st = last_stats
+        print(f"  -> #{len(frames)}/#1 {mn['total'] / m1['total']:.2f} (cpu {mn['cpu'] / m1['cpu']:.2f}); database "
+              f"{dbs[-1]} voxels ({held[-1]} held back) after {len(frames)} scans; the last scan: {st.voxels} voxels, "
+              f"{st.new} new, {st.same} same, {st.changed} changed, {st.confirmed} confirmed, {st.analysed} analysed")  # fmt: skip
+
+
+def bench_real(params: AnalysisParams, n_seq: int, jitter_m: float) -> None:
+    """Held-back voxels and the lethal share on every monoforce scan, stage off and on."""
+    from dataclasses import replace
+
+    bins = (0.0, 5.0, 10.0, 20.0, np.inf)
+    print(f"robustness stage on the monoforce scans (vehicle tall; range bins {bins[:-1]} m; sequence: "
+          f"{n_seq} scans jittered {jitter_m} m)")  # fmt: skip
+    for path in sorted(DATA.glob("*/clouds/*.npz")):
+        pts = read_cloud(path)
+        line = []
+        for label, p in (("off", replace(params, support_min_points=0)), ("on", params)):
+            ana = TraversabilityAnalyser("tall", p)
+            ana.update(pts)
+            c = ana.cloud
+            t = c.traversability[c.surface & np.isfinite(c.traversability)]
+            lethal1 = float(np.mean(t == 0)) if len(t) else float("nan")
+            held = c.layer == 0
+            rng_m = np.linalg.norm(c.xyz, axis=1)  # the clouds are in the sensor frame
+            by_range = [held[(rng_m >= a) & (rng_m < b)].mean() * 100 for a, b in pairwise(bins)]
+            rs = np.random.default_rng(0)
+            for _ in range(n_seq - 1):
+                ana.update(pts + rs.normal(0.0, jitter_m, 3))
+            c = ana.cloud
+            t = c.traversability[c.surface & np.isfinite(c.traversability)]
+            line.append(
+                (
+                    label,
+                    len(held),
+                    int(held.sum()),
+                    by_range,
+                    lethal1,
+                    float(np.mean(t == 0)),
+                    int((c.layer == 0).sum()),
+                    len(c),
+                )
+            )
+        (_, n, _, _, l_off, ls_off, _, _), (_, _, h, br, l_on, ls_on, hs, ns) = line
+        print(f"  {path.parts[-3]:<11} {n:6d} voxels, held back {h:5d} ({100 * h / n:4.1f} %; by range "
+              + " / ".join(f"{x:.1f}" for x in br) + f" %); lethal share off {100 * l_off:.1f} % -> on {100 * l_on:.1f} %"
+              f" | after {n_seq} scans: held {hs} of {ns} ({100 * hs / ns:.1f} %), lethal off {100 * ls_off:.1f} % -> on {100 * ls_on:.1f} %")  # fmt: skip
 
 
 def _best_of(fn, repeats: int) -> float:
@@ -192,6 +288,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--sequence", type=int, default=50, help="scans in the sequence (50)")
     ap.add_argument("--slope-methods", action="store_true", help="also compare the slope methods")
     ap.add_argument("--change-rates", action="store_true", help="also measure false change rates")
+    ap.add_argument("--moving", metavar="SCENARIO", help="also a sensor moving through a simulated world")
+    ap.add_argument("--move-step", type=float, default=0.2, help="distance between the moving scans, m (0.2)")
+    ap.add_argument("--real", action="store_true", help="also the robustness stage on every monoforce scan")
+    ap.add_argument("--no-scans", action="store_true", help="skip the issue-2 runs on --scans")
     args = ap.parse_args(argv)
     if args.repeats < 5:
         ap.error("--repeats must be >= 5")
@@ -201,7 +301,11 @@ def main(argv: list[str] | None = None) -> None:
         bench_slope_methods(args.scans[0], args.repeats, params)
     if args.change_rates:
         bench_change_rates(args.scans[0], params)
-    for name in args.scans:
+    if args.real:
+        bench_real(params, args.sequence, args.jitter)
+    if args.moving:
+        bench_moving(args.moving, args.repeats, args.move_step, args.sequence, params)
+    for name in [] if args.no_scans else args.scans:
         bench_scan(name, args.repeats, args.step, args.jitter, args.sequence, params)
     print(f"load average {os.getloadavg()[0]:.2f}")
 

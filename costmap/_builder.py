@@ -249,7 +249,7 @@ class CostmapBuilder:
         self._layers.update(compose(self._layers, self.vehicle, self.params))
         self._index_stale = True  # sorted on the first incremental update (one-shot builds never need it)
         self._ready = True
-        counted = int(self._layers["count"].sum())
+        outside = n - int(np.count_nonzero(inside))
         if before is None:
             changed = np.ones((h, w), bool)
         else:
@@ -261,7 +261,7 @@ class CostmapBuilder:
             changed,
             int(np.count_nonzero(self._layers["count"])),
             points_changed,
-            n - counted,
+            outside,
             True,
             grew,
         )

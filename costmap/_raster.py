@@ -10,7 +10,9 @@ roughness          max over surface points
 gap_m              min over all points with a free height (the lowest overhang governs)
 class_id           most frequent class of the surface points with a known class; ties go to the
                    smaller id; -1 when none
-count              all points in the cell (surface and overhead)
+count              points in the cell (surface and overhead), without the held-back ones
+                   (layer 0: no scan confirmed them, see docs/method.md), so an outlier-only
+                   cell stays unobserved
 last_seen          max scan index, -1 never
 =================  =====================================================================
 """
@@ -104,7 +106,8 @@ def accumulate(
         np.maximum.at(flat[name], on, np.fmax(pick(getattr(cloud, name))[surface], -_INF))
     np.minimum.at(flat["gap_m"], cells, np.fmin(pick(cloud.gap_m), _INF))
     np.maximum.at(flat["last_seen"], cells, pick(cloud.last_seen))
-    np.add.at(flat["count"], cells, np.int32(1))  # (a Python 1 takes numpy's slow path)
+    confirmed = pick(cloud.layer) != 0
+    np.add.at(flat["count"], cells[confirmed], np.int32(1))  # (a Python 1 takes numpy's slow path)
     with np.errstate(invalid="ignore"):  # the "none" sentinels back to NaN: x + (x - x) is x for a
         for name in ("traversability", "gap_m", *_SURFACE_MAX):  # finite x and NaN for +-inf,
             if target is None:  # 10x faster than a[np.isinf(a)] = np.nan

@@ -42,6 +42,7 @@ from ._segmentation import (
     segment_file,
     shipped_model_path,
 )
+from ._support import UNCONFIRMED_LAYER
 from ._vehicle import DRIVES, Vehicle, load_vehicle, preset_names, vehicle_from_mapping
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "FIELDS",
     "MODEL_FORMAT",
     "NUM_CLASSES",
+    "UNCONFIRMED_LAYER",
     "UNKNOWN_CLASS",
     "AnalyseOptions",
     "AnalysedCloud",

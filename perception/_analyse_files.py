@@ -226,7 +226,7 @@ def analyse_frames(
             raise InputError(f"{frame.source}: scan is in frame {frame.frame_id!r} but the first one is in "
                              f"{frame_id!r}; give poses for every scan or for none")  # fmt: skip
         frame_id = frame.frame_id
-        result = analyser.update(frame.points)
+        result = analyser.update(frame.points, origin=frame.T_world_from_sensor[:3, 3])
         relabelled, seg_ms, label_ms = 0, 0.0, 0.0
         if frame.images:
             if timed is None:

@@ -1,9 +1,11 @@
 """The incremental traversability analyser: one persistent analysed cloud, updated scan by scan.
 
-Per update: validate, voxelise and fuse the scan (new / old / same / changed voxels), fuse class
-votes, then re-analyse what the new and changed voxels affect (``_region.py``: layers of their
-columns, edges and steps where the max-height image changed, slopes where a neighbourhood changed,
-T where any input changed). Everything else keeps its values; the same scan twice analyses nothing.
+Per update: validate, voxelise and fuse the scan (new / old / same / changed voxels), confirm the
+voxels the scan supports (the robustness stage, ``_support.py``: voxels no scan has confirmed stay
+in the database, held back from the analysis), fuse class votes, then re-analyse what the new,
+changed and newly confirmed voxels affect (``_region.py``: layers of their columns, edges and steps
+where the max-height image changed, slopes where a neighbourhood changed, T where any input
+changed). Everything else keeps its values; the same scan twice analyses nothing.
 ``docs/method.md`` gives every rule and its reason.
 """
 
@@ -22,6 +24,7 @@ from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._slope import disc_offsets
 from ._store import VoxelStore
+from ._support import UNCONFIRMED_LAYER, near_columns, scan_confirmed, support_radius_px
 from ._vehicle import Vehicle, load_vehicle
 
 __all__ = ["TraversabilityAnalyser"]
@@ -73,7 +76,9 @@ class TraversabilityAnalyser:
     Notes
     -----
     Database indices are stable: new voxels are appended, changed ones keep their index. After each
-    update, ``updated`` is True exactly for the points that update (re)analysed.
+    update, ``updated`` is True exactly for the points that update (re)analysed. Voxels that no scan
+    has confirmed (``AnalysisParams.support_min_points``) are kept but not analysed: ``layer`` 0,
+    ``surface`` False, T, slope, roughness, step and free height NaN, until a scan confirms them.
 
     Examples
     --------
@@ -96,6 +101,7 @@ class TraversabilityAnalyser:
         self._prev_updated = _EMPTY
         self._g_table = self.vehicle.ground_factor_table()
         self._disc = disc_offsets(self.params.slope_radius_m / self.params.voxel_m)
+        self._held = 0  # database voxels not confirmed yet
 
     def __len__(self) -> int:
         return self._store.n
@@ -127,6 +133,20 @@ class TraversabilityAnalyser:
         return arr.astype(np.float64, copy=False)
 
     @staticmethod
+    def _check_origin(origin: np.ndarray | None) -> np.ndarray:
+        if origin is None:
+            return np.zeros(3)
+        o = np.asarray(origin)
+        if o.shape != (3,) or not (np.issubdtype(o.dtype, np.floating) or np.issubdtype(o.dtype, np.integer)):
+            raise InputError(
+                f"origin must be the sensor position, a (3,) array of x, y, z, got shape {o.shape}"
+            )
+        o = o.astype(np.float64)
+        if not np.isfinite(o).all():
+            raise InputError(f"origin must be finite, got {o.tolist()}")
+        return o
+
+    @staticmethod
     def _check_classes(class_ids: np.ndarray, n: int, name: str = "class_ids") -> np.ndarray:
         ids = np.asarray(class_ids)
         if ids.shape != (n,):
@@ -140,7 +160,9 @@ class TraversabilityAnalyser:
 
     # -- the update -----------------------------------------------------------------------------
 
-    def update(self, points: np.ndarray, *, class_ids: np.ndarray | None = None) -> UpdateResult:
+    def update(
+        self, points: np.ndarray, *, class_ids: np.ndarray | None = None, origin: np.ndarray | None = None
+    ) -> UpdateResult:
         """Fuse one scan and re-analyse what it changed.
 
         Parameters
@@ -150,6 +172,11 @@ class TraversabilityAnalyser:
             is a valid no-op (it only clears the ``updated`` flags).
         class_ids : (N,) int ndarray, optional
             RUGD class per point (-1 unknown), e.g. from a simulator; counted as votes of the voxels.
+        origin : (3,) float ndarray, m, world frame, optional
+            The sensor's position during the scan; the robustness stage widens a voxel's support
+            ball with its range from here. Default ``(0, 0, 0)``: right for a scan in its sensor's
+            frame; a scan in a world frame should pass it (a wrong origin only weakens the stage:
+            most wrong ranges are larger, and larger balls hold back fewer points).
 
         Returns
         -------
@@ -158,11 +185,13 @@ class TraversabilityAnalyser:
         Raises
         ------
         InputError
-            Wrong shape or dtype of ``points`` or ``class_ids``, points beyond the grid's range.
+            Wrong shape or dtype of ``points``, ``class_ids`` or ``origin``, points beyond the
+            grid's range.
         """
         clock = _Clock()
         pts = self._check_points(points)
         ids = None if class_ids is None else self._check_classes(class_ids, len(pts))
+        org = self._check_origin(origin)
         finite = _finite_rows(pts)
         n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite))
         if n_drop:
@@ -179,8 +208,14 @@ class TraversabilityAnalyser:
         self._prev_updated = _EMPTY
         fu = fuse(s, vox, self.params.change_threshold_m)
         s.last_seen[fu.index] = scan_index
-        dirty = np.concatenate([fu.changed, fu.new])  # both sorted; new rows come after all others
         clock.lap("fuse")
+
+        confirmed = self._confirm(fu, vox, org)
+        dirty = np.concatenate([fu.changed, fu.new])  # both sorted; new rows come after all others
+        dirty = dirty[s.confirmed[dirty]]  # held-back voxels are not analysed
+        if len(confirmed):
+            dirty = np.union1d(dirty, confirmed)
+        clock.lap("support")
 
         relabelled = self._fuse_classes(fu, vox, ids)
         clock.lap("classes")
@@ -212,8 +247,58 @@ class TraversabilityAnalyser:
             database=s.n,
             timings_ms=clock.ms,
             total_ms=clock.total(),
+            confirmed=len(confirmed),
+            unconfirmed=self._held,
         )
-        return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed))
+        return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
+
+    def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
+        """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).
+
+        New voxels are tested and confirmed or held back. A held-back voxel the scan measured again
+        is tested again when the scan brings new evidence within ``support_radius_max_m`` (in
+        columns along x and y): a new or changed voxel, or a voxel with more points than any earlier
+        scan put into it; those it confirms are returned (sorted) and analysed like new voxels.
+        Confirmation is never withdrawn; a scan that repeats earlier ones brings no evidence, so
+        it tests and changes nothing.
+        """
+        s, p = self._store, self.params
+        rows = fu.index
+        if p.support_min_points == 0:
+            s.confirmed[fu.new] = True
+            return _EMPTY
+        before = s.max_points[rows]
+        s.max_points[rows] = np.maximum(before, vox.counts)
+        held = ~s.confirmed[rows]  # new voxels start held back
+        first_new = s.n - len(fu.new)
+        is_new = rows >= first_new
+        again = held & ~is_new
+        if again.any():
+            evidence = np.flatnonzero(is_new | fu.moved | (vox.counts > before))
+            reach = max(1, int(np.floor(p.support_radius_max_m / p.voxel_m + 1e-9)))
+            cand = np.flatnonzero(again)
+            again[cand] = near_columns(vox.keys, evidence, cand, reach)
+        query = np.flatnonzero((held & is_new) | again)
+        if len(query) == 0:
+            return _EMPTY
+        d = vox.means[query] - origin
+        radius = support_radius_px(
+            np.sqrt(np.einsum("ij,ij->i", d, d)),
+            voxel_m=p.voxel_m,
+            radius_m=p.support_radius_m,
+            radius_per_m=p.support_radius_per_m,
+            radius_max_m=p.support_radius_max_m,
+            near_m=p.support_near_m,
+        )
+        ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
+        qrows = rows[query]
+        s.confirmed[qrows[ok]] = True
+        held_new = qrows[~ok & (qrows >= first_new)]
+        s.layer[held_new] = UNCONFIRMED_LAYER
+        s.surface[held_new] = False
+        confirmed = np.sort(qrows[ok & (qrows < first_new)])
+        self._held += len(held_new) - len(confirmed)
+        return confirmed
 
     def add_class_votes(
         self, indices: np.ndarray, class_ids: np.ndarray, weights: np.ndarray | None = None

@@ -38,7 +38,7 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
     ),
     "layer": (
         np.dtype(np.int8),
-        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max",
+        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max; 0 held back (no scan confirmed it)",
     ),
     "surface": (np.dtype(np.bool_), "True for the driving surface (assessed); False for overhead points"),
     "gap_m": (np.dtype(np.float32), "free height of the column above the ground surface, m; NaN where none"),

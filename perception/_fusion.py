@@ -132,7 +132,8 @@ def voxelise(points: np.ndarray, voxel_m: float, *, inverse: bool = True) -> Vox
     for c in range(3):
         means[:, c] = np.bincount(inv, weights=points[:, c], minlength=m) / counts
     rep = order[starts]
-    keys = pack_keys(np.stack([a[rep] for a in ijk], axis=1))
+    i, j, k = (np.take(a, rep) + KEY_OFFSET for a in ijk)  # pack_keys without an (M, 3) stack
+    keys = (i << (2 * KEY_BITS)) | (j << KEY_BITS) | k
     return VoxelScan(keys, means, counts, inv if inverse else np.zeros(0, dtype=np.int64))
 
 
@@ -168,6 +169,8 @@ class FusionResult:
         Database indices of the *same* voxels, in the scan's key order (not sorted).
     old : int
         Number of database voxels this scan did not measure.
+    moved : (M,) bool ndarray
+        Per scan voxel: True for the *changed* ones.
     """
 
     index: np.ndarray
@@ -175,6 +178,7 @@ class FusionResult:
     same: np.ndarray
     changed: np.ndarray
     old: int
+    moved: np.ndarray
 
 
 def fuse(store, scan: VoxelScan, change_threshold_m: float) -> FusionResult:
@@ -196,10 +200,13 @@ def fuse(store, scan: VoxelScan, change_threshold_m: float) -> FusionResult:
     changed = prow[moved]
     store.xyz[changed] = scan.means[present[moved]]
     same = prow[~moved]
+    moved_mask = np.zeros(len(rows), dtype=bool)
+    moved_mask[present[moved]] = True
     return FusionResult(
         index=rows,
         new=new,
         same=same,
         changed=np.sort(changed),
         old=n_before - len(present),
+        moved=moved_mask,
     )

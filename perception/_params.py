@@ -56,6 +56,24 @@ class AnalysisParams:
     hole_fill_m : float
         Unknown pixels of the max-height image within this distance of known ones are filled by a
         normalised box average, for the gradients only (never as edges, never as step samples), m.
+    support_min_points : int
+        Robustness stage (beyond the paper, ``perception/_support.py``): fewest other points of one
+        scan within a voxel's support ball for that scan to confirm the voxel. Voxels no scan has
+        confirmed stay in the database but are held back from the analysis (``layer`` 0). 0 turns
+        the stage off (every voxel confirmed).
+    support_radius_m : float
+        Support radius at short range, m. The radius at range r is
+        ``max(support_radius_m, support_radius_per_m * r)``, in whole voxels (at least one).
+    support_radius_per_m : float
+        Growth of the support radius with the range from the sensor origin, m per m (the beams
+        spread: an Ouster's 1024 azimuth steps are 0.006 m apart per metre of range).
+    support_radius_max_m : float
+        Largest support radius, m (at most 32 voxels); also how far (in columns) new evidence in a
+        scan makes it test a held-back voxel again.
+    support_near_m : float
+        Within this range of the sensor origin only a voxel's own points count (its support ball
+        is the voxel alone): spurious returns crowd around the sensor, real surfaces there are
+        densely sampled, m.
     """
 
     voxel_m: float = 0.1
@@ -69,6 +87,11 @@ class AnalysisParams:
     edge_high_m: float = 0.05
     edge_min_step_m: float = 0.03
     hole_fill_m: float = 0.1
+    support_min_points: int = 3
+    support_radius_m: float = 0.1
+    support_radius_per_m: float = 0.05
+    support_radius_max_m: float = 0.8
+    support_near_m: float = 1.0
 
     def validate(self) -> AnalysisParams:
         """Check every field; return ``self``.
@@ -86,7 +109,13 @@ class AnalysisParams:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ConfigError(f"analysis parameter '{name}' must be > 0, got {getattr(self, name)!r}")
-        for name in ("min_spread_m", "edge_min_step_m", "hole_fill_m"):
+        for name in (
+            "min_spread_m",
+            "edge_min_step_m",
+            "hole_fill_m",
+            "support_radius_per_m",
+            "support_near_m",
+        ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
         if not isinstance(self.min_neighbours, int) or self.min_neighbours < 3:
@@ -102,6 +131,21 @@ class AnalysisParams:
             raise ConfigError(
                 f"analysis parameter 'edge_high_m' must be <= 30 voxels ({30 * self.voxel_m:g} m), "
                 f"got {self.edge_high_m!r}"
+            )
+        if not isinstance(self.support_min_points, int) or self.support_min_points < 0:
+            raise ConfigError(
+                "analysis parameter 'support_min_points' must be an integer >= 0 (0: no robustness stage), "
+                f"got {self.support_min_points!r}"
+            )
+        if not 0 < self.support_radius_m <= self.support_radius_max_m:
+            raise ConfigError(
+                "analysis parameter 'support_radius_m' must be in (0, support_radius_max_m = "
+                f"{self.support_radius_max_m!r}], got {self.support_radius_m!r}"
+            )
+        if self.support_radius_max_m > 32 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'support_radius_max_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
+                f"got {self.support_radius_max_m!r}"
             )
         if self.voxel_m < 0.01:
             raise ConfigError(f"analysis parameter 'voxel_m' must be >= 0.01 m, got {self.voxel_m!r}")

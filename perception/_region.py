@@ -12,6 +12,8 @@ Sources and what depends on them (``docs/method.md``, "Which points are re-analy
 
 All work is on a window of columns around the dirty ones: a dense image for edges, per-row arrays
 in key order (by pixel, bottom-up) for the rest. Nothing outside the window is read or written.
+Voxels no scan has confirmed (``_support.py``) are left out of the window: held back, they take no
+part in layers, images, steps or slopes (a voxel that becomes confirmed is a dirty row).
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ def analyse_region(
     store : VoxelStore
         The database, updated in place.
     dirty : (D,) int64 ndarray
-        Rows of the new and changed voxels, sorted, non-empty.
+        Rows of the new, changed and newly confirmed voxels, sorted, non-empty; all confirmed.
     vehicle, params
         Vehicle limits and analysis settings.
     disc : (K, 2) int64 ndarray
@@ -89,7 +91,7 @@ def analyse_region(
     rows = s.rows_in_rect(i0, i1, j0, j1)  # key order: by pixel, bottom-up within a pixel
     wi, wj, wk = unpack_keys(s.keys[rows])
     pix = (wi - i0) * b + (wj - j0)
-    keep = near[pix]
+    keep = near[pix] & s.confirmed[rows]
     rows, pix, wk = rows[keep], pix[keep], wk[keep]
     dirty_pix = dirty_img.ravel().astype(bool)
     in_dirty = dirty_pix[pix]

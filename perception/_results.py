@@ -9,7 +9,7 @@ import numpy as np
 __all__ = ["STAGES", "ScanStats", "UpdateResult"]
 
 #: Timed stages of an update, in order (keys of :attr:`ScanStats.timings_ms`).
-STAGES = ("validate", "voxelise", "fuse", "classes", "layers", "edges", "slope", "assess", "write")
+STAGES = ("validate", "voxelise", "fuse", "support", "classes", "layers", "edges", "slope", "assess", "write")
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,11 @@ class ScanStats:
         Milliseconds per stage (:data:`STAGES`).
     total_ms : float
         Milliseconds of the whole update.
+    confirmed : int
+        Database voxels held back before that this scan confirmed (the robustness stage,
+        ``AnalysisParams.support_min_points``); they are analysed now like new voxels.
+    unconfirmed : int
+        Database voxels held back after the update (no scan has confirmed them yet; ``layer`` 0).
     """
 
     scan_index: int
@@ -52,6 +57,8 @@ class ScanStats:
     database: int
     timings_ms: dict[str, float] = field(default_factory=dict)
     total_ms: float = 0.0
+    confirmed: int = 0
+    unconfirmed: int = 0
 
     def to_dict(self) -> dict[str, object]:
         """A JSON-ready dict (the ``--stats`` entry of one scan)."""
@@ -78,6 +85,9 @@ class UpdateResult:
     bbox_xy_m : (4,) float64 ndarray or None
         ``(x_min, y_min, x_max, y_max)`` of the voxel columns holding analysed points, m (the
         region a cost grid must refresh); None when nothing was analysed.
+    confirmed : (K,) int64 ndarray
+        Database indices held back before that this update confirmed (sorted); they and the
+        points that depend on them are in ``analysed``.
     """
 
     stats: ScanStats
@@ -85,3 +95,4 @@ class UpdateResult:
     new: np.ndarray
     changed: np.ndarray
     bbox_xy_m: np.ndarray | None = None
+    confirmed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))

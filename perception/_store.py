@@ -33,11 +33,15 @@ _INIT = {
 # Internal per-row state: the column's max-height and step at the row's last analysis (NaN: never),
 # so that an update can tell which image pixels and steps really changed.
 _EXTRA = {"col_height": np.nan, "col_step": np.nan}
+# Internal per-row state of the robustness stage (``_support.py``): whether some scan confirmed the
+# voxel (set on append), and the most points one scan has put into it.
+_FLAGS = {"confirmed": (np.bool_, False), "max_points": (np.int32, 0)}
 
 
 class VoxelStore:
-    """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, class votes and
-    the column state of the last analysis (``col_height``, ``col_step``)."""
+    """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, class votes, the
+    column state of the last analysis (``col_height``, ``col_step``) and the state of the
+    robustness stage (``confirmed``, ``max_points``)."""
 
     def __init__(self, capacity: int = 1 << 17) -> None:
         self.n = 0
@@ -49,6 +53,8 @@ class VoxelStore:
                 setattr(self, name, np.full(capacity, _INIT[name], dtype=dtype))
         for name, init in _EXTRA.items():
             setattr(self, name, np.full(capacity, init, dtype=np.float32))
+        for name, (dtype, init) in _FLAGS.items():
+            setattr(self, name, np.full(capacity, init, dtype=dtype))
         self.votes: np.ndarray | None = None  # (capacity, NUM_CLASSES) float32, made on first use
         self._sorted_keys = np.zeros(0, dtype=np.int64)
         self._sorted_rows = np.zeros(0, dtype=np.int64)
@@ -61,9 +67,10 @@ class VoxelStore:
             cap *= 2
         if cap == self._cap:
             return
-        for name in ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_EXTRA):
+        for name in ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_EXTRA, *_FLAGS):
             old = getattr(self, name)
-            init = 0 if name in ("keys", "xyz") else {**_INIT, **_EXTRA}[name]
+            flags = {k: init for k, (_, init) in _FLAGS.items()}
+            init = 0 if name in ("keys", "xyz") else {**_INIT, **_EXTRA, **flags}[name]
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)

@@ -23,7 +23,7 @@ from ._regress import TOLERANCES, RegressionReport, Tolerance, compare_reports, 
 from ._run import LABEL_SOURCES, RunParams, RunResult, run_scenario, simulate_frames
 from ._safety import PathSafety, path_safety
 from ._scenario import Scenario, load_scenario, scenario_names
-from ._score import Scores, score_grids, score_maps, surface_seen
+from ._score import Scores, observed_mask, predicted_lethal, score_grids, score_maps, surface_seen
 from ._simulate import Frame, SimulationResult, iter_frames, simulate
 from ._study import BACKENDS, StudyResult, StudyTask, run_study
 from ._training import random_world, render_training_views
@@ -63,7 +63,9 @@ __all__ = [
     "evaluate",
     "iter_frames",
     "load_scenario",
+    "observed_mask",
     "path_safety",
+    "predicted_lethal",
     "print_report",
     "print_run_summary",
     "random_world",

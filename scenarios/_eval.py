@@ -142,7 +142,11 @@ def _eval_vehicle(
     for p in range(len(sc.passes)):
         for fr in (f for f in frames if f.pass_index == p):
             t0 = time.perf_counter()
-            analyser.update(fr.scan.points, class_ids=fr.scan.labels if classes == "truth" else None)
+            analyser.update(
+                fr.scan.points,
+                class_ids=fr.scan.labels if classes == "truth" else None,
+                origin=fr.scan.origin,
+            )
             ms += (time.perf_counter() - t0) * 1e3
             points += len(fr.scan)
         grid = build_costmap(analyser.cloud, vehicle, cm_params, origin_xy_m=origin, shape=shape)

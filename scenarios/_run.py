@@ -342,7 +342,9 @@ def _run(
     for i, fr in enumerate(source):
         t_sim += time.perf_counter() - t
         t = time.perf_counter()
-        analyser.update(fr.scan.points, class_ids=fr.scan.labels if p.labels == "truth" else None)
+        analyser.update(
+            fr.scan.points, class_ids=fr.scan.labels if p.labels == "truth" else None, origin=fr.scan.origin
+        )
         if segmenter is not None:
             if not fr.images and sc.rig.cameras and frames is not None and i == 0:
                 raise InputError("run_scenario: labels 'model' needs frames simulated with images")

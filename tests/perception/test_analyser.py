@@ -150,6 +150,13 @@ def test_cloud_is_a_snapshot():
         ({"edge_low_m": 0.1, "edge_high_m": 0.05}, "edge_low_m"),
         ({"hole_fill_m": -0.1}, "hole_fill_m"),
         ({"gap_min_m": "1"}, "gap_min_m"),
+        ({"support_min_points": -1}, "support_min_points"),
+        ({"support_min_points": 2.5}, "support_min_points"),
+        ({"support_radius_m": 0.0}, "support_radius_m"),
+        ({"support_radius_m": 1.0}, "support_radius_m"),  # above support_radius_max_m
+        ({"support_radius_max_m": 3.3}, "support_radius_max_m"),  # > 32 voxels
+        ({"support_radius_per_m": -0.01}, "support_radius_per_m"),
+        ({"support_near_m": float("inf")}, "support_near_m"),
     ],
 )
 def test_params_validate_names_the_field(kw, key):

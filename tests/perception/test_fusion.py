@@ -145,22 +145,44 @@ def _keyed(cloud):
 
 @settings(max_examples=8, deadline=None)
 @given(
-    st.lists(st.tuples(st.floats(0.3, 4.5), st.floats(0.3, 4.5), st.floats(0.1, 0.6)), min_size=2, max_size=4)
+    st.lists(
+        st.tuples(st.floats(0.3, 4.5), st.floats(0.3, 4.5), st.floats(0.1, 0.6)), min_size=2, max_size=4
+    ),
+    st.booleans(),
+    st.integers(0, 2**31 - 1),
 )
-def test_incremental_updates_equal_one_analysis_of_the_final_database(boxes):
-    """The PUS rule is complete: re-analysing only what changed gives what analysing it all gives."""
-    ana = TraversabilityAnalyser("tall")
+def test_incremental_updates_equal_one_analysis_of_the_final_database(boxes, stage, seed):
+    """The PUS rule is complete: re-analysing only what changed gives what analysing it all gives.
+
+    With the robustness stage on, every scan also carries lone returns in the air (held back, some
+    of them later confirmed by a neighbour from another scan): the confirmed voxels of the final
+    database, analysed at once without the stage, give the same values, and the held-back ones
+    carry none.
+    """
+    rng = np.random.default_rng(seed)
+    ana = TraversabilityAnalyser("tall", AnalysisParams(support_min_points=3 if stage else 0))
+    around = np.array([[0, 0, 0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
+    lone = np.zeros((0, 3))
     for k, (x0, y0, h) in enumerate(boxes):
         # off the voxel boundaries: a mean of points on a boundary may round into the next voxel
         x0, y0, h = x0 + 0.00123, y0 + 0.00123, h + 0.00123
         ground = ground_without(0, 6 + k, 0, 6, [(x0, x0 + 0.5, y0, y0 + 0.5)])
         ground[:, 2] += 0.05 * np.sin(ground[:, 0])
-        ana.update(np.concatenate([ground, box(x0, x0 + 0.5, y0, y0 + 0.5, 0.0, h)]))
+        scan = [ground, box(x0, x0 + 0.5, y0, y0 + 0.5, 0.0, h)]
+        if stage:  # lone returns; one of the previous scan's seen again with four beside it
+            again = (lone[:1] + around) if len(lone) else lone
+            lone = np.floor(rng.uniform([0, 0, 3], [60, 60, 12], (12, 3))) * 0.1 + 0.05
+            scan += [lone, again]
+        ana.update(np.concatenate(scan), origin=np.array([3.0, 3.0, 4.0]))
     inc = ana.cloud
-    batch_ana = TraversabilityAnalyser("tall")
-    batch_ana.update(inc.xyz)  # one point per voxel: exactly the database's points
+    keep = inc.layer != 0
+    assert stage or keep.all()
+    held = ~keep
+    assert not inc.surface[held].any() and np.isnan(inc.traversability[held]).all()
+    batch_ana = TraversabilityAnalyser("tall", AnalysisParams(support_min_points=0))
+    batch_ana.update(inc.xyz[keep])  # one point per voxel: exactly the database's confirmed points
     batch = batch_ana.cloud
-    a, b = _keyed(inc), _keyed(batch)
+    a, b = _keyed(inc)[keep[_keyed(inc)]], _keyed(batch)
     np.testing.assert_array_equal(inc.xyz[a], batch.xyz[b])
     for name in ANALYSIS_FIELDS:
         x, y = getattr(inc, name)[a], getattr(batch, name)[b]

@@ -76,7 +76,8 @@ def test_roughness_is_the_rms_distance_to_the_plane():
     rng = np.random.default_rng(2)
     pts = surface(0, 4, 0, 4, 0.0, spacing=0.1)  # one sample per voxel, at its centre
     pts[:, 2] = rng.choice([-0.02, 0.02], len(pts)) + 0.05
-    ana = TraversabilityAnalyser("tall", AnalysisParams(slope_radius_m=0.3))
+    # (a single return per voxel near the default origin: the robustness stage would hold it back)
+    ana = TraversabilityAnalyser("tall", AnalysisParams(slope_radius_m=0.3, support_min_points=0))
     ana.update(pts)
     c = ana.cloud
     inner = column_mask(c, 0.5, 3.5, 0.5, 3.5)
