@@ -7,6 +7,14 @@ CasADi's time optimum. See ``docs/planner.md``.
 """
 
 from ._casadi import OptimalProfile, jerk_limited_optimum, time_optimal_profile
+from ._footprint import (
+    MAX_HEADINGS,
+    Footprint,
+    FootprintMasks,
+    footprint_masks,
+    obstacle_cells,
+    rectangle_cells,
+)
 from ._movingai import PASSABLE, MovingAIQuery, read_movingai_map, read_movingai_scenarios
 from ._ompl import EXCLUDED_PLANNERS, PLANNERS, SPACES
 from ._plan import PLAN_FORMAT, Plan, PlanStatus, load_plan, plan, plan_to_dict, save_plan
@@ -21,11 +29,14 @@ from ._traverse import CellCosts, Traversal, traverse
 __all__ = [
     "CONNECTIVITIES",
     "EXCLUDED_PLANNERS",
+    "MAX_HEADINGS",
     "PASSABLE",
     "PLANNERS",
     "PLAN_FORMAT",
     "SPACES",
     "CellCosts",
+    "Footprint",
+    "FootprintMasks",
     "GridPath",
     "MovingAIQuery",
     "OptimalProfile",
@@ -39,15 +50,18 @@ __all__ = [
     "SpeedProfile",
     "Traversal",
     "brake_distance",
+    "footprint_masks",
     "grid_optimum",
     "jerk_limited_optimum",
     "load_plan",
+    "obstacle_cells",
     "phi",
     "plan",
     "plan_to_dict",
     "random_cost_grid",
     "read_movingai_map",
     "read_movingai_scenarios",
+    "rectangle_cells",
     "ruckig_profile",
     "save_plan",
     "smooth_polyline",

@@ -25,7 +25,17 @@ with the cost of the state's cell. Measured traps of 2.0.1 it works around:
 
 A motion is valid when every cell it crosses or touches is traversable (straight motions exactly;
 curves on chords of at most :data:`CURVE_STEP` cell whose sagitta ``step**2 / (8 R)`` is at most
-0.01 cell).
+:data:`CURVE_SAGITTA` cell).
+
+With a footprint (:attr:`CellCosts.footprint`) the body is checked too:
+
+- 2-D: a straight motion at the heading of its direction; a state (a vertex of the search) must be a
+  cell where the body can turn on the spot at every heading, except the start and the goal (no turn
+  there: the yaw is the first or last segment's), where some heading must be free. So every turn of
+  a path OMPL returns is valid; the post-processing then works with the exact turn rule;
+- SE(2): a state at its yaw; each chord of a curve over the yaw range between its ends, widened by
+  the yaw a curve of radius R can add within one chord (``arc / (2 R)``); the masks are built with
+  the chords' sagitta added (``plan`` passes :data:`CURVE_SAGITTA`).
 """
 
 from __future__ import annotations
@@ -45,7 +55,16 @@ from perception import InputError
 
 from ._traverse import CellCosts
 
-__all__ = ["CURVE_STEP", "EXCLUDED_PLANNERS", "MAX_EXTENT", "PLANNERS", "SPACES", "OmplResult", "solve_ompl"]
+__all__ = [
+    "CURVE_SAGITTA",
+    "CURVE_STEP",
+    "EXCLUDED_PLANNERS",
+    "MAX_EXTENT",
+    "PLANNERS",
+    "SPACES",
+    "OmplResult",
+    "solve_ompl",
+]
 
 #: Planner name (as given to :func:`planner.plan`) -> OMPL geometric planner class.
 PLANNERS = {
@@ -78,6 +97,9 @@ MAX_EXTENT = 400.0
 #: Longest chord, cell units, on which curved motions are checked and costed (shorter for tight
 #: turning radii R, so that the chord's sagitta ``step**2 / (8 R)`` stays below 0.01 cell).
 CURVE_STEP = 1.0
+
+#: Largest distance, cell units, between a curve and the chords it is checked on.
+CURVE_SAGITTA = 0.01
 
 _CACHE_SIZE = 200_000
 _COARSE_STEP = 4.0  # cells: curves are first screened on samples this far apart
@@ -157,6 +179,7 @@ class _Problem:
         space: str,
         turning_radius_cells: float,
         bounds: tuple[float, float, float, float] | None = None,
+        endpoints: tuple[tuple[float, float], ...] = (),
     ) -> None:
         h, w = costs.shape
         u_lo, v_lo, u_hi, v_hi = bounds if bounds is not None else (0.0, 0.0, float(w), float(h))
@@ -164,7 +187,11 @@ class _Problem:
         self.costs = costs
         self.scale = max(1.0, max(u_hi - u_lo, v_hi - v_lo) / MAX_EXTENT)  # cell units per planning unit
         self.kind = space
-        self.curve_step = min(CURVE_STEP, math.sqrt(8.0 * max(turning_radius_cells, 1e-6) * 0.01))
+        self.curve_step = min(CURVE_STEP, math.sqrt(8.0 * max(turning_radius_cells, 1e-6) * CURVE_SAGITTA))
+        self.radius_cells = turning_radius_cells
+        self.fp = costs.footprint
+        # 2-D with a footprint: the start and goal (cell units) are the states exempt from turning
+        self._ends = {(round(p[0], 9), round(p[1], 9)) for p in (endpoints or ())}
         if space == "2d":
             self.space = ob.RealVectorStateSpace(2)
         elif space == "reeds_shepp":
@@ -211,10 +238,22 @@ class _Problem:
             return (s[0], s[1])
         return (s.getX(), s.getY(), s.getYaw())
 
+    def _turn_free(self, u: float, v: float) -> bool:
+        """2-D with a footprint: the body can turn at (u, v) cell units (at the start and goal some
+        heading must be free, elsewhere every one)."""
+        return self.fp.point_turn_free(u, v, every=(round(u, 9), round(v, 9)) not in self._ends)
+
     def state_valid(self, s: ob.State) -> bool:
         self.counts["state_checks"] += 1
         k = self._key(s)
-        return bool(self.costs.point_valid(np.array([[k[0] * self.scale, k[1] * self.scale]]))[0])
+        u, v = k[0] * self.scale, k[1] * self.scale
+        if not self.costs.point_valid(np.array([[u, v]]))[0]:
+            return False
+        if self.fp is None:
+            return True
+        if self.kind == "2d":
+            return self._turn_free(u, v)
+        return bool(self.fp.points_free(np.array([[u, v]]), self.fp.bits[self.fp.bin_of(k[2])])[0])
 
     def state_cost(self, s: ob.State) -> float:
         k = self._key(s)
@@ -288,14 +327,20 @@ class _Problem:
             return c
         self.counts["cost_evaluations"] += 1
         if self.kind == "2d":
-            c = self.costs.segment(
-                key[0] * self.scale, key[1] * self.scale, key[2] * self.scale, key[3] * self.scale
-            )
+            u0, v0, u1, v1 = (x * self.scale for x in key)
+            if self.fp is not None and not (self._turn_free(u0, v0) and self._turn_free(u1, v1)):
+                c = math.inf  # the body cannot turn at an end of the motion
+            else:
+                c = self.costs.segment(u0, v0, u1, v1)
         elif not self.costs.point_valid(self.curve(a, b, _COARSE_STEP, with_yaw=False)).all():
             c = math.inf  # a coarse sample already lies in an invalid cell
         else:
-            pts = self.curve(a, b, with_yaw=False)
-            seg_cost, ok = self.costs.segments(pts[:-1, :2], pts[1:, :2])
+            pts = self.curve(a, b)
+            # the yaw a curve of radius R can add within one chord (an arc of at most curve_step)
+            widen = 0.5 * self.curve_step / self.radius_cells if self.fp is not None else 0.0
+            seg_cost, ok = self.costs.segments(
+                pts[:-1, :2], pts[1:, :2], yaw0=pts[:-1, 2], yaw1=pts[1:, 2], widen_rad=widen
+            )
             # chords are shorter than their arcs: charge each chord's mean cost over its arc, so that
             # the cost never drops below the curve length (BIT* crashes on a heuristic above the cost)
             chord = np.hypot(*(pts[1:, :2] - pts[:-1, :2]).T)
@@ -355,7 +400,8 @@ def solve_ompl(
     seed: int = 1,
     bounds: tuple[float, float, float, float] | None = None,
 ) -> tuple[OmplResult, _Problem]:
-    """Plan from ``start`` to ``goal`` (cell units u, v and yaw rad) with one OMPL planner.
+    """Plan from ``start`` to ``goal`` (cell units u, v and yaw rad) with one OMPL planner (with the
+    body when ``costs`` has a footprint, module text).
 
     ``bounds`` (u_lo, v_lo, u_hi, v_hi), cell units, restrict the sampled region (default: the grid).
 
@@ -371,7 +417,7 @@ def solve_ompl(
     ou.setLogLevel(ou.LOG_ERROR)
     prob = None
     try:
-        prob = _Problem(costs, space, turning_radius_cells, bounds)
+        prob = _Problem(costs, space, turning_radius_cells, bounds, (start[:2], goal[:2]))
         pdef = ob.ProblemDefinition(prob.si)
         pdef.setStartAndGoalStates(prob.make_state(*start), prob.make_state(*goal))
         pdef.setOptimizationObjective(prob.objective)

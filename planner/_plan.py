@@ -20,7 +20,8 @@ from scipy import ndimage
 from costmap import CostGrid
 from perception import InputError, Vehicle, load_vehicle, write_json_atomic
 
-from ._ompl import EXCLUDED_PLANNERS, PLANNERS, solve_ompl
+from ._footprint import Footprint, FootprintMasks, footprint_masks, obstacle_cells
+from ._ompl import CURVE_SAGITTA, EXCLUDED_PLANNERS, PLANNERS, solve_ompl
 from ._profile import SpeedProfile, speed_profile
 from ._reference import grid_optimum
 from ._smooth import SmoothParams, shortcut_curved, smooth_polyline
@@ -125,8 +126,17 @@ def _failed(
     )
 
 
-def _check_endpoint(name: str, p: np.ndarray, grid: CostGrid, cost: np.ndarray, unknown_ok: bool) -> str:
-    """'' when the endpoint's cell is traversable, else the reason."""
+def _check_endpoint(
+    name: str,
+    p: np.ndarray,
+    grid: CostGrid,
+    cost: np.ndarray,
+    unknown_ok: bool,
+    masks: FootprintMasks | None = None,
+    yaw: float | None = None,
+) -> str:
+    """'' when the endpoint's cell is traversable and the body fits there (at ``yaw``, or at some
+    heading when None), else the reason."""
     rows, cols, inside = grid.world_to_index(p[:2])
     x0, x1, y0, y1 = grid.extent_m
     if not inside[0]:
@@ -141,7 +151,59 @@ def _check_endpoint(name: str, p: np.ndarray, grid: CostGrid, cost: np.ndarray, 
         )
     if np.isinf(c):
         return f"{name} ({p[0]:g}, {p[1]:g}) is in a lethal cell (row {rows[0]}, col {cols[0]})"
+    if masks is not None:
+        fp = masks.footprint
+        body = f"the {fp.length_m:g} x {fp.width_m:g} m footprint"
+        uv = (p[:2] - grid.origin_xy_m) / grid.resolution_m
+        if yaw is None and not masks.point_turn_free(float(uv[0]), float(uv[1]), every=False):
+            return (
+                f"{name} ({p[0]:g}, {p[1]:g}): {body} touches an obstacle at every heading "
+                f"(row {rows[0]}, col {cols[0]})"
+            )
+        if yaw is not None and not masks.points_free(uv[None], masks.bits[masks.bin_of(yaw)])[0]:
+            return (
+                f"{name} ({p[0]:g}, {p[1]:g}, yaw {math.degrees(yaw):g} deg): {body} touches an obstacle "
+                f"at that yaw (row {rows[0]}, col {cols[0]})"
+            )
     return ""
+
+
+def _footprint(footprint: Footprint | str, veh: Vehicle) -> Footprint | None:
+    """The body to check: the vehicle's rectangle, None for a point, or as given."""
+    if isinstance(footprint, Footprint):
+        return footprint.validate()
+    if footprint == "vehicle":
+        return Footprint.of(veh)
+    if footprint == "point":
+        return None
+    raise InputError(f"footprint must be 'vehicle', 'point' or a planner.Footprint, got {footprint!r}")
+
+
+def _dedupe(uv: np.ndarray) -> np.ndarray:
+    """The polyline without repeated consecutive points (a zero-length segment has no heading)."""
+    keep = np.ones(len(uv), bool)
+    keep[1:] = np.any(np.diff(uv, axis=0) != 0.0, axis=1)
+    return uv[keep]
+
+
+def _bound_path_cost(
+    grid: CostGrid, costs: CellCosts, su: np.ndarray, gu: np.ndarray, ref_xy: np.ndarray
+) -> float:
+    """Cost (cell units) of a valid polyline along the grid reference, or inf when none is valid:
+    with a footprint the turns at the start and goal cells' centres are not part of the grid rule,
+    so the path is also tried without those two centres."""
+    if len(ref_xy) == 0:
+        return math.inf
+    uv = (ref_xy - grid.origin_xy_m) / grid.resolution_m
+    inner = uv[1:-1]
+    tries = [uv]
+    if len(inner) > 2:
+        tries.append(np.vstack([su, inner[1:-1], gu]))
+    for path in tries:
+        c, ok = costs.polyline(_dedupe(path))
+        if ok:
+            return c
+    return math.inf
 
 
 def _headings(xy: np.ndarray) -> np.ndarray:
@@ -165,6 +227,7 @@ def plan(
     speed: SpeedParams | None = None,
     with_profile: bool = True,
     raise_on_invalid: bool = True,
+    footprint: Footprint | str = "vehicle",
 ) -> Plan:
     """Plan a path over ``grid`` with OMPL and give it a terrain-aware, jerk-limited speed profile.
 
@@ -196,8 +259,15 @@ def plan(
         Compute the speed profile (default); without it ``profile`` is None and the traversal time
         NaN (for benchmarks of the path alone).
     raise_on_invalid : bool
-        Raise InputError for a start or goal outside the grid, in a lethal or an unknown cell
-        (default); when False, return a Plan with status INVALID_START / INVALID_GOAL instead.
+        Raise InputError for a start or goal outside the grid, in a lethal or an unknown cell, or
+        where the body cannot stand (default); when False, return a Plan with status INVALID_START /
+        INVALID_GOAL instead.
+    footprint : Footprint or {"vehicle", "point"}
+        The body checked against the grid's obstacle cells (:func:`planner.obstacle_cells`) along the
+        path and at every turn (``docs/planner.md``, "Footprint"): ``"vehicle"`` (default) its
+        ``length x width`` rectangle, ``"point"`` the centre line only (the cost grid's inflation is
+        then the whole margin; maps of free cells), or a :class:`Footprint`. The cost stays the
+        centre line's.
 
     Returns
     -------
@@ -240,41 +310,58 @@ def plan(
         raise InputError("grid 'cost' layer has values <= 0")
     seed = int(seed) if seed is not None else int(np.random.SeedSequence().entropy % (2**31 - 1)) + 1
     stats: dict[str, Any] = {"seed": seed, "time_limit_s": float(time_limit_s)}
-    for name, p, status in (
-        ("start", s_pose, PlanStatus.INVALID_START),
-        ("goal", g_pose, PlanStatus.INVALID_GOAL),
+    res = grid.resolution_m
+    car = veh.drive == "car"
+    body = _footprint(footprint, veh)
+    masks = None
+    if body is not None:
+        # curves are checked on chords: their sagitta grows the body (module _ompl)
+        masks = footprint_masks(obstacle_cells(grid), body, res, extra_cells=CURVE_SAGITTA if car else 0.0)
+        stats["footprint"] = masks.describe()
+    su = (s_pose[:2] - grid.origin_xy_m) / res
+    gu = (g_pose[:2] - grid.origin_xy_m) / res
+    heading = math.atan2(gu[1] - su[1], gu[0] - su[0])
+    s_yaw = heading if np.isnan(s_pose[2]) or not car else float(s_pose[2])
+    g_yaw = heading if np.isnan(g_pose[2]) or not car else float(g_pose[2])
+    for name, p, yaw, status in (
+        ("start", s_pose, s_yaw, PlanStatus.INVALID_START),
+        ("goal", g_pose, g_yaw, PlanStatus.INVALID_GOAL),
     ):
-        why = _check_endpoint(name, p, grid, cost, unknown_cost is not None)
+        why = _check_endpoint(name, p, grid, cost, unknown_cost is not None, masks, yaw if car else None)
         if why:
             if raise_on_invalid:
                 raise InputError(why)
             return _failed(status, why, key, s_pose, g_pose, veh, grid, stats)
 
-    res = grid.resolution_m
-    costs = CellCosts(cost, unknown_cost)
-    su = (s_pose[:2] - grid.origin_xy_m) / res
-    gu = (g_pose[:2] - grid.origin_xy_m) / res
-    # reachability on the grid (4-connected: exactly the moves the validity rule allows)
+    costs = CellCosts(cost, unknown_cost, footprint=masks)
+    # reachability on the grid (4-connected: exactly the moves the validity rule allows; with a body,
+    # also 8-connected over cells where some heading is free: every valid path stays in them)
     free = np.isfinite(np.where(np.isnan(cost), unknown_cost if unknown_cost is not None else np.inf, cost))
-    labels, _ = ndimage.label(free)
     cells = np.floor(np.stack([su, gu])).astype(np.int64)
-    if labels[cells[0, 1], cells[0, 0]] != labels[cells[1, 1], cells[1, 0]]:
-        reason = "the goal is walled off: no traversable cells connect it to the start"
-        return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
+    walls = [(free, None)]
+    if masks is not None:
+        walls.append((free & masks.some_heading_free(), np.ones((3, 3), bool)))
+    for ok, structure in walls:
+        labels, _ = ndimage.label(ok, structure=structure)
+        if labels[cells[0, 1], cells[0, 0]] != labels[cells[1, 1], cells[1, 0]]:
+            reason = "the goal is walled off: no traversable cells connect it to the start"
+            if structure is not None:
+                reason = "the goal is walled off for the body: no cells where it fits connect it to the start"
+            return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
 
-    car = veh.drive == "car"
-    heading = math.atan2(gu[1] - su[1], gu[0] - su[0])
-    s_yaw = heading if np.isnan(s_pose[2]) or not car else float(s_pose[2])
-    g_yaw = heading if np.isnan(g_pose[2]) or not car else float(g_pose[2])
     bounds = None
     if not car:
-        # every path cheaper than the 8-connected grid path lies in the ellipse |x-s| + |x-g| <= c
+        # every path cheaper than a valid grid path lies in the ellipse |x-s| + |x-g| <= c
         # (cost >= length): plan inside its bounding box -- a warm start that loses nothing
         tick = time.perf_counter()
-        ref = grid_optimum(grid, s_pose[:2], g_pose[:2], connectivity=8, unknown_cost=unknown_cost)
-        stats["grid8_cost"] = ref.cost
+        ref = grid_optimum(
+            grid, s_pose[:2], g_pose[:2], connectivity=8, unknown_cost=unknown_cost, footprint=masks
+        )
+        bound = ref.cost / res if masks is None else _bound_path_cost(grid, costs, su, gu, ref.xy)
+        stats["grid8_cost"] = bound * res
         stats["bound_time_s"] = time.perf_counter() - tick
-        bounds = _ellipse_box(su, gu, ref.cost / res, costs.shape)
+        if math.isfinite(bound):
+            bounds = _ellipse_box(su, gu, bound, costs.shape)
     space = "2d" if not car else ("reeds_shepp" if veh.reverse else "dubins")
     poses, path_cost, ompl_stats = _solve_path(
         costs,
@@ -341,9 +428,9 @@ def _solve_path(
         stats["raw_cost_cells"] = result.cost
         tick = time.perf_counter()
         if ompl_args["space"] == "2d":
-            uv = result.vertices[:, :2]
+            uv = _dedupe(result.vertices[:, :2])
             if smoothing is not None:
-                uv = smooth_polyline(costs, uv, smoothing)
+                uv = _dedupe(smooth_polyline(costs, uv, smoothing))
             cost, ok = costs.polyline(uv)
             poses = np.column_stack([uv, _headings(uv)])
         else:

@@ -4,6 +4,11 @@ Each edge joins two cell centres and costs the exact line integral of the cell c
 crosses (:mod:`planner._traverse`); an edge is usable when every cell it crosses or touches is
 traversable. Because the edge costs are exact, ``OMPL cost / grid optimum`` is a meaningful
 suboptimality ratio (any-angle paths can beat the grid, so ratios below 1 are possible).
+
+With a footprint (:class:`planner.FootprintMasks`) the graph follows the rule of the planner's 2-D
+search: an edge is also usable only where the body is clear along it at its heading, and the cells
+it joins, except the start's and the goal's, are cells where the body can turn on the spot at any
+heading (so every turn of the result is valid).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from scipy.sparse.csgraph import dijkstra
 from costmap import CostGrid
 from perception import InputError
 
+from ._footprint import Footprint, FootprintMasks, obstacle_cells
 from ._traverse import CellCosts, traverse
 
 __all__ = ["CONNECTIVITIES", "GridPath", "grid_offsets", "grid_optimum"]
@@ -64,12 +70,25 @@ def grid_offsets(connectivity: int) -> np.ndarray:
     return np.stack([di[keep], dj[keep]], axis=1)
 
 
-def _edge_costs(cost: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All usable edges (source flat index, target flat index, cost in cell units)."""
+def _edge_costs(
+    cost: np.ndarray,
+    offsets: np.ndarray,
+    footprint: FootprintMasks | None = None,
+    node_ok: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All usable edges (source flat index, target flat index, cost in cell units); with a footprint,
+    only edges clear for the body at their heading between cells where ``node_ok``."""
     h, w = cost.shape
     pad = 4
     cp = np.full((h + 2 * pad, w + 2 * pad), np.inf)
     cp[pad:-pad, pad:-pad] = np.where(np.isnan(cost), np.inf, cost)
+    if footprint is not None:
+        sub = footprint.subcells
+        fpad = pad * sub
+        masks = np.zeros((sub * h + 2 * fpad, sub * w + 2 * fpad), np.uint64)
+        masks[fpad:-fpad, fpad:-fpad] = footprint.grid()
+        nodes = np.zeros((h + 2 * pad, w + 2 * pad), bool)
+        nodes[pad:-pad, pad:-pad] = node_ok
     src_all = np.arange(h * w).reshape(h, w)
     srcs, dsts, vals = [], [], []
     centre = np.array([[0.5, 0.5]])
@@ -80,6 +99,14 @@ def _edge_costs(cost: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.n
             total += length * cp[pad + r : pad + r + h, pad + c : pad + c + w]
         for r, c in zip(tr.touch_row, tr.touch_col, strict=True):
             total[~np.isfinite(cp[pad + r : pad + r + h, pad + c : pad + c + w])] = np.inf
+        if footprint is not None:
+            # the sub-cells the edge crosses, relative to its source cell's corner (sub-cell units)
+            bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
+            ftr = traverse(centre * sub, (centre + np.array([[dj, di]])) * sub)
+            for r, c in zip(ftr.row, ftr.col, strict=True):
+                r0, c0 = fpad + r, fpad + c
+                total[(masks[r0 : r0 + sub * h : sub, c0 : c0 + sub * w : sub] & bit) != 0] = np.inf
+            total[~node_ok | ~nodes[pad + di : pad + di + h, pad + dj : pad + dj + w]] = np.inf
         ok = np.isfinite(total)
         srcs.append(src_all[ok])
         dsts.append(src_all[ok] + di * w + dj)
@@ -94,6 +121,7 @@ def grid_optimum(
     *,
     connectivity: int = 32,
     unknown_cost: float | None = None,
+    footprint: Footprint | FootprintMasks | None = None,
 ) -> GridPath:
     """Cheapest path between the cells of ``start`` and ``goal`` on the grid graph.
 
@@ -106,6 +134,9 @@ def grid_optimum(
     connectivity : {8, 16, 32}
     unknown_cost : float, optional
         Cost per metre of unknown cells; None (default) makes them impassable.
+    footprint : Footprint or FootprintMasks, optional
+        The body (module text); a Footprint is checked against the grid's obstacle cells
+        (:func:`planner.obstacle_cells`). None (default): the centre line only.
 
     Returns
     -------
@@ -120,13 +151,23 @@ def grid_optimum(
     h, w = cost.shape
     uv = (np.array([start, goal], dtype=np.float64).reshape(2, 2) - grid.origin_xy_m) / res
     cells = np.floor(uv).astype(np.int64)
+    fp = footprint
+    if isinstance(fp, Footprint):
+        fp = FootprintMasks(obstacle_cells(grid), fp, res)
     cc = CellCosts(cost)
     for name, p in (("start", uv[0]), ("goal", uv[1])):
         if not cc.point_valid(p[None])[0]:
             raise InputError(
                 f"{name} {tuple(p * res + grid.origin_xy_m)} is outside the grid or not traversable"
             )
-    src, dst, val = _edge_costs(cost, offsets)
+    node_ok = None
+    if fp is not None:
+        rows, cols = np.indices((h, w))
+        node_ok = fp.points_free(np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5]), fp.full).reshape(
+            h, w
+        )
+        node_ok[cells[:, 1], cells[:, 0]] = True
+    src, dst, val = _edge_costs(cost, offsets, fp, node_ok)
     graph = csr_matrix((val, (src, dst)), shape=(h * w, h * w))
     s = int(cells[0, 1] * w + cells[0, 0])
     g = int(cells[1, 1] * w + cells[1, 0])

@@ -15,6 +15,11 @@ Polylines (2-D vehicles), in this order:
 3. **round corners**: replace a vertex by two points a quarter of the way along its segments
    (Chaikin), where that is valid and not costlier, then drop vertices whose removal is not costlier.
 
+With a footprint (:attr:`CellCosts.footprint`) every change must also keep the body's turns on the
+spot valid at each vertex it touches (:meth:`CellCosts.turns`). A turn depends on three consecutive
+vertices, so the vertices that move (or are rounded, or dropped) together are then every third one
+instead of every other one, which keeps simultaneous changes independent.
+
 Curved paths (car-like vehicles) are only shortcut, through the planner's own connections.
 """
 
@@ -80,7 +85,14 @@ def _shortcut(costs: CellCosts, p: np.ndarray) -> np.ndarray:
     n = len(p)
     while i < n - 1:
         js = np.arange(i + 1, n)
-        direct, ok = costs.segments(np.repeat(p[i : i + 1], len(js), axis=0), p[js])
+        src = np.repeat(p[i : i + 1], len(js), axis=0)
+        direct, ok = costs.segments(src, p[js])
+        if costs.footprint is not None:
+            # the turn at i (from the kept path) and at j (onto the rest of the path) must stay valid
+            if len(keep) >= 2:
+                ok &= costs.turns(np.repeat(p[keep[-2] : keep[-2] + 1], len(js), axis=0), src, p[js])
+            inner = js < n - 1
+            ok[inner] &= costs.turns(src[inner], p[js[inner]], p[js[inner] + 1])
         better = ok & (direct <= (cum[js] - cum[i]) * (1.0 + _EPS))
         better[0] = True  # the next vertex is always reachable along the path itself
         i = int(js[np.flatnonzero(better)[-1]])
@@ -103,9 +115,29 @@ _DIRS = (
 )
 
 
+def _stride(costs: CellCosts) -> int:
+    """Vertices changed together are this far apart (module text)."""
+    return 2 if costs.footprint is None else 3
+
+
+def _turns_around(
+    costs: CellCosts, p: np.ndarray, idx: np.ndarray, first: np.ndarray, last: np.ndarray
+) -> np.ndarray:
+    """Turns at the vertices before and after ``idx`` when the path between them runs
+    ``p[idx - 1] -> first -> ... -> last -> p[idx + 1]`` ((N, 2) each); True without a footprint."""
+    ok = np.ones(len(idx), bool)
+    if costs.footprint is None:
+        return ok
+    a = idx - 1 >= 1
+    ok[a] &= costs.turns(p[idx[a] - 2], p[idx[a] - 1], first[a])
+    b = idx + 1 <= len(p) - 2
+    ok[b] &= costs.turns(last[b], p[idx[b] + 1], p[idx[b] + 2])
+    return ok
+
+
 def _relax_pass(costs: CellCosts, p: np.ndarray, seg: np.ndarray, step: float, parity: int) -> int:
     """Move the interior vertices of one parity in place; returns how many moved."""
-    idx = np.arange(1 + parity, len(p) - 1, 2)
+    idx = np.arange(1 + parity, len(p) - 1, _stride(costs))
     if len(idx) == 0:
         return 0
     cand = (p[idx][:, None, :] + step * _DIRS[None]).reshape(-1, 2)
@@ -113,7 +145,11 @@ def _relax_pass(costs: CellCosts, p: np.ndarray, seg: np.ndarray, step: float, p
     nxt = np.repeat(p[idx + 1], len(_DIRS), axis=0)
     c1, ok1 = costs.segments(prev, cand)
     c2, ok2 = costs.segments(cand, nxt)
-    total = np.where(ok1 & ok2, c1 + c2, np.inf).reshape(len(idx), len(_DIRS))
+    ok = ok1 & ok2
+    if costs.footprint is not None:
+        rep = np.repeat(idx, len(_DIRS))
+        ok &= costs.turns(prev, cand, nxt) & _turns_around(costs, p, rep, cand, cand)
+    total = np.where(ok, c1 + c2, np.inf).reshape(len(idx), len(_DIRS))
     best = np.argmin(total, axis=1)
     best_cost = total[np.arange(len(idx)), best]
     current = seg[idx - 1] + seg[idx]
@@ -135,15 +171,15 @@ def _relax(costs: CellCosts, p: np.ndarray, params: SmoothParams, deadline: floa
     step = params.step
     while step >= params.min_step and time.perf_counter() < deadline:
         before = float(seg.sum())
-        _relax_pass(costs, p, seg, step, 0)
-        _relax_pass(costs, p, seg, step, 1)
+        for parity in range(_stride(costs)):
+            _relax_pass(costs, p, seg, step, parity)
         if before - float(seg.sum()) <= _STALL * before:  # (almost) nothing gained: finer steps
             step *= 0.5
     return p
 
 
 def _round_corners(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
-    idx = np.arange(1 + parity, len(p) - 1, 2)
+    idx = np.arange(1 + parity, len(p) - 1, _stride(costs))
     if len(idx) == 0:
         return p
     a, b, c = p[idx - 1], p[idx], p[idx + 1]
@@ -155,6 +191,8 @@ def _round_corners(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
     old_c = old[:k] + old[k:]
     new_c = new[:k] + new[k : 2 * k] + new[2 * k :]
     ok = ok_new[:k] & ok_new[k : 2 * k] & ok_new[2 * k :] & (new_c <= old_c * (1.0 + _EPS))
+    if costs.footprint is not None:
+        ok &= costs.turns(a, q1, q2) & costs.turns(q1, q2, c) & _turns_around(costs, p, idx, q1, q2)
     if not ok.any():
         return p
     counts = np.ones(len(p), np.int64)
@@ -167,12 +205,14 @@ def _round_corners(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
 
 
 def _drop_vertices(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
-    idx = np.arange(1 + parity, len(p) - 1, 2)
+    idx = np.arange(1 + parity, len(p) - 1, _stride(costs))
     if len(idx) == 0:
         return p
     seg = _segment_costs(costs, p)
     direct, ok = costs.segments(p[idx - 1], p[idx + 1])
     drop = ok & (direct <= (seg[idx - 1] + seg[idx]) * (1.0 + _EPS))
+    if costs.footprint is not None:  # the path now runs p[idx - 1] -> p[idx + 1]
+        drop &= _turns_around(costs, p, idx, p[idx + 1], p[idx - 1])
     keep = np.ones(len(p), bool)
     keep[idx[drop]] = False
     return p[keep]
@@ -205,10 +245,10 @@ def smooth_polyline(costs: CellCosts, uv: np.ndarray, params: SmoothParams | Non
     for _ in range(params.corner_passes):
         if time.perf_counter() >= deadline:
             break
-        p = _round_corners(costs, p, 0)
-        p = _round_corners(costs, p, 1)
-    p = _drop_vertices(costs, p, 0)
-    p = _drop_vertices(costs, p, 1)
+        for parity in range(_stride(costs)):
+            p = _round_corners(costs, p, parity)
+    for parity in range(_stride(costs)):
+        p = _drop_vertices(costs, p, parity)
     cost, ok = costs.polyline(p)
     # guard the promise exactly (each step keeps it, tolerance aside)
     return p if ok and cost <= base_cost * (1.0 + 1e-9) else p0.copy()

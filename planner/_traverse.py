@@ -16,8 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ._footprint import FootprintMasks
 
 __all__ = ["CellCosts", "Traversal", "traverse"]
 
@@ -166,14 +170,21 @@ class CellCosts:
         Cost per unit length; ``+inf`` lethal; NaN unknown.
     unknown_cost : float or None
         Cost given to unknown (NaN) cells; None makes them invalid.
+    footprint : FootprintMasks, optional
+        The vehicle's oriented footprint on the same cells: a segment is then also invalid where a
+        cell it crosses is blocked in the heading bin of its direction (or, with ``yaw0``/``yaw1``,
+        in the bins of its yaw range), and a polyline where the body cannot sweep a vertex's turn.
 
     Notes
     -----
     Cells outside the array are invalid. The cost of a piece on a grid line is its length times the
     cost of the cell above or right of the line (the floor convention); validity needs both sides.
+    The cost is always the centre line's; the footprint only adds validity.
     """
 
-    def __init__(self, cost: np.ndarray, unknown_cost: float | None = None) -> None:
+    def __init__(
+        self, cost: np.ndarray, unknown_cost: float | None = None, *, footprint: FootprintMasks | None = None
+    ) -> None:
         c = np.asarray(cost, dtype=np.float64)
         if unknown_cost is not None:
             c = np.where(np.isnan(c), float(unknown_cost), c)
@@ -187,6 +198,9 @@ class CellCosts:
         self._bad_flat = self._bad.ravel()
         self._flat_big = np.where(self._bad, _BIG, padded).ravel()
         self._stride = w + 2
+        if footprint is not None and footprint.shape != (h, w):
+            raise ValueError(f"footprint masks of shape {footprint.shape} for a cost grid of shape {(h, w)}")
+        self.footprint = footprint
 
     def _at(self, arr: np.ndarray, row: np.ndarray, col: np.ndarray) -> np.ndarray:
         h, w = self.shape
@@ -209,12 +223,24 @@ class CellCosts:
         out[ok] = ~self._at(self._bad, row[ok].astype(np.int64), col[ok].astype(np.int64))
         return out
 
-    def segments(self, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def segments(
+        self,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        *,
+        yaw0: np.ndarray | None = None,
+        yaw1: np.ndarray | None = None,
+        widen_rad: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Exact costs and validity of segments.
 
         Parameters
         ----------
         p0, p1 : (N, 2) float ndarray, cell units
+        yaw0, yaw1 : (N,) float ndarray, rad, optional
+            The body's yaw at both ends (car-like motions, whose yaw is not the chord's direction);
+            the footprint is checked over the shorter turn between them, widened by ``widen_rad``.
+            Default: the direction of each segment.
 
         Returns
         -------
@@ -229,6 +255,15 @@ class CellCosts:
         bad = np.zeros(n, bool)
         bad[tr.seg[~np.isfinite(piece_cost)]] = True
         bad[tr.touch_seg[self._at(self._bad, tr.touch_row, tr.touch_col)]] = True
+        fp = self.footprint
+        if fp is not None:
+            if yaw0 is None or yaw1 is None:
+                d = np.asarray(p1, dtype=np.float64).reshape(-1, 2) - p0
+                masks = fp.bits[fp.bins(np.arctan2(d[:, 1], d[:, 0]))]
+            else:
+                masks = fp.sweep_masks(yaw0, yaw1, widen_rad)
+            fseg, fcell = fp.segment_cells(p0, p1)
+            bad[fseg[(fp.flat[fcell] & masks[fseg]) != 0]] = True
         with np.errstate(invalid="ignore"):
             total = np.bincount(
                 tr.seg, weights=np.where(np.isfinite(piece_cost), piece_cost * tr.length, 0.0), minlength=n
@@ -279,7 +314,12 @@ class CellCosts:
         du, dv = u1 - u0, v1 - v0
         length = math.hypot(du, dv)
         if not length > 0.0:
-            return 0.0 if length == 0.0 and not self._point_bad(u0, v0) else math.inf
+            if length != 0.0 or self._point_bad(u0, v0):
+                return math.inf
+            fp = self.footprint  # heading 0 (arctan2(0, 0)), in the point's sub-cell, as in segments()
+            if fp is not None and fp.segment_blocked(u0, v0, u0, v0, fp.bits[0]):
+                return math.inf
+            return 0.0
         parts = [_ZERO]
         if du != 0.0:
             lo, hi = (u0, u1) if du > 0 else (u1, u0)
@@ -306,16 +346,37 @@ class CellCosts:
             for tv in tm[dt <= 1e-12].tolist():
                 if self._point_bad(u0 + tv * du, v0 + tv * dv):
                     return math.inf
+        fp = self.footprint
+        if fp is not None and fp.segment_blocked(u0, v0, u1, v1, fp.bits[fp.bin_of(math.atan2(dv, du))]):
+            return math.inf  # the body, along the segment, touches an obstacle
         if du == 0.0 and abs(u0 - round(u0)) <= _ON_LINE and np.any(self._bad_flat[flat - 1]):
             return math.inf  # along a vertical grid line: the cells left of it count too
         if dv == 0.0 and abs(v0 - round(v0)) <= _ON_LINE and np.any(self._bad_flat[flat - self._stride]):
             return math.inf  # along a horizontal grid line: the cells below it count too
         return total * length
 
+    def _turns_free(self, uv: Any, yaw0: Any, yaw1: Any) -> np.ndarray:
+        fp = self.footprint
+        if fp is None:
+            return np.ones(len(uv), bool)
+        return fp.points_free(np.asarray(uv, dtype=np.float64), fp.sweep_masks(yaw0, yaw1))
+
+    def turns(self, prev: np.ndarray, vertex: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+        """(N,) bool: the body can turn on the spot at ``vertex`` from the direction ``prev -> vertex``
+        to ``vertex -> nxt`` (the shorter way), all (N, 2) cell units; True without a footprint."""
+        if self.footprint is None:
+            return np.ones(len(np.asarray(vertex).reshape(-1, 2)), bool)
+        a, v, c = (np.asarray(x, dtype=np.float64).reshape(-1, 2) for x in (prev, vertex, nxt))
+        h0 = np.arctan2(v[:, 1] - a[:, 1], v[:, 0] - a[:, 0])
+        h1 = np.arctan2(c[:, 1] - v[:, 1], c[:, 0] - v[:, 0])
+        return self._turns_free(v, h0, h1)
+
     def polyline(self, uv: np.ndarray) -> tuple[float, bool]:
-        """Cost and validity of a polyline (K, 2) in cell units."""
+        """Cost and validity of a polyline (K, 2) in cell units (with a footprint: also its turns on
+        the spot at the vertices; no turn at the ends, where the yaw is the segment's)."""
         p = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         if len(p) == 1:
             return 0.0, bool(self.point_valid(p)[0])
         c, ok = self.segments(p[:-1], p[1:])
-        return float(c.sum()), bool(ok.all())
+        ok_turns = bool(self.turns(p[:-2], p[1:-1], p[2:]).all()) if len(p) > 2 else True
+        return float(c.sum()), bool(ok.all()) and ok_turns

@@ -13,16 +13,14 @@ run again with the cost grid restricted to a corridor of :data:`CORRIDOR_M` roun
 and the cheaper result is kept (every corridor path is valid on the full grid, at the same cost).
 Car-like vehicles skip this (the grid path ignores the turning radius).
 
-**The body.** The cost grid inflates obstacles by the vehicle's half-width: enough for a disk, or for
-a body that keeps its long axis along the path. A rectangular body that turns (on the spot at a
-polyline corner, or along a curve) sweeps out to its circumscribed radius ``sqrt(length^2 +
-width^2) / 2``. With ``margin = "footprint"`` the runner sweeps the ``length x width`` rectangle
-along the path over the cost grid's own obstacles (cells lethal by T = 0 or a height gap: the robot's
-map, never the truth). When the body covers one, it plans again on grids inflated by larger radii,
-:data:`MARGIN_STEPS` steps up to the circumscribed radius, and keeps the first path whose body is
-clear; a radius that leaves no path ends the climb (larger ones would not either). When no radius gives
-a clear path, the cost grid's path is kept and its conflicts are reported. Path existence is decided
-on the cost grid itself, so "no path" means what it means for the cost grid.
+**The body.** With ``margin = "footprint"`` (default) the planner checks the vehicle's oriented
+``length x width`` rectangle against the cost grid's obstacles along the path and at every turn
+(``planner.plan(..., footprint="vehicle")``, ``docs/planner.md``), the same model as the safety
+check of :mod:`._safety`: a path the planner returns covers none of the grid's own obstacle cells
+(T = 0 or a height gap). :func:`body_conflicts` counts them anyway, with the safety check's sweep,
+and the runner reports the count (0 unless the two disagree). With ``margin = "half_width"`` the
+planner checks the centre line only against the grid inflated by the half-width (a disk), as before
+the footprint existed; a long body may then sweep over obstacles where it turns.
 """
 
 from __future__ import annotations
@@ -36,19 +34,16 @@ from typing import Any
 
 import numpy as np
 
-from costmap import CostGrid, CostmapParams, LethalReason, build_costmap
+from costmap import CostGrid, LethalReason
 from perception import AnalysedCloud, Vehicle
-from planner import Plan, PlanStatus, SmoothParams, grid_optimum, plan, speed_limits, speed_profile
+from planner import Footprint, Plan, PlanStatus, SmoothParams, grid_optimum, plan, speed_limits, speed_profile
 
-from ._safety import resample_path, swept_cells
+from ._safety import resample_path, swept_cells, turn_step_deg
 
-__all__ = ["CORRIDOR_M", "MARGINS", "MARGIN_STEPS", "body_conflicts", "footprint_radius", "plan_with_margins"]
+__all__ = ["CORRIDOR_M", "MARGINS", "body_conflicts", "footprint_radius", "plan_with_margins"]
 
-#: Planning margins (``RunParams.margin``).
+#: Planning margins (``RunParams.margin``): the oriented body, or the centre line on the inflated grid.
 MARGINS = ("footprint", "half_width")
-
-#: Larger inflation radii tried when the body hits an obstacle, evenly up to the circumscribed radius.
-MARGIN_STEPS = 3
 
 #: Half-width of the corridor round the grid optimum, m.
 CORRIDOR_M = 1.0
@@ -64,10 +59,10 @@ def footprint_radius(vehicle: Vehicle) -> float:
 def body_conflicts(poses: np.ndarray, vehicle: Vehicle, grid: CostGrid) -> int:
     """Obstacle cells of ``grid`` (T = 0 or height gap, not inflation) under the swept body rectangle."""
     spacing = 0.5 * grid.resolution_m
-    samples, s = resample_path(poses, spacing_m=spacing)
-    cells, _, _ = swept_cells(
-        samples, s, length_m=vehicle.length, width_m=vehicle.width, grid=grid, spacing_m=spacing
+    samples, s = resample_path(
+        poses, spacing_m=spacing, max_turn_deg=turn_step_deg(vehicle.length, vehicle.width, spacing)
     )
+    cells, _, _ = swept_cells(samples, s, length_m=vehicle.length, width_m=vehicle.width, grid=grid)
     lethal = np.asarray(grid.layers["lethal"]).astype(np.uint8).ravel()
     return int(np.count_nonzero(lethal[cells] & _OBSTACLE))
 
@@ -92,13 +87,13 @@ def _attempts(
     veh: Vehicle,
     params: Any,
     seed0: int,
-    radius: float,
     log: list[dict[str, Any]],
     tick: Callable[[], None],
 ) -> tuple[Plan | None, Plan]:
     """The cheapest of ``params.attempts`` plans on ``grid`` (None when none is OK), and the last plan;
     for 2-D vehicles also on the corridor round the grid optimum when that is cheaper (module text)."""
     smoothing = SmoothParams(time_limit_s=params.smooth_time_s)
+    body = params.margin == "footprint"
 
     def run(g: CostGrid, where: str) -> tuple[Plan | None, Plan]:
         best: Plan | None = None
@@ -107,9 +102,9 @@ def _attempts(
             last = plan(
                 g, start, goal, vehicle=veh, time_limit_s=params.plan_time_s, planner=params.planner,
                 seed=seed0 + k, smoothing=smoothing, with_profile=False, raise_on_invalid=False,
+                footprint="vehicle" if body else "point",
             )  # fmt: skip
-            log.append({"inflation_radius_m": round(radius, 3), "search": where, "seed": seed0 + k,
-                        "status": last.status.value, "cost": last.cost})  # fmt: skip
+            log.append({"search": where, "seed": seed0 + k, "status": last.status.value, "cost": last.cost})
             tick()
             if last.ok and (best is None or last.cost < best.cost):
                 best = last
@@ -127,7 +122,12 @@ def _attempts(
         or "walled off" in last.reason
     ):
         return best, last
-    ref = grid_optimum(grid, np.asarray(start[:2]), np.asarray(goal[:2]), connectivity=16)
+    # the yardstick follows the planner's rule for the body (its grid graph: turns on the spot where
+    # the body can turn at every heading)
+    ref = grid_optimum(
+        grid, np.asarray(start[:2]), np.asarray(goal[:2]), connectivity=16,
+        footprint=Footprint.of(veh) if body else None,
+    )  # fmt: skip
     if not ref.found or (best is not None and best.cost <= ref.cost):
         return best, last
     lane = _corridor(grid, ref.xy, max(CORRIDOR_M, 4 * grid.resolution_m))
@@ -148,12 +148,12 @@ def plan_with_margins(
     seed: int,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> tuple[Plan, CostGrid, float, int]:
-    """Plan on the cost grid, clear the body (see the module text), and profile the kept path.
+    """Plan on the cost grid with the body (see the module text) and profile the kept path.
 
     Parameters
     ----------
     cloud : AnalysedCloud
-        The final cloud (grids with larger inflation are rasterised from it).
+        The final cloud (kept for the signature of the runner; the grid is planned on as it is).
     grid : CostGrid
         The incremental cost grid (half-width inflation).
     start, goal : (x, y, yaw) m, m, rad
@@ -169,16 +169,13 @@ def plan_with_margins(
     plan : Plan
         With the speed profile when OK; ``statistics["attempts"]`` lists every query.
     grid : CostGrid
-        The grid the kept plan was made on.
+        The grid the kept plan was made on (``grid`` itself).
     inflation_radius_m : float
-        Its inflation radius, m.
+        Its inflation radius, m (the half-width).
     conflicts : int
-        Obstacle cells of the cost grid under the kept path's body (0 without a path).
+        Obstacle cells of the cost grid under the kept path's swept body (0 without a path).
     """
-    big = footprint_radius(veh)
-    climb = []
-    if params.margin == "footprint" and big > veh.half_width + 0.5 * grid.resolution_m:
-        climb = [float(r) for r in np.linspace(veh.half_width, big, MARGIN_STEPS + 1)[1:]]
+    del cloud  # the body is checked by the planner: no grid with a larger inflation is needed
     done = [0]
 
     def tick() -> None:  # the number of queries is not known in advance: total 0 (open-ended)
@@ -187,7 +184,7 @@ def plan_with_margins(
             progress("plan", done[0], 0)
 
     log: list[dict[str, Any]] = []
-    best, last = _attempts(grid, start, goal, veh, params, seed, veh.half_width, log, tick)
+    best, last = _attempts(grid, start, goal, veh, params, seed, log, tick)
     if best is None:
         return (
             replace(last, statistics=MappingProxyType({**last.statistics, "attempts": log})),
@@ -195,31 +192,18 @@ def plan_with_margins(
             veh.half_width,
             0,
         )
-    kept, kept_grid, radius = best, grid, veh.half_width
-    conflicts = body_conflicts(best.poses, veh, grid) if climb else 0
-    for r in climb:
-        if conflicts == 0:
-            break
-        cm = CostmapParams(resolution_m=grid.resolution_m, inflation_radius_m=r)
-        g = build_costmap(cloud, veh, cm, origin_xy_m=grid.origin_xy_m, shape=grid.shape)
-        cand, last = _attempts(g, start, goal, veh, params, seed, r, log, tick)
-        if cand is None:
-            break  # walled off or out of time: a larger radius would be too
-        c = body_conflicts(cand.poses, veh, grid)
-        log[-1]["body_conflicts"] = c
-        if c == 0:
-            kept, kept_grid, radius, conflicts = cand, g, r, 0
+    conflicts = body_conflicts(best.poses, veh, grid)
     t = time.perf_counter()
-    profile = speed_profile(speed_limits(kept_grid, kept.poses, veh), veh)
+    profile = speed_profile(speed_limits(grid, best.poses, veh), veh)
     stats = {
-        **kept.statistics,
+        **best.statistics,
         "attempts": log,
-        "inflation_radius_m": radius,
+        "inflation_radius_m": veh.half_width,
         "profile_time_s": time.perf_counter() - t,
     }
     if progress:
         progress("plan", done[0], done[0])
     out = replace(
-        kept, profile=profile, traversal_time_s=profile.traversal_time_s, statistics=MappingProxyType(stats)
+        best, profile=profile, traversal_time_s=profile.traversal_time_s, statistics=MappingProxyType(stats)
     )
-    return out, kept_grid, radius, conflicts
+    return out, grid, veh.half_width, conflicts

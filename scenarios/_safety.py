@@ -1,16 +1,20 @@
 """Safety of a planned path against the world's truth: the vehicle's swept footprint, speed, T, regions.
 
-**Footprint.** The vehicle is a rectangle ``length x width`` centred on the path's pose, its long
-side along the yaw (the pose is the vehicle's centre, as the cost grid's inflation assumes). The
-path is resampled every ``spacing_m`` of arc length (default half a truth cell) and, where the yaw
-changes, every ``max_turn_deg`` of rotation at the vertex (a 2-D vehicle turns on the spot at a
-polyline corner; a car's dense poses turn in small steps anyway). At every sample the rectangle is
-filled with points ``spacing_m`` apart (its border included) and each point marks its truth cell;
-a cell overlapped by less than ``spacing_m`` may be missed, so the check is exact to half a truth
-cell. A **violation** is a swept cell that is clearly lethal in the truth (``lethal`` and not
-``lethal_dont_care``: a slope, a step edge, a free height or a ground over the vehicle's limits);
-swept cells lethal only within the margins of the vehicle's limits are counted apart (``marginal``). The centre line alone (the cells the path itself crosses) is
-reported too: a violation there is a wheel track through an obstacle, not only a corner of the body.
+**Footprint.** The planner's model (:mod:`planner._footprint`, ``docs/planner.md``): the vehicle is a
+rectangle ``length x width`` centred on the path's pose, its long side along the yaw; along segment
+k the yaw is pose k's, and at vertex k the body turns on the spot from pose k-1's yaw to pose k's,
+the shorter way (a 2-D vehicle at a polyline corner; a car's dense poses turn in small steps). The
+path is resampled every ``spacing_m`` of arc length (default half a truth cell) and every
+``max_turn_deg`` of rotation at a vertex (default: 5 degrees, or less, so that the body's corners
+move at most ``spacing_m`` between samples). At every sample the cells the rectangle covers are
+found exactly (:func:`planner.rectangle_cells`: every half-open cell holding a point of the closed
+rectangle), so the check is exact to the sampling, ``spacing_m``. The planner checks the same body
+over every pose in between, conservatively: a path it calls valid covers no obstacle cell of its own
+grid here (a property test checks it). A **violation** is a swept cell that is clearly lethal in the
+truth (``lethal`` and not ``lethal_dont_care``: a slope, a step edge, a free height or a ground over
+the vehicle's limits); swept cells lethal only within the margins of the vehicle's limits are
+counted apart (``marginal``). The centre line alone (the cells the path itself crosses) is reported
+too: a violation there is a wheel track through an obstacle, not only a corner of the body.
 
 **Speed.** The profile must never exceed the limit it was planned under (``max_overspeed_mps``);
 the limit the *true* terrain gives (the same rule on the truth's T and slope) is reported beside it.
@@ -25,14 +29,15 @@ import numpy as np
 
 from costmap import CostGrid
 from perception import InputError, Vehicle
+from planner import rectangle_cells
 
 from ._scenario import Region
 from ._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
 
-__all__ = ["PathSafety", "path_safety", "resample_path", "swept_cells"]
+__all__ = ["PathSafety", "path_safety", "resample_path", "swept_cells", "turn_step_deg"]
 
 _CAUSES = {"slope": CAUSE_SLOPE, "step": CAUSE_STEP, "gap": CAUSE_GAP, "ground": CAUSE_GROUND}
-_CHUNK = 256  # poses per batch of footprint points (bounds the memory to a few MB)
+_MAX_TURN_DEG = 5.0
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,7 @@ class PathSafety:
     causes : dict of str to int
         Violated cells per true lethal cause (a cell may have several).
     outside_share : float
-        Share of the footprint's points that fell outside the truth grid.
+        Share of the covered cells (per sample, summed) that lie outside the truth grid.
     avoid_m : dict of str to float
         Metres of the centre line inside each region to avoid.
     """
@@ -153,6 +158,12 @@ def resample_path(
     return samples[order], s[order]
 
 
+def turn_step_deg(length_m: float, width_m: float, spacing_m: float) -> float:
+    """Rotation between samples at a vertex, degrees: 5, or less so that the rectangle's corners
+    move at most ``spacing_m``."""
+    return min(_MAX_TURN_DEG, math.degrees(spacing_m / max(0.5 * math.hypot(length_m, width_m), 1e-9)))
+
+
 def swept_cells(
     samples: np.ndarray,
     s: np.ndarray,
@@ -160,9 +171,8 @@ def swept_cells(
     length_m: float,
     width_m: float,
     grid: CostGrid,
-    spacing_m: float,
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Cells of ``grid`` covered by a rectangle placed at every sample.
+    """Cells of ``grid`` covered by a rectangle placed at every sample (exactly, per sample).
 
     Parameters
     ----------
@@ -173,8 +183,6 @@ def swept_cells(
     length_m, width_m : float, m
     grid : CostGrid
         Only its geometry is used.
-    spacing_m : float, m
-        Spacing of the points that fill the rectangle.
 
     Returns
     -------
@@ -183,28 +191,18 @@ def swept_cells(
     first_s : (C,) float64 ndarray
         Arc length at which each cell is first covered, m.
     outside_share : float
-        Share of the rectangle's points outside the grid.
+        Share of the covered cells (per sample, summed) outside the grid.
     """
-    nx = max(2, math.ceil(length_m / spacing_m) + 1)
-    ny = max(2, math.ceil(width_m / spacing_m) + 1)
-    gx, gy = np.meshgrid(
-        np.linspace(-length_m / 2, length_m / 2, nx), np.linspace(-width_m / 2, width_m / 2, ny)
-    )
-    off = np.column_stack([gx.ravel(), gy.ravel()])
     h, w = grid.shape
+    pose, flat, _ = rectangle_cells(
+        samples, length_m=length_m, width_m=width_m, origin_xy_m=grid.origin_xy_m,
+        resolution_m=grid.resolution_m, shape=grid.shape,
+    )  # fmt: skip
+    inside = flat >= 0
     best = np.full(h * w, np.inf)
-    outside = 0
-    for lo in range(0, len(samples), _CHUNK):
-        chunk = samples[lo : lo + _CHUNK]
-        c, sn = np.cos(chunk[:, 2]), np.sin(chunk[:, 2])
-        x = chunk[:, 0, None] + c[:, None] * off[None, :, 0] - sn[:, None] * off[None, :, 1]
-        y = chunk[:, 1, None] + sn[:, None] * off[None, :, 0] + c[:, None] * off[None, :, 1]
-        rows, cols, inside = grid.world_to_index(np.column_stack([x.ravel(), y.ravel()]))
-        outside += int(inside.size - np.count_nonzero(inside))
-        flat = rows[inside] * w + cols[inside]
-        np.minimum.at(best, flat, np.repeat(s[lo : lo + _CHUNK], len(off))[inside])
+    np.minimum.at(best, flat[inside], np.asarray(s, dtype=np.float64)[pose[inside]])
     cells = np.flatnonzero(np.isfinite(best))
-    return cells, best[cells], outside / max(len(samples) * len(off), 1)
+    return cells, best[cells], float(np.count_nonzero(~inside)) / max(len(flat), 1)
 
 
 def path_safety(
@@ -228,7 +226,7 @@ def path_safety(
     avoid : tuple of Region
         Regions the centre line must stay out of.
     spacing_m : float, m, optional
-        Sampling of the path and of the footprint (default half a truth cell).
+        Sampling of the path (default half a truth cell).
 
     Returns
     -------
@@ -238,9 +236,11 @@ def path_safety(
         if name not in truth.layers:
             raise InputError(f"path_safety: the truth grid has no '{name}' layer (use compute_truth)")
     spacing = 0.5 * truth.resolution_m if spacing_m is None else float(spacing_m)
-    samples, s = resample_path(poses, spacing_m=spacing)
+    samples, s = resample_path(
+        poses, spacing_m=spacing, max_turn_deg=turn_step_deg(vehicle.length, vehicle.width, spacing)
+    )
     cells, first_s, outside = swept_cells(
-        samples, s, length_m=vehicle.length, width_m=vehicle.width, grid=truth, spacing_m=spacing
+        samples, s, length_m=vehicle.length, width_m=vehicle.width, grid=truth
     )
     lethal = np.asarray(truth.layers["lethal"], dtype=bool).ravel()
     ldc = np.asarray(truth.layers["lethal_dont_care"], dtype=bool).ravel()

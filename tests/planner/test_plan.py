@@ -40,7 +40,17 @@ def test_goes_through_the_narrow_gap():
     cost[:, 19:21] = np.inf
     cost[30:33, 19:21] = 1.0  # a gap 3 cells (0.75 m) wide, far from the straight line
     grid = _grid(cost)
-    p = plan(grid, (1.0, 2.0), (9.0, 2.0), vehicle="rover", time_limit_s=0.5, seed=1, smoothing=FAST)
+    # the centre line alone (the rover's 0.67 m body does not fit the model's one-cell margin)
+    p = plan(
+        grid,
+        (1.0, 2.0),
+        (9.0, 2.0),
+        vehicle="rover",
+        time_limit_s=0.5,
+        seed=1,
+        smoothing=FAST,
+        footprint="point",
+    )
     assert p.ok, p.reason
     assert _valid(grid, p.poses)
     assert p.poses[:, 1].max() > 30 * 0.25  # through the gap
@@ -70,7 +80,7 @@ def test_walled_off_goal_is_no_path(tmp_path):
     cost[8:13, 8:13] = np.inf
     cost[10, 10] = 1.0  # a free cell inside a closed box
     grid = _grid(cost)
-    p = plan(grid, (0.6, 0.6), (2.6, 2.6), vehicle="rover", time_limit_s=0.3, seed=1)
+    p = plan(grid, (0.6, 0.6), (2.6, 2.6), vehicle="rover", time_limit_s=0.3, seed=1, footprint="point")
     assert p.status is PlanStatus.NO_PATH and not p.ok
     assert "walled off" in p.reason
     assert len(p.poses) == 0 and math.isinf(p.traversal_time_s) and p.profile is None
@@ -162,7 +172,7 @@ def test_bad_inputs():
     cost[5, 5] = np.inf
     cost[6, 6] = np.nan
     grid = _grid(cost)
-    kw = {"vehicle": "rover", "time_limit_s": 0.2, "seed": 1}
+    kw = {"vehicle": "rover", "time_limit_s": 0.2, "seed": 1, "footprint": "point"}
     with pytest.raises(InputError, match="outside the grid"):
         plan(grid, (-1.0, 1.0), (2.0, 2.0), **kw)
     with pytest.raises(InputError, match="lethal"):
@@ -201,8 +211,9 @@ def test_movingai_queries_stay_in_free_cells(shared_data):
     costs = CellCosts(grid.cost)
     for q in queries[100:400:100]:
         p = plan(
-            grid, q.start_xy_m, q.goal_xy_m, vehicle="rover", time_limit_s=0.3, seed=1, with_profile=False
-        )
+            grid, q.start_xy_m, q.goal_xy_m, vehicle="rover", time_limit_s=0.3, seed=1, with_profile=False,
+            footprint="point",
+        )  # fmt: skip
         assert p.ok and costs.polyline(p.poses[:, :2])[1]
         # dense samples (1 cm) all in free cells, independently of the exact check
         d = np.diff(p.poses[:, :2], axis=0)

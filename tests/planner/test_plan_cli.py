@@ -15,8 +15,8 @@ from scenarios.cli import main
 def grid_file(tmp_path):
     cost = np.ones((30, 30), np.float32)
     cost[10:20, 10:20] = np.inf
-    cost[2:5, 24:27] = np.inf
-    cost[3, 25] = 1.0  # a walled-off cell
+    cost[2:9, 20:29] = np.inf
+    cost[3:8, 21:28] = 1.0  # a walled-off room, large enough for the rover's body
     return save_grid(tmp_path / "g.npz", CostGrid([0.0, 0.0], 0.5, {"cost": cost}))
 
 
@@ -33,7 +33,7 @@ def test_plan_writes_plan_json(grid_file, tmp_path, capsys):
 
 def test_no_path_exits_1(grid_file, tmp_path, capsys):
     out = tmp_path / "PLAN.json"
-    argv = ["plan", str(grid_file), "--vehicle", "rover", "--start", "1,1", "--goal", "12.75,1.75"]
+    argv = ["plan", str(grid_file), "--vehicle", "rover", "--start", "1,1", "--goal", "12.25,2.75"]
     assert main([*argv, "-o", str(out), "--time", "0.2"]) == 1
     assert json.loads(out.read_text())["status"] == "no_path"
     assert "no_path" in capsys.readouterr().out
@@ -43,6 +43,7 @@ def test_no_path_exits_1(grid_file, tmp_path, capsys):
     ("args", "message"),
     [
         (["--start", "1,1", "--goal", "7.5,7.5"], "lethal"),
+        (["--start", "1,1", "--goal", "4.8,7.5"], "footprint touches an obstacle at every heading"),
         (["--start=-3,1", "--goal", "7.5,2"], "outside the grid"),
         (["--start", "1,1", "--goal", "2,2", "--planner", "prm"], "deadlocks"),
         (["--start", "1,1", "--goal", "2,2", "--time", "-1"], "time_limit_s"),

@@ -31,15 +31,16 @@ _FAR_EDGE = (
     "body off it where the path turns onto the causeway"
 )
 
-_WORLD_END = (
-    "segmentation model: where the simulated terrain ends against the sky (x = 12 m) the UNet labels the "
-    "ground fence or building (g = 1, lethal); the tall vehicle's 0.8 m inflation of it covers the goal "
-    "(x = 11 m). The same run in a 14 m long copy of the yard finds its path"
+_MISLABEL = (
+    "segmentation model: the UNet labels patches of the gravel track mulch, bush or building (g 0.2, "
+    "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones, 12.8 m in 8.9 s "
+    "(10.2 m in 6.3 s with the true labels)"
 )
+
 
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
-    ("small", "tall", "model"): {"path_exists": _WORLD_END},
+    ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
     ("forklift_canopy", "forklift", "truth"): {"max_safety_violations": f"{_CANOPY}; {_DISK}"},
     ("forklift_canopy", "tall", "truth"): {"path_exists": _CANOPY},
     ("switchback", "tall", "truth"): {"max_safety_violations": _DISK},

@@ -171,11 +171,11 @@ def test_resample_path_spacing_and_turns():
 def test_swept_rectangle_covers_the_expected_cells():
     grid = _truth(np.zeros((40, 40), bool))
     one = np.array([[2.0, 2.0, 0.0]])
-    cells, _, _ = swept_cells(one, np.zeros(1), length_m=1.0, width_m=0.4, grid=grid, spacing_m=0.05)
+    cells, _, _ = swept_cells(one, np.zeros(1), length_m=1.0, width_m=0.4, grid=grid)
     rows, cols = np.divmod(cells, 40)
     assert (cols.min(), cols.max(), rows.min(), rows.max()) == (15, 25, 18, 22)  # x 1.5..2.5, y 1.8..2.2
     turned = np.array([[2.0, 2.0, math.pi / 2]])
-    cells, _, _ = swept_cells(turned, np.zeros(1), length_m=1.0, width_m=0.4, grid=grid, spacing_m=0.05)
+    cells, _, _ = swept_cells(turned, np.zeros(1), length_m=1.0, width_m=0.4, grid=grid)
     rows, cols = np.divmod(cells, 40)
     assert (cols.min(), cols.max(), rows.min(), rows.max()) == (18, 22, 15, 25)
 
@@ -204,10 +204,8 @@ def test_path_safety_counts_what_the_body_covers():
 def test_a_bigger_body_never_covers_fewer_cells(length, width, yaw, grow):
     grid = _truth(np.zeros((80, 80), bool))
     pose = np.array([[4.0, 4.0, yaw]])
-    small, _, _ = swept_cells(pose, np.zeros(1), length_m=length, width_m=width, grid=grid, spacing_m=0.05)
-    big, _, _ = swept_cells(
-        pose, np.zeros(1), length_m=length + grow, width_m=width + grow, grid=grid, spacing_m=0.05
-    )
+    small, _, _ = swept_cells(pose, np.zeros(1), length_m=length, width_m=width, grid=grid)
+    big, _, _ = swept_cells(pose, np.zeros(1), length_m=length + grow, width_m=width + grow, grid=grid)
     assert set(small.tolist()) <= set(big.tolist())
 
 

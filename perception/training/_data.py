@@ -1,0 +1,150 @@
+"""Training data: the RUGD folder layout and arrays of simulator renders (numpy only, no torch).
+
+RUGD layout: ``DIR/images/NAME.png`` (RGB) and ``DIR/annotations/NAME.png`` (colour mask in RUGD's
+palette, see :mod:`perception._classes`) with the same file names. A sample is one frame as plain
+arrays; colours outside the palette become ``UNKNOWN_CLASS`` (-1) and are ignored by the loss and
+the scores.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._classes import NUM_CLASSES, UNKNOWN_CLASS, colors_to_ids
+from .._errors import InputError
+from .._segmentation import read_image
+
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "RUGD_VALIDATION_FRAMES",
+    "Sample",
+    "read_rugd",
+    "rugd_names",
+    "samples_from_arrays",
+    "split_rugd",
+]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+
+#: RUGD frames of ``../shared/data/rugd`` held out for validation: a creek (rock-bed, sand, bush), a
+#: park road (asphalt, vehicle), a gravel trail and a mulch trail with a log. The other 16 train.
+RUGD_VALIDATION_FRAMES = ("creek_00001", "park-8_00001", "trail-7_00001", "trail-9_00001")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One labelled frame.
+
+    Attributes
+    ----------
+    name : str
+        Frame name (file stem, or ``sim_00012`` for a render).
+    rgb : (H, W, 3) uint8 ndarray
+        Image, RGB order.
+    label : (H, W) int16 ndarray
+        RUGD class id per pixel, ``UNKNOWN_CLASS`` (-1) where unlabelled.
+    source : str
+        ``"rugd"`` or ``"sim"``.
+    """
+
+    name: str
+    rgb: np.ndarray
+    label: np.ndarray
+    source: str = "rugd"
+
+    def __post_init__(self) -> None:
+        rgb, label = np.asarray(self.rgb), np.asarray(self.label)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise InputError(
+                f"sample {self.name!r}: rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}"
+            )
+        if label.shape != rgb.shape[:2]:
+            raise InputError(
+                f"sample {self.name!r}: label shape {label.shape} does not match the image {rgb.shape[:2]}"
+            )
+        if not np.issubdtype(label.dtype, np.integer):
+            raise InputError(f"sample {self.name!r}: label must be integer class ids, got {label.dtype}")
+        label = label.astype(np.int16, copy=False)
+        bad = (label < UNKNOWN_CLASS) | (label >= NUM_CLASSES)
+        if np.any(bad):
+            raise InputError(
+                f"sample {self.name!r}: class ids must be -1..{NUM_CLASSES - 1}, got {int(label[bad][0])}"
+            )
+        object.__setattr__(self, "rgb", rgb)
+        object.__setattr__(self, "label", label)
+
+
+def rugd_names(folder: str | Path) -> list[str]:
+    """Frame names (file stems) of a RUGD-layout folder that have both an image and an annotation."""
+    root = Path(folder)
+    img_dir, ann_dir = root / "images", root / "annotations"
+    for d in (img_dir, ann_dir):
+        if not d.is_dir():
+            raise InputError(
+                f"RUGD folder {root} has no {d.name}/ subfolder (expected images/ and annotations/)"
+            )
+    images = {p.stem: p for p in img_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES}
+    masks = {p.stem for p in ann_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES}
+    names = sorted(set(images) & masks)
+    if not names:
+        raise InputError(f"RUGD folder {root}: no image in images/ has an annotation of the same name")
+    return names
+
+
+def read_rugd(folder: str | Path, names: Iterable[str] | None = None) -> list[Sample]:
+    """Read frames of a RUGD-layout folder.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Folder with ``images/`` and ``annotations/``.
+    names : iterable of str, optional
+        Frame names to read (default: every frame with both files).
+
+    Returns
+    -------
+    list of Sample
+        In the order of ``names`` (sorted by default).
+    """
+    root = Path(folder)
+    available = rugd_names(root)
+    wanted = available if names is None else list(names)
+    missing = sorted(set(wanted) - set(available))
+    if missing:
+        raise InputError(f"RUGD folder {root}: frames not found (image and annotation): {', '.join(missing)}")
+    out = []
+    for name in wanted:
+        img = _find(root / "images", name)
+        ann = _find(root / "annotations", name)
+        rgb, mask = read_image(img), read_image(ann)
+        if mask.shape != rgb.shape:
+            raise InputError(f"{ann}: mask size {mask.shape[:2]} differs from the image's {rgb.shape[:2]}")
+        out.append(Sample(name, rgb, colors_to_ids(mask), "rugd"))
+    return out
+
+
+def _find(folder: Path, stem: str) -> Path:
+    for suffix in IMAGE_SUFFIXES:
+        for s in (suffix, suffix.upper()):
+            if (folder / f"{stem}{s}").is_file():
+                return folder / f"{stem}{s}"
+    raise InputError(f"no image named {stem} in {folder}")
+
+
+def split_rugd(
+    samples: Sequence[Sample], validation: Iterable[str] = RUGD_VALIDATION_FRAMES
+) -> tuple[list[Sample], list[Sample]]:
+    """Split samples into (train, validation) by frame name; validation names absent are ignored."""
+    val = set(validation)
+    return [s for s in samples if s.name not in val], [s for s in samples if s.name in val]
+
+
+def samples_from_arrays(
+    pairs: Iterable[tuple[np.ndarray, np.ndarray]], *, source: str = "sim", prefix: str = "sim"
+) -> list[Sample]:
+    """Wrap (rgb (H, W, 3) uint8, mask (H, W) int class ids) pairs, e.g. simulator renders, as samples."""
+    return [Sample(f"{prefix}_{i:05d}", rgb, mask, source) for i, (rgb, mask) in enumerate(pairs)]

@@ -1,0 +1,34 @@
+"""``trav segment IMAGE [--model MODEL.onnx] -o MASK.png``: ground types of one camera image."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "segment"
+HELP = "segment a camera image into RUGD's 25 ground types; write the colour mask and an overlay"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("image", help="input image (PNG, JPEG, ...)")
+    p.add_argument(
+        "--model", default=None, metavar="MODEL.onnx", help="ONNX model (default: the shipped UNet)"
+    )
+    p.add_argument("--threads", type=int, default=2, help="onnxruntime threads (default 2)")
+    p.add_argument("--alpha", type=float, default=0.5, help="weight of the class colours in the overlay")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="MASK.png",
+        help="colour mask; the overlay goes to MASK_overlay.png",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from perception import segment_file
+
+    mask, over = segment_file(
+        args.image, args.output, model=args.model, threads=args.threads, alpha=args.alpha
+    )
+    print(f"wrote {mask} and {over}")
+    return 0
