@@ -39,7 +39,7 @@ def test_simulate_writes_the_documented_files_reproducibly(tmp_path):
     mask = colors_to_ids(np.array(Image.open(tmp_path / "a" / a.files["masks"][0])))
     assert mask.shape == (200, 320) and mask.min() >= 0
     truth = load_grid(tmp_path / "a" / "truth" / "tall.npz")
-    assert truth.vehicle == "tall" and truth.shape == (100, 120) and truth.layers["lethal"].any()
+    assert truth.vehicle == "tall" and truth.shape == (100, 140) and truth.layers["lethal"].any()
     meta = json.loads((tmp_path / "a" / "meta.json").read_text())
     assert meta["scans"] == 4 and meta["lidar"]["name"] == "OS1-64"
 
