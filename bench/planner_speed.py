@@ -22,7 +22,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirna
 
 import numpy as np  # noqa: E402
 
-from planner import plan, random_cost_grid  # noqa: E402
+from planner import PlanStatus, plan, random_cost_grid  # noqa: E402
 
 VEHICLES = {"rover": 1.0, "tall": 1.0, "tractor": 3.0, "forklift": 3.0}  # name -> planning time, s
 
@@ -37,12 +37,15 @@ def main() -> None:
         free = np.argwhere(np.isfinite(grid.cost))
         rng = np.random.default_rng(gi)
         for name, budget in VEHICLES.items():
-            for _ in range(20):
+            # endpoints far apart where the vehicle's body fits (the planner checks its footprint)
+            for _ in range(50):
                 a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
-                if np.hypot(*(a - b)) > 120:
+                if np.hypot(*(a - b)) <= 120:
+                    continue
+                s, g = grid.index_to_world([a[0], b[0]], [a[1], b[1]])
+                p = plan(grid, s, g, vehicle=name, time_limit_s=budget, seed=gi + 1, raise_on_invalid=False)
+                if p.status not in (PlanStatus.INVALID_START, PlanStatus.INVALID_GOAL):
                     break
-            s, g = grid.index_to_world([a[0], b[0]], [a[1], b[1]])
-            p = plan(grid, s, g, vehicle=name, time_limit_s=budget, seed=gi + 1)
             if not p.ok:
                 print(f"grid {gi} {name:8s}: {p.status.value} ({p.reason})")
                 continue

@@ -116,6 +116,30 @@ def _directions_cached(beams: int, lo: float, hi: float, horizontal: int) -> np.
     return d
 
 
+@lru_cache(maxsize=8)
+def _directions_t_cached(beams: int, lo: float, hi: float, horizontal: int) -> np.ndarray:
+    t = np.ascontiguousarray(_directions_cached(beams, lo, hi, horizontal).T)
+    t.setflags(write=False)
+    return t
+
+
+def _rotate(dt: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``d @ R.T`` for directions given as ``dt = d.T`` (3, N); returns (N, 3), a transposed view.
+
+    Row by row with in-place ufuncs on the (3, N) layout: about 0.6 ms for 64 x 1024 rays. Both
+    alternatives were far slower on a loaded 2-core machine: broadcasting ``d[:, :1] * R[:, 0] + ...``
+    (strided (N, 3) temporaries) 7-10 ms, and ``d @ R.T`` (BLAS threads) 0.3 ms alone but 30-60 ms
+    spikes next to other processes.
+    """
+    out = np.empty_like(dt)
+    tmp = np.empty_like(dt[0])
+    for k in range(3):  # three rows, not a loop over rays
+        np.multiply(dt[0], R[k, 0], out=out[k])
+        out[k] += np.multiply(dt[1], R[k, 1], out=tmp)
+        out[k] += np.multiply(dt[2], R[k, 2], out=tmp)
+    return out.T
+
+
 def lidar_directions(spec: LidarSpec) -> np.ndarray:
     """Unit ray directions in the sensor frame (x forward, z up), (beams * horizontal, 3), beam-major."""
     return _directions_cached(spec.beams, spec.vfov_min_deg, spec.vfov_max_deg, spec.horizontal_samples)
@@ -141,10 +165,8 @@ def simulate_scan(
     Scan
     """
     pose = np.asarray(pose, dtype=np.float64)
-    dirs_s = lidar_directions(spec)
-    # (N, 3) @ (3, 3) by broadcasting: BLAS threads cost far more than the product on a loaded machine
-    R = pose[:3, :3]
-    dirs = dirs_s[:, :1] * R[:, 0] + dirs_s[:, 1:2] * R[:, 1] + dirs_s[:, 2:] * R[:, 2]
+    dirs_t = _directions_t_cached(spec.beams, spec.vfov_min_deg, spec.vfov_max_deg, spec.horizontal_samples)
+    dirs = _rotate(dirs_t, pose[:3, :3])
     origin = pose[:3, 3].copy()
     hits = world.cast(origin, dirs, max_range_m=spec.range_max_m, normals=False)
     n = len(dirs)
