@@ -288,26 +288,38 @@ class FootprintMasks:
 
     def points_free(self, uv: np.ndarray, masks: np.ndarray | np.uint64) -> np.ndarray:
         """(N,) bool: a sub-cell whose closed square holds point ``uv[i]`` (cell units) is free in
-        every bin of ``masks[i]`` (the pose at that point, at any of those headings, is valid)."""
+        every bin of ``masks[i]`` (the pose at that point, at any of those headings, is valid). Points
+        on the grid's outer border count as inside (the sub-cell on the grid's side)."""
         p = np.asarray(uv, dtype=np.float64).reshape(-1, 2) * self.subcells
         m = np.broadcast_to(np.asarray(masks, dtype=np.uint64), (len(p),))
         ok = np.zeros(len(p), bool)
-        # a point on a sub-cell border lies in the closed squares on both sides of it: either may do
+        # a point on a sub-cell border lies in the closed squares on both sides of it: either may do;
+        # on the grid's outer border only the inner side is a sub-cell (the padding holds no masks)
         sides = []
-        for x in (p[:, 0], p[:, 1]):
+        for x, n in ((p[:, 0], self.subcells * self.shape[1]), (p[:, 1], self.subcells * self.shape[0])):
             r = np.round(x)
             on = np.abs(x - r) <= _TOL
             f = np.floor(x)
-            sides.append((np.where(on, r - 1, f).astype(np.int64), np.where(on, r, f).astype(np.int64)))
+            lo, hi = np.where(on, r - 1, f), np.where(on, r, f)
+            edge = on & ((r == 0) | (r == n))
+            lo, hi = np.where(edge, np.clip(lo, 0, n - 1), lo), np.where(edge, np.clip(hi, 0, n - 1), hi)
+            sides.append((lo.astype(np.int64), hi.astype(np.int64)))
         for col in sides[0]:
             for row in sides[1]:
                 ok |= (self.flat[self._index(col, row)] & m) == 0
         return ok
 
     def point_turn_free(self, u: float, v: float, *, every: bool) -> bool:
-        """One point (cell units): its sub-cell is free at every heading (``every``), or at some."""
+        """One point (cell units): its sub-cell is free at every heading (``every``), or at some (a
+        point on the grid's top or right border: the sub-cell below or left of it)."""
         sub = self.subcells
-        m = self.flat[(math.floor(v * sub) + 1) * self.stride + math.floor(u * sub) + 1]
+        h, w = self.shape
+        col, row = math.floor(u * sub), math.floor(v * sub)
+        if col == sub * w and u <= w:
+            col -= 1
+        if row == sub * h and v <= h:
+            row -= 1
+        m = self.flat[(row + 1) * self.stride + col + 1]
         return bool(m == 0) if every else bool(m != self.full)
 
     def some_heading_free(self) -> np.ndarray:
