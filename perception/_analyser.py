@@ -403,4 +403,6 @@ class TraversabilityAnalyser:
         rows = rows[s.surface[rows]]
         if len(rows):
             g = self._g_table[s.class_id[rows].astype(np.int64) + 1]
-            s.traversability[rows] = assess(s.slope_deg[rows], s.step_m[rows], g, self.vehicle)
+            s.traversability[rows] = assess(
+                s.slope_deg[rows], s.step_m[rows], g, self.vehicle, roughness_m=s.roughness[rows]
+            )

@@ -7,6 +7,12 @@ the text's intent::
     T = (1 - g) (1 - w_theta theta/theta_max - w_h h/h_max),   T = 0 if theta > theta_max or h > h_max,
 
 clipped to [0, 1]: perfect ground, flat and without a step, gives 1; bad ground (g = 1) gives 0.
+
+Unknown inputs stay unknown: a NaN slope (no plane at any radius, ``_slope.py``) or step gives T
+NaN, never traversable evidence, unless the other input alone is lethal. One addition to Eq. 2:
+where the slope is NaN because the neighbourhood is no plane, its roughness (the RMS distance to the
+best-fitting plane, m) is read as half a peak-to-peak step: ``2 * roughness > h_max`` is lethal
+(bumps of clutter, a bush, a heap of branches, taller than the vehicle can step over).
 """
 
 from __future__ import annotations
@@ -19,7 +25,14 @@ from ._vehicle import Vehicle
 __all__ = ["assess"]
 
 
-def assess(slope_deg: np.ndarray, step_m: np.ndarray, g: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+def assess(
+    slope_deg: np.ndarray,
+    step_m: np.ndarray,
+    g: np.ndarray,
+    vehicle: Vehicle,
+    *,
+    roughness_m: np.ndarray | None = None,
+) -> np.ndarray:
     """Traversability T of each point.
 
     Parameters
@@ -32,12 +45,16 @@ def assess(slope_deg: np.ndarray, step_m: np.ndarray, g: np.ndarray, vehicle: Ve
         Ground factor in [0, 1] (1 bad ground, 0 perfect), e.g. ``vehicle.ground_factor(class_id)``.
     vehicle : Vehicle
         Supplies theta_max_deg, h_max, w_theta and w_h.
+    roughness_m : (N,) float ndarray, m, optional
+        RMS distance of the slope neighbourhood to its best plane; used only where the slope is NaN
+        (no plane): ``2 * roughness_m > h_max`` is lethal. NaN or omitted: no such rule.
 
     Returns
     -------
     (N,) float32 ndarray
-        T in [0, 1]; 0 where the slope exceeds theta_max_deg or the step exceeds h_max (even if the
-        other is unknown); NaN where a needed input is unknown.
+        T in [0, 1]; 0 where the slope exceeds theta_max_deg, the step exceeds h_max or a slope-less
+        neighbourhood is rougher than h_max / 2 (even if the other input is unknown); NaN where a
+        needed input is unknown.
 
     Raises
     ------
@@ -50,6 +67,9 @@ def assess(slope_deg: np.ndarray, step_m: np.ndarray, g: np.ndarray, vehicle: Ve
     >>> tall = load_vehicle("tall")  # theta_max 30 deg, h_max 0.25 m, w_theta = w_h = 0.5
     >>> assess(np.array([0.0, 15.0, 31.0]), np.array([0.0, 0.125, 0.0]), 0.0, tall).tolist()
     [1.0, 0.5, 0.0]
+    >>> nan = float("nan")  # no plane: unknown, unless its roughness is a step above h_max / 2
+    >>> assess(np.array([nan, nan]), np.zeros(2), 0.0, tall, roughness_m=np.array([0.05, 0.2])).tolist()
+    [nan, 0.0]
     """
     try:
         theta, h, gg = np.broadcast_arrays(
@@ -64,11 +84,20 @@ def assess(slope_deg: np.ndarray, step_m: np.ndarray, g: np.ndarray, vehicle: Ve
         ) from None
     if np.any((gg < 0) | (gg > 1)):
         raise InputError("assess: g must be in [0, 1]")
+    rough = None
+    if roughness_m is not None:
+        if np.shape(roughness_m) != theta.shape:
+            raise InputError(
+                f"assess: roughness_m {np.shape(roughness_m)} must have the shape {theta.shape} of the inputs"
+            )
+        rough = np.asarray(roughness_m, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         t = (1.0 - gg) * (
             1.0 - vehicle.w_theta * theta / vehicle.theta_max_deg - vehicle.w_h * h / vehicle.h_max
         )
         t = np.clip(t, 0.0, 1.0)  # keeps NaN
         lethal = (theta > vehicle.theta_max_deg) | (h > vehicle.h_max)
+        if rough is not None:
+            lethal |= np.isnan(theta) & (2.0 * rough > vehicle.h_max)
     t = np.where(lethal, 0.0, t)
     return t.astype(np.float32)

@@ -3,15 +3,20 @@
 Eq. 1, bottom-up through the points p_1..p_N of one column with consecutive gaps dz:
 L(p_1) = 1; L(p_i) = L(p_{i-1}) while dz <= z_max; L(p_i) = L(p_{i-1}) + 1 when dz > z_max,
 with z_min = height_min and z_max = height_max of the vehicle.
+
+Beyond Eq. 1, :func:`overhead_only_columns` finds columns whose lowest surface point floats more than
+the vehicle's height above the ground seen around them (a tree crown or a canopy over unseen ground):
+their points are overhead and their ground unknown, not a step (``docs/method.md``, Section 2).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-__all__ = ["ColumnLayers", "recognise_layers"]
+__all__ = ["ColumnLayers", "overhead_only_columns", "recognise_layers"]
 
 
 @dataclass(frozen=True)
@@ -96,3 +101,49 @@ def recognise_layers(
         surface=surface,
         gap_m=gap_seg[seg],
     )
+
+
+def overhead_only_columns(
+    height: np.ndarray, lowest: np.ndarray, *, kernel: np.ndarray, clearance_m: float
+) -> np.ndarray:
+    """Columns whose driving surface floats: overhead points with the ground beneath them unseen.
+
+    A column whose lowest surface point lies more than ``clearance_m`` above the local ground of
+    its neighbourhood (the lowest max-height pixel under ``kernel``, the column included) holds
+    only overhead points (a tree crown, an overhang, the underside of a canopy): the ground under
+    it was not seen. Eq. 1 cannot tell, since the gap below is not in the column's points; read as
+    a driving surface it would be a step of its whole height next to the ground. A wall or a box
+    side reaches down to the ground in its own column, so it is never overhead-only; nor is a
+    column with no known pixel in its neighbourhood but its own (nothing to compare with).
+
+    Parameters
+    ----------
+    height : (A, B) float ndarray, m
+        Max-height image of the Eq. 1 surface (the highest surface point per column), NaN unknown.
+    lowest : (A, B) float ndarray, m
+        The lowest surface point per column, NaN unknown.
+    kernel : (k, k) uint8 ndarray
+        The neighbourhood (1 inside), k odd, centred on the column.
+    clearance_m : float, m
+        Height above the local ground beyond which the vehicle passes below (its ``height_max``,
+        plus the rise of its steepest drivable slope over the kernel's radius: the ground under the
+        column may be that much above the neighbourhood's lowest pixel).
+
+    Returns
+    -------
+    (A, B) bool ndarray
+        True for overhead-only columns.
+    """
+    if height.shape != lowest.shape or height.ndim != 2:
+        raise ValueError(f"height {height.shape} and lowest {lowest.shape} must be one 2-D shape")
+    known = np.isfinite(height)
+    if not known.any():
+        return np.zeros(height.shape, dtype=bool)
+    ground = cv2.erode(
+        np.where(known, height, np.inf).astype(np.float32),
+        kernel,
+        borderType=cv2.BORDER_CONSTANT,
+        borderValue=np.inf,
+    )
+    with np.errstate(invalid="ignore"):
+        return np.asarray(lowest > ground + np.float32(clearance_m))

@@ -30,14 +30,46 @@ class AnalysisParams:
         Radius of the slope neighbourhood, m: voxel columns whose centres lie within this distance
         of the query's column and voxels within ``floor(slope_radius_m / voxel_m)`` layers above or
         below the query's voxel (at least one column/layer).
+    slope_radius_growth : float
+        Grown slope neighbourhood radius as a multiple of ``slope_radius_m`` (>= 1; 1: no growth).
+        Where the neighbourhood at ``slope_radius_m`` is no plane (too few neighbours, a line, or
+        thicker than ``plane_ratio_max``: one LiDAR ring, a ring plus a few points of grass), the
+        disc of ``slope_radius_growth * slope_radius_m`` (1 m at the defaults) is tried, summed over
+        world-aligned blocks of ``round(slope_radius_growth)`` columns squared; where it gives no
+        plane either, the slope is NaN (unknown). Only the two lowest surface voxels of a column
+        grow (higher points stand on something seen below them, and a wide disc cut to their few
+        layers is a thin slab of clutter that passes for a plane); the layers
+        (``floor(slope_radius_m / voxel_m)`` above and below) stay the same, so clutter higher up
+        does not join the ground's neighbourhood. The grown radius is at most 32 voxels.
     min_neighbours : int
         Fewest neighbours (the query included when it is a neighbour candidate) for a PCA slope;
-        fewer give slope NaN (unknown).
+        fewer: no plane at this radius.
     min_spread_m : float
         Smallest in-plane spread (square root of the middle PCA eigenvalue), m. A neighbourhood that
-        is thinner than this is a line (one LiDAR ring, a pole): its plane is undefined, so the slope
-        is NaN, except for steep lines (more than 45 degrees from the horizontal: poles, trunks, thin
-        walls), whose slope is the line's inclination.
+        is thinner than this is a line (one LiDAR ring, a pole): its plane is undefined, so it is no
+        plane at this radius, except for steep lines (more than 45 degrees from the horizontal:
+        poles, trunks, thin walls), whose slope is the line's inclination.
+    plane_aspect_min : float
+        Conditioning test, dimensionless: smallest ratio of the two eigenvalues of the neighbours'
+        horizontal (x, y) covariance. The ground is a height field: its neighbourhood spreads in two
+        horizontal directions. A strip (one LiDAR ring and a few points of the next ring, or of grass
+        beside or above it) is no such plane: a plane through the ring fits it at any tilt (40-90
+        deg "slopes" on flat ground). 0.1: the footprint is at least ~1/3 as wide as it is long.
+        Vertical surfaces fail it too: poles and trunks keep the steep-line rule, walls and faces
+        their steps (and the roughness rule of ``_assess.py``).
+    plane_ratio_max : float
+        Planarity test, dimensionless: largest ratio of the smallest to the middle PCA eigenvalue
+        (``lam_min / lam_mid``) of a plane. A thicker neighbourhood (a ring plus a few points of
+        grass or a bush above it, a blob of clutter) has no well-defined normal: its PCA "slope" is
+        a tilt of the fit, not of the ground. 0.1 lets the RMS distance to the plane reach ~1/3 of
+        the in-plane spread (0.04 m of roughness at 0.25 m radius, 0.16 m at 1 m).
+    overhead_radius_m : float
+        Overhead-only columns (beyond the paper, ``docs/method.md``): a column whose lowest surface
+        point lies more than the vehicle's ``height_max`` above the lowest max-height pixel within
+        ``overhead_radius_m`` along both axes (a square of columns), plus the rise of the vehicle's
+        steepest slope (``theta_max_deg``) over that square's half-diagonal (the unseen ground under
+        the column may be that much higher), is overhead: a tree crown, a canopy over unseen ground.
+        Its points are not surface and its ground is unknown, m. 0 turns the rule off.
     gap_min_m : float
         Smallest vertical empty stretch between consecutive points of a column that counts as a free
         height (``gap_m``), m.
@@ -79,8 +111,12 @@ class AnalysisParams:
     voxel_m: float = 0.1
     change_threshold_m: float = 0.1
     slope_radius_m: float = 0.25
+    slope_radius_growth: float = 4.0
     min_neighbours: int = 5
     min_spread_m: float = 0.03
+    plane_aspect_min: float = 0.1
+    plane_ratio_max: float = 0.1
+    overhead_radius_m: float = 0.3
     gap_min_m: float = 0.5
     step_sample_m: float = 0.2
     edge_low_m: float = 0.03
@@ -113,11 +149,25 @@ class AnalysisParams:
             "min_spread_m",
             "edge_min_step_m",
             "hole_fill_m",
+            "overhead_radius_m",
             "support_radius_per_m",
             "support_near_m",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
+        if not 1 <= self.slope_radius_growth <= 32 * self.voxel_m / self.slope_radius_m:
+            raise ConfigError(
+                "analysis parameter 'slope_radius_growth' must be >= 1 and keep the largest slope radius "
+                f"within 32 voxels ({32 * self.voxel_m:g} m), got {self.slope_radius_growth!r}"
+            )
+        if not 0 <= self.plane_aspect_min <= 1:
+            raise ConfigError(
+                f"analysis parameter 'plane_aspect_min' must be in [0, 1] (0: no test), got {self.plane_aspect_min!r}"
+            )
+        if not self.plane_ratio_max > 0:
+            raise ConfigError(
+                f"analysis parameter 'plane_ratio_max' must be > 0 (1: no planarity test), got {self.plane_ratio_max!r}"
+            )
         if not isinstance(self.min_neighbours, int) or self.min_neighbours < 3:
             raise ConfigError(
                 f"analysis parameter 'min_neighbours' must be an integer >= 3, got {self.min_neighbours!r}"
@@ -142,6 +192,11 @@ class AnalysisParams:
                 "analysis parameter 'support_radius_m' must be in (0, support_radius_max_m = "
                 f"{self.support_radius_max_m!r}], got {self.support_radius_m!r}"
             )
+        if self.overhead_radius_m > 32 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'overhead_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
+                f"got {self.overhead_radius_m!r}"
+            )
         if self.support_radius_max_m > 32 * self.voxel_m:
             raise ConfigError(
                 f"analysis parameter 'support_radius_max_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
@@ -157,6 +212,28 @@ class AnalysisParams:
     def slope_radius_px(self) -> int:
         """Slope neighbourhood radius in voxels (columns and layers), at least 1."""
         return max(1, math.floor(self.slope_radius_m / self.voxel_m + 1e-9))
+
+    @property
+    def slope_radii_px(self) -> tuple[float, ...]:
+        """Slope neighbourhood radii in columns (not rounded): the first and, with growth, the grown one."""
+        r = self.slope_radius_m / self.voxel_m
+        return (r,) if self.slope_radius_growth <= 1 else (r, r * self.slope_radius_growth)
+
+    @property
+    def slope_reach_px(self) -> int:
+        """Columns (along either axis) from a query to the farthest column any of its slope discs
+        reads, at least 1: a grown disc is summed over blocks of ``f`` columns (``_slope.adaptive_pca``)."""
+        radii = self.slope_radii_px
+        reach = math.floor(radii[0] + 1e-9)
+        for r in radii[1:]:
+            f = max(1, round(r / radii[0]))
+            reach = max(reach, math.floor(r / f + 1e-9) * f + f - 1)
+        return max(1, reach)
+
+    @property
+    def overhead_radius_px(self) -> int:
+        """Overhead-only neighbourhood radius in columns (0: the rule is off)."""
+        return math.floor(self.overhead_radius_m / self.voxel_m + 1e-9)
 
     @property
     def step_sample_px(self) -> int:

@@ -12,16 +12,27 @@ the disc), independent of how many points the columns hold, and of the database 
 The smallest eigenvector of the covariance is the surface normal; the slope is its angle to the
 vertical and the roughness the square root of the smallest eigenvalue (RMS distance to the plane).
 Eigenpairs are in closed form (trigonometric solution of the characteristic cubic), vectorised.
+
+Before a normal counts, the neighbourhood must be a plane (the paper's "two eigenvalues
+significantly higher than the third"): enough points, not a line, a horizontal footprint that is
+not a strip, and thin. Sparse LiDAR rings fail that at a small radius (one ring, or a ring and a few
+points of grass, fit a plane at any tilt about the ring), so :func:`adaptive_pca` tries a grown disc
+for them, summed over world-aligned blocks of columns so that it costs about what the first disc
+costs; what no disc makes a plane has slope NaN (unknown) and, as its roughness, the RMS spread of
+its heights. ``docs/method.md`` (Section 4) gives the rules, their thresholds and the measurements.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
+import cv2
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["SlopeResult", "disc_offsets", "local_pca"]
+__all__ = ["SlopeResult", "adaptive_pca", "disc_offsets", "local_pca"]
 
 
 @dataclass(frozen=True)
@@ -34,14 +45,19 @@ class SlopeResult:
         Angle between the surface normal and the vertical; NaN where the neighbourhood is too small
         or line-like (see ``min_spread_m``).
     roughness : float32, m
-        Square root of the smallest eigenvalue; NaN with too few neighbours.
+        RMS distance to the plane (square root of the smallest eigenvalue); where the slope is NaN
+        (no plane) the RMS spread of the neighbours' heights instead (a step of height h between
+        two equal halves gives h / 2). NaN with too few neighbours.
     count : int64
         Number of neighbours.
+    level : int8
+        Index of the disc (in ``offsets``) that decided the slope; -1 where none did (slope NaN).
     """
 
     slope_deg: np.ndarray
     roughness: np.ndarray
     count: np.ndarray
+    level: np.ndarray
 
 
 def disc_offsets(radius: float) -> np.ndarray:
@@ -70,8 +86,10 @@ def local_pca(
     kz: int,
     min_neighbours: int,
     min_spread_m: float,
+    max_plane_ratio: float = np.inf,
+    min_plane_aspect: float = 0.0,
 ) -> SlopeResult:
-    """PCA slope of each query from the neighbour candidates ``e``.
+    """PCA slope of each query from the neighbour candidates ``e`` over one disc of columns.
 
     Parameters
     ----------
@@ -90,60 +108,232 @@ def local_pca(
     kz : int
         Layers above and below the query's.
     min_neighbours : int
-        Fewer neighbours give NaN.
+        Fewer neighbours: no slope (NaN).
     min_spread_m : float, m
-        Line-like neighbourhoods (middle eigenvalue below ``min_spread_m**2``) give NaN, or the
-        line's inclination when it is steeper than 45 degrees.
+        Line-like neighbourhoods (middle eigenvalue below ``min_spread_m**2``) have no slope, except
+        lines steeper than 45 degrees (poles, trunks), whose slope is the line's inclination.
+    max_plane_ratio : float
+        Largest ``lam_min / lam_mid`` of a plane: a thicker neighbourhood (clutter, a ring plus a
+        few points above it) has no well-defined normal, so no slope. ``inf``: no test.
+    min_plane_aspect : float
+        Smallest ratio of the two eigenvalues of the neighbours' horizontal (x, y) covariance: the
+        ground is a height field, its neighbourhood covers two horizontal directions. A strip (one
+        ring and a few points of the next, or of grass beside or above it) is ill-conditioned: a
+        plane through the ring fits at any tilt. 0: no test.
 
     Returns
     -------
     SlopeResult
+        ``level`` 0 where a slope was found, -1 where not.
     """
     nq = len(q_pix)
-    if nq == 0:
-        empty = np.zeros(0, dtype=np.float32)
-        return SlopeResult(empty, empty.copy(), np.zeros(0, dtype=np.int64))
-    ne = len(e_pix)
-    if ne == 0:
-        nan = np.full(nq, np.nan, dtype=np.float32)
-        return SlopeResult(nan, nan.copy(), np.zeros(nq, dtype=np.int64))
-    # Columns of the candidates. Column c gets one slot per layer from zmin[c] - kz to zmax[c] + kz
-    # (kz empty layers padding each end), after kz + 1 leading zero slots (slot 0: "no column").
-    first = np.flatnonzero(np.r_[True, e_pix[1:] != e_pix[:-1]])
-    last = np.r_[first[1:], ne] - 1
-    zmin, zmax = e_iz[first], e_iz[last]
-    length = zmax - zmin + 1 + 2 * kz
-    base = kz + 1 + np.cumsum(length) - length
-    n_slots = int(base[-1] + length[-1])
-    z_ref = int(q_iz.min())  # query layers relative to it are >= 0
-    if n_slots + int(zmax.max()) + abs(int(zmin.min()) - z_ref) + 2 * kz >= 2**31:
-        raise ValueError("slope neighbourhood window too large")
-    table = np.zeros((n_pix, 3), dtype=np.int32)  # per pixel: start, first slot, last slot
-    table[e_pix[first]] = np.stack([base + kz - (zmin - z_ref), base, base + length - 1], axis=1)
-    e_col = np.repeat(np.arange(len(first)), last - first + 1)
-    # per slot, the moments summed over the layers within kz of it: 2 kz + 1 shifted slices (the
-    # padding keeps every window inside its own column)
-    ref = e_xyz[ne // 2]  # any nearby point keeps the moments small (no cancellation)
-    padded = np.zeros((n_slots + 2 * kz, 10))
-    padded[kz + base[e_col] + kz + (e_iz - zmin[e_col])] = _moments(e_xyz - ref)
-    window = padded[:n_slots].copy()
-    for j in range(1, 2 * kz + 1):
-        window += padded[j : j + n_slots]
-    # for every (query, disc column): the window sum at the query's layer, if in the column's range
-    nb = (q_pix.astype(np.int32)[:, None] + offsets.astype(np.int32)[None, :]).ravel()
-    cell = np.take(table, nb, axis=0)  # one row gather (much faster than three 1-D ones)
-    idx = cell[:, 0] + np.repeat((q_iz - z_ref).astype(np.int32), len(offsets))
-    # first <= idx <= last as one unsigned comparison: idx - first wraps round when below first
-    inside = (idx - cell[:, 1]).view(np.uint32) <= (cell[:, 2] - cell[:, 1]).view(np.uint32)
-    idx = np.where(inside, idx, 0)
-    k = len(offsets)
-    indptr = np.arange(0, nq * k + 1, k, dtype=np.int32)
-    s = sp.csr_matrix((np.ones(nq * k), idx, indptr), shape=(nq, n_slots)) @ window
-    return _pca_from_moments(s, min_neighbours=min_neighbours, min_spread_m=min_spread_m)
+    if nq == 0 or len(e_pix) == 0:
+        return _undecided(nq)
+    ref = e_xyz[len(e_xyz) // 2]  # any nearby point keeps the moments small (no cancellation)
+    table = _MomentTable(e_pix, e_iz, _moments(e_xyz - ref), q_iz, n_pix=n_pix, kz=kz)
+    res, _ = _pca_from_moments(
+        table.sum(q_pix, q_iz, np.asarray(offsets)),
+        min_neighbours=min_neighbours,
+        min_spread_m=min_spread_m,
+        max_plane_ratio=max_plane_ratio,
+        min_plane_aspect=min_plane_aspect,
+    )
+    return res
 
 
-def _pca_from_moments(s: np.ndarray, *, min_neighbours: int, min_spread_m: float) -> SlopeResult:
-    """Slope and roughness from summed moments (Q, 10)."""
+def adaptive_pca(
+    e_ij: np.ndarray,
+    e_iz: np.ndarray,
+    e_xyz: np.ndarray,
+    q_ij: np.ndarray,
+    q_iz: np.ndarray,
+    *,
+    radii_px: Sequence[float],
+    kz: int,
+    min_neighbours: int,
+    min_spread_m: float,
+    max_plane_ratio: float,
+    min_plane_aspect: float = 0.0,
+    grow: np.ndarray | None = None,
+) -> SlopeResult:
+    """PCA slope over a disc that grows where it holds no plane.
+
+    The first disc (``radii_px[0]`` columns) is exact, as :func:`local_pca`. Queries it leaves
+    undecided (too few neighbours, a line, a neighbourhood thicker than a plane) try the next radius,
+    and so on; the first that decides wins. A grown disc of radius ``r`` is summed over
+    world-aligned blocks of ``f x f`` columns, ``f = round(r / radii_px[0])``: the blocks whose
+    centres lie within ``radii_px[0]`` blocks of the query's block. So every level costs about the
+    same as the first, and the neighbourhood of radius r is approximate by up to one block.
+
+    Parameters
+    ----------
+    e_ij : (E, 2) int64 ndarray
+        World column indices (i, j) of the neighbour candidates; sorted with ``e_iz`` by (i, j, iz).
+    e_iz : (E,) int64 ndarray
+        Voxel layer of each candidate.
+    e_xyz : (E, 3) float64 ndarray, m
+        Mean points of the candidates.
+    q_ij : (Q, 2) int64 ndarray; q_iz : (Q,) int64 ndarray
+        World column and layer of each query voxel.
+    radii_px : sequence of float
+        Disc radii in columns, increasing; a grown radius should be an integer multiple of the first
+        (the multiple is the block size).
+    kz : int
+        Layers above and below the query's, the same at every radius.
+    min_neighbours, min_spread_m, max_plane_ratio, min_plane_aspect
+        As :func:`local_pca`, at every radius.
+    grow : (Q,) bool ndarray, optional
+        Queries that may try the larger discs (default all); the others stop after the first.
+
+    Returns
+    -------
+    SlopeResult
+        Slope, roughness, count and level from the first radius that decides each query; queries
+        none decides get slope NaN, level -1, and the first radius's roughness (NaN with too few
+        neighbours) and count.
+    """
+    radii = [float(r) for r in radii_px]
+    if not radii or any(b < a for a, b in pairwise(radii)) or radii[0] <= 0:
+        raise ValueError(f"adaptive_pca: radii_px must be positive and increasing, got {radii}")
+    nq = len(q_iz)
+    if nq == 0 or len(e_iz) == 0:
+        return _undecided(nq)
+    ref = e_xyz[len(e_xyz) // 2]  # any nearby point keeps the moments small (no cancellation)
+    mom = _moments(e_xyz - ref)
+    slope = np.full(nq, np.nan, dtype=np.float32)
+    rough = np.full(nq, np.nan, dtype=np.float32)
+    count = np.zeros(nq, dtype=np.int64)
+    level = np.full(nq, -1, dtype=np.int8)
+    todo = np.arange(nq)
+    for lv, r in enumerate(radii):
+        f = 1 if lv == 0 else max(1, round(r / radii[0]))
+        s = _block_sums(e_ij, e_iz, mom, q_ij[todo], q_iz[todo], f=f, radius=r / f, kz=kz)
+        res, decided = _pca_from_moments(
+            s,
+            min_neighbours=min_neighbours,
+            min_spread_m=min_spread_m,
+            max_plane_ratio=max_plane_ratio,
+            min_plane_aspect=min_plane_aspect,
+        )
+        keep = decided if lv else np.ones(len(todo), dtype=bool)  # the first radius sets every default
+        slope[todo[keep]] = res.slope_deg[keep]
+        rough[todo[keep]], count[todo[keep]] = res.roughness[keep], res.count[keep]
+        level[todo[decided]] = lv
+        todo = todo[~decided]
+        if lv == 0 and grow is not None:
+            todo = todo[grow[todo]]
+        if len(todo) == 0:
+            break
+    return SlopeResult(slope, rough, count, level)
+
+
+def _undecided(nq: int) -> SlopeResult:
+    nan = np.full(nq, np.nan, dtype=np.float32)
+    return SlopeResult(nan, nan.copy(), np.zeros(nq, dtype=np.int64), np.full(nq, -1, dtype=np.int8))
+
+
+def _block_sums(e_ij, e_iz, mom, q_ij, q_iz, *, f: int, radius: float, kz: int) -> np.ndarray:
+    """(Q, 10) moments of the candidates in the blocks (f x f columns) within ``radius`` blocks.
+
+    Voxels no query's disc and layers reach are left out; a block's voxels of one layer are summed.
+    """
+    eb, qb = np.floor_divide(e_ij, f), np.floor_divide(q_ij, f)
+    pad = int(np.floor(radius + 1e-9)) + 1
+    lo = np.minimum(eb.min(axis=0), qb.min(axis=0)) - pad
+    width = int(max(eb[:, 1].max(), qb[:, 1].max()) - lo[1] + 1 + pad)
+    height = int(max(eb[:, 0].max(), qb[:, 0].max()) - lo[0] + 1 + pad)
+    e_pix = (eb[:, 0] - lo[0]) * width + (eb[:, 1] - lo[1])
+    q_pix = (qb[:, 0] - lo[0]) * width + (qb[:, 1] - lo[1])
+    d = disc_offsets(radius)
+    offsets = d[:, 0] * width + d[:, 1]
+    if f > 1:
+        # only the voxels some query's disc and layers reach (the grown disc serves the ground, not
+        # the trees above it): per block the lowest and highest query layer whose disc covers it ...
+        kernel = np.zeros((2 * pad - 1, 2 * pad - 1), np.uint8)
+        kernel[d[:, 0] + pad - 1, d[:, 1] + pad - 1] = 1
+        z_lo = np.full(height * width, np.inf, dtype=np.float32)
+        z_hi = np.full(height * width, -np.inf, dtype=np.float32)
+        np.minimum.at(z_lo, q_pix, q_iz.astype(np.float32))
+        np.maximum.at(z_hi, q_pix, q_iz.astype(np.float32))
+        z_lo = cv2.erode(
+            z_lo.reshape(height, width), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf
+        )
+        z_hi = cv2.dilate(
+            z_hi.reshape(height, width), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf
+        )
+        sel = np.flatnonzero((e_iz >= z_lo.ravel()[e_pix] - kz) & (e_iz <= z_hi.ravel()[e_pix] + kz))
+        if len(sel) == 0:
+            return np.zeros((len(q_iz), 10))
+        e_pix, e_iz, mom = e_pix[sel], e_iz[sel], mom[sel]
+        # ... and the voxels of a block's layer summed, sorted by block then layer
+        key = e_pix * (int(e_iz.max() - e_iz.min()) + 1) + (e_iz - e_iz.min())
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        mom = np.add.reduceat(mom[order], first, axis=0)
+        e_pix, e_iz = e_pix[order][first], e_iz[order][first]
+    return _MomentTable(e_pix, e_iz, mom, q_iz, n_pix=height * width, kz=kz).sum(q_pix, q_iz, offsets)
+
+
+class _MomentTable:
+    """Per-slot moments of the candidates, each summed over the ``kz`` layers either side.
+
+    Column c gets one slot per layer from ``zmin[c] - kz`` to ``zmax[c] + kz`` (kz empty layers
+    padding each end), after ``kz + 1`` leading zero slots (slot 0: "no column"). Candidates are
+    unique per (pixel, layer), sorted by pixel then layer.
+    """
+
+    def __init__(self, e_pix, e_iz, mom, q_iz, *, n_pix: int, kz: int) -> None:
+        ne = len(e_pix)
+        first = np.flatnonzero(np.r_[True, e_pix[1:] != e_pix[:-1]])
+        last = np.r_[first[1:], ne] - 1
+        zmin, zmax = e_iz[first], e_iz[last]
+        length = zmax - zmin + 1 + 2 * kz
+        base = kz + 1 + np.cumsum(length) - length
+        n_slots = int(base[-1] + length[-1])
+        z_ref = int(q_iz.min())  # query layers relative to it are >= 0
+        if n_slots + int(zmax.max()) + abs(int(zmin.min()) - z_ref) + 2 * kz >= 2**31:
+            raise ValueError("slope neighbourhood window too large")
+        table = np.zeros((n_pix, 3), dtype=np.int32)  # per pixel: start, first slot, last slot
+        table[e_pix[first]] = np.stack([base + kz - (zmin - z_ref), base, base + length - 1], axis=1)
+        e_col = np.repeat(np.arange(len(first)), last - first + 1)
+        # per slot, the moments summed over the layers within kz of it: 2 kz + 1 shifted slices (the
+        # padding keeps every window inside its own column)
+        padded = np.zeros((n_slots + 2 * kz, 10))
+        padded[kz + base[e_col] + kz + (e_iz - zmin[e_col])] = mom
+        window = padded[:n_slots].copy()
+        for j in range(1, 2 * kz + 1):
+            window += padded[j : j + n_slots]
+        self.table, self.window, self.z_ref, self.n_slots = table, window, z_ref, n_slots
+
+    def sum(self, q_pix: np.ndarray, q_iz: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """(Q, 10) moments over the disc ``offsets`` (flat) and ``kz`` layers of each query."""
+        nq, k = len(q_pix), len(offsets)
+        # for every (query, disc column): the window sum at the query's layer, if in the column's range
+        nb = (q_pix.astype(np.int32)[:, None] + offsets.astype(np.int32)[None, :]).ravel()
+        cell = np.take(self.table, nb, axis=0)  # one row gather (much faster than three 1-D ones)
+        idx = cell[:, 0] + np.repeat((q_iz - self.z_ref).astype(np.int32), k)
+        # first <= idx <= last as one unsigned comparison: idx - first wraps round when below first
+        inside = (idx - cell[:, 1]).view(np.uint32) <= (cell[:, 2] - cell[:, 1]).view(np.uint32)
+        idx = np.where(inside, idx, 0)
+        indptr = np.arange(0, nq * k + 1, k, dtype=np.int32)
+        return sp.csr_matrix((np.ones(nq * k), idx, indptr), shape=(nq, self.n_slots)) @ self.window
+
+
+def _pca_from_moments(
+    s: np.ndarray,
+    *,
+    min_neighbours: int,
+    min_spread_m: float,
+    max_plane_ratio: float = np.inf,
+    min_plane_aspect: float = 0.0,
+) -> tuple[SlopeResult, np.ndarray]:
+    """Slope and roughness from summed moments (Q, 10), and which queries they decide ((Q,) bool).
+
+    Decided: enough neighbours and either a plane (middle eigenvalue >= ``min_spread_m**2``,
+    a horizontal footprint whose narrow axis is at least ``min_plane_aspect`` of its wide one (in
+    variance), ``lam_min <= max_plane_ratio * lam_mid``) or a line steeper than 45 degrees.
+    """
     n = np.rint(s[:, 0]).astype(np.int64)
     inv = 1.0 / np.maximum(s[:, 0], 1.0)
     mx, my, mz = s[:, 1] * inv, s[:, 2] * inv, s[:, 3] * inv
@@ -158,16 +348,27 @@ def _pca_from_moments(s: np.ndarray, *, min_neighbours: int, min_spread_m: float
     slope = np.degrees(np.arccos(np.clip(np.abs(normal_z), 0.0, 1.0)))
     enough = n >= min_neighbours
     line = lam_mid < min_spread_m**2  # a line (one ring, a pole) has no plane ...
-    slope[line] = np.nan
+    plane = enough & ~line
+    if min_plane_aspect > 0:  # ... nor a strip (a ring and a few points off it: the fit tilts about it)
+        half_tr, det = 0.5 * (cxx + cyy), cxx * cyy - cxy * cxy  # the horizontal (x, y) covariance
+        root = np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
+        plane &= half_tr - root >= min_plane_aspect * (half_tr + root)
+    if np.isfinite(max_plane_ratio):  # ... nor a thick blob
+        plane &= lam_min <= max_plane_ratio * lam_mid
+    slope[~plane] = np.nan
     steep = np.flatnonzero(line & enough & (lam_max >= min_spread_m**2))
-    if len(steep):  # ... but a steep one (pole, trunk, thin wall) is a vertical surface
+    if len(steep):  # ... but a steep line (pole, trunk, thin wall) is a vertical surface
         c = [v[steep] for v in (cxx, cxy, cxz, cyy, cyz, czz)]
         line_z = _eigenvector_z(*c, lam_max[steep])
         incline = np.degrees(np.arcsin(np.clip(np.abs(line_z), 0.0, 1.0)))
         slope[steep] = np.where(incline > 45.0, incline, np.nan)
-    slope = np.where(enough, slope, np.nan)
-    rough = np.where(enough, np.sqrt(np.maximum(lam_min, 0.0)), np.nan)
-    return SlopeResult(slope.astype(np.float32), rough.astype(np.float32), n)
+    decided = np.isfinite(slope)
+    # RMS distance to the plane; without one, the RMS height spread (a step h between two halves: h / 2)
+    rough = np.sqrt(np.maximum(np.where(decided, lam_min, czz), 0.0))
+    rough = np.where(enough, rough, np.nan)
+    level = np.where(decided, 0, -1).astype(np.int8)
+    result = SlopeResult(slope.astype(np.float32), rough.astype(np.float32), n, level)
+    return result, decided
 
 
 def _eigenvalues(a, d, e, b, f, c):

@@ -17,6 +17,7 @@ from perception import (
     TraversabilityAnalyser,
     load_vehicle,
 )
+from perception._assess import assess
 from perception.io import read_cloud
 
 GRASS, TREE = CLASS_NAMES.index("grass"), CLASS_NAMES.index("tree")
@@ -157,11 +158,40 @@ def test_cloud_is_a_snapshot():
         ({"support_radius_max_m": 3.3}, "support_radius_max_m"),  # > 32 voxels
         ({"support_radius_per_m": -0.01}, "support_radius_per_m"),
         ({"support_near_m": float("inf")}, "support_near_m"),
+        ({"slope_radius_growth": 0.5}, "slope_radius_growth"),
+        ({"slope_radius_growth": 20.0}, "slope_radius_growth"),  # 5 m > 32 voxels
+        ({"plane_ratio_max": 0.0}, "plane_ratio_max"),
+        ({"plane_aspect_min": 1.5}, "plane_aspect_min"),
+        ({"overhead_radius_m": -0.1}, "overhead_radius_m"),
+        ({"overhead_radius_m": 3.3}, "overhead_radius_m"),  # > 32 voxels
     ],
 )
 def test_params_validate_names_the_field(kw, key):
     with pytest.raises(ConfigError, match=key):
         TraversabilityAnalyser("tall", AnalysisParams(**kw))
+
+
+def test_slope_radii_and_their_reach():
+    # the grown disc (1 m) is summed over 4 x 4 column blocks within 2.5 blocks: it reads 2 * 4 + 3
+    # columns along an axis; without growth the first disc reads 2
+    assert AnalysisParams().slope_radii_px == (2.5, 10.0) and AnalysisParams().slope_reach_px == 11
+    assert AnalysisParams(slope_radius_growth=2.0).slope_radii_px == (2.5, 5.0)
+    assert AnalysisParams(slope_radius_growth=1.0).slope_radii_px == (2.5,)
+    assert AnalysisParams(slope_radius_growth=1.0).slope_reach_px == 2
+
+
+def test_unknown_slope_is_no_traversable_evidence():
+    rover = load_vehicle("rover")  # h_max 0.12 m
+    nan = np.nan
+    slope = np.array([nan, nan, nan, nan, 10.0])
+    step = np.array([0.0, 0.2, 0.0, 0.0, 0.0])
+    rough = np.array([nan, nan, 0.03, 0.08, 0.08])
+    t = assess(slope, step, 0.0, rover, roughness_m=rough)
+    # unknown; lethal step; smooth but no plane: unknown; rough, no plane: lethal; a plane: roughness unused
+    assert np.isnan(t[0]) and t[1] == 0 and np.isnan(t[2]) and t[3] == 0 and 0 < t[4] < 1
+    np.testing.assert_array_equal(assess(slope, step, 0.0, rover)[[0, 2, 3]], [nan, nan, nan])
+    with pytest.raises(InputError, match="roughness_m"):
+        assess(slope, step, 0.0, rover, roughness_m=rough[:2])
 
 
 def test_voxel_size_changes_the_grid():

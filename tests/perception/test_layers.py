@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from analysis_synth import column_mask, forklift, surface
+import pytest
+from analysis_synth import box, column_mask, forklift, ground_without, surface
 from scipy import ndimage
 
-from perception import TraversabilityAnalyser
-from perception._layers import recognise_layers
+from perception import AnalysisParams, TraversabilityAnalyser
+from perception._layers import overhead_only_columns, recognise_layers
 
 
 def _column(z, **kw):
@@ -94,3 +95,71 @@ def test_overhang_at_1_5m_is_a_stored_free_height_for_a_variable_height_vehicle(
     np.testing.assert_allclose(c.gap_m[under], 1.5, atol=1e-6)
     assert c.surface[ground].all() and np.all(c.traversability[ground] == 1.0)
     assert not np.any(c.step_m[c.surface] > 0)  # the max-height image holds the ground only
+
+
+def test_overhead_only_columns_on_images():
+    nan = np.nan
+    height = np.array([[0.0, 0.0, 2.4, 2.4, 2.4, 2.4, 2.4], [0.0, 2.0, 2.4, 2.4, 2.4, 2.4, 2.4]])
+    lowest = np.array([[0.0, 0.0, 2.4, 2.4, 2.4, 2.4, 2.4], [0.0, 0.0, 2.4, 2.4, 2.4, 2.4, 2.4]])
+    kernel = np.ones((3, 3), np.uint8)  # radius 1 column
+    got = overhead_only_columns(height, lowest, kernel=kernel, clearance_m=2.0)
+    # the canopy beside the ground floats; a wall (column 1, row 1: lowest at the ground) does not;
+    # canopy columns with only canopy around them have nothing to compare with
+    expected = np.zeros(height.shape, dtype=bool)
+    expected[:, 2] = True
+    np.testing.assert_array_equal(got, expected)
+    assert not overhead_only_columns(height, lowest, kernel=kernel, clearance_m=2.5).any()
+    assert not overhead_only_columns(
+        np.full((2, 2), nan), np.full((2, 2), nan), kernel=kernel, clearance_m=1.0
+    ).any()
+
+
+def _canopy_scene():
+    """Ground 6 m x 4 m, unseen below half of a canopy slab at 2.4-2.6 m (x 2-4, y 1-3)."""
+    ground = ground_without(0, 6, 0, 4, [(3.0, 4.0, 1.0, 3.0)])  # the sensor never saw the ground there
+    slab = np.concatenate([surface(2.0, 4.0, 1.0, 3.0, z) for z in (2.425, 2.475, 2.525, 2.575)])
+    return np.concatenate([ground, slab])
+
+
+def test_canopy_over_unseen_ground_is_overhead_not_a_step():
+    for radius, floating in ((0.3, True), (0.0, False)):  # the rule on, and off (the old reading)
+        ana = TraversabilityAnalyser("tall", AnalysisParams(overhead_radius_m=radius))  # height_max 2 m
+        ana.update(_canopy_scene())
+        c = ana.cloud
+        # the canopy over the unseen ground within the rule's 0.3 m of seen ground (farther in, with
+        # nothing known around it, it stays a surface: docs/method.md)
+        canopy_unseen = column_mask(c, 3.0, 3.3, 1.0, 3.0)
+        canopy_seen = column_mask(c, 2.0, 3.0, 1.0, 3.0) & (c.xyz[:, 2] > 2)
+        beside = column_mask(c, 2.5, 3.0, 1.2, 2.8) & (c.xyz[:, 2] < 0.1)  # ground next to the unseen patch
+        assert canopy_unseen.sum() > 50 and beside.sum() > 50
+        assert not c.surface[canopy_seen].any()  # Eq. 1: above a 2.4 m gap (> height_max 2 m)
+        if floating:
+            assert not c.surface[canopy_unseen].any() and np.all(np.isnan(c.traversability[canopy_unseen]))
+            assert np.all(np.isnan(c.gap_m[canopy_unseen]))  # its ground, and so its free height, unknown
+            assert np.all(c.step_m[beside] < 0.1) and np.all(c.traversability[beside] > 0.5)
+        else:  # read as a driving surface the canopy is a 2.4 m step beside the ground
+            assert c.surface[canopy_unseen].all() and np.any(c.traversability[beside] == 0)
+
+
+@pytest.mark.parametrize("vehicle", ["rover", "tall"])
+def test_a_box_and_a_wall_that_reach_the_ground_stay_lethal(vehicle):
+    # a 1 m box and a 2.5 m wall 0.2 m thick; their top faces float above the ground 0.3 m away for the
+    # rover (0.6 m), but their sides reach down to it in their own columns
+    holes = [(1.0, 2.0, 1.0, 2.0), (3.5, 3.7, 0.5, 3.5)]
+    pts = np.concatenate([ground_without(0, 5, 0, 4, holes), box(1.0, 2.0, 1.0, 2.0, 0.0, 1.0),
+                          box(3.5, 3.7, 0.5, 3.5, 0.0, 2.5)])  # fmt: skip
+    ana = TraversabilityAnalyser(vehicle)
+    ana.update(pts)
+    c = ana.cloud
+    for x0, x1, y0, y1 in holes:
+        sides = column_mask(c, x0 - 0.05, x1 + 0.05, y0 - 0.05, y1 + 0.05) & ~column_mask(
+            c, x0 + 0.1, x1 - 0.1, y0 + 0.1, y1 - 0.1
+        )
+        low = sides & (c.xyz[:, 2] > 0.2) & (c.xyz[:, 2] < 0.8)  # the sides at the vehicle's height
+        assert low.sum() > 20 and c.surface[low].all() and np.all(c.traversability[low] == 0)
+    # the box's top face beside its side columns, 0.1-0.3 m in: the ground 0.3 m away is 1 m below, so
+    # for the rover (0.6 m) it is overhead (a 1 m roof it would pass under; its sides stay lethal),
+    # for the 2 m vehicle a surface
+    top_edge = column_mask(c, 1.1, 1.9, 1.1, 1.9) & ~column_mask(c, 1.3, 1.7, 1.3, 1.7) & (c.xyz[:, 2] > 0.95)
+    assert top_edge.sum() > 20 and c.surface[top_edge].all() == (vehicle == "tall")
+    assert c.surface[top_edge].any() == (vehicle == "tall")

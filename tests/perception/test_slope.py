@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from perception import AnalysisParams, TraversabilityAnalyser
 from perception._fusion import unpack_keys, voxelise
-from perception._slope import disc_offsets, local_pca
+from perception._slope import adaptive_pca, disc_offsets, local_pca
 
 
 def test_disc_offsets():
@@ -110,3 +110,110 @@ def test_too_few_neighbours_give_nan():
     ana = TraversabilityAnalyser("tall")
     ana.update(pts)
     assert np.all(np.isnan(ana.cloud.slope_deg)) and np.all(np.isnan(ana.cloud.roughness))
+
+
+def _rings(deg=0.0, gap=0.4, n=3):
+    """``n`` LiDAR-like lines along y on a plane tilted ``deg`` along x, ``gap`` m apart (dense along y)."""
+    t = np.tan(np.radians(deg))
+    y = np.arange(0.0125, 4, 0.025)
+    lines = [
+        np.c_[np.full(len(y), 1.0 + k * gap + 0.013), y, np.full(len(y), t * (1.0 + k * gap + 0.013))]
+        for k in range(n)
+    ]
+    return np.concatenate(lines)
+
+
+@pytest.mark.parametrize("deg", [0.0, 10.0])
+def test_rings_too_far_apart_for_one_disc_get_their_plane_from_the_grown_disc(deg):
+    pts = _rings(deg)
+    grown = TraversabilityAnalyser("rover")  # 0.25 m, then 1 m
+    grown.update(pts)
+    c = grown.cloud
+    inner = column_mask(c, 0.0, 5.0, 1.0, 3.0)
+    assert inner.sum() == 60  # 3 rings x 20 columns
+    np.testing.assert_allclose(c.slope_deg[inner], deg, atol=1.0)
+    assert np.all(c.traversability[inner] > 0)
+    single = TraversabilityAnalyser("rover", AnalysisParams(slope_radius_growth=1.0))
+    single.update(pts)  # each 0.25 m disc holds one ring: a line, no plane
+    assert np.all(np.isnan(single.cloud.slope_deg[inner])) and np.all(
+        np.isnan(single.cloud.traversability[inner])
+    )
+
+
+def test_a_ring_with_a_few_points_above_it_is_no_plane_and_grows():
+    rng = np.random.default_rng(3)
+    pts = _rings(0.0)
+    grass = pts[rng.choice(len(pts), 60, replace=False)]  # short tufts beside the rings, 4-8 cm (< h_max)
+    grass += np.c_[
+        rng.uniform(-0.15, 0.15, len(grass)), np.zeros(len(grass)), rng.uniform(0.04, 0.08, len(grass))
+    ]
+    ana = TraversabilityAnalyser("rover", AnalysisParams(slope_radius_growth=1.0, support_min_points=0))
+    ana.update(np.concatenate([pts, grass]))
+    base = ana.cloud.slope_deg
+    ana = TraversabilityAnalyser("rover", AnalysisParams(support_min_points=0))
+    ana.update(np.concatenate([pts, grass]))
+    c = ana.cloud
+    ground = column_mask(c, 0.0, 5.0, 1.0, 3.0) & (c.xyz[:, 2] < 0.05)
+    # one disc: a ring plus tufts is a tilted or thick "plane" (no slope, or a wrong one); grown: flat
+    assert np.mean(np.isnan(base[ground]) | (base[ground] > 5)) > 0.5
+    assert np.nanmedian(c.slope_deg[ground]) < 3 and np.mean(c.traversability[ground] > 0) > 0.85
+
+
+def test_clutter_without_a_plane_has_no_slope_and_is_lethal_when_rough():
+    rng = np.random.default_rng(4)
+    floor = surface(0, 3, 0, 3, 0.0)
+    heap = rng.uniform([1.0, 1.0, 0.0], [2.0, 2.0, 0.6], (6000, 3))  # a brush heap, 0.6 m high
+    ana = TraversabilityAnalyser("rover")  # h_max 0.12 m
+    ana.update(np.concatenate([floor, heap]))
+    c = ana.cloud
+    # the heap above the two lowest voxels (those look for the ground plane in the grown disc)
+    inside = column_mask(c, 1.3, 1.7, 1.3, 1.7) & c.surface & (c.xyz[:, 2] > 0.25)
+    assert inside.sum() > 50
+    assert np.mean(np.isnan(c.slope_deg[inside])) > 0.6  # no plane in a heap
+    assert np.all(c.traversability[inside] == 0)  # rougher than h_max / 2, or on a step: lethal
+    far = column_mask(c, 0.3, 0.7, 0.3, 2.7)
+    assert np.all(c.traversability[far] == 1.0)
+
+
+def test_adaptive_pca_first_disc_is_local_pca_and_grow_is_respected():
+    pts = _rings(5.0)
+    vox = voxelise(pts, 0.1)
+    i, j, k = unpack_keys(vox.keys)
+    order = np.lexsort((k, j, i))
+    i, j, k, xyz = i[order], j[order], k[order], vox.means[order]
+    ij = np.stack([i, j], 1)
+    kw = {"kz": 2, "min_neighbours": 5, "min_spread_m": 0.03, "max_plane_ratio": 0.1, "min_plane_aspect": 0.1}
+    one = adaptive_pca(ij, k, xyz, ij, k, radii_px=(2.5,), **kw)
+    pad = 4
+    width = j.max() - j.min() + 1 + 2 * pad
+    pix = (i - i.min() + pad) * width + (j - j.min() + pad)
+    d = disc_offsets(2.5)
+    ref = local_pca(pix, k, xyz, pix, k, n_pix=int(pix.max() + pad * width + pad + 1),
+                    offsets=d[:, 0] * width + d[:, 1], **kw)  # fmt: skip
+    np.testing.assert_array_equal(one.slope_deg, ref.slope_deg)
+    np.testing.assert_array_equal(one.level, ref.level)
+    assert np.all(one.level == -1)  # one ring per disc
+    grown = adaptive_pca(ij, k, xyz, ij, k, radii_px=(2.5, 10.0), **kw)
+    assert np.all(grown.level == 1) and np.allclose(grown.slope_deg, 5.0, atol=1.0)
+    held = adaptive_pca(ij, k, xyz, ij, k, radii_px=(2.5, 10.0), grow=np.arange(len(k)) % 2 == 0, **kw)
+    assert np.all(held.level[1::2] == -1) and np.all(held.level[::2] == 1)
+    with pytest.raises(ValueError, match="increasing"):
+        adaptive_pca(ij, k, xyz, ij, k, radii_px=(5.0, 2.5), **kw)
+
+
+def test_a_new_lowest_voxel_stops_the_points_above_it_from_growing():
+    # rings 0.4 m apart; one column gets ground seen 0.5 m below its ring voxel later: that voxel is
+    # no longer among its column's two lowest, so it must lose its grown slope, as in one analysis
+    pts = _rings(0.0) + np.array([0.0, 0.0, 0.5])
+    below = np.array([[1.413, 2.05, 0.0], [1.41, 2.06, 0.0], [1.42, 2.04, 0.01]])
+    ana = TraversabilityAnalyser("rover", AnalysisParams(support_min_points=0))
+    ana.update(pts)
+    ana.update(np.concatenate([pts, below]))
+    batch = TraversabilityAnalyser("rover", AnalysisParams(support_min_points=0))
+    batch.update(np.concatenate([pts, below]))
+    a, b = ana.cloud, batch.cloud
+    ia, ib = np.lexsort(a.xyz.T), np.lexsort(b.xyz.T)  # rows in another order: new ones are appended
+    np.testing.assert_array_equal(a.xyz[ia], b.xyz[ib])
+    np.testing.assert_allclose(a.slope_deg[ia], b.slope_deg[ib], atol=1e-4, equal_nan=True)
+    column = column_mask(a, 1.4, 1.5, 2.0, 2.1) & (a.xyz[:, 2] > 0.4)
+    assert column.sum() == 1 and np.isnan(a.slope_deg[column]).all()
