@@ -1,8 +1,9 @@
 """Benchmark: plan cost / exact 32-connected grid optimum on 400 x 400 synthetic cost grids.
 
 5 grids (planner.random_cost_grid, seeds 0-4, 0.2 m cells) x 5 OMPL seeds, BIT* with a 1 s budget;
-one far start/goal pair per grid. Target: median ratio <= 1.05. Every plan is checked exactly for
-validity. Prints one line per run, then the medians and the machine load.
+one far start/goal pair per grid, the centre point planned (footprint="point": the optimum is a
+point's). Target: median ratio <= 1.05. Every plan is checked exactly for validity.
+Prints one line per run, then the medians and the machine load.
 
     python bench/planner_grids.py [--time 1.0] [--planner bitstar] [--grids 5] [--seeds 5]
 """
@@ -61,6 +62,7 @@ def main() -> None:
                 planner=args.planner,
                 seed=seed,
                 with_profile=False,
+                footprint="point",  # the reference optimum is a point's: compare like with like
             )
             if not p.ok:
                 print(f"grid {gi} seed {seed}: {p.status.value} ({p.reason})")

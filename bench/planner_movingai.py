@@ -1,7 +1,8 @@
 """Benchmark: plan length / the file's optimal 8-connected length on the MovingAI maps.
 
 Maps in ../shared/data/movingai (blocked cells lethal, free cells cost 1, 1 m cells); scenario
-queries spread evenly over each file (all buckets), BIT* with a 1 s budget. Target: median ratio
+queries spread evenly over each file (all buckets), BIT* with a 1 s budget, the centre point
+planned (footprint="point": the file's optimum is a point's). Target: median ratio
 <= 1.0 over >= 50 queries, and no plan crosses a blocked cell -- checked exactly (cell traversal)
 and independently on 1 cm samples.
 
@@ -60,6 +61,7 @@ def main() -> None:
                 time_limit_s=args.time,
                 seed=1 + int(i),
                 with_profile=False,
+                footprint="point",  # the reference optimum is a point's: compare like with like
             )
             if not p.ok:
                 failures += 1
