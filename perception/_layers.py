@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["ColumnLayers", "overhead_only_columns", "recognise_layers"]
+__all__ = ["ColumnLayers", "local_ground", "overhead_only_columns", "recognise_layers"]
 
 
 @dataclass(frozen=True)
@@ -125,9 +125,10 @@ def overhead_only_columns(
     kernel : (k, k) uint8 ndarray
         The neighbourhood (1 inside), k odd, centred on the column.
     clearance_m : float, m
-        Height above the local ground beyond which the vehicle passes below (its ``height_max``,
-        plus the rise of its steepest drivable slope over the kernel's radius: the ground under the
-        column may be that much above the neighbourhood's lowest pixel).
+        Height above the local ground beyond which the vehicle passes below (its ``height_min``, the
+        lowest setting, as for Eq. 1's surface, plus the rise of its steepest drivable slope over the
+        kernel's radius: the ground under the column may be that much above the neighbourhood's
+        lowest pixel).
 
     Returns
     -------
@@ -136,14 +137,21 @@ def overhead_only_columns(
     """
     if height.shape != lowest.shape or height.ndim != 2:
         raise ValueError(f"height {height.shape} and lowest {lowest.shape} must be one 2-D shape")
+    ground = local_ground(height, kernel)
+    with np.errstate(invalid="ignore"):
+        return np.asarray(lowest > ground + np.float32(clearance_m))
+
+
+def local_ground(height: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """(A, B) float32, m: the lowest known pixel of ``height`` under ``kernel`` round each column
+    (+inf where the neighbourhood holds no known pixel); the local ground of
+    :func:`overhead_only_columns`."""
     known = np.isfinite(height)
     if not known.any():
-        return np.zeros(height.shape, dtype=bool)
-    ground = cv2.erode(
+        return np.full(height.shape, np.inf, dtype=np.float32)
+    return cv2.erode(
         np.where(known, height, np.inf).astype(np.float32),
         kernel,
         borderType=cv2.BORDER_CONSTANT,
         borderValue=np.inf,
     )
-    with np.errstate(invalid="ignore"):
-        return np.asarray(lowest > ground + np.float32(clearance_m))

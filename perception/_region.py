@@ -28,7 +28,7 @@ import numpy as np
 from ._assess import assess
 from ._edges import detect_edges
 from ._fusion import KEY_BITS, KEY_OFFSET, column_keys, unpack_keys
-from ._layers import overhead_only_columns, recognise_layers
+from ._layers import local_ground, overhead_only_columns, recognise_layers
 from ._params import AnalysisParams
 from ._slope import SlopeResult, adaptive_pca, disc_offsets
 from ._store import VoxelStore
@@ -128,15 +128,17 @@ def analyse_region(
         low0 = np.full(n_pix, np.nan, dtype=np.float32)
         top0[pix[sp0[last0]]] = xyz[sp0[last0], 2]
         low0[pix[sp0[first0]]] = xyz[sp0[first0], 2]
+        # a variable-height vehicle passes under by lowering itself: height_min, as Eq. 1's surface
+        margin = np.sqrt(2) * ro * p.voxel_m * np.tan(np.radians(vehicle.theta_max_deg))
         floating = overhead_only_columns(
-            top0.reshape(a, b),
-            low0.reshape(a, b),
-            kernel=ro_kernel,
-            clearance_m=vehicle.height_max
-            + np.sqrt(2) * ro * p.voxel_m * np.tan(np.radians(vehicle.theta_max_deg)),
+            top0.reshape(a, b), low0.reshape(a, b), kernel=ro_kernel, clearance_m=vehicle.height_min + margin
         ).ravel()[pix]
+        ground0 = local_ground(top0.reshape(a, b), ro_kernel).ravel()[pix]
+        low_pix = low0[pix]
         new_surface = lay.surface & ~floating
-        new_gap = np.where(floating, np.float32(np.nan), lay.gap_m)  # the ground, so the gap, unknown
+        # the free height under the floating points: at least their height over the local ground
+        # less the margin (the unseen ground may be that much higher); >= height_min by construction
+        new_gap = np.where(floating, (low_pix - ground0 - margin).astype(np.float32), lay.gap_m)
     in_zone = cv2.dilate(dirty_img, ro_kernel).ravel().astype(bool)[pix] if ro > 0 else in_dirty
     # the surface as the slopes stored saw it (new and newly confirmed rows: never analysed, col_height NaN)
     surface_before = s.surface[rows] & np.isfinite(s.col_height[rows])

@@ -121,9 +121,10 @@ def _canopy_scene():
     return np.concatenate([ground, slab])
 
 
-def test_canopy_over_unseen_ground_is_overhead_not_a_step():
+@pytest.mark.parametrize("vehicle", ["tall", "forklift"])  # 2 m; 1.8-3.5 m (passes lowered)
+def test_canopy_over_unseen_ground_is_overhead_not_a_step(vehicle):
     for radius, floating in ((0.3, True), (0.0, False)):  # the rule on, and off (the old reading)
-        ana = TraversabilityAnalyser("tall", AnalysisParams(overhead_radius_m=radius))  # height_max 2 m
+        ana = TraversabilityAnalyser(vehicle, AnalysisParams(overhead_radius_m=radius))
         ana.update(_canopy_scene())
         c = ana.cloud
         # the canopy over the unseen ground within the rule's 0.3 m of seen ground (farther in, with
@@ -132,10 +133,13 @@ def test_canopy_over_unseen_ground_is_overhead_not_a_step():
         canopy_seen = column_mask(c, 2.0, 3.0, 1.0, 3.0) & (c.xyz[:, 2] > 2)
         beside = column_mask(c, 2.5, 3.0, 1.2, 2.8) & (c.xyz[:, 2] < 0.1)  # ground next to the unseen patch
         assert canopy_unseen.sum() > 50 and beside.sum() > 50
-        assert not c.surface[canopy_seen].any()  # Eq. 1: above a 2.4 m gap (> height_max 2 m)
+        assert not c.surface[canopy_seen].any()  # Eq. 1: above a 2.4 m gap (>= height_min)
         if floating:
             assert not c.surface[canopy_unseen].any() and np.all(np.isnan(c.traversability[canopy_unseen]))
-            assert np.all(np.isnan(c.gap_m[canopy_unseen]))  # its ground, and so its free height, unknown
+            # its free height: at least its height over the ground beside it less the slope margin,
+            # never above the true 2.425 m, never below the vehicle's height_min (it floats above that)
+            gap = c.gap_m[canopy_unseen]
+            assert np.all((gap >= ana.vehicle.height_min) & (gap <= 2.425)) and np.all(gap > 2.0)
             assert np.all(c.step_m[beside] < 0.1) and np.all(c.traversability[beside] > 0.5)
         else:  # read as a driving surface the canopy is a 2.4 m step beside the ground
             assert c.surface[canopy_unseen].all() and np.any(c.traversability[beside] == 0)
