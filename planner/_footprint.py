@@ -286,15 +286,12 @@ class FootprintMasks:
         cell = np.floor(np.multiply.outer(tm, (du, dv)) + np.array((a0 + 1.0, b0 + 1.0))) @ (1.0, self.stride)
         return bool(np.any(self.flat[cell.astype(np.intp)] & mask))
 
-    def points_free(self, uv: np.ndarray, masks: np.ndarray | np.uint64) -> np.ndarray:
-        """(N,) bool: a sub-cell whose closed square holds point ``uv[i]`` (cell units) is free in
-        every bin of ``masks[i]`` (the pose at that point, at any of those headings, is valid). Points
-        on the grid's outer border count as inside (the sub-cell on the grid's side)."""
+    def covering_masks(self, uv: np.ndarray) -> np.ndarray:
+        """(4, N) uint64: the masks of the sub-cells whose closed squares hold point ``uv[i]`` (cell
+        units; repeated where fewer than 4 do). A point on a sub-cell border lies in the closed squares
+        on both sides of it; on the grid's outer border only the inner side is a sub-cell (the
+        padding holds no masks)."""
         p = np.asarray(uv, dtype=np.float64).reshape(-1, 2) * self.subcells
-        m = np.broadcast_to(np.asarray(masks, dtype=np.uint64), (len(p),))
-        ok = np.zeros(len(p), bool)
-        # a point on a sub-cell border lies in the closed squares on both sides of it: either may do;
-        # on the grid's outer border only the inner side is a sub-cell (the padding holds no masks)
         sides = []
         for x, n in ((p[:, 0], self.subcells * self.shape[1]), (p[:, 1], self.subcells * self.shape[0])):
             r = np.round(x)
@@ -304,10 +301,15 @@ class FootprintMasks:
             edge = on & ((r == 0) | (r == n))
             lo, hi = np.where(edge, np.clip(lo, 0, n - 1), lo), np.where(edge, np.clip(hi, 0, n - 1), hi)
             sides.append((lo.astype(np.int64), hi.astype(np.int64)))
-        for col in sides[0]:
-            for row in sides[1]:
-                ok |= (self.flat[self._index(col, row)] & m) == 0
-        return ok
+        return np.stack([self.flat[self._index(col, row)] for col in sides[0] for row in sides[1]])
+
+    def points_free(self, uv: np.ndarray, masks: np.ndarray | np.uint64) -> np.ndarray:
+        """(N,) bool: a sub-cell whose closed square holds point ``uv[i]`` (cell units) is free in
+        every bin of ``masks[i]`` (the pose at that point, at any of those headings, is valid). Points
+        on the grid's outer border count as inside (the sub-cell on the grid's side)."""
+        cover = self.covering_masks(uv)
+        m = np.broadcast_to(np.asarray(masks, dtype=np.uint64), (cover.shape[1],))
+        return np.any((cover & m) == 0, axis=0)
 
     def point_turn_free(self, u: float, v: float, *, every: bool) -> bool:
         """One point (cell units): its sub-cell is free at every heading (``every``), or at some (a
@@ -321,6 +323,28 @@ class FootprintMasks:
             row -= 1
         m = self.flat[(row + 1) * self.stride + col + 1]
         return bool(m == 0) if every else bool(m != self.full)
+
+    def turn_free(self, u: float, v: float, yaw0: float, yaw1: float, widen_rad: float = 0.0) -> bool:
+        """One turn on the spot (OMPL's callbacks): the sub-cell of point (u, v), cell units, is free in
+        every bin swept turning from ``yaw0`` to ``yaw1`` (rad) the shorter way, widened by
+        ``widen_rad`` at both ends. The rule of :meth:`sweep_masks` and :meth:`points_free` without
+        numpy; a point on a sub-cell border is looked up in the sub-cell above / right of it (the
+        batch check accepts either side: this one is never more lenient)."""
+        turn = (yaw1 - yaw0 + math.pi) % (2.0 * math.pi) - math.pi
+        if turn == -math.pi:
+            turn = math.pi  # the shorter way of a half turn is in (-pi, pi], as in sweep_masks
+        lo, hi = min(yaw0, yaw0 + turn) - widen_rad, max(yaw0, yaw0 + turn) + widen_rad
+        k_lo = math.floor(lo / self.bin_rad + 0.5)
+        n = math.floor(hi / self.bin_rad + 0.5) - k_lo + 1
+        sub = self.subcells
+        h, w = self.shape
+        col, row = math.floor(u * sub), math.floor(v * sub)
+        if col == sub * w and u <= w:
+            col -= 1
+        if row == sub * h and v <= h:
+            row -= 1
+        m = self.flat[(row + 1) * self.stride + col + 1]
+        return not (m & self._range[k_lo % self.headings, min(n, self.headings)])
 
     def some_heading_free(self) -> np.ndarray:
         """(H, W) bool: cells with a sub-cell where some heading bin is free."""

@@ -3,7 +3,8 @@
 State spaces, in *planning units* (cell units divided by ``scale`` so that the space stays at most
 :data:`MAX_EXTENT` units wide):
 
-- ``"2d"``: ``RealVectorStateSpace(2)`` for skid-steer and omnidirectional vehicles;
+- ``"2d"``: ``RealVectorStateSpace(2)`` for skid-steer and omnidirectional vehicles (centre line);
+- ``"turn_move_turn"``: ``SE2StateSpace`` for the same vehicles with a body (below);
 - ``"reeds_shepp"`` / ``"dubins"``: SE(2) with the vehicle's minimum turning radius, for car-like ones.
 
 The objective subclasses ``PathLengthOptimizationObjective`` and overrides ``motionCost`` with the
@@ -29,13 +30,19 @@ curves on chords of at most :data:`CURVE_STEP` cell whose sagitta ``step**2 / (8
 
 With a footprint (:attr:`CellCosts.footprint`) the body is checked too:
 
-- 2-D: a straight motion at the heading of its direction; a state (a vertex of the search) must be a
-  cell where the body can turn on the spot at every heading, except the start and the goal (no turn
-  there: the yaw is the first or last segment's), where some heading must be free. So every turn of
-  a path OMPL returns is valid; the post-processing then works with the exact turn rule;
-- SE(2): a state at its yaw; each chord of a curve over the yaw range between its ends, widened by
-  the yaw a curve of radius R can add within one chord (``arc / (2 R)``); the masks are built with
-  the chords' sagitta added (``plan`` passes :data:`CURVE_SAGITTA`).
+- ``"turn_move_turn"`` (2-D vehicles with a body): SE(2) states (u, v, yaw), the yaw's weight in the
+  distance 0 (so the distance is Euclidean, the goal state is reached at any yaw and the cost-to-go
+  stays admissible). A state is valid when the body is free at its yaw; a motion a -> b turns on the
+  spot at a from a's yaw to the segment's heading (the shorter way), drives the straight segment at
+  that heading (forward only) and turns at b to b's yaw; a zero-length motion is a pure turn. Turns
+  cost nothing and are not made at the start and the goal (their yaw is free: the first and last
+  segments' headings). The bins a vertex's two turns sweep always hold those of the direct turn from
+  the incoming to the outgoing heading (a continuous turn covers the shorter arc or at least half a
+  circle, i.e. every bin; the sweeps are widened by 1e-9 rad against rounding), so the polyline of
+  the positions is valid under the exact turn rule of :meth:`CellCosts.polyline`;
+- SE(2) (cars): a state at its yaw; each chord of a curve over the yaw range between its ends,
+  widened by the yaw a curve of radius R can add within one chord (``arc / (2 R)``); the masks are
+  built with the chords' sagitta added (``plan`` passes :data:`CURVE_SAGITTA`).
 """
 
 from __future__ import annotations
@@ -89,7 +96,7 @@ EXCLUDED_PLANNERS = {
 }
 
 #: State spaces.
-SPACES = ("2d", "reeds_shepp", "dubins")
+SPACES = ("2d", "turn_move_turn", "reeds_shepp", "dubins")
 
 #: Largest width of the planning space, planning units (cell units are scaled down beyond it).
 MAX_EXTENT = 400.0
@@ -104,6 +111,7 @@ CURVE_SAGITTA = 0.01
 _CACHE_SIZE = 200_000
 _COARSE_STEP = 4.0  # cells: curves are first screened on samples this far apart
 _SHAVE = 1.0 - 1e-9
+_TURN_WIDEN = 1e-9  # rad: turn sweeps of the turn-move-turn space (module text)
 
 
 @dataclass(frozen=True)
@@ -190,10 +198,17 @@ class _Problem:
         self.curve_step = min(CURVE_STEP, math.sqrt(8.0 * max(turning_radius_cells, 1e-6) * CURVE_SAGITTA))
         self.radius_cells = turning_radius_cells
         self.fp = costs.footprint
-        # 2-D with a footprint: the start and goal (cell units) are the states exempt from turning
+        if space == "turn_move_turn" and self.fp is None:
+            raise InputError("the turn_move_turn space needs a footprint (CellCosts(..., footprint=masks))")
+        if space == "2d" and self.fp is not None:
+            raise InputError("a 2-D vehicle with a footprint plans in the turn_move_turn space, not '2d'")
+        # turn-move-turn: the start and goal (cell units), where the yaw is free and no turn is made
         self._ends = {(round(p[0], 9), round(p[1], 9)) for p in (endpoints or ())}
         if space == "2d":
             self.space = ob.RealVectorStateSpace(2)
+        elif space == "turn_move_turn":
+            self.space = ob.SE2StateSpace()
+            self.space.setSubspaceWeight(1, 0.0)  # the yaw does not count in the distance
         elif space == "reeds_shepp":
             self.space = ob.ReedsSheppStateSpace(turning_radius_cells / self.scale)
         else:
@@ -238,21 +253,29 @@ class _Problem:
             return (s[0], s[1])
         return (s.getX(), s.getY(), s.getYaw())
 
-    def _turn_free(self, u: float, v: float) -> bool:
-        """2-D with a footprint: the body can turn at (u, v) cell units (at the start and goal some
-        heading must be free, elsewhere every one)."""
-        return self.fp.point_turn_free(u, v, every=(round(u, 9), round(v, 9)) not in self._ends)
+    def _is_end(self, u: float, v: float) -> bool:
+        """(u, v), cell units, is the start's or the goal's position (turn-move-turn: free yaw)."""
+        return (round(u, 9), round(v, 9)) in self._ends
+
+    def _turn_ok(self, u: float, v: float, yaw0: float, yaw1: float) -> bool:
+        """Turn-move-turn: the body can turn on the spot at (u, v), cell units, from ``yaw0`` to
+        ``yaw1`` (rad, the shorter way); always at the start and the goal, where no turn is made."""
+        return self._is_end(u, v) or self.fp.turn_free(u, v, yaw0, yaw1, _TURN_WIDEN)
 
     def state_valid(self, s: ob.State) -> bool:
         self.counts["state_checks"] += 1
         k = self._key(s)
         u, v = k[0] * self.scale, k[1] * self.scale
+        if self.kind == "turn_move_turn":  # scalar lookups (this callback is the hottest)
+            if self.costs.cell_bad(math.floor(v), math.floor(u)):
+                return False
+            if self._is_end(u, v):
+                return self.fp.point_turn_free(u, v, every=False)  # free yaw: some heading must fit
+            return self.fp.turn_free(u, v, k[2], k[2])  # a turn of 0: the bin of the yaw
         if not self.costs.point_valid(np.array([[u, v]]))[0]:
             return False
         if self.fp is None:
             return True
-        if self.kind == "2d":
-            return self._turn_free(u, v)
         return bool(self.fp.points_free(np.array([[u, v]]), self.fp.bits[self.fp.bin_of(k[2])])[0])
 
     def state_cost(self, s: ob.State) -> float:
@@ -264,6 +287,8 @@ class _Problem:
         """Admissible cost heuristic: the space's distance (cost >= 1 per unit), shaved by 1e-9."""
         if self.kind == "2d":
             return math.hypot(a[0] - b[0], a[1] - b[1]) * _SHAVE
+        if self.kind == "turn_move_turn":
+            return math.hypot(a.getX() - b.getX(), a.getY() - b.getY()) * _SHAVE
         return self.si.distance(a, b) * _SHAVE
 
     # -- motions ----------------------------------------------------------------------------
@@ -274,7 +299,7 @@ class _Problem:
         (reversal) that falls between two samples is inserted exactly, so that no chord spans one.
         """
         ka, kb = self._key(a), self._key(b)
-        if self.kind == "2d":
+        if self.kind in ("2d", "turn_move_turn"):
             return np.array([[ka[0], ka[1], 0.0], [kb[0], kb[1], 0.0]]) * (self.scale, self.scale, 1.0)
         length = self.si.distance(a, b)
         n = max(2, math.ceil(length * self.scale / (step or self.curve_step)) + 1)
@@ -327,11 +352,9 @@ class _Problem:
             return c
         self.counts["cost_evaluations"] += 1
         if self.kind == "2d":
-            u0, v0, u1, v1 = (x * self.scale for x in key)
-            if self.fp is not None and not (self._turn_free(u0, v0) and self._turn_free(u1, v1)):
-                c = math.inf  # the body cannot turn at an end of the motion
-            else:
-                c = self.costs.segment(u0, v0, u1, v1)
+            c = self.costs.segment(*(x * self.scale for x in key))
+        elif self.kind == "turn_move_turn":
+            c = self._turn_move_turn(key)
         elif not self.costs.point_valid(self.curve(a, b, _COARSE_STEP, with_yaw=False)).all():
             c = math.inf  # a coarse sample already lies in an invalid cell
         else:
@@ -352,6 +375,20 @@ class _Problem:
         self._cache[key] = c
         return c
 
+    def _turn_move_turn(self, key: tuple[float, ...]) -> float:
+        """Cost, cell units, of the motion (u0, v0, yaw0) -> (u1, v1, yaw1) (positions in planning
+        units): turn at the start to the segment's heading, the segment at that heading, turn at the
+        end to yaw1; a pure turn when the positions coincide (inf when invalid, module text)."""
+        u0, v0, y0, u1, v1, y1 = key
+        u0, v0, u1, v1 = u0 * self.scale, v0 * self.scale, u1 * self.scale, v1 * self.scale
+        du, dv = u1 - u0, v1 - v0
+        if du == 0.0 and dv == 0.0:
+            return 0.0 if self._turn_ok(u0, v0, y0, y1) else math.inf
+        phi = math.atan2(dv, du)
+        if not (self._turn_ok(u0, v0, y0, phi) and self._turn_ok(u1, v1, phi, y1)):
+            return math.inf
+        return self.costs.segment(u0, v0, u1, v1)
+
     def pose_cost(self, a: np.ndarray, b: np.ndarray) -> float:
         """Exact cost of the motion between poses (u, v, yaw) in cell units (inf when invalid)."""
         return self.motion_cost(self.make_state(*a), self.make_state(*b)) * self.scale
@@ -362,8 +399,8 @@ class _Problem:
 
     def dense_path(self, states: list[ob.State]) -> np.ndarray:
         """The solution as (K, 3) cell-unit points (u, v, yaw); curved motions sampled on chords."""
-        if self.kind == "2d":
-            pts = np.array([self._key(s) for s in states]) * self.scale
+        if self.kind in ("2d", "turn_move_turn"):
+            pts = np.array([self._key(s)[:2] for s in states]) * self.scale
             return np.column_stack([pts, np.zeros(len(pts))])
         last = np.array([self._key(states[-1])]) * (self.scale, self.scale, 1.0)
         return np.vstack([*(self.curve(a, b)[:-1] for a, b in itertools.pairwise(states)), last])
@@ -401,7 +438,8 @@ def solve_ompl(
     bounds: tuple[float, float, float, float] | None = None,
 ) -> tuple[OmplResult, _Problem]:
     """Plan from ``start`` to ``goal`` (cell units u, v and yaw rad) with one OMPL planner (with the
-    body when ``costs`` has a footprint, module text).
+    body when ``costs`` has a footprint, module text: 2-D vehicles then plan in ``"turn_move_turn"``,
+    where the start's and the goal's yaw are free).
 
     ``bounds`` (u_lo, v_lo, u_hi, v_hi), cell units, restrict the sampled region (default: the grid).
 

@@ -267,7 +267,8 @@ def plan(
         path and at every turn (``docs/planner.md``, "Footprint"): ``"vehicle"`` (default) its
         ``length x width`` rectangle, ``"point"`` the centre line only (the cost grid's inflation is
         then the whole margin; maps of free cells), or a :class:`Footprint`. The cost stays the
-        centre line's.
+        centre line's. With a body a 2-D vehicle is planned in SE(2), turn-move-turn (turns on the
+        spot at the vertices, forward along the segments; the yaw of start and goal stays free).
 
     Returns
     -------
@@ -362,7 +363,10 @@ def plan(
         stats["bound_time_s"] = time.perf_counter() - tick
         if math.isfinite(bound):
             bounds = _ellipse_box(su, gu, bound, costs.shape)
-    space = "2d" if not car else ("reeds_shepp" if veh.reverse else "dubins")
+    if car:
+        space = "reeds_shepp" if veh.reverse else "dubins"
+    else:  # a 2-D body turns on the spot: SE(2), turn-move-turn (module planner._ompl)
+        space = "2d" if masks is None else "turn_move_turn"
     poses, path_cost, ompl_stats = _solve_path(
         costs,
         (float(su[0]), float(su[1]), s_yaw),
@@ -427,7 +431,9 @@ def _solve_path(
             return None, math.inf, stats
         stats["raw_cost_cells"] = result.cost
         tick = time.perf_counter()
-        if ompl_args["space"] == "2d":
+        if ompl_args["space"] in ("2d", "turn_move_turn"):
+            # turn-move-turn: each vertex's checked turns sweep the direct turn's bins (_ompl), so the
+            # positions alone are a valid polyline (with the yaw along each segment its heading)
             uv = _dedupe(result.vertices[:, :2])
             if smoothing is not None:
                 uv = _dedupe(smooth_polyline(costs, uv, smoothing))

@@ -5,10 +5,19 @@ crosses (:mod:`planner._traverse`); an edge is usable when every cell it crosses
 traversable. Because the edge costs are exact, ``OMPL cost / grid optimum`` is a meaningful
 suboptimality ratio (any-angle paths can beat the grid, so ratios below 1 are possible).
 
-With a footprint (:class:`planner.FootprintMasks`) the graph follows the rule of the planner's 2-D
-search: an edge is also usable only where the body is clear along it at its heading, and the cells
-it joins, except the start's and the goal's, are cells where the body can turn on the spot at any
-heading (so every turn of the result is valid).
+With a footprint (:class:`planner.FootprintMasks`) the graph follows the rule of the planner's
+turn-move-turn search: an edge is usable only where the body is clear along it at its heading, and at
+a cell centre the body turns on the spot from the incoming to the outgoing heading, the shorter way,
+where every bin the turn sweeps is free there (:meth:`planner.CellCosts.turns`). A cell's node is
+therefore split by heading: the connectivity's directions, in circular order, fall into *turn
+groups*, the runs of directions between which the body can turn step by step (each step from one
+direction to the next, its sweep widened by 1e-9 rad against rounding). Within a group every turn is
+valid the shorter way too (a chain of steps covers the shorter arc, or at least half a circle, which
+means every bin is free), and between groups none is. A cell where the body turns freely is one node,
+a cell in a narrow passage two or a few (e.g. "along the passage" and "back along it"): the graph
+stays about as small as without a body, and the result's every turn is valid. The start's and the
+goal's cells are one node each (no turn there: the path's yaw at its ends is its first and last
+segment's).
 """
 
 from __future__ import annotations
@@ -23,7 +32,7 @@ from scipy.sparse.csgraph import dijkstra
 from costmap import CostGrid
 from perception import InputError
 
-from ._footprint import Footprint, FootprintMasks, obstacle_cells
+from ._footprint import Footprint, FootprintMasks, footprint_masks, obstacle_cells
 from ._traverse import CellCosts, traverse
 
 __all__ = ["CONNECTIVITIES", "GridPath", "grid_offsets", "grid_optimum"]
@@ -70,14 +79,15 @@ def grid_offsets(connectivity: int) -> np.ndarray:
     return np.stack([di[keep], dj[keep]], axis=1)
 
 
+#: Widening of the step-by-step turn sweeps, rad (module text).
+_TURN_WIDEN = 1e-9
+
+
 def _edge_costs(
-    cost: np.ndarray,
-    offsets: np.ndarray,
-    footprint: FootprintMasks | None = None,
-    node_ok: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All usable edges (source flat index, target flat index, cost in cell units); with a footprint,
-    only edges clear for the body at their heading between cells where ``node_ok``."""
+    cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All usable edges: (source flat cell, target flat cell, cost in cell units, offset index); with a
+    footprint, only edges clear for the body at their heading."""
     h, w = cost.shape
     pad = 4
     cp = np.full((h + 2 * pad, w + 2 * pad), np.inf)
@@ -87,12 +97,10 @@ def _edge_costs(
         fpad = pad * sub
         masks = np.zeros((sub * h + 2 * fpad, sub * w + 2 * fpad), np.uint64)
         masks[fpad:-fpad, fpad:-fpad] = footprint.grid()
-        nodes = np.zeros((h + 2 * pad, w + 2 * pad), bool)
-        nodes[pad:-pad, pad:-pad] = node_ok
     src_all = np.arange(h * w).reshape(h, w)
-    srcs, dsts, vals = [], [], []
+    srcs, dsts, vals, dirs = [], [], [], []
     centre = np.array([[0.5, 0.5]])
-    for di, dj in offsets:
+    for k, (di, dj) in enumerate(offsets):
         tr = traverse(centre, centre + np.array([[dj, di]]))
         total = np.zeros((h, w))
         for r, c, length in zip(tr.row, tr.col, tr.length, strict=True):
@@ -106,12 +114,56 @@ def _edge_costs(
             for r, c in zip(ftr.row, ftr.col, strict=True):
                 r0, c0 = fpad + r, fpad + c
                 total[(masks[r0 : r0 + sub * h : sub, c0 : c0 + sub * w : sub] & bit) != 0] = np.inf
-            total[~node_ok | ~nodes[pad + di : pad + di + h, pad + dj : pad + dj + w]] = np.inf
         ok = np.isfinite(total)
         srcs.append(src_all[ok])
         dsts.append(src_all[ok] + di * w + dj)
         vals.append(total[ok])
-    return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(vals)
+        dirs.append(np.full(int(ok.sum()), k))
+    return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(vals), np.concatenate(dirs)
+
+
+def _turn_groups(
+    footprint: FootprintMasks, offsets: np.ndarray, usable: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The turn groups of every cell centre (module text).
+
+    Parameters
+    ----------
+    footprint : FootprintMasks
+    offsets : (D, 2) int64 ndarray, (d_row, d_col)
+    usable : (H, W) bool ndarray
+        Cells that get groups; the others (and the start's and goal's) get one group.
+
+    Returns
+    -------
+    group : (D, H * W) int64 ndarray
+        The group of direction ``offsets[k]`` at each flat cell.
+    count : (H * W,) int64 ndarray
+        Groups per cell (>= 1).
+    """
+    h, w = footprint.shape
+    n = len(offsets)
+    ang = np.arctan2(offsets[:, 0], offsets[:, 1]).astype(np.float64)
+    order = np.argsort(ang)
+    rows, cols = np.nonzero(usable)
+    uv = np.column_stack([cols + 0.5, rows + 0.5])
+    # a cell where every heading is free turns freely; only the others need the steps
+    some = ~footprint.points_free(uv, footprint.full)
+    uv, idx = uv[some], (rows * w + cols)[some]
+    # step k: from the k-th direction (circular order) to the next (the rule of points_free)
+    cover = footprint.covering_masks(uv)
+    step = np.ones((n, h * w), bool)
+    for k in range(n):
+        a0, a1 = ang[order[k]], ang[order[(k + 1) % n]]
+        mask = footprint.sweep_masks(np.array([a0]), np.array([a1]), _TURN_WIDEN)[0]
+        step[k, idx] = np.any((cover & mask) == 0, axis=0)
+    brk = ~np.roll(step, 1, axis=0)  # brk[k]: no step from direction k - 1 to k
+    breaks = brk.sum(axis=0)
+    run = np.cumsum(brk, axis=0)
+    sorted_group = np.where(run == breaks, 0, run)  # the run after the last break wraps round to 0
+    group = np.empty_like(sorted_group)
+    group[order] = sorted_group
+    return group, np.maximum(breaks, 1)
 
 
 def grid_optimum(
@@ -135,8 +187,9 @@ def grid_optimum(
     unknown_cost : float, optional
         Cost per metre of unknown cells; None (default) makes them impassable.
     footprint : Footprint or FootprintMasks, optional
-        The body (module text); a Footprint is checked against the grid's obstacle cells
-        (:func:`planner.obstacle_cells`). None (default): the centre line only.
+        The body (module text: turns on the spot at the cell centres, split by turn group); a
+        Footprint is checked against the grid's obstacle cells (:func:`planner.obstacle_cells`, masks
+        memoised by :func:`planner.footprint_masks`). None (default): the centre line only.
 
     Returns
     -------
@@ -153,24 +206,31 @@ def grid_optimum(
     cells = np.floor(uv).astype(np.int64)
     fp = footprint
     if isinstance(fp, Footprint):
-        fp = FootprintMasks(obstacle_cells(grid), fp, res)
+        fp = footprint_masks(obstacle_cells(grid), fp, res)  # memoised: plan() builds the same
     cc = CellCosts(cost)
     for name, p in (("start", uv[0]), ("goal", uv[1])):
         if not cc.point_valid(p[None])[0]:
             raise InputError(
                 f"{name} {tuple(p * res + grid.origin_xy_m)} is outside the grid or not traversable"
             )
-    node_ok = None
-    if fp is not None:
-        rows, cols = np.indices((h, w))
-        node_ok = fp.points_free(np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5]), fp.full).reshape(
-            h, w
-        )
-        node_ok[cells[:, 1], cells[:, 0]] = True
-    src, dst, val = _edge_costs(cost, offsets, fp, node_ok)
-    graph = csr_matrix((val, (src, dst)), shape=(h * w, h * w))
-    s = int(cells[0, 1] * w + cells[0, 0])
-    g = int(cells[1, 1] * w + cells[1, 0])
+    src, dst, val, k = _edge_costs(cost, offsets, fp)
+    s_cell = int(cells[0, 1] * w + cells[0, 0])
+    g_cell = int(cells[1, 1] * w + cells[1, 0])
+    if fp is None:
+        n_nodes, src_node, dst_node, node_cell = h * w, src, dst, None
+        s, g = s_cell, g_cell
+    else:
+        usable = np.isfinite(np.where(np.isnan(cost), np.inf, cost))
+        usable.ravel()[[s_cell, g_cell]] = False  # one node each: no turn at the ends
+        group, count = _turn_groups(fp, offsets, usable)
+        first = np.cumsum(count) - count  # each cell's first node
+        n_nodes = int(count.sum())
+        # an edge leaves its source in the group of its heading and arrives at its target in it
+        src_node = first[src] + group[k, src]
+        dst_node = first[dst] + group[k, dst]
+        node_cell = np.repeat(np.arange(h * w), count)
+        s, g = int(first[s_cell]), int(first[g_cell])
+    graph = csr_matrix((val, (src_node, dst_node)), shape=(n_nodes, n_nodes))
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return GridPath(math.inf, math.inf, np.zeros((0, 2)), connectivity)
@@ -178,6 +238,8 @@ def grid_optimum(
     while nodes[-1] != s:
         nodes.append(int(pred[nodes[-1]]))
     nodes = np.array(nodes[::-1])
+    if node_cell is not None:
+        nodes = node_cell[nodes]
     centres = np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1)
     ends, _ = cc.segments(np.array([uv[0], centres[-1]]), np.array([centres[0], uv[1]]))
     path_uv = np.vstack([uv[0], centres, uv[1]])

@@ -271,7 +271,8 @@ class CellCosts:
         total[bad] = np.inf
         return total, ~bad
 
-    def _cell_bad(self, row: int, col: int) -> bool:
+    def cell_bad(self, row: int, col: int) -> bool:
+        """One cell (row, col): outside the grid or not traversable (the scalar :meth:`point_valid`)."""
         h, w = self.shape
         if row < 0 or col < 0 or row >= h or col >= w:
             return True
@@ -285,7 +286,7 @@ class CellCosts:
         on_u, on_v = abs(u - ru) <= _ON_LINE, abs(v - rv) <= _ON_LINE
         cols = (ru - 1, ru) if on_u else (math.floor(u),)
         rows = (rv - 1, rv) if on_v else (math.floor(v),)
-        return any(self._cell_bad(r, c) for r in rows for c in cols)
+        return any(self.cell_bad(r, c) for r in rows for c in cols)
 
     def segment(self, u0: float, v0: float, u1: float, v1: float) -> float:
         """Exact cost of one segment in cell units, ``inf`` when invalid.

@@ -122,8 +122,8 @@ def _attempts(
         or "walled off" in last.reason
     ):
         return best, last
-    # the yardstick follows the planner's rule for the body (its grid graph: turns on the spot where
-    # the body can turn at every heading)
+    # the yardstick follows the planner's rule for the body (its grid graph: per cell, the headings
+    # the body can turn between on the spot; docs/planner.md, "Footprint")
     ref = grid_optimum(
         grid, np.asarray(start[:2]), np.asarray(goal[:2]), connectivity=16,
         footprint=Footprint.of(veh) if body else None,

@@ -17,13 +17,11 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_CANOPY = (
-    "perception: voxel columns under the 2.4 m canopy in which no ground was measured hold only canopy "
-    "points, which become surface at 2.4 m; their edges are 2.4 m steps, lethal blobs under the canopy"
-)
-_DISK = (
-    "planner/costmap: obstacles are inflated by the half-width (a disk) and the planner checks the "
-    "centre only; the body's corners sweep beyond that when it turns, and no larger inflation leaves a path"
+_HAIRPIN = (
+    "planner model / scenario: the planner turns a differential-drive body on the spot, driving forward "
+    "only; at the upper right hairpin the 3.0 x 1.6 m body fits at only a few of its 54 heading bins "
+    "between the road-edge steps, so no turn-move-turn path exists (a grid search that also reverses "
+    "finds none for this body either, one for a 2.2 x 1.6 m body)"
 )
 _FAR_EDGE = (
     "perception: the causeway's north edge (a 0.3 m drop to the water) is seen only from the south and "
@@ -41,9 +39,7 @@ _MISLABEL = (
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
-    ("forklift_canopy", "forklift", "truth"): {"max_safety_violations": f"{_CANOPY}; {_DISK}"},
-    ("forklift_canopy", "tall", "truth"): {"path_exists": _CANOPY},
-    ("switchback", "tall", "truth"): {"max_safety_violations": _DISK},
+    ("switchback", "tall", "truth"): {"path_exists": _HAIRPIN},
     ("water_crossing", "tall", "truth"): {"max_safety_violations": _FAR_EDGE},
 }
 
