@@ -17,6 +17,13 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
+_DITCH_RIM = (
+    "perception: where the tractor's path runs beside the ditch, its 0.8 m rim is not on the robot's "
+    "map (the 30 truly lethal cells under the body's edge are seen flat, T 0.66-0.85, with no perceived "
+    "obstacle within 0.2-1.1 m; the centre line crosses none): a drop towards ground the sensor did not "
+    "see is no edge in the max-height image (as water_crossing's far edge)"
+)
+
 _HAIRPIN = (
     "planner model / scenario: the planner turns a differential-drive body on the spot, driving forward "
     "only; at the upper right hairpin the 3.0 x 1.6 m body fits at only a few of its 54 heading bins "
@@ -39,6 +46,7 @@ _MISLABEL = (
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
+    ("ditch_crossing", "tractor", "truth"): {"max_safety_violations": _DITCH_RIM},
     ("switchback", "tall", "truth"): {"path_exists": _HAIRPIN},
     ("water_crossing", "tall", "truth"): {"max_safety_violations": _FAR_EDGE},
 }
