@@ -24,12 +24,6 @@ _DITCH_RIM = (
     "see is no edge in the max-height image (as water_crossing's far edge)"
 )
 
-_HAIRPIN = (
-    "planner model / scenario: the planner turns a differential-drive body on the spot, driving forward "
-    "only; at the upper right hairpin the 3.0 x 1.6 m body fits at only a few of its 54 heading bins "
-    "between the road-edge steps, so no turn-move-turn path exists (a grid search that also reverses "
-    "finds none for this body either, one for a 2.2 x 1.6 m body)"
-)
 _FAR_EDGE = (
     "perception: the causeway's north edge (a 0.3 m drop to the water) is seen only from the south and "
     "not marked lethal, so neither the planner nor the body check on the robot's own map keeps the 3 m "
@@ -47,7 +41,6 @@ _MISLABEL = (
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
     ("ditch_crossing", "tractor", "truth"): {"max_safety_violations": _DITCH_RIM},
-    ("switchback", "tall", "truth"): {"path_exists": _HAIRPIN},
     ("water_crossing", "tall", "truth"): {"max_safety_violations": _FAR_EDGE},
 }
 
