@@ -311,9 +311,9 @@ class FootprintMasks:
         m = np.broadcast_to(np.asarray(masks, dtype=np.uint64), (cover.shape[1],))
         return np.any((cover & m) == 0, axis=0)
 
-    def point_turn_free(self, u: float, v: float, *, every: bool) -> bool:
-        """One point (cell units): its sub-cell is free at every heading (``every``), or at some (a
-        point on the grid's top or right border: the sub-cell below or left of it)."""
+    def _subcell_mask(self, u: float, v: float) -> np.uint64:
+        """The mask of the sub-cell holding point (u, v), cell units (a point on the grid's top or
+        right border: the sub-cell below or left of it)."""
         sub = self.subcells
         h, w = self.shape
         col, row = math.floor(u * sub), math.floor(v * sub)
@@ -321,7 +321,12 @@ class FootprintMasks:
             col -= 1
         if row == sub * h and v <= h:
             row -= 1
-        m = self.flat[(row + 1) * self.stride + col + 1]
+        return self.flat[(row + 1) * self.stride + col + 1]
+
+    def point_turn_free(self, u: float, v: float, *, every: bool) -> bool:
+        """One point (cell units): its sub-cell is free at every heading (``every``), or at some (a
+        point on the grid's top or right border: the sub-cell below or left of it)."""
+        m = self._subcell_mask(u, v)
         return bool(m == 0) if every else bool(m != self.full)
 
     def turn_free(self, u: float, v: float, yaw0: float, yaw1: float, widen_rad: float = 0.0) -> bool:
@@ -336,14 +341,7 @@ class FootprintMasks:
         lo, hi = min(yaw0, yaw0 + turn) - widen_rad, max(yaw0, yaw0 + turn) + widen_rad
         k_lo = math.floor(lo / self.bin_rad + 0.5)
         n = math.floor(hi / self.bin_rad + 0.5) - k_lo + 1
-        sub = self.subcells
-        h, w = self.shape
-        col, row = math.floor(u * sub), math.floor(v * sub)
-        if col == sub * w and u <= w:
-            col -= 1
-        if row == sub * h and v <= h:
-            row -= 1
-        m = self.flat[(row + 1) * self.stride + col + 1]
+        m = self._subcell_mask(u, v)
         return not (m & self._range[k_lo % self.headings, min(n, self.headings)])
 
     def some_heading_free(self) -> np.ndarray:
