@@ -186,24 +186,29 @@ def _dedupe(uv: np.ndarray) -> np.ndarray:
     return uv[keep]
 
 
-def _bound_path_cost(
+def _bound_path(
     grid: CostGrid, costs: CellCosts, su: np.ndarray, gu: np.ndarray, ref_xy: np.ndarray
-) -> float:
-    """Cost (cell units) of a valid polyline along the grid reference, or inf when none is valid:
-    with a footprint the turns at the start and goal cells' centres are not part of the grid rule,
-    so the path is also tried without those two centres."""
+) -> tuple[float, np.ndarray | None]:
+    """The grid reference as valid polylines (cell units): the cost of the first valid one (inf when
+    none is), and the first valid one from ``su`` to ``gu`` exactly (None when none is). With a
+    footprint the turns at the start and goal cells' centres are not part of the grid rule, so the
+    path is also tried without those two centres."""
     if len(ref_xy) == 0:
-        return math.inf
+        return math.inf, None
     uv = (ref_xy - grid.origin_xy_m) / grid.resolution_m
     inner = uv[1:-1]
-    tries = [uv]
+    exact = [np.vstack([su, inner, gu])]
     if len(inner) > 2:
-        tries.append(np.vstack([su, inner[1:-1], gu]))
-    for path in tries:
-        c, ok = costs.polyline(_dedupe(path))
+        exact.append(np.vstack([su, inner[1:-1], gu]))
+    bound, path = math.inf, None
+    for k, p in enumerate([uv, *exact]):
+        p = _dedupe(p)
+        c, ok = costs.polyline(p)
         if ok:
-            return c
-    return math.inf
+            bound = min(bound, c)
+            if k > 0:
+                return bound, p
+    return bound, path
 
 
 def _headings(xy: np.ndarray) -> np.ndarray:
@@ -351,6 +356,7 @@ def plan(
             return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
 
     bounds = None
+    fallback = None  # a valid polyline of the grid reference (2-D vehicles), should OMPL find nothing
     if not car:
         # every path cheaper than a valid grid path lies in the ellipse |x-s| + |x-g| <= c
         # (cost >= length): plan inside its bounding box -- a warm start that loses nothing
@@ -358,7 +364,9 @@ def plan(
         ref = grid_optimum(
             grid, s_pose[:2], g_pose[:2], connectivity=8, unknown_cost=unknown_cost, footprint=masks
         )
-        bound = ref.cost / res if masks is None else _bound_path_cost(grid, costs, su, gu, ref.xy)
+        bound, fallback = _bound_path(grid, costs, su, gu, ref.xy)
+        if masks is None and ref.found:
+            bound = ref.cost / res  # exact for a point, whether or not its polyline passes the rule
         stats["grid8_cost"] = bound * res
         stats["bound_time_s"] = time.perf_counter() - tick
         if math.isfinite(bound):
@@ -383,6 +391,14 @@ def plan(
         if k in ompl_stats:
             ompl_stats[k[: -len("_cells")]] = ompl_stats.pop(k) * res
     stats.update(ompl_stats)
+    if poses is None and fallback is not None:
+        # OMPL ran out of time, but the grid reference's polyline is valid under the same checks:
+        # return it (smoothed) rather than no path
+        uv = _dedupe(smooth_polyline(costs, fallback, smoothing)) if simplify else fallback
+        path_cost, ok = costs.polyline(uv)
+        if ok:
+            poses = np.column_stack([uv, _headings(uv)])
+            stats["fallback"] = "grid_optimum"
     if poses is None:
         reason = (
             f"{key} found no path within {time_limit_s:g} s ({stats['status']}); a longer time may find one"

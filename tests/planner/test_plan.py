@@ -222,3 +222,19 @@ def test_movingai_queries_stay_in_free_cells(shared_data):
             pts = a + np.linspace(0, 1, k)[:, None] * step
             assert costs.point_valid(pts).all()
         assert p.length_m <= q.optimal_length_m * 1.05
+
+
+@pytest.mark.parametrize("footprint", ["vehicle", "point"])
+def test_out_of_time_gives_the_grid_reference_path_when_it_is_valid(footprint):
+    cost = np.ones((40, 40))
+    cost[18:22, 0:34] = np.inf  # a wall with a gap at its right end
+    grid = _grid(cost)
+    kw = {"vehicle": "rover", "seed": 1, "with_profile": False, "footprint": footprint}
+    p = plan(grid, (1.0, 1.0), (1.0, 9.0), time_limit_s=1e-3, **kw)  # far too little for OMPL
+    assert p.ok and p.statistics["fallback"] == "grid_optimum"
+    assert _valid(grid, p.poses) and p.poses[:, 0].max() > 8.5  # through the gap, not the wall
+    np.testing.assert_allclose(p.poses[[0, -1], :2], [[1.0, 1.0], [1.0, 9.0]])
+    assert p.cost >= p.length_m - 1e-9  # cost >= 1 per metre
+    done = plan(grid, (1.0, 1.0), (1.0, 9.0), time_limit_s=2.0, **kw)
+    assert done.ok and "fallback" not in done.statistics
+    assert done.cost <= p.cost * 1.05
