@@ -180,12 +180,22 @@ def run_tasks(
             if progress:
                 progress(i + 1, n)
         return results  # type: ignore[return-value]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_context()) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+    try:
         futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
         for done, fut in enumerate(as_completed(futures), start=1):
             results[futures[fut]] = fut.result()
             if progress:
                 progress(done, n)
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM turned into SystemExit by `trav`) or a task failed: stop the
+        # workers now instead of letting them finish their tasks (the executor has no public way)
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        raise
+    pool.shutdown(wait=True)
     return results  # type: ignore[return-value]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 
 NAME = "study"
 DEFAULT_LABELS = "model"
@@ -40,6 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
@@ -47,13 +52,20 @@ def run(args: argparse.Namespace) -> int:
 
     scenarios = [n for s in args.scenarios for n in _names(s)]
     vehicles = [n for v in args.vehicles for n in _names(v)] if args.vehicles else None
-    with Progress() as bar:
-        task = bar.add_task("study pairs", total=None)
-        result = run_study(
-            scenarios, vehicles, out_dir=args.output, params=RunParams(labels=args.labels, attempts=args.attempts), workers=args.workers,
-            backend=args.backend, ray_address=args.ray_address, keep_runs=args.runs,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )  # fmt: skip
+    # SIGTERM (a batch scheduler, `kill`) unwinds like Ctrl-C: the pool's workers are stopped, not
+    # left to finish their tasks, and no results file is written
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        with Progress() as bar:
+            task = bar.add_task("study pairs", total=None)
+            result = run_study(
+                scenarios, vehicles, out_dir=args.output, workers=args.workers,
+                params=RunParams(labels=args.labels, attempts=args.attempts),
+                backend=args.backend, ray_address=args.ray_address, keep_runs=args.runs,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )  # fmt: skip
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     found = sum(r["path_found"] for r in result.rows)
     print(
         f"trav study: {len(result.rows)} pairs ({found} with a path) in {result.wall_s:.1f} s on "

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -119,3 +124,52 @@ def test_cli_study(tmp_path, capsys):
         )
         == 2
     )
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (Linux /proc; the pool's workers hang below a forkserver)."""
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            kids = [int(c) for c in f.read().split()]
+    except FileNotFoundError:
+        return []
+    return kids + [d for k in kids for d in _descendants(k)]
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc")
+def test_sigterm_stops_the_study_and_its_workers(tmp_path):
+    cmd = [sys.executable, "-c", "import sys; from scenarios.cli import main; sys.exit(main(sys.argv[1:]))",
+           "study", "--scenarios", "forest_trail", "--vehicles", "rover", "tall", "--labels", "none",
+           "--workers", "2", "-o", str(tmp_path / "study")]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        below: list[int] = []
+        while time.monotonic() < deadline and len(below) < 4:  # forkserver, tracker, 2 workers
+            time.sleep(0.2)
+            below = _descendants(proc.pid)
+            assert proc.poll() is None, "the study ended before it could be interrupted"
+        assert len(below) >= 4
+        time.sleep(1.0)  # into the tasks
+        below = _descendants(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        # at once, not after the running tasks (each takes > 10 s; measured 0.1 s to exit)
+        assert proc.wait(timeout=5) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 5
+        alive = below
+        while alive and time.monotonic() < deadline:
+            time.sleep(0.2)
+            alive = [w for w in below if _state(w) not in ("gone", "Z")]
+        assert not alive, f"processes left running: {alive}"
+        assert not (tmp_path / "study" / "results.csv").exists()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _state(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return "gone"
