@@ -200,7 +200,7 @@ def _bound_path(
     exact = [np.vstack([su, inner, gu])]
     if len(inner) > 2:
         exact.append(np.vstack([su, inner[1:-1], gu]))
-    bound, path = math.inf, None
+    bound = math.inf
     for k, p in enumerate([uv, *exact]):
         p = _dedupe(p)
         c, ok = costs.polyline(p)
@@ -208,7 +208,7 @@ def _bound_path(
             bound = min(bound, c)
             if k > 0:
                 return bound, p
-    return bound, path
+    return bound, None
 
 
 def _headings(xy: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from perception import ConfigError, Vehicle
 from ._lidar import LidarSpec
 from ._scenario import Scenario, load_scenario
 from ._schema import spec_to_dict
-from ._score import Scores, observed_mask, predicted_lethal, score_maps, surface_seen
+from ._score import Scores, score_grid_maps, surface_seen
 from ._simulate import Frame, iter_frames
 from ._truth import compute_truth
 
@@ -157,18 +157,7 @@ def _eval_vehicle(
         )  # fmt: skip
         pts = np.concatenate([f.scan.points for f in frames if f.pass_index <= p])
         seen = surface_seen(pts, truth.layers["height"], origin, res, tolerance_m=sc.eval.surface_tolerance_m)
-        layers = grid.layers
-        s, missed, false = score_maps(
-            dict(truth.layers),
-            pred_lethal=predicted_lethal(grid),
-            observed=observed_mask(grid),
-            pred_t=layers.get("traversability"),
-            pred_slope=layers.get("slope_deg"),
-            pred_gap=layers.get("gap_m"),
-            resolution_m=res,
-            tolerance_m=tolerance,
-            surface_seen=seen,
-        )
+        s, missed, false = score_grid_maps(truth, grid, tolerance_m=tolerance, surface_seen=seen)
         pass_scores.append(s)
     return VehicleEval(
         vehicle.name, pass_scores[-1], tuple(pass_scores), len(frames), points, ms, grid, truth, missed, false

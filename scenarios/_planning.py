@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from costmap import CostGrid, LethalReason
-from perception import AnalysedCloud, Vehicle
+from perception import Vehicle
 from planner import Footprint, Plan, PlanStatus, SmoothParams, grid_optimum, plan, speed_limits, speed_profile
 
 from ._safety import resample_path, swept_cells, turn_step_deg
@@ -138,7 +138,6 @@ def _attempts(
 
 
 def plan_with_margins(
-    cloud: AnalysedCloud,
     grid: CostGrid,
     start: tuple[float, float, float],
     goal: tuple[float, float, float],
@@ -147,15 +146,13 @@ def plan_with_margins(
     *,
     seed: int,
     progress: Callable[[str, int, int], None] | None = None,
-) -> tuple[Plan, CostGrid, float, int]:
+) -> tuple[Plan, int]:
     """Plan on the cost grid with the body (see the module text) and profile the kept path.
 
     Parameters
     ----------
-    cloud : AnalysedCloud
-        The final cloud (kept for the signature of the runner; the grid is planned on as it is).
     grid : CostGrid
-        The incremental cost grid (half-width inflation).
+        The incremental cost grid (half-width inflation); the plan is made on it as it is.
     start, goal : (x, y, yaw) m, m, rad
     veh : Vehicle
     params : RunParams
@@ -168,14 +165,9 @@ def plan_with_margins(
     -------
     plan : Plan
         With the speed profile when OK; ``statistics["attempts"]`` lists every query.
-    grid : CostGrid
-        The grid the kept plan was made on (``grid`` itself).
-    inflation_radius_m : float
-        Its inflation radius, m (the half-width).
     conflicts : int
         Obstacle cells of the cost grid under the kept path's swept body (0 without a path).
     """
-    del cloud  # the body is checked by the planner: no grid with a larger inflation is needed
     done = [0]
 
     def tick() -> None:  # the number of queries is not known in advance: total 0 (open-ended)
@@ -186,12 +178,7 @@ def plan_with_margins(
     log: list[dict[str, Any]] = []
     best, last = _attempts(grid, start, goal, veh, params, seed, log, tick)
     if best is None:
-        return (
-            replace(last, statistics=MappingProxyType({**last.statistics, "attempts": log})),
-            grid,
-            veh.half_width,
-            0,
-        )
+        return replace(last, statistics=MappingProxyType({**last.statistics, "attempts": log})), 0
     conflicts = body_conflicts(best.poses, veh, grid)
     t = time.perf_counter()
     profile = speed_profile(speed_limits(grid, best.poses, veh), veh)
@@ -206,4 +193,4 @@ def plan_with_margins(
     out = replace(
         best, profile=profile, traversal_time_s=profile.traversal_time_s, statistics=MappingProxyType(stats)
     )
-    return out, grid, veh.half_width, conflicts
+    return out, conflicts

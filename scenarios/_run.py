@@ -84,10 +84,9 @@ class RunParams:
     seed : int or None
         First planning seed (>= 1); None: the scenario's seed + 1.
     margin : {"footprint", "half_width"}
-        ``footprint``: when the body rectangle swept along the cost grid's path covers one of the
-        grid's obstacles, plan again with larger inflation radii (up to the body's circumscribed
-        radius) and keep the first clear path; ``half_width``: the cost grid's path as it is (see
-        :mod:`._planning`).
+        ``footprint``: the planner checks the body rectangle along the path and at every turn
+        (``planner.plan(..., footprint="vehicle")``); ``half_width``: the centre line only, on the
+        grid inflated by the half-width (see :mod:`._planning`).
     """
 
     labels: str = "model"
@@ -373,9 +372,8 @@ def _run(
     start = (sc.plan.start[0], sc.plan.start[1], math.radians(sc.plan.start[2]))
     goal = (sc.plan.goal[0], sc.plan.goal[1], math.radians(sc.plan.goal[2]))
     seed = p.seed if p.seed is not None else sc.seed + 1
-    result_plan, grid, inflation, conflicts = plan_with_margins(
-        cloud, builder.grid, start, goal, veh, p, seed=seed, progress=progress
-    )
+    grid = builder.grid
+    result_plan, conflicts = plan_with_margins(grid, start, goal, veh, p, seed=seed, progress=progress)
     timings["plan_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -421,7 +419,7 @@ def _run(
         sc, veh, p, result_plan, scores, safety, checks, grid,
         counts={"scans": len(points), "points": len(all_points), "images": n_images, "cloud_points": len(cloud.xyz)},
         path={
-            "margin": p.margin, "inflation_radius_m": inflation, "footprint_radius_m": footprint_radius(veh),
+            "margin": p.margin, "inflation_radius_m": veh.half_width, "footprint_radius_m": footprint_radius(veh),
             "body_conflicts": conflicts,
             "min_traversability": min_t, "min_traversability_true": min_t_true, "max_over_true_limit_mps": over_true,
             "truth_reachable": truth_reachable(truth, start, goal, veh.half_width),

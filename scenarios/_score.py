@@ -248,8 +248,16 @@ def score_grids(truth: CostGrid, predicted: CostGrid, *, tolerance_m: float = 0.
             f"{truth.resolution_m} m, predicted {predicted.shape} at {predicted.origin_xy_m.tolist()} / "
             f"{predicted.resolution_m} m); compute the truth on the predicted grid's geometry"
         )
+    return score_grid_maps(truth, predicted, tolerance_m=tolerance_m)[0]
+
+
+def score_grid_maps(
+    truth: CostGrid, predicted: CostGrid, *, tolerance_m: float, surface_seen: np.ndarray | None = None
+) -> tuple[Scores, np.ndarray, np.ndarray]:
+    """:func:`score_maps` of a predicted grid against a truth grid of the same geometry (unchecked):
+    the scores and the missed and false lethal cell masks."""
     layers = predicted.layers
-    scores, _, _ = score_maps(
+    return score_maps(
         dict(truth.layers),
         pred_lethal=predicted_lethal(predicted),
         observed=observed_mask(predicted),
@@ -258,5 +266,5 @@ def score_grids(truth: CostGrid, predicted: CostGrid, *, tolerance_m: float = 0.
         pred_gap=layers.get("gap_m"),
         resolution_m=truth.resolution_m,
         tolerance_m=tolerance_m,
+        surface_seen=surface_seen,
     )
-    return scores
