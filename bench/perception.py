@@ -51,9 +51,11 @@ DATA = Path(os.environ.get("TRAV_SHARED_DATA", ROOT.parent / "shared" / "data"))
 _NOT_STAGES = ("total", "cpu", "analysed")
 
 
-def _timed_update(analyser: TraversabilityAnalyser, points: np.ndarray) -> dict[str, float]:
+def _timed_update(
+    analyser: TraversabilityAnalyser, points: np.ndarray, origin: np.ndarray
+) -> dict[str, float]:
     c0 = time.process_time()
-    res = analyser.update(points)
+    res = analyser.update(points, origin=origin)
     cpu = (time.process_time() - c0) * 1e3
     row = dict(res.stats.timings_ms)
     row["total"] = res.stats.total_ms
@@ -80,18 +82,19 @@ def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: i
     valid = int(np.isfinite(pts).all(axis=1).sum())
     print(f"{name}: {path.name}, {len(pts)} rows, {valid} valid points")
     full, same, first, last, tail = [], [], [], [], []
-    TraversabilityAnalyser("tall", params).update(pts)  # warm-up (imports, caches)
+    sensor = np.zeros(3)  # the scans are in their sensor's frame
+    TraversabilityAnalyser("tall", params).update(pts, origin=sensor)  # warm-up (imports, caches)
     for _ in range(repeats):
         ana = TraversabilityAnalyser("tall", params)
-        full.append(_timed_update(ana, pts))
-        same.append(_timed_update(ana, pts))
+        full.append(_timed_update(ana, pts, sensor))
+        same.append(_timed_update(ana, pts, sensor))
     rng = np.random.default_rng(0)
     for _ in range(repeats):
         ana = TraversabilityAnalyser("tall", params)
         rows = []
         for k in range(n_seq):
             offset = np.array([k * step_m, 0.0, 0.0]) + rng.normal(0.0, jitter_m, 3)
-            rows.append(_timed_update(ana, pts + offset))
+            rows.append(_timed_update(ana, pts + offset, offset))
         first.append(rows[0])
         last.append(rows[-1])
         tail.append(_median(rows[-10:]))

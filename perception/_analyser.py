@@ -17,8 +17,9 @@ import numpy as np
 
 from ._classes import NUM_CLASSES
 from ._cloud import FIELDS, AnalysedCloud
+from ._drops import scan_drops
 from ._errors import InputError
-from ._fusion import fuse, unpack_keys, voxelise
+from ._fusion import column_keys, fuse, unpack_keys, voxelise
 from ._params import AnalysisParams
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
@@ -102,6 +103,7 @@ class TraversabilityAnalyser:
         self._g_table = self.vehicle.ground_factor_table()
         self._disc = disc_offsets(self.params.slope_radius_m / self.params.voxel_m)
         self._held = 0  # database voxels not confirmed yet
+        self._traced_from: np.ndarray | None = None  # origin of the last scan the drop rule traced
 
     def __len__(self) -> int:
         return self._store.n
@@ -118,6 +120,20 @@ class TraversabilityAnalyser:
             voxel_m=self.params.voxel_m,
             vehicle=self.vehicle.name,
         )
+
+    def drops(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rims with a proven drop towards unseen ground (``_drops.py``; their T is 0).
+
+        Returns
+        -------
+        rows : (M,) int64 ndarray
+            Sorted database indices (rows of :attr:`cloud`).
+        drop_m : (M,) float32 ndarray
+            The largest fall proven beyond each, m: a lower bound on the true one.
+        """
+        d = self._store.view("drop_m")
+        rows = np.flatnonzero(np.isfinite(d))
+        return rows, d[rows].copy()
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -217,6 +233,9 @@ class TraversabilityAnalyser:
             dirty = np.union1d(dirty, confirmed)
         clock.lap("support")
 
+        dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
+        clock.lap("drops")
+
         relabelled = self._fuse_classes(fu, vox, ids)
         clock.lap("classes")
 
@@ -225,7 +244,8 @@ class TraversabilityAnalyser:
             analysed = analyse_region(
                 s, dirty, self.vehicle, self.params, self._disc, self._g_table, lap=clock.lap
             )
-        # points whose only change is their class: T re-assessed from the stored slope and step
+        # points whose only change is their class or drop: T re-assessed from the stored slope and step
+        relabelled = np.union1d(relabelled, dropped)
         if len(relabelled):
             only = np.setdiff1d(relabelled, analysed, assume_unique=True)
             self._reassess(only)
@@ -251,6 +271,87 @@ class TraversabilityAnalyser:
             unconfirmed=self._held,
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
+
+    def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray) -> np.ndarray:
+        """The drop rule (``_drops.py``): clear the evidence this scan refutes, add the rims this scan
+        proves steep on their unseen side (only with a sensor ``origin``); returns the sorted rows
+        whose evidence changed (their T must be assessed again).
+
+        Evidence is cleared when its rim voxel changed (a new measurement, proven again or not by
+        this scan's rays), or when its unseen column was measured and its lowest confirmed voxel
+        lies too high for the proven fall: within ``max(drop_min_m, d tan(slope))`` below the rim,
+        ``d`` apart. A measured column that is still low (the face of the drop, the foot of a wall)
+        confirms the drop, and the evidence stays.
+        """
+        s, p = self._store, self.params
+        gradient = float(np.tan(np.radians(min(p.drop_slope_deg, self.vehicle.theta_max_deg))))
+        cleared = _EMPTY
+        held = np.flatnonzero(np.isfinite(s.view("drop_m")))
+        if len(held) and (len(dirty) or len(fu.changed)):
+            gone = np.isin(held, fu.changed)
+            measured = np.isin(s.drop_col[held], column_keys(s.keys[dirty])) & ~gone
+            if measured.any():
+                gone[np.flatnonzero(measured)] = self._refuted(
+                    held[measured], s.drop_col[held[measured]], gradient
+                )
+            cleared = held[gone]
+            s.drop_m[cleared] = np.nan
+            s.drop_col[cleared] = -1
+        if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
+            return cleared
+        # a scan that repeats the last traced one (no new or changed voxel, the same place within
+        # the change threshold) brings no new ray: nothing to trace
+        last = self._traced_from
+        if (
+            len(dirty) == 0
+            and len(fu.new) == 0
+            and len(fu.changed) == 0
+            and last is not None
+            and float(np.linalg.norm(origin - last)) <= p.change_threshold_m
+        ):
+            return cleared
+        self._traced_from = origin.copy()
+        ev = scan_drops(
+            vox.keys,
+            vox.means,
+            s.confirmed[fu.index],
+            origin,
+            voxel_m=p.voxel_m,
+            max_gradient=gradient,
+            min_drop_m=p.drop_min_m,
+            window_m=p.drop_window_m,
+            reach_m=p.drop_reach_m,
+            range_m=p.drop_range_m,
+        )
+        if len(ev.voxels) == 0:
+            return cleared
+        # an unseen column some other scan measured (a confirmed voxel in it) must not refute it
+        rows, drop, dip = fu.index[ev.voxels], ev.drop_m, ev.dip_columns
+        dips = np.unique(dip)
+        rows_in = s.rows_in_columns(dips)
+        measured = np.isin(dip, column_keys(s.keys[rows_in[s.confirmed[rows_in]]]))
+        if measured.any():
+            keep = ~measured
+            keep[measured] = ~self._refuted(rows[measured], dip[measured], gradient)
+            rows, drop, dip = rows[keep], drop[keep], dip[keep]
+        new = ~np.isfinite(s.drop_m[rows])
+        s.drop_m[rows] = np.fmax(s.drop_m[rows], drop)
+        s.drop_col[rows[new]] = dip[new]
+        return np.union1d(cleared, rows[new])
+
+    def _refuted(self, rims: np.ndarray, cols: np.ndarray, gradient: float) -> np.ndarray:
+        """Whether the measured column beside each rim refutes its drop: the column's lowest confirmed
+        voxel lies less than ``max(drop_min_m, d * gradient)`` below the rim, ``d`` apart (every
+        column in ``cols`` has a confirmed voxel)."""
+        s = self._store
+        uniq, inv = np.unique(cols, return_inverse=True)
+        rows = s.rows_in_columns(uniq)  # key order: by column, lowest first
+        rows = rows[s.confirmed[rows]]
+        rc = column_keys(s.keys[rows])
+        low = rows[np.r_[True, rc[1:] != rc[:-1]]][inv]
+        d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims, :2]).T)
+        fall = s.xyz[rims, 2] - s.xyz[low, 2]
+        return fall < np.maximum(self.params.drop_min_m, gradient * d)
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).
@@ -404,5 +505,10 @@ class TraversabilityAnalyser:
         if len(rows):
             g = self._g_table[s.class_id[rows].astype(np.int64) + 1]
             s.traversability[rows] = assess(
-                s.slope_deg[rows], s.step_m[rows], g, self.vehicle, roughness_m=s.roughness[rows]
+                s.slope_deg[rows],
+                s.step_m[rows],
+                g,
+                self.vehicle,
+                roughness_m=s.roughness[rows],
+                drop_m=s.drop_m[rows],
             )

@@ -32,6 +32,7 @@ def assess(
     vehicle: Vehicle,
     *,
     roughness_m: np.ndarray | None = None,
+    drop_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Traversability T of each point.
 
@@ -48,12 +49,16 @@ def assess(
     roughness_m : (N,) float ndarray, m, optional
         RMS distance of the slope neighbourhood to its best plane; used only where the slope is NaN
         (no plane): ``2 * roughness_m > h_max`` is lethal. NaN or omitted: no such rule.
+    drop_m : (N,) float ndarray, m, optional
+        Fall proven beyond the point towards unseen ground, steeper than theta_max (``_drops.py``):
+        finite is lethal. NaN or omitted: none.
 
     Returns
     -------
     (N,) float32 ndarray
         T in [0, 1]; 0 where the slope exceeds theta_max_deg, the step exceeds h_max or a slope-less
-        neighbourhood is rougher than h_max / 2 (even if the other input is unknown); NaN where a
+        neighbourhood is rougher than h_max / 2 or a steep drop is proven beyond the point (even if
+        the other input is unknown); NaN where a
         needed input is unknown.
 
     Raises
@@ -91,6 +96,13 @@ def assess(
                 f"assess: roughness_m {np.shape(roughness_m)} must have the shape {theta.shape} of the inputs"
             )
         rough = np.asarray(roughness_m, dtype=np.float64)
+    drop = None
+    if drop_m is not None:
+        if np.shape(drop_m) != theta.shape:
+            raise InputError(
+                f"assess: drop_m {np.shape(drop_m)} must have the shape {theta.shape} of the inputs"
+            )
+        drop = np.asarray(drop_m, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         t = (1.0 - gg) * (
             1.0 - vehicle.w_theta * theta / vehicle.theta_max_deg - vehicle.w_h * h / vehicle.h_max
@@ -99,5 +111,7 @@ def assess(
         lethal = (theta > vehicle.theta_max_deg) | (h > vehicle.h_max)
         if rough is not None:
             lethal |= np.isnan(theta) & (2.0 * rough > vehicle.h_max)
+        if drop is not None:
+            lethal |= np.isfinite(drop)
     t = np.where(lethal, 0.0, t)
     return t.astype(np.float32)

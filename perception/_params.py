@@ -106,6 +106,22 @@ class AnalysisParams:
         Within this range of the sensor origin only a voxel's own points count (its support ball
         is the voxel alone): spurious returns crowd around the sensor, real surfaces there are
         densely sampled, m.
+    drop_range_m : float
+        Drops towards unseen ground (beyond the paper, ``perception/_drops.py``): returns of a scan
+        within this horizontal range of its sensor origin are followed back towards the sensor; a
+        rim beyond which they prove the unseen ground to fall steeper than ``drop_slope_deg`` (or
+        the vehicle's ``theta_max_deg``, if less) gets T = 0. Needs the scan's ``origin``; 0 turns
+        the rule off, m.
+    drop_slope_deg : float
+        Steepest fall into unseen ground that is not a drop, degrees: a fall the sensor cannot see
+        the foot of may be a slope the vehicle could drive or a step it could not, and is lethal.
+    drop_min_m : float
+        Smallest proven fall beyond a rim, m (the noise margin of the proof).
+    drop_window_m : float
+        How far beyond a rim (horizontally) a proof may look, m.
+    drop_reach_m : float
+        How far back from its return a ray is followed (the widest unseen stretch a proof can
+        span; under two voxels nothing is traced), m.
     """
 
     voxel_m: float = 0.1
@@ -128,6 +144,11 @@ class AnalysisParams:
     support_radius_per_m: float = 0.05
     support_radius_max_m: float = 0.8
     support_near_m: float = 1.0
+    drop_range_m: float = 20.0
+    drop_slope_deg: float = 10.0
+    drop_min_m: float = 0.05
+    drop_window_m: float = 1.0
+    drop_reach_m: float = 4.0
 
     def validate(self) -> AnalysisParams:
         """Check every field; return ``self``.
@@ -152,6 +173,8 @@ class AnalysisParams:
             "overhead_radius_m",
             "support_radius_per_m",
             "support_near_m",
+            "drop_range_m",
+            "drop_min_m",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
@@ -201,6 +224,18 @@ class AnalysisParams:
             raise ConfigError(
                 f"analysis parameter 'support_radius_max_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
                 f"got {self.support_radius_max_m!r}"
+            )
+        if not 0 < self.drop_slope_deg < 90:
+            raise ConfigError(
+                f"analysis parameter 'drop_slope_deg' must be in (0, 90) degrees, got {self.drop_slope_deg!r}"
+            )
+        for name in ("drop_window_m", "drop_reach_m"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"analysis parameter '{name}' must be > 0, got {getattr(self, name)!r}")
+        if self.drop_reach_m > 100 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'drop_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
+                f"got {self.drop_reach_m!r}"
             )
         if self.voxel_m < 0.01:
             raise ConfigError(f"analysis parameter 'voxel_m' must be >= 0.01 m, got {self.voxel_m!r}")

@@ -249,7 +249,9 @@ def analyse_region(
     s.roughness[lethal_rows] = np.nan
     s.step_m[ra] = step_pt[reassess]
     g = g_table[s.class_id[ra].astype(np.int64) + 1]
-    s.traversability[ra] = assess(s.slope_deg[ra], s.step_m[ra], g, vehicle, roughness_m=s.roughness[ra])
+    s.traversability[ra] = assess(
+        s.slope_deg[ra], s.step_m[ra], g, vehicle, roughness_m=s.roughness[ra], drop_m=s.drop_m[ra]
+    )
     overhead = rows[layer_changed & ~surface]
     for name in ("traversability", "slope_deg", "roughness", "step_m"):
         getattr(s, name)[overhead] = np.nan

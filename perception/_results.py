@@ -9,7 +9,19 @@ import numpy as np
 __all__ = ["STAGES", "ScanStats", "UpdateResult"]
 
 #: Timed stages of an update, in order (keys of :attr:`ScanStats.timings_ms`).
-STAGES = ("validate", "voxelise", "fuse", "support", "classes", "layers", "edges", "slope", "assess", "write")
+STAGES = (
+    "validate",
+    "voxelise",
+    "fuse",
+    "support",
+    "drops",
+    "classes",
+    "layers",
+    "edges",
+    "slope",
+    "assess",
+    "write",
+)
 
 
 @dataclass(frozen=True)

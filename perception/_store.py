@@ -36,12 +36,15 @@ _EXTRA = {"col_height": np.nan, "col_step": np.nan}
 # Internal per-row state of the robustness stage (``_support.py``): whether some scan confirmed the
 # voxel (set on append), and the most points one scan has put into it.
 _FLAGS = {"confirmed": (np.bool_, False), "max_points": (np.int32, 0)}
+# Internal per-row state of the drop rule (``_drops.py``): the largest fall proven beyond the voxel
+# towards unseen ground (NaN: none; T is 0 where set), and the column key of that unseen column.
+_DROPS = {"drop_m": (np.float32, np.nan), "drop_col": (np.int64, -1)}
 
 
 class VoxelStore:
     """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, class votes, the
-    column state of the last analysis (``col_height``, ``col_step``) and the state of the
-    robustness stage (``confirmed``, ``max_points``)."""
+    column state of the last analysis (``col_height``, ``col_step``), the state of the
+    robustness stage (``confirmed``, ``max_points``) and of the drop rule (``drop_m``, ``drop_col``)."""
 
     def __init__(self, capacity: int = 1 << 17) -> None:
         self.n = 0
@@ -53,7 +56,7 @@ class VoxelStore:
                 setattr(self, name, np.full(capacity, _INIT[name], dtype=dtype))
         for name, init in _EXTRA.items():
             setattr(self, name, np.full(capacity, init, dtype=np.float32))
-        for name, (dtype, init) in _FLAGS.items():
+        for name, (dtype, init) in {**_FLAGS, **_DROPS}.items():
             setattr(self, name, np.full(capacity, init, dtype=dtype))
         self.votes: np.ndarray | None = None  # (capacity, NUM_CLASSES) float32, made on first use
         self._sorted_keys = np.zeros(0, dtype=np.int64)
@@ -67,9 +70,9 @@ class VoxelStore:
             cap *= 2
         if cap == self._cap:
             return
-        for name in ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_EXTRA, *_FLAGS):
+        for name in ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_EXTRA, *_FLAGS, *_DROPS):
             old = getattr(self, name)
-            flags = {k: init for k, (_, init) in _FLAGS.items()}
+            flags = {k: init for k, (_, init) in {**_FLAGS, **_DROPS}.items()}
             init = 0 if name in ("keys", "xyz") else {**_INIT, **_EXTRA, **flags}[name]
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]

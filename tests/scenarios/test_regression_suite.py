@@ -17,19 +17,6 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_DITCH_RIM = (
-    "perception: where the tractor's path runs beside the ditch, its 0.8 m rim is not on the robot's "
-    "map (the 30 truly lethal cells under the body's edge are seen flat, T 0.66-0.85, with no perceived "
-    "obstacle within 0.2-1.1 m; the centre line crosses none): a drop towards ground the sensor did not "
-    "see is no edge in the max-height image (as water_crossing's far edge)"
-)
-
-_FAR_EDGE = (
-    "perception: the causeway's north edge (a 0.3 m drop to the water) is seen only from the south and "
-    "not marked lethal, so neither the planner nor the body check on the robot's own map keeps the 3 m "
-    "body off it where the path turns onto the causeway"
-)
-
 _MISLABEL = (
     "segmentation model: the UNet labels patches of the gravel track mulch, bush or building (g 0.2, "
     "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones, 12.8 m in 8.9 s "
@@ -40,8 +27,6 @@ _MISLABEL = (
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
-    ("ditch_crossing", "tractor", "truth"): {"max_safety_violations": _DITCH_RIM},
-    ("water_crossing", "tall", "truth"): {"max_safety_violations": _FAR_EDGE},
 }
 
 

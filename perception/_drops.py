@@ -1,0 +1,208 @@
+"""Drops towards unseen ground (beyond the paper): rims the scan's own rays prove steep on their far side.
+
+A drop whose foot the sensor cannot see (the near edge of a ditch, a causeway's far edge, the lip of
+a bank seen from above) makes no edge in the max-height image: the image has the rim and, beyond
+it, nothing. The rays of the scan still say something about the unseen ground: a ray travels
+through free space to its return, so wherever it passes over a voxel column without a return, the
+ground there is *below the ray*. Walking back from each return towards the sensor, the first column
+with a return is a **rim**, and the columns between are unseen. If the ray passes over an unseen
+column ``d`` metres (horizontally) beyond the rim at ``z`` while the rim's surface is at ``z_rim``,
+the ground falls by more than ``z_rim - z`` within ``d``, so somewhere between them its gradient
+exceeds ``(z_rim - z) / d``. When that bound exceeds ``tan(drop_slope_deg)`` (or the vehicle's
+``tan(theta_max)``, if less) and the fall ``drop_min_m`` (a noise margin), the rim is **proven
+steep** on its far side, a **drop**: a slope the vehicle might drive or a step it could not, the
+sensor cannot tell which, and the vehicle must not roll over an edge whose foot it has not seen.
+T there is 0 (``_assess.py``).
+
+The proof is sound for any terrain: on a gentle down-slope, gaps between the beam rings are seen
+through rays that pass *above* the ground, and a fall proven over ``d`` can never be steeper than
+the ground really is. It can only be made where the rays themselves are steeper than the limit,
+near the sensor; a far rim is left to later scans from closer (the analysed cloud keeps the
+evidence until the unseen column is measured, ``_analyser.py``).
+
+Only confirmed voxels (``_support.py``) are used, as returns and as rims, and of each column only the
+lowest (its ray is the lowest over the ground before it); a ray must pass over the rim's lowest
+voxel (not under it, as under a canopy), and the rim is that lowest voxel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._fusion import KEY_BITS, KEY_OFFSET
+
+__all__ = ["DropEvidence", "scan_drops"]
+
+
+@dataclass(frozen=True)
+class DropEvidence:
+    """Rims of one scan proven steep on their unseen far side.
+
+    Attributes
+    ----------
+    voxels : (M,) int64 ndarray
+        Index of each rim voxel in the scan's voxels (the lowest voxel of its column), unique.
+    drop_m : (M,) float32 ndarray
+        The largest proven fall beyond the rim, m (a lower bound on the true one).
+    dip_columns : (M,) int64 ndarray
+        Column key (voxel key without height bits) of the unseen column beside the rim; the
+        evidence lasts until that column is measured.
+    """
+
+    voxels: np.ndarray
+    drop_m: np.ndarray
+    dip_columns: np.ndarray
+
+    @classmethod
+    def none(cls) -> DropEvidence:
+        e = np.zeros(0, dtype=np.int64)
+        return cls(e, np.zeros(0, dtype=np.float32), e.copy())
+
+
+def _column_keys(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    return ((i + KEY_OFFSET) << KEY_BITS) | (j + KEY_OFFSET)
+
+
+def scan_drops(
+    keys: np.ndarray,
+    means: np.ndarray,
+    usable: np.ndarray,
+    origin: np.ndarray,
+    *,
+    voxel_m: float,
+    max_gradient: float,
+    min_drop_m: float,
+    window_m: float,
+    reach_m: float,
+    range_m: float,
+) -> DropEvidence:
+    """Rims of one voxelised scan proven steep on their unseen far side (see the module text).
+
+    Parameters
+    ----------
+    keys : (N,) int64 ndarray
+        The scan's voxel keys, sorted (a column's voxels are contiguous, lowest first).
+    means : (N, 3) float64 ndarray
+        The scan's voxel mean points, m, world frame (z up).
+    usable : (N,) bool ndarray
+        Voxels that may serve as returns and rims (the confirmed ones).
+    origin : (3,) float64 ndarray
+        The sensor's position during the scan, m.
+    voxel_m : float
+        Voxel edge, m; rays are sampled every voxel edge.
+    max_gradient : float
+        Steepest fall into unseen ground that is not a drop, m/m; a proof must exceed it.
+    min_drop_m : float
+        Smallest proven fall, m (the noise margin).
+    window_m : float
+        How far beyond the rim (horizontally) a proof may look, m.
+    reach_m : float
+        How far back from its return a ray is followed, m (the widest unseen stretch found).
+    range_m : float
+        Returns farther than this from the sensor (horizontally) are not used, m.
+
+    Returns
+    -------
+    DropEvidence
+    """
+    v = float(voxel_m)
+    k_max = math.floor(reach_m / v + 1e-9)
+    sel = np.flatnonzero(usable)
+    if len(sel) == 0 or range_m <= 0 or k_max < 2:
+        return DropEvidence.none()
+    cols = keys[sel] >> KEY_BITS
+    sel = sel[np.r_[True, cols[1:] != cols[:-1]]]  # keys sorted: a column's first voxel is its lowest
+    cols = keys[sel] >> KEY_BITS
+    ii, jj = (cols >> KEY_BITS) - KEY_OFFSET, (cols & ((1 << KEY_BITS) - 1)) - KEY_OFFSET
+
+    # a dense raster of the scan's lowest usable voxel per column, around the sensor
+    oi, oj = math.floor(origin[0] / v), math.floor(origin[1] / v)
+    half = math.ceil(range_m / v) + 2
+    side = 2 * half + 1
+    li, lj = ii - oi + half, jj - oj + half
+    inside = (li >= 0) & (li < side) & (lj >= 0) & (lj < side)
+    low = np.full(side * side, -1, dtype=np.int64)
+    low[li[inside] * side + lj[inside]] = sel[inside]
+
+    # descending rays within range, to the lowest return of each column: the lowest ray over the
+    # ground before it (a ray to a higher return of the column passes higher over it); a ray much
+    # shallower than the limit proves little (a proof's gradient is at most the ray's, plus the
+    # one-voxel tolerance at the rim)
+    p = means[sel]
+    dxy = p[:, :2] - origin[:2]
+    dh = np.hypot(dxy[:, 0], dxy[:, 1])
+    rise = origin[2] - p[:, 2]
+    r = np.flatnonzero(inside & (dh > 3 * v) & (dh <= range_m) & (rise > 0.75 * max_gradient * dh))
+    if len(r) == 0:
+        return DropEvidence.none()
+
+    def cells(pts_xy: np.ndarray) -> np.ndarray:
+        ci = np.floor(pts_xy[..., 0] / v).astype(np.int64) - oi + half
+        cj = np.floor(pts_xy[..., 1] / v).astype(np.int64) - oj + half
+        return ci * side + cj
+
+    def trace(r: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Samples 1..k back from the returns ``r``: (R, k, 2) positions, cells, seen and unseen."""
+        back = -dxy[r] / dh[r, None]  # unit vector towards the sensor
+        xy = p[r, None, :2] + back[:, None, :] * (v * np.arange(1, k + 1))[None, :, None]
+        c = cells(xy)
+        valid = (v * np.arange(1, k + 1))[None, :] < (dh[r, None] - 2 * v)  # clear of the sensor
+        occupied = low[c] >= 0
+        own = (li[r] * side + lj[r])[:, None]
+        return xy, c, occupied & (c != own) & valid, ~occupied & valid
+
+    # a short trace first (most rims are near), the full reach for the rest
+    k1 = min(k_max, 2 + math.ceil(window_m / v))
+    xy, c, seen, empty = trace(r, k1)
+    short = seen.any(axis=1) & empty[:, :2].any(axis=1)
+    far = np.flatnonzero(~seen.any(axis=1) & empty[:, :2].any(axis=1))
+    if k1 < k_max and len(far):
+        xy2, c2, seen2, empty2 = trace(r[far], k_max)
+        pad = ((0, 0), (0, k_max - k1))
+        keep = np.flatnonzero(short)
+        r = np.r_[r[keep], r[far]]
+        xy = np.r_[np.pad(xy[keep], (*pad, (0, 0))), xy2]
+        c = np.r_[np.pad(c[keep], pad), c2]
+        seen = np.r_[np.pad(seen[keep], pad), seen2]
+        empty = np.r_[np.pad(empty[keep], pad), empty2]
+    else:
+        r, xy, c, seen, empty = r[short], xy[short], c[short], seen[short], empty[short]
+    k_max = seen.shape[1]
+    has = seen.any(axis=1)
+    j = np.argmax(seen, axis=1)  # first seen column back from the return: the rim
+    rows = np.flatnonzero(has & (j >= 1))
+    if len(rows) == 0:
+        return DropEvidence.none()
+    r, j, xy, empty, c = r[rows], j[rows], xy[rows], empty[rows], c[rows]
+    steps = v * np.arange(1, k_max + 1)
+    tan_ray = rise[r] / dh[r]
+    z = p[r, 2, None] + steps[None, :] * tan_ray[:, None]  # (R, K) ray height over each sample, m
+    ar = np.arange(len(r))
+    rim = low[c[ar, j]]  # index into the scan's voxels
+    z_rim = means[rim, 2]
+    over_rim = z[ar, j] >= z_rim - v  # the ray passed over the rim's lowest voxel, not under it
+    # samples beyond the rim (k < j), unseen, within the window: the proof
+    dist = np.hypot(xy[..., 0] - means[rim, 0, None], xy[..., 1] - means[rim, 1, None])
+    k_idx = np.arange(k_max)[None, :]
+    beyond = empty & (k_idx < j[:, None]) & (dist <= window_m) & over_rim[:, None]
+    fall = z_rim[:, None] - z
+    proof = beyond & (fall >= min_drop_m) & (fall > max_gradient * np.maximum(dist, 1e-6))
+    ok = proof.any(axis=1)
+    if not ok.any():
+        return DropEvidence.none()
+    ar, j, rim, fall, c, beyond = ar[ok], j[ok], rim[ok], fall[ok], c[ok], beyond[ok]
+    proof = proof[ok]
+    drop = np.where(proof, fall, -np.inf).max(axis=1).astype(np.float32)
+    # the unseen column right beyond the rim: the last unseen sample before it
+    nearest = np.where(beyond, np.arange(k_max)[None, :], -1).max(axis=1)
+    dip = c[np.arange(len(rim)), nearest]
+    di, dj = dip // side - half + oi, dip % side - half + oj
+    dip_cols = _column_keys(di, dj)
+    # one record per rim voxel: its largest proven fall
+    order = np.lexsort((-drop, rim))
+    rim, drop, dip_cols = rim[order], drop[order], dip_cols[order]
+    first = np.r_[True, rim[1:] != rim[:-1]]
+    return DropEvidence(rim[first].astype(np.int64), drop[first], dip_cols[first].astype(np.int64))

@@ -1,0 +1,189 @@
+"""The drop rule: rims whose unseen far side the scan's rays prove steep (``perception/_drops.py``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from perception import AnalysisParams, ConfigError, TraversabilityAnalyser, load_vehicle
+
+ORIGIN = np.array([0.0, 0.0, 1.5])
+
+
+def _scan(height, origin=ORIGIN, *, azimuth_deg=(60.0, 120.0), beams=64, columns=240, reach_m=12.0):
+    """Returns of a 64-beam LiDAR (elevations -16.6..16.6 degrees) over a height field ``height(x, y)``.
+
+    Each ray is marched in 0.02 m steps and its first step below the ground refined by bisection.
+    """
+    el = np.radians(np.linspace(-16.6, 16.6, beams))
+    az = np.radians(np.linspace(*azimuth_deg, columns))
+    el, az = (a.ravel() for a in np.meshgrid(el, az))
+    d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+    t = np.arange(0.3, reach_m, 0.02)
+    p = origin + t[None, :, None] * d[:, None, :]
+    below = p[..., 2] < height(p[..., 0], p[..., 1])
+    hit = below.any(axis=1)
+    k = np.argmax(below, axis=1)[hit]
+    lo, hi = t[k - 1], t[k]
+    dd = d[hit]
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        q = origin + mid[:, None] * dd
+        under = q[:, 2] < height(q[:, 0], q[:, 1])
+        hi, lo = np.where(under, mid, hi), np.where(under, lo, mid)
+    return origin + hi[:, None] * dd
+
+
+def _ditch(x, y):
+    """Flat ground with a 0.8 m deep ditch from y = 5 to y = 6.6 (vertical walls)."""
+    return np.where((y >= 5.0) & (y <= 6.6), -0.8, 0.0)
+
+
+def _bank(x, y):
+    """Flat ground that drops by 0.3 m at y = 6 (a causeway's far edge), away from the sensor."""
+    return np.where(y >= 6.0, -0.3, 0.0)
+
+
+def _analyser(vehicle="tall", **kw):
+    return TraversabilityAnalyser(load_vehicle(vehicle), params=AnalysisParams(**kw))
+
+
+def test_a_rim_over_an_unseen_ditch_is_a_drop():
+    ana = _analyser()
+    ana.update(_scan(_ditch), origin=ORIGIN)
+    rows, drop = ana.drops()
+    cloud = ana.cloud
+    xyz = cloud.xyz[rows]
+    assert len(rows) >= 10
+    # every drop is on the near rim (the last ground before y = 5), none beyond
+    assert np.all((xyz[:, 1] > 4.6) & (xyz[:, 1] < 5.0)), xyz[:, 1].min()
+    assert np.all(np.abs(xyz[:, 2]) < 0.05)
+    assert np.all(drop >= 0.05)
+    assert np.all(cloud.traversability[rows] == 0)
+    # the rim is a drop across the whole sector's width
+    assert np.ptp(xyz[:, 0]) > 2.0
+
+
+def test_a_causeway_edge_seen_from_behind_is_a_drop():
+    ana = _analyser()
+    ana.update(_scan(_bank), origin=ORIGIN)
+    rows, _ = ana.drops()
+    y = ana.cloud.xyz[rows, 1]
+    assert len(rows) >= 10 and np.all((y > 5.6) & (y < 6.0))
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    slope=st.floats(0.0, 9.0),
+    crest=st.floats(2.0, 8.0),
+    heading=st.floats(-20.0, 20.0),
+)
+def test_a_slope_gentler_than_the_limit_is_never_a_drop(slope, crest, heading):
+    """Soundness: ground that falls away at less than ``drop_slope_deg`` (10 degrees) beyond a crest
+    is partly unseen (the rays graze at 3-17 degrees) and has gaps between the beam rings, but no
+    ray passes below it, so nothing is proven."""
+    g = math.tan(math.radians(slope))
+    c, s = math.cos(math.radians(heading)), math.sin(math.radians(heading))
+
+    def height(x, y):
+        along = -s * x + c * y  # distance along the fall line, m
+        return -g * np.maximum(along - crest, 0.0)
+
+    ana = _analyser()
+    ana.update(_scan(height), origin=ORIGIN)
+    assert len(ana.drops()[0]) == 0
+
+
+def test_the_rule_needs_the_sensor_origin_and_can_be_turned_off():
+    pts = _scan(_ditch)
+    ana = _analyser()
+    ana.update(pts)  # no origin: the rays are unknown
+    assert len(ana.drops()[0]) == 0
+    off = _analyser(drop_range_m=0.0)
+    off.update(pts, origin=ORIGIN)
+    assert len(off.drops()[0]) == 0
+
+
+def test_a_steeper_limit_finds_fewer_drops_and_the_vehicle_limit_caps_it():
+    pts = _scan(_ditch)
+    counts = []
+    for deg in (5.0, 10.0, 16.0):
+        ana = _analyser(drop_slope_deg=deg)
+        ana.update(pts, origin=ORIGIN)
+        counts.append(len(ana.drops()[0]))
+    assert counts[0] >= counts[1] >= counts[2]
+    assert counts[0] > 0
+    # beyond the steepest ray (16.6 degrees) nothing can be proven on a straight rim
+    steep = _analyser(drop_slope_deg=40.0)
+    steep.update(pts, origin=ORIGIN)
+    assert len(steep.drops()[0]) <= counts[2]
+
+
+def test_a_filled_ditch_refutes_the_drop():
+    """The world changes: the ditch is filled level. Its columns, measured now (as the sensor backs
+    off), lie level with the rim: the evidence is cleared and the rim is ordinary ground again."""
+    ana = _analyser()
+    ana.update(_scan(_ditch), origin=ORIGIN)
+    rows, _ = ana.drops()
+    assert len(rows) > 0
+    for dy in (-0.1, -0.2, -0.3, -0.4, -0.5):  # the vehicle backs off: the beam rings sweep every column
+        o = ORIGIN + np.array([0.05, dy, 0.0])
+        ana.update(_scan(lambda x, y: np.zeros_like(x), o), origin=o)
+    left, _ = ana.drops()
+    assert len(np.intersect1d(left, rows)) == 0
+    assert np.all(ana.cloud.traversability[rows] > 0.5)
+
+
+def test_seeing_the_face_of_the_drop_keeps_it():
+    """A second sensor beyond the ditch sees the top of its near wall (in the unseen column beside
+    the rim) but not its floor: the wall's lowest point lies far below the rim, which confirms the
+    drop, and the rim stays lethal."""
+    ana = _analyser()
+    ana.update(_scan(_ditch), origin=ORIGIN)
+    rows, _ = ana.drops()
+    far = np.array([0.0, 12.0, 1.5])
+    ana.update(_scan(_ditch, far, azimuth_deg=(240.0, 300.0)), origin=far)
+    left, _ = ana.drops()
+    assert len(np.intersect1d(left, rows)) >= 0.8 * len(rows)
+    assert np.nanmax(ana.cloud.traversability[rows]) == 0
+
+
+def test_the_same_scan_again_analyses_nothing():
+    ana = _analyser()
+    pts = _scan(_ditch)
+    ana.update(pts, origin=ORIGIN)
+    again = ana.update(pts, origin=ORIGIN)
+    assert again.stats.analysed == 0
+    assert "drops" in again.stats.timings_ms
+
+
+def test_a_ray_under_a_canopy_proves_nothing():
+    """An overhead plate at 2 m from y = 3 to 3.4 over flat ground: rays pass under it and over
+    it; the plate is no rim of the ground beyond it."""
+    plate = _scan(lambda x, y: np.zeros_like(x))
+    # add the plate's underside returns (rays from below hit it)
+    xs, ys = np.meshgrid(np.arange(-1.0, 1.0, 0.05), np.arange(3.0, 3.4, 0.05))
+    under = np.c_[xs.ravel(), ys.ravel(), np.full(xs.size, 2.0)]
+    ana = _analyser()
+    ana.update(np.r_[plate, under], origin=ORIGIN)
+    assert len(ana.drops()[0]) == 0
+
+
+@pytest.mark.parametrize(
+    ("kw", "key"),
+    [
+        ({"drop_slope_deg": 0.0}, "drop_slope_deg"),
+        ({"drop_slope_deg": 95.0}, "drop_slope_deg"),
+        ({"drop_min_m": -0.1}, "drop_min_m"),
+        ({"drop_range_m": -1.0}, "drop_range_m"),
+        ({"drop_window_m": 0.0}, "drop_window_m"),
+        ({"drop_reach_m": 50.0}, "drop_reach_m"),
+    ],
+)
+def test_bad_drop_params_name_the_key(kw, key):
+    with pytest.raises(ConfigError, match=key):
+        AnalysisParams(**kw).validate()
