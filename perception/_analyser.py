@@ -48,6 +48,22 @@ def _finite_rows(pts: np.ndarray) -> np.ndarray:
     return ok
 
 
+def _not_in_sorted(values: np.ndarray, sorted_rows: np.ndarray) -> np.ndarray:
+    """``values`` (sorted, unique) that are not in ``sorted_rows`` (sorted, unique): a binary search
+    per value, so a few values against a whole scan's rows cost no sort."""
+    if len(sorted_rows) == 0:
+        return values
+    pos = np.minimum(np.searchsorted(sorted_rows, values), len(sorted_rows) - 1)
+    return values[sorted_rows[pos] != values]
+
+
+def _merge_sorted(sorted_rows: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    """The sorted union of ``sorted_rows`` and ``extra`` (both sorted, unique, disjoint)."""
+    if len(extra) == 0:
+        return sorted_rows
+    return np.insert(sorted_rows, np.searchsorted(sorted_rows, extra), extra)
+
+
 class _Clock:
     """Milliseconds per stage."""
 
@@ -247,9 +263,9 @@ class TraversabilityAnalyser:
         # points whose only change is their class or drop: T re-assessed from the stored slope and step
         relabelled = np.union1d(relabelled, dropped)
         if len(relabelled):
-            only = np.setdiff1d(relabelled, analysed, assume_unique=True)
+            only = _not_in_sorted(relabelled, analysed)
             self._reassess(only)
-            analysed = np.union1d(analysed, only)
+            analysed = _merge_sorted(analysed, only)
         s.updated[analysed] = True
         self._prev_updated = analysed
         clock.lap("write")

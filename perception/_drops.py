@@ -193,8 +193,7 @@ def scan_drops(
     ok = proof.any(axis=1)
     if not ok.any():
         return DropEvidence.none()
-    ar, j, rim, fall, c, beyond = ar[ok], j[ok], rim[ok], fall[ok], c[ok], beyond[ok]
-    proof = proof[ok]
+    rim, fall, c, beyond, proof = rim[ok], fall[ok], c[ok], beyond[ok], proof[ok]
     drop = np.where(proof, fall, -np.inf).max(axis=1).astype(np.float32)
     # the unseen column right beyond the rim: the last unseen sample before it
     nearest = np.where(beyond, np.arange(k_max)[None, :], -1).max(axis=1)
