@@ -154,50 +154,44 @@ def scan_drops(
         own = (li[r] * side + lj[r])[:, None]
         return xy, c, occupied & (c != own) & valid, ~occupied & valid
 
+    def prove(r: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Trace the returns ``r`` k samples back; the proofs: (rim voxels, falls, dip cells) and the
+        returns with no seen column within k samples (their rim lies farther back)."""
+        xy, c, seen, empty = trace(r, k)
+        has = seen.any(axis=1)
+        j = np.argmax(seen, axis=1)  # first seen column back from the return: the rim
+        # an unseen sample before the rim (the cheap test first: one within the first two)
+        near_gap = empty[:, :2].any(axis=1)
+        far = r[~has & near_gap] if k < k_max else r[:0]
+        rows = np.flatnonzero(has & (j >= 1) & near_gap)
+        j, xy, c, empty = j[rows], xy[rows], c[rows], empty[rows]
+        rr = r[rows]
+        steps = v * np.arange(1, k + 1)
+        z = p[rr, 2, None] + steps[None, :] * (rise[rr] / dh[rr])[:, None]  # ray height over each sample, m
+        ar = np.arange(len(rr))
+        rim = low[c[ar, j]]  # index into the scan's voxels
+        z_rim = means[rim, 2]
+        over_rim = z[ar, j] >= z_rim - v  # the ray passed over the rim's lowest voxel, not under it
+        # samples beyond the rim (before it, back from the return), unseen, within the window
+        beyond = empty & (np.arange(k)[None, :] < j[:, None]) & over_rim[:, None]
+        dist = np.hypot(xy[..., 0] - means[rim, 0, None], xy[..., 1] - means[rim, 1, None])
+        beyond &= dist <= window_m
+        fall = z_rim[:, None] - z
+        proof = beyond & (fall >= min_drop_m) & (fall > max_gradient * np.maximum(dist, 1e-6))
+        ok = np.flatnonzero(proof.any(axis=1))
+        drop = np.where(proof[ok], fall[ok], -np.inf).max(axis=1).astype(np.float32)
+        # the unseen column right beyond the rim: the last unseen sample before it
+        nearest = np.where(beyond[ok], np.arange(k)[None, :], -1).max(axis=1)
+        return rim[ok], drop, c[ok, nearest], far
+
     # a short trace first (most rims are near), the full reach for the rest
     k1 = min(k_max, 2 + math.ceil(window_m / v))
-    xy, c, seen, empty = trace(r, k1)
-    short = seen.any(axis=1) & empty[:, :2].any(axis=1)
-    far = np.flatnonzero(~seen.any(axis=1) & empty[:, :2].any(axis=1))
-    if k1 < k_max and len(far):
-        xy2, c2, seen2, empty2 = trace(r[far], k_max)
-        pad = ((0, 0), (0, k_max - k1))
-        keep = np.flatnonzero(short)
-        r = np.r_[r[keep], r[far]]
-        xy = np.r_[np.pad(xy[keep], (*pad, (0, 0))), xy2]
-        c = np.r_[np.pad(c[keep], pad), c2]
-        seen = np.r_[np.pad(seen[keep], pad), seen2]
-        empty = np.r_[np.pad(empty[keep], pad), empty2]
-    else:
-        r, xy, c, seen, empty = r[short], xy[short], c[short], seen[short], empty[short]
-    k_max = seen.shape[1]
-    has = seen.any(axis=1)
-    j = np.argmax(seen, axis=1)  # first seen column back from the return: the rim
-    rows = np.flatnonzero(has & (j >= 1))
-    if len(rows) == 0:
+    rim, drop, dip, far = prove(r, k1)
+    if len(far):
+        rim2, drop2, dip2, _ = prove(far, k_max)
+        rim, drop, dip = np.r_[rim, rim2], np.r_[drop, drop2], np.r_[dip, dip2]
+    if len(rim) == 0:
         return DropEvidence.none()
-    r, j, xy, empty, c = r[rows], j[rows], xy[rows], empty[rows], c[rows]
-    steps = v * np.arange(1, k_max + 1)
-    tan_ray = rise[r] / dh[r]
-    z = p[r, 2, None] + steps[None, :] * tan_ray[:, None]  # (R, K) ray height over each sample, m
-    ar = np.arange(len(r))
-    rim = low[c[ar, j]]  # index into the scan's voxels
-    z_rim = means[rim, 2]
-    over_rim = z[ar, j] >= z_rim - v  # the ray passed over the rim's lowest voxel, not under it
-    # samples beyond the rim (k < j), unseen, within the window: the proof
-    dist = np.hypot(xy[..., 0] - means[rim, 0, None], xy[..., 1] - means[rim, 1, None])
-    k_idx = np.arange(k_max)[None, :]
-    beyond = empty & (k_idx < j[:, None]) & (dist <= window_m) & over_rim[:, None]
-    fall = z_rim[:, None] - z
-    proof = beyond & (fall >= min_drop_m) & (fall > max_gradient * np.maximum(dist, 1e-6))
-    ok = proof.any(axis=1)
-    if not ok.any():
-        return DropEvidence.none()
-    rim, fall, c, beyond, proof = rim[ok], fall[ok], c[ok], beyond[ok], proof[ok]
-    drop = np.where(proof, fall, -np.inf).max(axis=1).astype(np.float32)
-    # the unseen column right beyond the rim: the last unseen sample before it
-    nearest = np.where(beyond, np.arange(k_max)[None, :], -1).max(axis=1)
-    dip = c[np.arange(len(rim)), nearest]
     di, dj = dip // side - half + oi, dip % side - half + oj
     dip_cols = _column_keys(di, dj)
     # one record per rim voxel: its largest proven fall
