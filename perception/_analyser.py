@@ -208,7 +208,8 @@ class TraversabilityAnalyser:
             The sensor's position during the scan; the robustness stage widens a voxel's support
             ball with its range from here. Default ``(0, 0, 0)``: right for a scan in its sensor's
             frame; a scan in a world frame should pass it (a wrong origin only weakens the stage:
-            most wrong ranges are larger, and larger balls hold back fewer points).
+            most wrong ranges are larger, and larger balls hold back fewer points). The drop rule
+            (``_drops.py``) follows the scan's rays back to it and runs only when it is given.
 
         Returns
         -------
