@@ -144,6 +144,7 @@ def _save(fig, path: Path) -> None:
 
     fig.canvas.draw()
     rgba = np.asarray(fig.canvas.buffer_rgba())
+    path.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(rgba[..., :3]).quantize(256, dither=Image.Dither.NONE).save(path, optimize=True)
 
 
