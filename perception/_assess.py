@@ -25,6 +25,15 @@ from ._vehicle import Vehicle
 __all__ = ["assess"]
 
 
+def _optional(values: np.ndarray | None, name: str, shape: tuple[int, ...]) -> np.ndarray | None:
+    """An optional per-point input as float64, checked against the inputs' shape."""
+    if values is None:
+        return None
+    if np.shape(values) != shape:
+        raise InputError(f"assess: {name} {np.shape(values)} must have the shape {shape} of the inputs")
+    return np.asarray(values, dtype=np.float64)
+
+
 def assess(
     slope_deg: np.ndarray,
     step_m: np.ndarray,
@@ -89,20 +98,8 @@ def assess(
         ) from None
     if np.any((gg < 0) | (gg > 1)):
         raise InputError("assess: g must be in [0, 1]")
-    rough = None
-    if roughness_m is not None:
-        if np.shape(roughness_m) != theta.shape:
-            raise InputError(
-                f"assess: roughness_m {np.shape(roughness_m)} must have the shape {theta.shape} of the inputs"
-            )
-        rough = np.asarray(roughness_m, dtype=np.float64)
-    drop = None
-    if drop_m is not None:
-        if np.shape(drop_m) != theta.shape:
-            raise InputError(
-                f"assess: drop_m {np.shape(drop_m)} must have the shape {theta.shape} of the inputs"
-            )
-        drop = np.asarray(drop_m, dtype=np.float64)
+    rough = _optional(roughness_m, "roughness_m", theta.shape)
+    drop = _optional(drop_m, "drop_m", theta.shape)
     with np.errstate(invalid="ignore"):
         t = (1.0 - gg) * (
             1.0 - vehicle.w_theta * theta / vehicle.theta_max_deg - vehicle.w_h * h / vehicle.h_max
