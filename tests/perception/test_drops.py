@@ -187,3 +187,13 @@ def test_a_ray_under_a_canopy_proves_nothing():
 def test_bad_drop_params_name_the_key(kw, key):
     with pytest.raises(ConfigError, match=key):
         AnalysisParams(**kw).validate()
+
+
+def test_empty_and_tiny_scans_with_an_origin():
+    ana = _analyser()
+    assert ana.update(np.zeros((0, 3)), origin=ORIGIN).stats.analysed == 0
+    ana.update(np.array([[1.0, 1.0, 0.0]]), origin=ORIGIN)  # one return: nothing to trace against
+    assert len(ana.drops()[0]) == 0
+    short = _analyser(drop_reach_m=0.1)  # under two voxels: nothing is traced
+    short.update(_scan(_ditch), origin=ORIGIN)
+    assert len(short.drops()[0]) == 0
