@@ -169,7 +169,8 @@ def bench_real(params: AnalysisParams, n_seq: int, jitter_m: float) -> None:
         line = []
         for label, p in (("off", replace(params, support_min_points=0)), ("on", params)):
             ana = TraversabilityAnalyser("tall", p)
-            ana.update(pts)
+            sensor = np.zeros(3)  # the clouds are in the sensor frame
+            ana.update(pts, origin=sensor)
             c = ana.cloud
             t = c.traversability[c.surface & np.isfinite(c.traversability)]
             lethal1 = float(np.mean(t == 0)) if len(t) else float("nan")
@@ -178,7 +179,8 @@ def bench_real(params: AnalysisParams, n_seq: int, jitter_m: float) -> None:
             by_range = [held[(rng_m >= a) & (rng_m < b)].mean() * 100 for a, b in pairwise(bins)]
             rs = np.random.default_rng(0)
             for _ in range(n_seq - 1):
-                ana.update(pts + rs.normal(0.0, jitter_m, 3))
+                shift = rs.normal(0.0, jitter_m, 3)
+                ana.update(pts + shift, origin=shift)
             c = ana.cloud
             t = c.traversability[c.surface & np.isfinite(c.traversability)]
             line.append(
