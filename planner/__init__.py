@@ -17,9 +17,11 @@ from ._footprint import (
 )
 from ._movingai import PASSABLE, MovingAIQuery, read_movingai_map, read_movingai_scenarios
 from ._ompl import EXCLUDED_PLANNERS, PLANNERS, SPACES
-from ._plan import PLAN_FORMAT, Plan, PlanStatus, load_plan, plan, plan_to_dict, save_plan
+from ._plan import plan
+from ._plan_file import PLAN_FORMAT, load_plan, plan_to_dict, save_plan
 from ._profile import SpeedProfile, speed_profile
 from ._reference import CONNECTIVITIES, GridPath, grid_optimum
+from ._result import Plan, PlanStatus
 from ._ruckig import ProfileCase, RuckigProfile, brake_distance, ruckig_profile
 from ._smooth import SmoothParams, smooth_polyline
 from ._speed import SpeedLimits, SpeedParams, phi, speed_limits

@@ -1,0 +1,98 @@
+"""PLAN.json files: :func:`plan_to_dict`, :func:`save_plan` and :func:`load_plan`."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from perception import InputError, write_json_atomic
+
+from ._profile import SpeedProfile
+from ._result import Plan, PlanStatus
+
+__all__ = ["PLAN_FORMAT", "load_plan", "plan_to_dict", "save_plan"]
+
+#: ``format`` tag of PLAN.json files.
+PLAN_FORMAT = "trav-stack/plan"
+_VERSION = 1
+
+
+def plan_to_dict(p: Plan) -> dict[str, Any]:
+    """The PLAN.json object (plain lists and numbers; inf and NaN become null when written)."""
+    return {
+        "format": PLAN_FORMAT,
+        "version": _VERSION,
+        "status": p.status.value,
+        "reason": p.reason,
+        "planner": p.planner,
+        "vehicle": p.vehicle,
+        "frame_id": p.frame_id,
+        "start": p.start.tolist(),
+        "goal": p.goal.tolist(),
+        "length_m": p.length_m,
+        "cost": p.cost,
+        "traversal_time_s": p.traversal_time_s,
+        "poses": p.poses.tolist(),
+        "speed_profile": p.profile.to_dict() if p.profile is not None else None,
+        "statistics": dict(p.statistics),
+    }
+
+
+def save_plan(path: str | Path, p: Plan) -> Path:
+    """Write ``p`` as PLAN.json atomically; returns the path."""
+    path = Path(path)
+    write_json_atomic(path, plan_to_dict(p))
+    return path
+
+
+def _num(v: Any) -> float:
+    return math.inf if v is None else float(v)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read a PLAN.json written by :func:`save_plan`."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"plan {path}: cannot read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"plan {path}: not JSON ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != PLAN_FORMAT:
+        raise InputError(f"plan {path}: not a {PLAN_FORMAT} file")
+    try:
+        sp = d["speed_profile"]
+        prof = None
+        if sp is not None:
+            prof = SpeedProfile(
+                *(np.asarray(sp[k], dtype=np.float64) for k in ("s", "t", "v", "a", "v_limit")),
+                _num(sp["traversal_time_s"]),
+                _num(sp["optimum_time_s"]),
+                _num(sp.get("lp_bound_time_s")),
+                _num(sp["time_ratio"]),
+                _num(sp["max_overspeed_mps"]),
+                dict(sp.get("statistics", {})),
+            )
+        nan3 = [math.nan] * 3
+        return Plan(
+            PlanStatus(d["status"]),
+            np.asarray(d["poses"], dtype=np.float64).reshape(-1, 3),
+            _num(d["length_m"]),
+            _num(d["cost"]),
+            prof,
+            _num(d["traversal_time_s"]),
+            str(d["planner"]),
+            MappingProxyType(dict(d.get("statistics", {}))),
+            str(d.get("reason", "")),
+            np.array([math.nan if v is None else v for v in d.get("start", nan3)], dtype=np.float64),
+            np.array([math.nan if v is None else v for v in d.get("goal", nan3)], dtype=np.float64),
+            str(d.get("vehicle", "")),
+            str(d.get("frame_id", "world")),
+        )
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"plan {path}: bad or missing field ({exc})") from None

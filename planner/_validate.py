@@ -1,0 +1,156 @@
+"""The checks of :func:`planner.plan`'s inputs: arguments, the cost layer, the body, start and goal.
+
+A bad argument raises :class:`perception.InputError`; a start or goal where the vehicle cannot stand
+is a reason (``plan`` raises it or returns it with an INVALID_START / INVALID_GOAL status).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from costmap import CostGrid
+from perception import InputError, Vehicle, load_vehicle
+
+from ._footprint import Footprint, FootprintMasks
+from ._ompl import EXCLUDED_PLANNERS, PLANNERS
+from ._result import PlanStatus
+from ._smooth import SmoothParams
+from ._speed import SpeedParams
+
+__all__: list[str] = []
+
+
+def _check_args(
+    grid: Any,
+    vehicle: Vehicle | str,
+    time_limit_s: Any,
+    planner: str,
+    seed: Any,
+    unknown_cost: float | None,
+    smoothing: SmoothParams | None,
+    speed: SpeedParams | None,
+) -> tuple[Vehicle, str, SmoothParams]:
+    """Check :func:`planner.plan`'s arguments (in this order; InputError for the first bad one):
+    the vehicle, the planner's key (lower case) and the smoothing parameters (the defaults when None)."""
+    if not isinstance(grid, CostGrid):
+        raise InputError(f"grid must be a costmap.CostGrid, got {type(grid).__name__}")
+    veh = load_vehicle(vehicle)
+    if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
+        raise InputError(f"time_limit_s must be a finite number > 0, got {time_limit_s!r}")
+    key = str(planner).lower()
+    if key in EXCLUDED_PLANNERS:
+        raise InputError(f"planner '{planner}' is not supported: {EXCLUDED_PLANNERS[key]}")
+    if key not in PLANNERS:
+        raise InputError(f"unknown planner '{planner}' (choose one of {', '.join(sorted(PLANNERS))})")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 1):
+        raise InputError(f"seed must be an integer >= 1, got {seed!r}")
+    if unknown_cost is not None and not (math.isfinite(unknown_cost) and unknown_cost >= 1):
+        raise InputError(f"unknown_cost must be a finite cost per metre >= 1, got {unknown_cost!r}")
+    smoothing = smoothing or SmoothParams()
+    smoothing.validate()
+    (speed or SpeedParams()).validate()
+    return veh, key, smoothing
+
+
+def _pose(name: str, value: Any) -> np.ndarray:
+    """(3,) x, y, yaw (m, m, rad; yaw NaN when not given) of ``value``; InputError unless it is 2 or 3
+    finite numbers."""
+    p = np.asarray(value, dtype=np.float64).ravel()
+    if p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)):
+        raise InputError(f"{name} must be x, y or x, y, yaw (finite, m and rad), got {value!r}")
+    return np.append(p, np.nan) if len(p) == 2 else p
+
+
+def _cost_layer(grid: CostGrid) -> np.ndarray:
+    """The grid's ``cost`` layer as float64, cost per metre; InputError unless the cheapest traversable
+    cell costs at least 1 and no cell costs 0 or less."""
+    cost = np.asarray(grid.cost, dtype=np.float64)
+    finite = cost[np.isfinite(cost)]
+    if finite.size and finite.min() < 1.0 - 1e-6:
+        raise InputError(
+            f"grid 'cost' layer has a traversable cell costing {finite.min():g} < 1 per metre "
+            "(costs are per metre with the cheapest cell = 1)"
+        )
+    if np.any(cost <= 0):
+        raise InputError("grid 'cost' layer has values <= 0")
+    return cost
+
+
+def _footprint(footprint: Footprint | str, veh: Vehicle) -> Footprint | None:
+    """The body to check: the vehicle's rectangle, None for a point, or as given."""
+    if isinstance(footprint, Footprint):
+        return footprint.validate()
+    if footprint == "vehicle":
+        return Footprint.of(veh)
+    if footprint == "point":
+        return None
+    raise InputError(f"footprint must be 'vehicle', 'point' or a planner.Footprint, got {footprint!r}")
+
+
+def _check_endpoint(
+    name: str,
+    p: np.ndarray,
+    grid: CostGrid,
+    cost: np.ndarray,
+    unknown_ok: bool,
+    masks: FootprintMasks | None = None,
+    yaw: float | None = None,
+) -> str:
+    """'' when the endpoint's cell is traversable and the body fits there (at ``yaw``, or at some
+    heading when None), else the reason."""
+    rows, cols, inside = grid.world_to_index(p[:2])
+    x0, x1, y0, y1 = grid.extent_m
+    if not inside[0]:
+        return (
+            f"{name} ({p[0]:g}, {p[1]:g}) is outside the grid (x in [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}))"
+        )
+    c = cost[rows[0], cols[0]]
+    if np.isnan(c) and not unknown_ok:
+        return (
+            f"{name} ({p[0]:g}, {p[1]:g}) is in an unknown cell (row {rows[0]}, col {cols[0]}); "
+            "pass unknown_cost to plan through unknown cells"
+        )
+    if np.isinf(c):
+        return f"{name} ({p[0]:g}, {p[1]:g}) is in a lethal cell (row {rows[0]}, col {cols[0]})"
+    if masks is not None:
+        fp = masks.footprint
+        body = f"the {fp.length_m:g} x {fp.width_m:g} m footprint"
+        uv = (p[:2] - grid.origin_xy_m) / grid.resolution_m
+        if yaw is None and not masks.point_turn_free(float(uv[0]), float(uv[1]), every=False):
+            return (
+                f"{name} ({p[0]:g}, {p[1]:g}): {body} touches an obstacle at every heading "
+                f"(row {rows[0]}, col {cols[0]})"
+            )
+        if yaw is not None and not masks.points_free(uv[None], masks.bits[masks.bin_of(yaw)])[0]:
+            return (
+                f"{name} ({p[0]:g}, {p[1]:g}, yaw {math.degrees(yaw):g} deg): {body} touches an obstacle "
+                f"at that yaw (row {rows[0]}, col {cols[0]})"
+            )
+    return ""
+
+
+def _check_endpoints(
+    grid: CostGrid,
+    cost: np.ndarray,
+    s_pose: np.ndarray,
+    g_pose: np.ndarray,
+    *,
+    yaws: tuple[float, float] | None,
+    unknown_ok: bool,
+    masks: FootprintMasks | None,
+) -> tuple[PlanStatus, str] | None:
+    """None when start and goal are both valid (:func:`_check_endpoint`), else the status and reason of
+    the first one that is not, the start first. ``yaws``: the start's and goal's yaw, rad, to check the
+    body at (a car's), or None for some heading (a 2-D vehicle turns on the spot)."""
+    s_yaw, g_yaw = yaws if yaws is not None else (None, None)
+    for name, p, yaw, status in (
+        ("start", s_pose, s_yaw, PlanStatus.INVALID_START),
+        ("goal", g_pose, g_yaw, PlanStatus.INVALID_GOAL),
+    ):
+        why = _check_endpoint(name, p, grid, cost, unknown_ok, masks, yaw)
+        if why:
+            return status, why
+    return None
