@@ -23,6 +23,13 @@ from ._speed import SpeedParams
 __all__: list[str] = []
 
 
+def _is_number(value: Any) -> bool:
+    """A real number (bool is not one)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
 def _check_args(
     grid: Any,
     vehicle: Vehicle | str,
@@ -38,7 +45,7 @@ def _check_args(
     if not isinstance(grid, CostGrid):
         raise InputError(f"grid must be a costmap.CostGrid, got {type(grid).__name__}")
     veh = load_vehicle(vehicle)
-    if not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s) and time_limit_s > 0):
+    if not (_is_number(time_limit_s) and math.isfinite(time_limit_s) and time_limit_s > 0):
         raise InputError(f"time_limit_s must be a finite number > 0, got {time_limit_s!r}")
     key = str(planner).lower()
     if key in EXCLUDED_PLANNERS:
@@ -47,7 +54,9 @@ def _check_args(
         raise InputError(f"unknown planner '{planner}' (choose one of {', '.join(sorted(PLANNERS))})")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 1):
         raise InputError(f"seed must be an integer >= 1, got {seed!r}")
-    if unknown_cost is not None and not (math.isfinite(unknown_cost) and unknown_cost >= 1):
+    if unknown_cost is not None and not (
+        _is_number(unknown_cost) and math.isfinite(unknown_cost) and unknown_cost >= 1
+    ):
         raise InputError(f"unknown_cost must be a finite cost per metre >= 1, got {unknown_cost!r}")
     smoothing = smoothing or SmoothParams()
     smoothing.validate()

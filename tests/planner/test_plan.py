@@ -190,8 +190,12 @@ def test_bad_inputs():
     for name in EXCLUDED_PLANNERS:
         with pytest.raises(InputError, match="not supported"):
             plan(grid, (1.0, 1.0), (4.0, 4.0), vehicle="rover", planner=name)
-    with pytest.raises(InputError, match="time_limit_s"):
-        plan(grid, (1.0, 1.0), (4.0, 4.0), vehicle="rover", time_limit_s=0)
+    for bad in (0, True, "1"):
+        with pytest.raises(InputError, match="time_limit_s"):
+            plan(grid, (1.0, 1.0), (4.0, 4.0), vehicle="rover", time_limit_s=bad)
+    for bad in ("2", 0.5, float("nan")):
+        with pytest.raises(InputError, match="unknown_cost"):
+            plan(grid, (1.0, 1.0), (4.0, 4.0), vehicle="rover", unknown_cost=bad)
     with pytest.raises(InputError, match="start must be"):
         plan(grid, (1.0,), (4.0, 4.0), vehicle="rover")
     with pytest.raises(InputError, match="seed"):
