@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._batch import add_batch_arguments
+
 NAME = "regress"
 DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the UNet in use
 HELP = "run every scenario's expectations, write a JSON report, flag what got worse than a baseline"
@@ -17,19 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenarios", nargs="+", metavar="S", help="scenarios (default: all built-in ones)")
     parser.add_argument("--fast", action="store_true", help="leave out the scenarios marked slow")
     parser.add_argument("--workers", type=int, metavar="N", help="parallel cases (min(cases, CPUs))")
-    parser.add_argument(
-        "--backend", choices=["local", "ray"], default="local", help="process pool or Ray (local)"
-    )
-    parser.add_argument("--ray-address", metavar="ADDR", help="Ray cluster address")
-    parser.add_argument(
-        "--labels",
-        choices=["model", "truth", "none"],
-        default=DEFAULT_LABELS,
-        help=f"ground classes ({DEFAULT_LABELS})",
-    )
-    parser.add_argument(
-        "--attempts", type=int, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
-    )
+    add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
 
 
 def run(args: argparse.Namespace) -> int:

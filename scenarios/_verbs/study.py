@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import signal
 
+from ._batch import add_batch_arguments
+
 NAME = "study"
 DEFAULT_LABELS = "model"
 HELP = "speed-adaptation study over scenarios x vehicles (local process pool or Ray) -> CSV + plots"
@@ -23,21 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="study folder")
     parser.add_argument("--workers", type=int, metavar="N", help="parallel tasks (min(pairs, CPUs))")
-    parser.add_argument(
-        "--backend", choices=["local", "ray"], default="local", help="process pool or Ray (local)"
-    )
-    parser.add_argument(
-        "--ray-address", metavar="ADDR", help="Ray cluster address (default: a local instance)"
-    )
-    parser.add_argument(
-        "--labels",
-        choices=["model", "truth", "none"],
-        default=DEFAULT_LABELS,
-        help=f"ground classes ({DEFAULT_LABELS})",
-    )
-    parser.add_argument(
-        "--attempts", type=int, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
-    )
+    add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
     parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
 
 
