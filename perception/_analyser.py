@@ -17,9 +17,9 @@ import numpy as np
 
 from ._classes import NUM_CLASSES
 from ._cloud import FIELDS, AnalysedCloud
-from ._drops import scan_drops
+from ._drops import clear_refuted, record_drops, scan_drops
 from ._errors import InputError
-from ._fusion import column_keys, fuse, unpack_keys, voxelise
+from ._fusion import fuse, unpack_keys, voxelise
 from ._params import AnalysisParams
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
@@ -292,28 +292,10 @@ class TraversabilityAnalyser:
     def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray) -> np.ndarray:
         """The drop rule (``_drops.py``): clear the evidence this scan refutes, add the rims this scan
         proves steep on their unseen side (only with a sensor ``origin``); returns the sorted rows
-        whose evidence changed (their T must be assessed again).
-
-        Evidence is cleared when its rim voxel changed (a new measurement, proven again or not by
-        this scan's rays), or when its unseen column was measured and its lowest confirmed voxel
-        lies too high for the proven fall: within ``max(drop_min_m, d tan(slope))`` below the rim,
-        ``d`` apart. A measured column that is still low (the face of the drop, the foot of a wall)
-        confirms the drop, and the evidence stays.
-        """
+        whose evidence changed (their T must be assessed again)."""
         s, p = self._store, self.params
         gradient = float(np.tan(np.radians(min(p.drop_slope_deg, self.vehicle.theta_max_deg))))
-        cleared = _EMPTY
-        held = np.flatnonzero(np.isfinite(s.view("drop_m")))
-        if len(held) and (len(dirty) or len(fu.changed)):
-            gone = np.isin(held, fu.changed)
-            measured = np.isin(s.drop_col[held], column_keys(s.keys[dirty])) & ~gone
-            if measured.any():
-                gone[np.flatnonzero(measured)] = self._refuted(
-                    held[measured], s.drop_col[held[measured]], gradient
-                )
-            cleared = held[gone]
-            s.drop_m[cleared] = np.nan
-            s.drop_col[cleared] = -1
+        cleared = clear_refuted(s, fu.changed, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
         if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
             return cleared
         # a scan that repeats the last traced one (no new or changed voxel, the same place within
@@ -340,35 +322,8 @@ class TraversabilityAnalyser:
             reach_m=p.drop_reach_m,
             range_m=p.drop_range_m,
         )
-        if len(ev.voxels) == 0:
-            return cleared
-        # an unseen column some other scan measured (a confirmed voxel in it) must not refute it
-        rows, drop, dip = fu.index[ev.voxels], ev.drop_m, ev.dip_columns
-        dips = np.unique(dip)
-        rows_in = s.rows_in_columns(dips)
-        measured = np.isin(dip, column_keys(s.keys[rows_in[s.confirmed[rows_in]]]))
-        if measured.any():
-            keep = ~measured
-            keep[measured] = ~self._refuted(rows[measured], dip[measured], gradient)
-            rows, drop, dip = rows[keep], drop[keep], dip[keep]
-        new = ~np.isfinite(s.drop_m[rows])
-        s.drop_m[rows] = np.fmax(s.drop_m[rows], drop)
-        s.drop_col[rows[new]] = dip[new]
-        return np.union1d(cleared, rows[new])
-
-    def _refuted(self, rims: np.ndarray, cols: np.ndarray, gradient: float) -> np.ndarray:
-        """Whether the measured column beside each rim refutes its drop: the column's lowest confirmed
-        voxel lies less than ``max(drop_min_m, d * gradient)`` below the rim, ``d`` apart (every
-        column in ``cols`` has a confirmed voxel)."""
-        s = self._store
-        uniq, inv = np.unique(cols, return_inverse=True)
-        rows = s.rows_in_columns(uniq)  # key order: by column, lowest first
-        rows = rows[s.confirmed[rows]]
-        rc = column_keys(s.keys[rows])
-        low = rows[np.r_[True, rc[1:] != rc[:-1]]][inv]
-        d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims, :2]).T)
-        fall = s.xyz[rims, 2] - s.xyz[low, 2]
-        return fall < np.maximum(self.params.drop_min_m, gradient * d)
+        added = record_drops(s, fu.index[ev.voxels], ev, min_drop_m=p.drop_min_m, gradient=gradient)
+        return np.union1d(cleared, added)
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).

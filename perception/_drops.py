@@ -32,9 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._fusion import KEY_BITS, KEY_OFFSET
+from ._fusion import KEY_BITS, KEY_OFFSET, column_keys
+from ._store import VoxelStore
 
-__all__ = ["DropEvidence", "scan_drops"]
+__all__ = ["DropEvidence", "clear_refuted", "record_drops", "scan_drops"]
 
 
 @dataclass(frozen=True)
@@ -199,3 +200,73 @@ def scan_drops(
     rim, drop, dip_cols = rim[order], drop[order], dip_cols[order]
     first = np.r_[True, rim[1:] != rim[:-1]]
     return DropEvidence(rim[first].astype(np.int64), drop[first], dip_cols[first].astype(np.int64))
+
+
+# -- the evidence in the database (per row: ``drop_m``, the largest fall proven; ``drop_col``, the
+# unseen column beside the rim) ---------------------------------------------------------------
+
+
+def _refuted(
+    store: VoxelStore, rims: np.ndarray, cols: np.ndarray, *, min_drop_m: float, gradient: float
+) -> np.ndarray:
+    """Whether the measured column beside each rim refutes its drop: the column's lowest confirmed
+    voxel lies less than ``max(min_drop_m, d * gradient)`` below the rim, ``d`` apart (every column
+    in ``cols`` has a confirmed voxel)."""
+    s = store
+    uniq, inv = np.unique(cols, return_inverse=True)
+    rows = s.rows_in_columns(uniq)  # key order: by column, lowest first
+    rows = rows[s.confirmed[rows]]
+    rc = column_keys(s.keys[rows])
+    low = rows[np.r_[True, rc[1:] != rc[:-1]]][inv]
+    d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims, :2]).T)
+    fall = s.xyz[rims, 2] - s.xyz[low, 2]
+    return fall < np.maximum(min_drop_m, gradient * d)
+
+
+def clear_refuted(
+    store: VoxelStore, changed: np.ndarray, dirty: np.ndarray, *, min_drop_m: float, gradient: float
+) -> np.ndarray:
+    """Clear the evidence a scan refutes; returns the rows cleared (sorted).
+
+    Evidence goes when its rim voxel changed (a new measurement, proven again or not by the scan's
+    own rays), or when its unseen column was measured (a ``dirty`` row is in it) and that column's
+    lowest confirmed voxel lies too high for the proven fall (:func:`_refuted`). A measured column
+    that is still low (the face of the drop, the foot of a wall) confirms the drop, and it stays.
+    """
+    s = store
+    held = np.flatnonzero(np.isfinite(s.view("drop_m")))
+    if len(held) == 0 or (len(dirty) == 0 and len(changed) == 0):
+        return np.zeros(0, dtype=np.int64)
+    gone = np.isin(held, changed)
+    measured = np.isin(s.drop_col[held], column_keys(s.keys[dirty])) & ~gone
+    if measured.any():
+        rims = held[measured]
+        gone[np.flatnonzero(measured)] = _refuted(
+            s, rims, s.drop_col[rims], min_drop_m=min_drop_m, gradient=gradient
+        )
+    cleared = held[gone]
+    s.drop_m[cleared] = np.nan
+    s.drop_col[cleared] = -1
+    return cleared
+
+
+def record_drops(
+    store: VoxelStore, rows: np.ndarray, ev: DropEvidence, *, min_drop_m: float, gradient: float
+) -> np.ndarray:
+    """Store a scan's evidence (``rows``: the database row of each ``ev.voxels``); returns the rows
+    that had none before (sorted). Evidence whose unseen column another scan measured is kept only
+    if that measurement does not refute it."""
+    s = store
+    drop, dip = ev.drop_m, ev.dip_columns
+    if len(rows) == 0:
+        return np.zeros(0, dtype=np.int64)
+    rows_in = s.rows_in_columns(np.unique(dip))
+    measured = np.isin(dip, column_keys(s.keys[rows_in[s.confirmed[rows_in]]]))
+    if measured.any():
+        keep = ~measured
+        keep[measured] = ~_refuted(s, rows[measured], dip[measured], min_drop_m=min_drop_m, gradient=gradient)
+        rows, drop, dip = rows[keep], drop[keep], dip[keep]
+    new = ~np.isfinite(s.drop_m[rows])
+    s.drop_m[rows] = np.fmax(s.drop_m[rows], drop)
+    s.drop_col[rows[new]] = dip[new]
+    return np.sort(rows[new])
