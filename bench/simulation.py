@@ -24,9 +24,9 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from scenarios import LIDAR_PRESETS, compute_truth, load_scenario, render_view, simulate_scan  # noqa: E402
-from scenarios._lidar import lidar_directions  # noqa: E402
-from scenarios._rig import camera_in_world  # noqa: E402
-from scenarios._trajectory import trajectory_poses  # noqa: E402
+from scenarios.sim._lidar import lidar_directions  # noqa: E402
+from scenarios.sim._rig import camera_in_world  # noqa: E402
+from scenarios.sim._trajectory import trajectory_poses  # noqa: E402
 
 
 def _median_ms(fn, repeats: int) -> float:

@@ -20,12 +20,12 @@ import numpy as np
 from costmap import CostGrid, CostmapParams, build_costmap
 from perception import ConfigError, Vehicle
 
-from ._lidar import LidarSpec
-from ._scenario import Scenario, load_scenario
-from ._schema import spec_to_dict
 from ._score import Scores, score_grid_maps, surface_seen
-from ._simulate import Frame, iter_frames
-from ._truth import compute_truth
+from .sim._lidar import LidarSpec
+from .sim._scenario import Scenario, load_scenario
+from .sim._schema import spec_to_dict
+from .sim._simulate import Frame, iter_frames
+from .sim._truth import compute_truth
 
 __all__ = ["EvalReport", "VehicleEval", "evaluate", "print_report"]
 

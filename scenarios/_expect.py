@@ -21,8 +21,8 @@ from costmap import CostGrid
 from planner import Plan, PlanStatus
 
 from ._safety import PathSafety
-from ._scenario import Expectations
 from ._score import Scores
+from .sim._scenario import Expectations
 
 __all__ = ["OVERSPEED_TOLERANCE_MPS", "Check", "check_expectations", "endpoint_blocked"]
 

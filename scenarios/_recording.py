@@ -31,7 +31,7 @@ import numpy as np
 from perception import CLASS_COLORS, CLASS_NAMES, Vehicle, atomic_path
 
 from ._report import cost_rgba, t_colors
-from ._scenario import Scenario
+from .sim._scenario import Scenario
 
 __all__ = ["RunRecorder"]
 

@@ -21,8 +21,8 @@ from typing import Any
 from perception import InputError, write_json_atomic
 
 from ._run import RunParams
-from ._scenario import scenario_names
 from ._study import run_tasks, study_tasks
+from .sim._scenario import scenario_names
 
 __all__ = ["REGRESS_FORMAT", "TOLERANCES", "RegressionReport", "Tolerance", "compare_reports", "regress"]
 
@@ -231,7 +231,7 @@ def regress(
     -------
     RegressionReport
     """
-    from ._scenario import load_scenario
+    from .sim._scenario import load_scenario
 
     base = None
     if baseline is not None:

@@ -42,11 +42,11 @@ from planner import Plan, SpeedLimits, save_plan, speed_limits
 from ._expect import Check, check_expectations
 from ._planning import MARGINS, footprint_radius, plan_with_margins
 from ._safety import PathSafety, path_safety, resample_path, truth_reachable
-from ._scenario import Region, Scenario, load_scenario
 from ._score import Scores, observed_mask, predicted_lethal, score_maps, surface_seen
-from ._simulate import Frame, iter_frames
-from ._trajectory import pose_count
-from ._truth import compute_truth
+from .sim._scenario import Region, Scenario, load_scenario
+from .sim._simulate import Frame, iter_frames
+from .sim._trajectory import pose_count
+from .sim._truth import compute_truth
 
 __all__ = ["LABEL_SOURCES", "METRICS_FORMAT", "RunParams", "RunResult", "run_scenario", "simulate_frames"]
 

@@ -31,8 +31,8 @@ from costmap import CostGrid
 from perception import InputError, Vehicle
 from planner import rectangle_cells
 
-from ._scenario import Region
-from ._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
+from .sim._scenario import Region
+from .sim._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
 
 __all__ = ["PathSafety", "path_safety", "resample_path", "swept_cells", "turn_step_deg"]
 

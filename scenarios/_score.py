@@ -28,7 +28,7 @@ from scipy import ndimage
 from costmap import CostGrid, LethalReason
 from perception import InputError
 
-from ._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
+from .sim._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
 
 __all__ = [
     "CAUSES",

@@ -32,7 +32,7 @@ import numpy as np
 from perception import InputError, atomic_path, load_vehicle, write_json_atomic, write_text_atomic
 
 from ._run import RunParams, run_scenario
-from ._scenario import load_scenario
+from .sim._scenario import load_scenario
 
 __all__ = [
     "BACKENDS",
@@ -170,7 +170,7 @@ def run_tasks(
     n = len(tasks)
     workers = workers or max(1, min(n, os.cpu_count() or 1))
     if backend == "ray":
-        from ._ray import run_on_ray
+        from .sim._ray import run_on_ray
 
         return run_on_ray(run_task, list(tasks), address=ray_address, num_cpus=workers, progress=progress)
     results: list[dict[str, Any] | None] = [None] * n

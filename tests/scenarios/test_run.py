@@ -15,9 +15,9 @@ from perception import ConfigError, load_vehicle
 from planner import Plan, PlanStatus
 from scenarios import Check, RunParams, check_expectations, load_scenario, path_safety, run_scenario
 from scenarios._safety import resample_path, swept_cells, truth_reachable
-from scenarios._scenario import Expectations, Region
 from scenarios._score import Scores
 from scenarios.cli import main
+from scenarios.sim._scenario import Expectations, Region
 
 FAST = RunParams(labels="truth", attempts=1)
 

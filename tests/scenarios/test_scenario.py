@@ -6,7 +6,7 @@ import pytest
 
 from perception import ConfigError
 from scenarios import load_scenario, scenario_names
-from scenarios._scenario import scenario_from_text
+from scenarios.sim._scenario import scenario_from_text
 
 GOOD = """
 [scenario]

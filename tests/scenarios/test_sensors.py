@@ -9,9 +9,9 @@ import pytest
 
 from perception import CameraModel, InputError, class_id
 from scenarios import LIDAR_PRESETS, WorldSpec, build_world, render_training_views, render_view, simulate_scan
-from scenarios._objects import BoxObject
-from scenarios._rig import BODY_FROM_OPTICAL, camera_in_world
-from scenarios._trajectory import mount_transform
+from scenarios.sim._objects import BoxObject
+from scenarios.sim._rig import BODY_FROM_OPTICAL, camera_in_world
+from scenarios.sim._trajectory import mount_transform
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ from costmap import load_grid
 from perception import colors_to_ids
 from perception.io import read_cloud
 from scenarios import evaluate, scenario_names, score_maps, simulate
-from scenarios._calibration import read_camera_info
-from scenarios._files import read_poses_csv
 from scenarios.cli import main
+from scenarios.sim._calibration import read_camera_info
+from scenarios.sim._files import read_poses_csv
 
 
 def test_simulate_writes_the_documented_files_reproducibly(tmp_path):

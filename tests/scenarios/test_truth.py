@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from perception import load_vehicle
 from scenarios import WorldSpec, build_world, compute_truth
-from scenarios._objects import BoxObject, Branch, Canopy, Tree
-from scenarios._terrain import Patch, Ramp, Step
+from scenarios.sim._objects import BoxObject, Branch, Canopy, Tree
+from scenarios.sim._terrain import Patch, Ramp, Step
 
 
 def test_flat_world_has_slope_zero_and_nothing_lethal():

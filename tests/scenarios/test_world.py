@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from scenarios import WorldSpec, build_world, simulate_scan
-from scenarios._lidar import LIDAR_PRESETS
-from scenarios._objects import BoxObject, Branch, Canopy, Log, Rock, Tree
-from scenarios._terrain import Hills, Mound, Pothole, Ramp, Rubble
+from scenarios.sim._lidar import LIDAR_PRESETS
+from scenarios.sim._objects import BoxObject, Branch, Canopy, Log, Rock, Tree
+from scenarios.sim._terrain import Hills, Mound, Pothole, Ramp, Rubble
 
 
 def _spec(**kw):
