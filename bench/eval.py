@@ -90,7 +90,13 @@ class _Scenario:
             for fr in (f for f in frames if f.pass_index == p):
                 ids = fr.scan.labels if sc.eval.classes == "truth" else None
                 t0 = time.perf_counter()
-                analyser.update(fr.scan.points, class_ids=ids, origin=fr.scan.origin)
+                analyser.update(
+                    fr.scan.points,
+                    class_ids=ids,
+                    origin=fr.scan.origin,
+                    base_pose=fr.world_from_base,
+                    footprint_m=sc.passes[fr.pass_index].trajectory.footprint_m,
+                )
                 ms += (time.perf_counter() - t0) * 1e3
             grid = build_costmap(analyser.cloud, vehicle, cm, origin_xy_m=self.origin, shape=self.shape)
             truth = self.truth(vehicle, p)

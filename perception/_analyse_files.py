@@ -226,7 +226,9 @@ def analyse_frames(
             raise InputError(f"{frame.source}: scan is in frame {frame.frame_id!r} but the first one is in "
                              f"{frame_id!r}; give poses for every scan or for none")  # fmt: skip
         frame_id = frame.frame_id
-        result = analyser.update(frame.points, origin=frame.T_world_from_sensor[:3, 3])
+        result = analyser.update(
+            frame.points, origin=frame.T_world_from_sensor[:3, 3], base_pose=frame.T_world_from_base
+        )
         relabelled, seg_ms, label_ms = 0, 0.0, 0.0
         if frame.images:
             if timed is None:
@@ -333,6 +335,16 @@ def _with_images(base: Iterable, matched: list, images: list[Path], cameras: lis
         yield replace(frame, images=tuple(shots)) if shots else frame
 
 
+def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None) -> Iterator:
+    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it)."""
+    for frame in frames:
+        yield (
+            frame
+            if T_sensor_from_base is None
+            else replace(frame, T_world_from_base=frame.T_world_from_sensor @ T_sensor_from_base)
+        )
+
+
 def analyse_files(
     clouds: Sequence[str | Path],
     vehicle: Vehicle | str,
@@ -344,6 +356,7 @@ def analyse_files(
     extrinsics: str | Path | None = None,
     lidar_frame: str | None = None,
     world_frame: str | None = None,
+    base_frame: str | None = "base_footprint",
     poses: str | Path | None = None,
     stamps_ns: Sequence[int] | None = None,
     model: str | Path | None = None,
@@ -378,6 +391,11 @@ def analyse_files(
     world_frame : str, optional
         With ``poses``: the name of their fixed frame (default ``world``). Without: a frame of the
         extrinsics to place every scan in (e.g. ``base_link``: a scan of a level robot is level).
+    base_frame : str, optional
+        The scanning vehicle's ground-contact frame in the extrinsics (z = 0 on the ground under
+        it). Where the extrinsics have it, its pose goes with every scan: the vehicle's own returns
+        are dropped and the ground it stands on is filled (``docs/method.md``, Section 1a). None:
+        neither.
     poses : path, optional
         Pose CSV of the sensor in the world (:func:`perception.io.read_pose_csv`): scans fused in the
         world frame have slopes against gravity, not against the sensor's tilt.
@@ -426,7 +444,9 @@ def analyse_files(
                                 world_frame=world_frame or "world", sensor_frame=sensor,
                                 tolerance_s=opts.pose_tolerance_s, max_gap_s=gap)  # fmt: skip
     segmenter = _segmenter(bool(images), model, opts.threads)
-    return analyse_frames(_with_images(base, matched, imgs, cams), veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
+    base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
+    framed = _with_base(_with_images(base, matched, imgs, cams), base_from)
+    return analyse_frames(framed, veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
                           options=opts, on_scan=on_scan)  # fmt: skip
 
 

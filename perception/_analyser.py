@@ -19,18 +19,23 @@ from ._classes import NUM_CLASSES
 from ._cloud import FIELDS, AnalysedCloud
 from ._drops import clear_refuted, record_drops, scan_drops
 from ._errors import InputError
-from ._fusion import fuse, unpack_keys, voxelise
+from ._footprint import body_returns, ground_fill
+from ._fusion import column_keys, fuse, unpack_keys, voxelise
+from ._ground import class_solidity
 from ._params import AnalysisParams
+from ._rays import ray_ceiling
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
-from ._slope import disc_offsets
 from ._store import VoxelStore
 from ._support import UNCONFIRMED_LAYER, near_columns, scan_confirmed, support_radius_px
 from ._vehicle import Vehicle, load_vehicle
+from .io._tf import as_rigid
 
 __all__ = ["TraversabilityAnalyser"]
 
 _EMPTY = np.zeros(0, dtype=np.int64)
+# How far above its sensor a scanning vehicle's own parts may reach (mounts, antennas, a camera mast).
+_ABOVE_SENSOR_M = 0.3
 
 
 def _finite_rows(pts: np.ndarray) -> np.ndarray:
@@ -117,7 +122,6 @@ class TraversabilityAnalyser:
         self._scan = 0
         self._prev_updated = _EMPTY
         self._g_table = self.vehicle.ground_factor_table()
-        self._disc = disc_offsets(self.params.slope_radius_m / self.params.voxel_m)
         self._held = 0  # database voxels not confirmed yet
         self._traced_from: np.ndarray | None = None  # origin of the last scan the drop rule traced
 
@@ -193,7 +197,13 @@ class TraversabilityAnalyser:
     # -- the update -----------------------------------------------------------------------------
 
     def update(
-        self, points: np.ndarray, *, class_ids: np.ndarray | None = None, origin: np.ndarray | None = None
+        self,
+        points: np.ndarray,
+        *,
+        class_ids: np.ndarray | None = None,
+        origin: np.ndarray | None = None,
+        base_pose: np.ndarray | None = None,
+        footprint_m: tuple[float, float] | None = None,
     ) -> UpdateResult:
         """Fuse one scan and re-analyse what it changed.
 
@@ -209,7 +219,19 @@ class TraversabilityAnalyser:
             ball with its range from here. Default ``(0, 0, 0)``: right for a scan in its sensor's
             frame; a scan in a world frame should pass it (a wrong origin only weakens the stage:
             most wrong ranges are larger, and larger balls hold back fewer points). The drop rule
-            (``_drops.py``) follows the scan's rays back to it and runs only when it is given.
+            (``_drops.py``) and the ray evidence (``_rays.py``: permeable points, what has left)
+            follow the scan's rays back to it and run only when it is given.
+        base_pose : (4, 4) float ndarray, optional
+            ``T_world_from_base``: the pose of the scanning vehicle's ground-contact frame
+            (``base_footprint``: x forward, y left, z up, z = 0 on the ground) during the scan.
+            Given, the returns inside the vehicle's body box are dropped (its own body) and the
+            ground it stands on, with the blind zone around it (``AnalysisParams.blind_fill_m``), is
+            filled on the contact plane where no real return is (``_footprint.py``).
+        footprint_m : (2,) float, m, optional
+            Length and width of the scanning vehicle (default this analyser's vehicle; a sensor rig
+            may scan for another vehicle). Its body reaches up to the analysed vehicle's
+            ``height_max`` or 0.3 m above the sensor (``origin``: mounts, antennas), whichever is
+            higher.
 
         Returns
         -------
@@ -225,7 +247,19 @@ class TraversabilityAnalyser:
         pts = self._check_points(points)
         ids = None if class_ids is None else self._check_classes(class_ids, len(pts))
         org = self._check_origin(origin)
+        base = None if base_pose is None else as_rigid(base_pose, "base_pose")
+        fp = self._check_footprint(footprint_m)
         finite = _finite_rows(pts)
+        if base is not None:  # the vehicle's own body (and what is mounted above its sensor) is no obstacle
+            mast = float((org - base[:3, 3]) @ base[:3, 2]) + _ABOVE_SENSOR_M if origin is not None else 0.0
+            finite &= ~body_returns(
+                pts,
+                base,
+                length_m=fp[0],
+                width_m=fp[1],
+                height_m=max(self.vehicle.height_max, mast),
+                margin_m=self.params.body_margin_m,
+            )
         n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite))
         if n_drop:
             pts = np.compress(finite, pts, axis=0)
@@ -241,26 +275,45 @@ class TraversabilityAnalyser:
         self._prev_updated = _EMPTY
         fu = fuse(s, vox, self.params.change_threshold_m)
         s.last_seen[fu.index] = scan_index
+        # a moved voxel is a new measurement: its ray evidence starts again; a cleared voxel that a
+        # scan hits again is back
+        s.transparent[fu.changed] = False
+        revived = fu.index[s.cleared[fu.index]]
+        s.cleared[revived] = False
+        s.misses[fu.index] = 0
+        replaced = self._replace_synthetic(fu, revived)
+        s.synthetic[fu.index] = False
         clock.lap("fuse")
 
         confirmed = self._confirm(fu, vox, org)
         dirty = np.concatenate([fu.changed, fu.new])  # both sorted; new rows come after all others
+        if len(revived):
+            dirty = np.union1d(dirty, revived)
         dirty = dirty[s.confirmed[dirty]]  # held-back voxels are not analysed
         if len(confirmed):
             dirty = np.union1d(dirty, confirmed)
         clock.lap("support")
 
+        if origin is not None:
+            dirty = np.union1d(dirty, self._rays(fu, vox, org))
+        clock.lap("rays")
+
         dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
         clock.lap("drops")
 
-        relabelled = self._fuse_classes(fu, vox, ids)
+        relabelled, resolid = self._fuse_classes(fu, vox, ids)
+        if len(resolid):
+            dirty = np.union1d(dirty, resolid)
+        if len(replaced):
+            dirty = np.union1d(dirty, replaced)
+        if base is not None:
+            dirty = np.union1d(dirty, self._fill_ground(base, fp, scan_index))
         clock.lap("classes")
 
         analysed = _EMPTY
         if len(dirty):
-            analysed = analyse_region(
-                s, dirty, self.vehicle, self.params, self._disc, self._g_table, lap=clock.lap
-            )
+            analysed = analyse_region(s, dirty, self.vehicle, self.params, self._g_table, lap=clock.lap)
+            analysed = np.union1d(analysed, dirty[s.cleared[dirty]])  # cleared: written, not analysed
         # points whose only change is their class or drop: T re-assessed from the stored slope and step
         relabelled = np.union1d(relabelled, dropped)
         if len(relabelled):
@@ -324,6 +377,127 @@ class TraversabilityAnalyser:
         )
         added = record_drops(s, fu.index[ev.voxels], ev, min_drop_m=p.drop_min_m, gradient=gradient)
         return np.union1d(cleared, added)
+
+    def _check_footprint(self, footprint_m) -> tuple[float, float]:
+        if footprint_m is None:
+            return float(self.vehicle.length), float(self.vehicle.width)
+        f = np.asarray(footprint_m, dtype=np.float64) if np.ndim(footprint_m) == 1 else None
+        if f is None or f.shape != (2,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
+            raise InputError(
+                f"footprint_m must be the vehicle's length and width (two numbers > 0), got {footprint_m!r}"
+            )
+        return float(f[0]), float(f[1])
+
+    def _clear_rows(self, rows: np.ndarray) -> None:
+        """Take rows out of the analysis (cleared: gone, or synthetic ground that real data replaced)."""
+        s = self._store
+        s.cleared[rows] = True
+        s.layer[rows] = UNCONFIRMED_LAYER
+        s.surface[rows] = False
+        for name in (
+            "traversability",
+            "slope_deg",
+            "roughness",
+            "step_m",
+            "vegetation_m",
+            "ground_m",
+            "gap_m",
+        ):
+            getattr(s, name)[rows] = np.nan
+
+    def _replace_synthetic(self, fu, revived: np.ndarray) -> np.ndarray:
+        """Synthetic ground (``_footprint.py``) in the columns of real new, moved or revived voxels
+        gives way to them: cleared; returns those rows (sorted)."""
+        s = self._store
+        if not s.synthetic[: s.n].any():
+            return _EMPTY
+        real = np.concatenate([fu.new, fu.changed, revived])
+        cols = np.unique(column_keys(s.keys[real]))
+        rows = s.rows_in_columns(cols)
+        rows = np.sort(rows[s.synthetic[rows] & ~s.cleared[rows]])
+        rows = rows[~np.isin(rows, fu.index)]
+        if len(rows):
+            self._clear_rows(rows)
+        return rows
+
+    def _fill_ground(self, base: np.ndarray, fp: tuple[float, float], scan_index: int) -> np.ndarray:
+        """The ground under the scanning vehicle and its blind zone, where no real return is: synthetic
+        voxels (``_footprint.py``). Returns the rows added or moved (sorted)."""
+        s, p = self._store, self.params
+        v = p.voxel_m
+        reach = 0.5 * np.hypot(*fp) + p.blind_fill_m + 1.0  # the footprint's ring of real returns too
+        ci, cj = np.floor((base[:2, 3][:, None] + reach * np.array([-1.0, 1.0])) / v).astype(np.int64)
+        rows = s.rows_in_rect(ci[0], ci[1], cj[0], cj[1])
+        rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
+        ri, rj, _ = unpack_keys(s.keys[rows])
+        col = (ri - ci[0]) * (cj[1] - cj[0] + 1) + (rj - cj[0])
+        order = np.lexsort((s.xyz[rows, 2], col))
+        first = order[np.r_[True, col[order][1:] != col[order][:-1]]] if len(order) else order
+        ij, z = ground_fill(
+            base,
+            length_m=fp[0],
+            width_m=fp[1],
+            fill_m=p.blind_fill_m,
+            voxel_m=v,
+            real_ij=np.stack([ri[first], rj[first]], axis=1),
+            real_z=s.xyz[rows[first], 2],
+        )
+        if len(ij) == 0:
+            return _EMPTY
+        means = np.column_stack([(ij + 0.5) * v, z])
+        fvox = voxelise(means, v, inverse=False)
+        fu = fuse(s, fvox, p.change_threshold_m)
+        added = np.union1d(fu.new, fu.changed)
+        back = fu.index[s.cleared[fu.index]]  # synthetic ground cleared earlier, needed again
+        s.cleared[back] = False
+        s.synthetic[fu.index] = True
+        s.confirmed[fu.index] = True
+        s.last_seen[fu.index] = scan_index
+        return np.union1d(added, back)
+
+    def _rays(self, fu, vox, origin: np.ndarray) -> np.ndarray:
+        """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
+
+        Hit and passed below: transparent (permeable). Passed through its voxel below the point, or
+        below it anywhere while it is not transparent, and not hit: a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
+        the analysis, ``layer`` 0).
+        Returns the sorted rows whose evidence changed what the analysis reads (their columns are
+        re-analysed).
+        """
+        s, p = self._store, self.params
+        if p.ray_reach_m <= 0 or len(vox) == 0:
+            return _EMPTY
+        trusted = s.confirmed[fu.index]
+        ceil = ray_ceiling(
+            vox.keys[trusted],
+            vox.means[trusted],
+            origin,
+            voxel_m=p.voxel_m,
+            reach_m=p.ray_reach_m,
+            range_m=p.ray_range_m,
+        )
+        a, b = ceil.ceiling.shape
+        if a == 0:
+            return _EMPTY
+        rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
+        rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
+        i, j, _ = unpack_keys(s.keys[rows])
+        z = s.xyz[rows, 2]
+        under = z > ceil.at(i, j) + p.ray_margin_m
+        through = ceil.below_in_voxel(i, j, z, p.ray_margin_m)
+        hit = np.zeros(s.n, dtype=bool)
+        hit[fu.index] = True
+        seen = rows[under & hit[rows]]
+        newly = seen[~s.transparent[seen]]
+        missed = rows[~hit[rows] & (through | under & ~s.transparent[rows])]
+        s.transparent[newly] = True
+        cleared = _EMPTY
+        if p.clear_misses > 0 and len(missed):
+            s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
+            cleared = missed[s.misses[missed] >= p.clear_misses]
+            if len(cleared):
+                self._clear_rows(cleared)
+        return np.union1d(newly, cleared)
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).
@@ -424,10 +598,22 @@ class TraversabilityAnalyser:
         urows, inv = np.unique(idx[keep].astype(np.int64), return_inverse=True)
         add = np.bincount(inv * NUM_CLASSES + cls[keep], weights=w[keep], minlength=len(urows) * NUM_CLASSES)
         votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
+        s = self._store
+        before = class_solidity(s.class_id[urows])
         changed = self._relabel(urows)
         if len(changed):
-            self._reassess(changed)
-            self._store.updated[changed] = True
+            # a class that makes a point solid or permeable moves its column's support: re-analyse
+            # the columns around it; any other new class only changes g
+            resolid = urows[
+                (class_solidity(s.class_id[urows]) != before) & s.confirmed[urows] & ~s.cleared[urows]
+            ]
+            analysed = _EMPTY
+            if len(resolid):
+                analysed = analyse_region(s, np.sort(resolid), self.vehicle, self.params, self._g_table)
+            only = _not_in_sorted(changed, analysed)
+            self._reassess(only)
+            changed = _merge_sorted(analysed, only)
+            s.updated[changed] = True
             self._prev_updated = np.union1d(self._prev_updated, changed)
         return changed
 
@@ -438,11 +624,13 @@ class TraversabilityAnalyser:
         v = self.params.voxel_m
         return np.array([i.min() * v, j.min() * v, (i.max() + 1) * v, (j.max() + 1) * v])
 
-    def _fuse_classes(self, fu, vox, ids: np.ndarray | None) -> np.ndarray:
-        """Reset the votes of changed voxels, add this scan's votes; rows of *same* voxels relabelled."""
+    def _fuse_classes(self, fu, vox, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Reset the votes of changed voxels, add this scan's votes; the rows of *same* voxels
+        relabelled, and those whose class changed their solidity (``_ground.py``: their column's
+        support must be found again)."""
         s = self._store
         if s.votes is None and ids is None:
-            return _EMPTY
+            return _EMPTY, _EMPTY
         votes = s.ensure_votes()
         votes[fu.changed] = 0.0
         touched = fu.changed
@@ -455,9 +643,12 @@ class TraversabilityAnalyser:
                 votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
                 touched = np.union1d(touched, urows)
         if len(touched) == 0:
-            return _EMPTY
+            return _EMPTY, _EMPTY
+        before = class_solidity(s.class_id[touched])
         changed_class = self._relabel(touched)
-        return np.intersect1d(changed_class, fu.same)
+        resolid = touched[class_solidity(s.class_id[touched]) != before]
+        resolid = resolid[s.confirmed[resolid] & ~s.cleared[resolid]]
+        return np.intersect1d(changed_class, fu.same), np.sort(resolid)
 
     def _relabel(self, rows: np.ndarray) -> np.ndarray:
         """Set class_id = most-voted class (-1 without votes) for ``rows``; rows whose class changed."""
@@ -481,6 +672,6 @@ class TraversabilityAnalyser:
                 s.step_m[rows],
                 g,
                 self.vehicle,
-                roughness_m=s.roughness[rows],
                 drop_m=s.drop_m[rows],
+                vegetation_m=s.vegetation_m[rows],
             )

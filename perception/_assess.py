@@ -9,10 +9,13 @@ the text's intent::
 clipped to [0, 1]: perfect ground, flat and without a step, gives 1; bad ground (g = 1) gives 0.
 
 Unknown inputs stay unknown: a NaN slope (no plane at any radius, ``_slope.py``) or step gives T
-NaN, never traversable evidence, unless the other input alone is lethal. One addition to Eq. 2:
-where the slope is NaN because the neighbourhood is no plane, its roughness (the RMS distance to the
-best-fitting plane, m) is read as half a peak-to-peak step: ``2 * roughness > h_max`` is lethal
-(bumps of clutter, a bush, a heap of branches, taller than the vehicle can step over).
+NaN, never traversable evidence, unless another input alone is lethal.
+
+One addition to Eq. 2 (``docs/method.md``, "Vegetation"): slope and step are measured on the
+supporting ground, and the permeable vegetation standing on it (height v, m) slows the vehicle by a
+third factor, ``(1 - w_vegetation v / vegetation_max_m)``, and is lethal above
+``vegetation_max_m``: grass the vehicle pushes through is no wall, a thicket taller than it can push
+through is.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ def assess(
     *,
     roughness_m: np.ndarray | None = None,
     drop_m: np.ndarray | None = None,
+    vegetation_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Traversability T of each point.
 
@@ -58,6 +62,9 @@ def assess(
     roughness_m : (N,) float ndarray, m, optional
         RMS distance of the slope neighbourhood to its best plane; used only where the slope is NaN
         (no plane): ``2 * roughness_m > h_max`` is lethal. NaN or omitted: no such rule.
+    vegetation_m : (N,) float ndarray, m, optional
+        Height of the permeable vegetation above the supporting ground: T times
+        ``1 - w_vegetation v / vegetation_max_m``, 0 above ``vegetation_max_m``. NaN or omitted: none.
     drop_m : (N,) float ndarray, m, optional
         Fall proven beyond the point towards unseen ground, steeper than theta_max (``_drops.py``):
         finite is lethal. NaN or omitted: none.
@@ -100,12 +107,18 @@ def assess(
         raise InputError("assess: g must be in [0, 1]")
     rough = _optional(roughness_m, "roughness_m", theta.shape)
     drop = _optional(drop_m, "drop_m", theta.shape)
+    veg = _optional(vegetation_m, "vegetation_m", theta.shape)
     with np.errstate(invalid="ignore"):
         t = (1.0 - gg) * (
             1.0 - vehicle.w_theta * theta / vehicle.theta_max_deg - vehicle.w_h * h / vehicle.h_max
         )
-        t = np.clip(t, 0.0, 1.0)  # keeps NaN
         lethal = (theta > vehicle.theta_max_deg) | (h > vehicle.h_max)
+        if veg is not None:
+            v = np.nan_to_num(np.maximum(veg, 0.0), nan=0.0)
+            if vehicle.vegetation_max_m > 0:
+                t = t * (1.0 - vehicle.w_vegetation * np.minimum(v / vehicle.vegetation_max_m, 1.0))
+            lethal |= v > vehicle.vegetation_max_m
+        t = np.clip(t, 0.0, 1.0)  # keeps NaN
         if rough is not None:
             lethal |= np.isnan(theta) & (2.0 * rough > vehicle.h_max)
         if drop is not None:

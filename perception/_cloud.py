@@ -36,9 +36,19 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
         np.dtype(np.float32),
         "step height read across an edge through this column, m; 0 where no edge",
     ),
+    "vegetation_m": (
+        np.dtype(np.float32),
+        "height of permeable vegetation above the supporting ground of the point's column, m; 0 none; "
+        "NaN where not assessed",
+    ),
+    "ground_m": (
+        np.dtype(np.float32),
+        "height (z) of the supporting ground of the point's column, m, world frame; NaN where not assessed",
+    ),
     "layer": (
         np.dtype(np.int8),
-        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max; 0 held back (no scan confirmed it)",
+        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max; "
+        "0 not analysed (held back: no scan confirmed it; or cleared: later rays passed through it)",
     ),
     "surface": (np.dtype(np.bool_), "True for the driving surface (assessed); False for overhead points"),
     "gap_m": (np.dtype(np.float32), "free height of the column above the ground surface, m; NaN where none"),
@@ -67,6 +77,8 @@ class AnalysedCloud:
     slope_deg: np.ndarray
     roughness: np.ndarray
     step_m: np.ndarray
+    vegetation_m: np.ndarray
+    ground_m: np.ndarray
     layer: np.ndarray
     surface: np.ndarray
     gap_m: np.ndarray
@@ -119,6 +131,16 @@ class AnalysedCloud:
 
 
 _META = [f.name for f in fields(AnalysedCloud) if f.name not in FIELDS]
+# Fields newer than the first file format: files written before them read as NaN (not assessed).
+_OPTIONAL = ("vegetation_m", "ground_m")
+
+
+def _fill_optional(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    n = len(arrays["xyz"])
+    for k in _OPTIONAL:
+        if k not in arrays:
+            arrays[k] = np.full(n, np.nan, dtype=FIELDS[k][0])
+    return arrays
 
 
 def save_analysed(path: str | Path, cloud: AnalysedCloud) -> Path:
@@ -178,10 +200,10 @@ def load_analysed(path: str | Path) -> AnalysedCloud:
     if suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as z:
-                missing = [k for k in FIELDS if k not in z.files]
+                missing = [k for k in FIELDS if k not in z.files and k not in _OPTIONAL]
                 if missing:
                     raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
-                arrays = {k: z[k] for k in FIELDS}
+                arrays = _fill_optional({k: z[k] for k in FIELDS if k in z.files})
                 meta = {k: z[k].item() if k in z.files else None for k in _META}
         except (OSError, ValueError, EOFError) as exc:
             if isinstance(exc, InputError):
@@ -202,15 +224,16 @@ def _read_ply(path: Path) -> AnalysedCloud:
         raise InputError(f"{path}: not a PLY file")
     pc = o3d.t.io.read_point_cloud(str(path))
     names = set(pc.point)
-    missing = [k for k in FIELDS if k != "xyz" and k not in names]
+    missing = [k for k in FIELDS if k != "xyz" and k not in names and k not in _OPTIONAL]
     if "positions" not in names or missing:
         raise InputError(
             f"{path}: not an analysed cloud, missing field(s) {', '.join(missing or ['x, y, z'])}"
         )
     arrays = {"xyz": pc.point.positions.numpy().astype(np.float64)}
     for k in FIELDS:
-        if k != "xyz":
+        if k != "xyz" and k in names:
             arrays[k] = pc.point[k].numpy().reshape(-1)
+    arrays = _fill_optional(arrays)
     if any(len(a) != len(arrays["xyz"]) for a in arrays.values()):
         raise InputError(f"{path}: truncated PLY (fields of different lengths)")
     meta: dict[str, object] = {}

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["EdgeResult", "detect_edges"]
+__all__ = ["EdgeResult", "detect_edges", "window_rise"]
 
 _GRAD_SCALE = 1000.0  # m/m -> int16 units for cv2.Canny's gradient input
 
@@ -36,7 +36,8 @@ class EdgeResult:
     edge : bool
         Canny edge pixels whose step is at least ``min_step_m``.
     step_m : float32, m
-        Step height at edge pixels, 0 elsewhere.
+        Step height on the upper side of each edge: at an edge pixel in the upper half of its step,
+        or at the pixel of the top sample of an edge pixel in the lower half; 0 elsewhere.
     """
 
     edge: np.ndarray
@@ -112,10 +113,15 @@ def detect_edges(
     edge = np.zeros(a * b, dtype=bool)
     step = np.zeros(a * b, dtype=np.float32)
     if len(cand):
-        s = _step_heights(filled, known, stencil, g0, g1, cand, voxel_m=voxel_m, sample_px=sample_px)
+        s, top_pix, low_side = _step_heights(
+            filled, known, stencil, g0, g1, cand, voxel_m=voxel_m, sample_px=sample_px
+        )
         keep = s >= min_step_m
         edge[cand[keep]] = True
-        step[cand[keep]] = s[keep]
+        # the step belongs to the top of the edge: an edge pixel on its lower side hands it to the
+        # pixel its top sample came from (Canny may keep either side of a sharp step)
+        target = np.where(low_side, top_pix, cand)[keep]
+        np.maximum.at(step, target, s[keep])
     return EdgeResult(edge.reshape(a, b), step.reshape(a, b))
 
 
@@ -130,7 +136,8 @@ def _step_heights(
     voxel_m: float,
     sample_px: int,
 ) -> np.ndarray:
-    """Slope-compensated step height at the flat pixel indices ``cand``; (K,) float32, m."""
+    """Slope-compensated step height at the flat pixel indices ``cand``; (K,) float32, m; the flat
+    pixel of each top sample, and whether the edge pixel lies on the lower half of its step."""
     a, b = filled.shape
     p0, p1 = np.divmod(cand, b)
     u0, u1 = g0.ravel()[cand], g1.ravel()[cand]
@@ -172,4 +179,39 @@ def _step_heights(
     # Each sample minus the height its side's slope explains over its offset: on an even slope both
     # reduce to the edge pixel's height and the step is 0; a step keeps its height.
     step = (top - (tg0 * t0 + tg1 * t1) * voxel_m) - (bottom - (bg0 * b0 + bg1 * b1) * voxel_m)
-    return np.maximum(step, 0.0).astype(np.float32)
+    top_pix = (p0 + t0.astype(np.int64)) * b + (p1 + t1.astype(np.int64))
+    low_side = centre < 0.5 * (top + bottom)
+    return np.maximum(step, 0.0).astype(np.float32), top_pix, low_side
+
+
+def window_rise(height: np.ndarray, *, radius_px: int) -> np.ndarray:
+    """How far each pixel rises above the lowest known pixel within ``radius_px`` (a square).
+
+    The coarse companion of the Canny steps where the image has holes (sparse far rings, the
+    shadow in front of a car at 20 m): Canny needs a known 3 x 3 stencil and finds nothing there,
+    but a pixel far above everything within the square still stands on a step. The caller compares
+    the rise with what the steepest drivable slope explains over the square.
+
+    Parameters
+    ----------
+    height : (A, B) float ndarray, m
+        NaN where unknown.
+    radius_px : int
+        Half-width of the square, pixels (0: the rise is 0).
+
+    Returns
+    -------
+    (A, B) float32 ndarray, m
+        ``height - min(height within the square)``; NaN where the pixel is unknown.
+    """
+    known = np.isfinite(height)
+    if radius_px <= 0 or not known.any():
+        return np.where(known, 0.0, np.nan).astype(np.float32)
+    k = np.ones((2 * radius_px + 1, 2 * radius_px + 1), np.uint8)
+    low = cv2.erode(
+        np.where(known, height, np.inf).astype(np.float32),
+        k,
+        borderType=cv2.BORDER_CONSTANT,
+        borderValue=np.inf,
+    )
+    return np.where(known, height - low, np.nan).astype(np.float32)

@@ -41,6 +41,11 @@ class AnalysisParams:
         layers is a thin slab of clutter that passes for a plane); the layers
         (``floor(slope_radius_m / voxel_m)`` above and below) stay the same, so clutter higher up
         does not join the ground's neighbourhood. The grown radius is at most 32 voxels.
+    slope_radius_far_m : float
+        The last, widest slope disc, m: where neither disc above holds a plane (sparse far rings,
+        a few returns between obstacles) this one is tried, summed over blocks of
+        ``round(slope_radius_far_m / slope_radius_m)`` columns; 0 (or not wider than the grown disc):
+        none. At most 32 voxels.
     min_neighbours : int
         Fewest neighbours (the query included when it is a neighbour candidate) for a PCA slope;
         fewer: no plane at this radius.
@@ -85,6 +90,12 @@ class AnalysisParams:
     edge_min_step_m : float
         Canny edges whose step height (slope-compensated, see ``docs/method.md``) is below this are
         dropped: they are slopes or noise, not steps, m.
+    rise_radius_m : float
+        The coarse step rule (``docs/method.md``, Section 3): a column of the support that rises
+        above the lowest known column within this distance (a square) by more than the vehicle's
+        ``h_max`` plus what its steepest slope (``theta_max_deg``) explains over the square's
+        half-diagonal stands on a step the vehicle cannot climb, even where holes in the image leave
+        Canny nothing to find (sparse far rings), m; 0 turns it off.
     hole_fill_m : float
         Unknown pixels of the max-height image within this distance of known ones are filled by a
         normalised box average, for the gradients only (never as edges, never as step samples), m.
@@ -122,12 +133,42 @@ class AnalysisParams:
     drop_reach_m : float
         How far back from its return a ray is followed (the widest unseen stretch a proof can
         span; under two voxels nothing is traced), m.
+    ray_reach_m : float
+        Ray evidence (beyond the paper, ``perception/_rays.py``): how far back from its return
+        (horizontally) each ray of a scan is followed to find where it passed below measured points
+        (permeable vegetation; objects that have left), m. Needs the scan's ``origin``; 0 turns the
+        ray evidence off (every point is then solid and nothing is cleared).
+    ray_range_m : float
+        Returns farther than this (horizontally) from the sensor are not followed back, m.
+    ray_margin_m : float
+        A ray passes *below* a point only when it is at least this much lower in the point's
+        column (noise, and the ground's own tilt within a column), m.
+    clear_misses : int
+        Scans in a row whose rays pass through a surface point's voxel (or below it, for a point not
+        shown permeable) without hitting it before it is cleared (gone: left out of the analysis
+        until a scan hits it again); 0 never clears.
+    peak_width_m : float
+        The lowest consistent returns (``_ground.py``): a support narrower than this square (a grey
+        opening removes it) standing more than ``edge_min_step_m`` above the surface around it is a
+        tuft of grass or litter: its rise is vegetation, not a step (a rigid class from the camera
+        keeps it solid), m; at most 0.1 m keeps every support.
+    body_margin_m : float
+        Given the scanning vehicle's pose (``update(..., base_pose=...)``), returns within this
+        margin of its body box are its own and dropped, m.
+    blind_fill_m : float
+        Given that pose, the ground the vehicle stands on and its blind zone up to this far beyond
+        its footprint are filled on its contact plane where no real return is (``_footprint.py``),
+        m; 0: the footprint alone.
+    ground_fill_m : float
+        A column whose surface points are all permeable takes the mean support of the columns with
+        a solid point within this distance (a square), m; 0: none (its ground is unknown).
     """
 
     voxel_m: float = 0.1
     change_threshold_m: float = 0.1
     slope_radius_m: float = 0.25
     slope_radius_growth: float = 4.0
+    slope_radius_far_m: float = 2.0
     min_neighbours: int = 5
     min_spread_m: float = 0.03
     plane_aspect_min: float = 0.1
@@ -139,6 +180,7 @@ class AnalysisParams:
     edge_high_m: float = 0.05
     edge_min_step_m: float = 0.03
     hole_fill_m: float = 0.1
+    rise_radius_m: float = 1.0
     support_min_points: int = 3
     support_radius_m: float = 0.1
     support_radius_per_m: float = 0.05
@@ -149,6 +191,14 @@ class AnalysisParams:
     drop_min_m: float = 0.05
     drop_window_m: float = 1.0
     drop_reach_m: float = 4.0
+    ray_reach_m: float = 3.0
+    ray_range_m: float = 30.0
+    ray_margin_m: float = 0.05
+    clear_misses: int = 4
+    ground_fill_m: float = 0.2
+    peak_width_m: float = 0.3
+    body_margin_m: float = 0.1
+    blind_fill_m: float = 1.0
 
     def validate(self) -> AnalysisParams:
         """Check every field; return ``self``.
@@ -170,11 +220,19 @@ class AnalysisParams:
             "min_spread_m",
             "edge_min_step_m",
             "hole_fill_m",
+            "rise_radius_m",
             "overhead_radius_m",
             "support_radius_per_m",
             "support_near_m",
             "drop_range_m",
             "drop_min_m",
+            "ray_reach_m",
+            "ray_range_m",
+            "ray_margin_m",
+            "ground_fill_m",
+            "body_margin_m",
+            "blind_fill_m",
+            "peak_width_m",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
@@ -182,6 +240,11 @@ class AnalysisParams:
             raise ConfigError(
                 "analysis parameter 'slope_radius_growth' must be >= 1 and keep the largest slope radius "
                 f"within 32 voxels ({32 * self.voxel_m:g} m), got {self.slope_radius_growth!r}"
+            )
+        if not 0 <= self.slope_radius_far_m <= 32 * self.voxel_m:
+            raise ConfigError(
+                "analysis parameter 'slope_radius_far_m' must be in [0, 32 voxels] "
+                f"([0, {32 * self.voxel_m:g}] m), got {self.slope_radius_far_m!r}"
             )
         if not 0 <= self.plane_aspect_min <= 1:
             raise ConfigError(
@@ -237,6 +300,25 @@ class AnalysisParams:
                 f"analysis parameter 'drop_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
                 f"got {self.drop_reach_m!r}"
             )
+        if not isinstance(self.clear_misses, int) or self.clear_misses < 0:
+            raise ConfigError(
+                f"analysis parameter 'clear_misses' must be an integer >= 0 (0: never clear), got {self.clear_misses!r}"
+            )
+        if self.ray_reach_m > 100 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'ray_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
+                f"got {self.ray_reach_m!r}"
+            )
+        if self.rise_radius_m > 32 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'rise_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
+                f"got {self.rise_radius_m!r}"
+            )
+        if self.ground_fill_m > 10 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'ground_fill_m' must be <= 10 voxels ({10 * self.voxel_m:g} m), "
+                f"got {self.ground_fill_m!r}"
+            )
         if self.voxel_m < 0.01:
             raise ConfigError(f"analysis parameter 'voxel_m' must be >= 0.01 m, got {self.voxel_m!r}")
         return self
@@ -250,9 +332,12 @@ class AnalysisParams:
 
     @property
     def slope_radii_px(self) -> tuple[float, ...]:
-        """Slope neighbourhood radii in columns (not rounded): the first and, with growth, the grown one."""
+        """Slope neighbourhood radii in columns (not rounded): the first, the grown one (with growth)
+        and the far one (when wider)."""
         r = self.slope_radius_m / self.voxel_m
-        return (r,) if self.slope_radius_growth <= 1 else (r, r * self.slope_radius_growth)
+        radii = (r,) if self.slope_radius_growth <= 1 else (r, r * self.slope_radius_growth)
+        far = self.slope_radius_far_m / self.voxel_m
+        return (*radii, far) if far > radii[-1] else radii
 
     @property
     def slope_reach_px(self) -> int:
@@ -284,6 +369,28 @@ class AnalysisParams:
     def hole_fill_px(self) -> int:
         """Hole filling reach in pixels (0 = no filling)."""
         return round(self.hole_fill_m / self.voxel_m)
+
+    @property
+    def peak_px(self) -> int:
+        """Half-width of the tuft opening's square, pixels (0: none)."""
+        return max(0, round((self.peak_width_m / self.voxel_m - 1) / 2))
+
+    @property
+    def rise_radius_px(self) -> int:
+        """Half-width of the coarse step rule's square, pixels (0: off)."""
+        return round(self.rise_radius_m / self.voxel_m)
+
+    @property
+    def ground_fill_px(self) -> int:
+        """Reach of the ground fill of all-permeable columns, pixels (0: none)."""
+        return round(self.ground_fill_m / self.voxel_m)
+
+    @property
+    def zone_px(self) -> int:
+        """Pixels around a changed column whose analysis can change (``_region.py``): the overhead-only
+        radius, the ground fill, the edge stencil and the widest slope disc, one after the other."""
+        reach = max(self.edge_reach_px + self.slope_reach_px, self.rise_radius_px)
+        return self.overhead_radius_px + self.ground_fill_px + 2 * self.peak_px + reach
 
     @property
     def edge_reach_px(self) -> int:

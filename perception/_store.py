@@ -23,6 +23,8 @@ _INIT = {
     "slope_deg": np.nan,
     "roughness": np.nan,
     "step_m": np.nan,
+    "vegetation_m": np.nan,
+    "ground_m": np.nan,
     "layer": 1,
     "surface": True,
     "gap_m": np.nan,
@@ -30,21 +32,28 @@ _INIT = {
     "updated": False,
     "last_seen": -1,
 }
-# Internal per-row state: the column's max-height and step at the row's last analysis (NaN: never),
-# so that an update can tell which image pixels and steps really changed.
-_EXTRA = {"col_height": np.nan, "col_step": np.nan}
 # Internal per-row state of the robustness stage (``_support.py``): whether some scan confirmed the
 # voxel (set on append), and the most points one scan has put into it.
 _FLAGS = {"confirmed": (np.bool_, False), "max_points": (np.int32, 0)}
 # Internal per-row state of the drop rule (``_drops.py``): the largest fall proven beyond the voxel
 # towards unseen ground (NaN: none; T is 0 where set), and the column key of that unseen column.
 _DROPS = {"drop_m": (np.float32, np.nan), "drop_col": (np.int64, -1)}
+# Internal per-row state of the ray evidence (``_rays.py``): a ray of some scan passed below the
+# voxel's point in its column while a scan hit the voxel (permeable: vegetation, not a solid body);
+# how many scans in a row passed below it without hitting it; and whether that cleared it (gone:
+# left out of the analysis until a scan hits it again).
+_RAYS = {"transparent": (np.bool_, False), "misses": (np.int8, 0), "cleared": (np.bool_, False)}
+# Internal per-row state of the footprint fill (``_footprint.py``): ground the scanning vehicle stood
+# on or could not see around it, not measured (real returns in its column replace it).
+_FILL = {"synthetic": (np.bool_, False)}
+# Every internal per-row array with its dtype and initial value.
+_STATE = {**_FLAGS, **_DROPS, **_RAYS, **_FILL}
 
 
 class VoxelStore:
     """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, class votes, the
-    column state of the last analysis (``col_height``, ``col_step``), the state of the
-    robustness stage (``confirmed``, ``max_points``) and of the drop rule (``drop_m``, ``drop_col``)."""
+    state of the robustness stage (``confirmed``, ``max_points``), of the drop rule (``drop_m``,
+    ``drop_col``) and of the ray evidence (``transparent``, ``misses``, ``cleared``)."""
 
     def __init__(self, capacity: int = 1 << 17) -> None:
         self.n = 0
@@ -54,9 +63,7 @@ class VoxelStore:
         for name, (dtype, _) in FIELDS.items():
             if name != "xyz":
                 setattr(self, name, np.full(capacity, _INIT[name], dtype=dtype))
-        for name, init in _EXTRA.items():
-            setattr(self, name, np.full(capacity, init, dtype=np.float32))
-        for name, (dtype, init) in {**_FLAGS, **_DROPS}.items():
+        for name, (dtype, init) in _STATE.items():
             setattr(self, name, np.full(capacity, init, dtype=dtype))
         self.votes: np.ndarray | None = None  # (capacity, NUM_CLASSES) float32, made on first use
         self._sorted_keys = np.zeros(0, dtype=np.int64)
@@ -70,10 +77,10 @@ class VoxelStore:
             cap *= 2
         if cap == self._cap:
             return
-        for name in ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_EXTRA, *_FLAGS, *_DROPS):
+        inits = {**_INIT, **{k: init for k, (_, init) in _STATE.items()}}
+        for name in self.array_names():
             old = getattr(self, name)
-            flags = {k: init for k, (_, init) in {**_FLAGS, **_DROPS}.items()}
-            init = 0 if name in ("keys", "xyz") else {**_INIT, **_EXTRA, **flags}[name]
+            init = 0 if name in ("keys", "xyz") else inits[name]
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)
@@ -82,6 +89,11 @@ class VoxelStore:
             votes[: self.n] = self.votes[: self.n]
             self.votes = votes
         self._cap = cap
+
+    @staticmethod
+    def array_names() -> tuple[str, ...]:
+        """Names of every per-row array but the class votes (the whole per-voxel state)."""
+        return ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_STATE)
 
     def ensure_votes(self) -> np.ndarray:
         """The class-vote array, (capacity, NUM_CLASSES) float32, made on first use."""

@@ -9,6 +9,7 @@ A vehicle is a TOML file or the name of a built-in preset (``perception/vehicles
     h_max = 0.25          # highest step it can climb, m
     w_theta = 0.5         # weights of slope and step in T; they must sum to 1
     w_h = 0.5
+    vegetation_max_m = 0.6  # tallest permeable vegetation it pushes through, m (default 0.3)
     [ground]              # RUGD class name -> g in [0, 1] (1 bad ground, 0 perfect)
     unknown = 0.0         # g of unlabelled points, and of classes the table does not list
 
@@ -55,6 +56,10 @@ class Vehicle:
     w_theta: float  # weight of the slope term of Eq. 2
     w_h: float  # weight of the step term of Eq. 2
     ground: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({"unknown": 0.0}))
+    # permeable vegetation (beyond the paper, docs/method.md): the tallest the vehicle pushes through,
+    # and how much T it costs at that height (T x (1 - w_vegetation v / vegetation_max_m))
+    vegetation_max_m: float = 0.3  # m; taller permeable vegetation is lethal
+    w_vegetation: float = 0.5  # T falls by this share at vegetation_max_m
     # footprint
     length: float = 1.0  # m
     width: float = 0.8  # m
@@ -177,13 +182,14 @@ def vehicle_from_mapping(data: Mapping[str, Any], *, source: str = "vehicle") ->
     for key in ("height_min", "height_max", "h_max", "length", "width", "v_max", "a_max", "j_max"):
         if key in kw:
             need(kw[key] > 0, key, "must be > 0")
-    for key in ("ground_clearance", "min_turning_radius", "a_lat_max", "v_creep"):
+    for key in ("ground_clearance", "min_turning_radius", "a_lat_max", "v_creep", "vegetation_max_m"):
         if key in kw:
             need(kw[key] >= 0, key, "must be >= 0")
     need(kw["height_min"] <= kw["height_max"], "height_min", f"must be <= height_max ({kw['height_max']})")
     need(0 < kw["theta_max_deg"] < 90, "theta_max_deg", "must be in (0, 90) degrees")
-    for key in ("w_theta", "w_h"):
-        need(0 <= kw[key] <= 1, key, "must be in [0, 1]")
+    for key in ("w_theta", "w_h", "w_vegetation"):
+        if key in kw:
+            need(0 <= kw[key] <= 1, key, "must be in [0, 1]")
     need(
         abs(kw["w_theta"] + kw["w_h"] - 1.0) < 1e-6,
         "w_h",

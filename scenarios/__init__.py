@@ -13,6 +13,14 @@
 from ._console import print_run_summary
 from ._eval import EvalReport, VehicleEval, evaluate, print_report
 from ._expect import Check, check_expectations
+from ._labelled import (
+    KITTI_GROUND,
+    KITTI_OBSTACLE,
+    LabelledScores,
+    read_semantickitti,
+    read_semantickitti_poses,
+    score_labelled_grid,
+)
 from ._regress import TOLERANCES, RegressionReport, Tolerance, compare_reports, regress
 from ._run import LABEL_SOURCES, RunParams, RunResult, run_scenario, simulate_frames
 from ._safety import PathSafety, path_safety
@@ -44,6 +52,8 @@ from .sim import (
 
 __all__ = [
     "BACKENDS",
+    "KITTI_GROUND",
+    "KITTI_OBSTACLE",
     "LABEL_SOURCES",
     "LIDAR_PRESETS",
     "TOLERANCES",
@@ -51,6 +61,7 @@ __all__ = [
     "Check",
     "EvalReport",
     "Frame",
+    "LabelledScores",
     "LidarSpec",
     "PathSafety",
     "RegressionReport",
@@ -81,6 +92,8 @@ __all__ = [
     "print_report",
     "print_run_summary",
     "random_world",
+    "read_semantickitti",
+    "read_semantickitti_poses",
     "regress",
     "render_training_views",
     "render_view",
@@ -88,6 +101,7 @@ __all__ = [
     "run_study",
     "scenario_names",
     "score_grids",
+    "score_labelled_grid",
     "score_maps",
     "simulate",
     "simulate_frames",

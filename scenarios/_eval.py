@@ -146,6 +146,8 @@ def _eval_vehicle(
                 fr.scan.points,
                 class_ids=fr.scan.labels if classes == "truth" else None,
                 origin=fr.scan.origin,
+                base_pose=fr.world_from_base,
+                footprint_m=sc.passes[fr.pass_index].trajectory.footprint_m,
             )
             ms += (time.perf_counter() - t0) * 1e3
             points += len(fr.scan)

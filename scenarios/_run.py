@@ -342,7 +342,10 @@ def _run(
         t_sim += time.perf_counter() - t
         t = time.perf_counter()
         analyser.update(
-            fr.scan.points, class_ids=fr.scan.labels if p.labels == "truth" else None, origin=fr.scan.origin
+            fr.scan.points,
+            class_ids=fr.scan.labels if p.labels == "truth" else None,
+            origin=fr.scan.origin,
+            base_pose=fr.world_from_base,
         )
         if segmenter is not None:
             if not fr.images and sc.rig.cameras and frames is not None and i == 0:

@@ -73,6 +73,10 @@ class Frame:
         Camera images matched to the scan (possibly none).
     source : str
         File or ``bag:topic``.
+    T_world_from_base : (4, 4) float64 ndarray or None
+        Pose of the scanning vehicle's ground-contact frame (``base_footprint``: z = 0 on the
+        ground) at ``stamp_ns``, where the extrinsics know it; the analysis then drops the
+        vehicle's own returns and fills the ground it stands on (``perception/_footprint.py``).
     """
 
     index: int
@@ -84,6 +88,7 @@ class Frame:
     fields: Mapping[str, np.ndarray] = field(default_factory=dict)
     images: tuple[CameraImage, ...] = ()
     source: str = ""
+    T_world_from_base: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fields", MappingProxyType(dict(self.fields)))

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--pose-tolerance", type=float, default=0.1, metavar="S", help="stamp slack beyond the poses, s (0.1)")
     add("--pose-max-gap", type=float, metavar="S", help="largest gap between two poses, s (5; bags 1)")
     add("--world-frame", metavar="F", help="the poses' frame; without poses, the extrinsics' frame to put scans in")
+    add("--base-frame", default="base_footprint", metavar="F",
+        help="the vehicle's ground-contact frame in the extrinsics: its own returns are dropped and the "
+             "ground it stands on filled (base_footprint; 'none': neither)")
     add = parser.add_argument_group("ROS bag (instead of CLOUD files)").add_argument
     add("--bag", metavar="BAG", help="ROS 1 .bag, ROS 2 folder, .db3 or .mcap")
     add("--cloud-topic", metavar="T", help="sensor_msgs/PointCloud2 topic")
@@ -74,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         cloud = analyse_files(args.clouds, args.vehicle, args.out, images=args.image, cameras=args.camera,
                               camera_frames=args.camera_frame, lidar_frame=args.lidar_frame, poses=args.poses,
+                              base_frame=None if args.base_frame.lower() == "none" else args.base_frame,
                               stamps_ns=[parse_stamp(s) for s in args.stamp] or None, **common)  # fmt: skip
     print(_summary(args.out, cloud, reports))
     return 0

@@ -1,0 +1,290 @@
+"""Real terrain (issue 12): the analysis on real outdoor scans, scored where there is truth.
+
+Run: ``python bench/real_terrain.py [--vehicles rover tall] [--out build/real_terrain]
+[--figures docs/figures --tag after] [--json FILE] [--only kitti|monoforce]``.
+
+1. **SemanticKITTI** (``../shared/data/semantickitti``: per-point labels): ``spvnas_000000`` and the
+   three ``seq00`` frames, each alone in its lidar frame, and the three ``seq00`` frames fused with
+   their poses. Each is analysed (``TraversabilityAnalyser.update(points, origin=...)``), rasterised
+   at 0.2 m (``build_costmap``, the defaults) and scored within 25 m by
+   ``scenarios.score_labelled_grid``: ground-only cells lethal by T or height gap and unknown,
+   obstacle cells (trunk, pole, fence, building, car, person points 0.25 m to height_max above the
+   labelled ground) lethal after inflation.
+2. **monoforce** (``../shared/data/monoforce``): every scan in its robot's ``base_footprint`` (the
+   lidar extrinsic of its calibration; geometry only), through the CLI as a user runs it:
+   ``trav analyse``, ``trav costmap`` and ``trav plan --start 0,0,0 --goal 6,0`` with the defaults.
+   Reported: whether the plan succeeds, the free area connected to the robot's cell (non-lethal
+   known cells, 4-connected, m^2), and the shares of the ground within 3 m / 3-6 m with T > 0.
+
+``--figures DIR --tag TAG`` draws ``DIR/real_terrain_<scan>_<TAG>.png`` (T top-down and the cost grid
+with the plan), so a change can be shown before and after. The load average is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+# Run as a script, this file's folder comes first on sys.path and its name would hide the package.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import numpy as np  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+KITTI = DATA / "semantickitti"
+MONOFORCE = DATA / "monoforce"
+ROBOTS = ("marv", "tradr", "tradr_2022", "husky", "husky_oru")
+#: Goal 6 m ahead on ground each scan's lidar sees, base_footprint frame, m (docs/real-data.md says why).
+GOALS = {"marv": (6.0, 2.0), "tradr": (6.0, 0.0), "tradr_2022": (6.0, 0.0), "husky": (6.0, 0.0), "husky_oru": (6.0, 0.0)}
+
+
+@dataclass(frozen=True)
+class KittiCase:
+    """One scored SemanticKITTI input: its frames (each (scan, labels, pose))."""
+
+    name: str
+    frames: tuple[tuple[Path, Path, np.ndarray], ...]
+
+
+def kitti_cases() -> list[KittiCase]:
+    """spvnas_000000, the three seq00 frames alone, and seq00 fused."""
+    from scenarios import read_semantickitti_poses
+
+    cases = [KittiCase("spvnas_000000", ((KITTI / "spvnas_000000" / "000000.bin",
+                                          KITTI / "spvnas_000000" / "000000.label", np.eye(4)),))]  # fmt: skip
+    seq = KITTI / "seq00"
+    poses = read_semantickitti_poses(seq)
+    frames = tuple(
+        (seq / "velodyne" / f"{i:06d}.bin", seq / "labels" / f"{i:06d}.label", poses[i]) for i in range(3)
+    )
+    cases += [KittiCase(f"seq00_{i:06d}", ((f[0], f[1], np.eye(4)),)) for i, f in enumerate(frames)]
+    cases.append(KittiCase("seq00_fused", frames))
+    return cases
+
+
+def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
+    """Analyse, rasterise and score one case for one vehicle."""
+    from costmap import build_costmap
+    from perception import TraversabilityAnalyser, load_vehicle
+    from scenarios import read_semantickitti, score_labelled_grid
+
+    veh = load_vehicle(vehicle)
+    ana = TraversabilityAnalyser(veh, params)
+    all_pts, all_sem, ms = [], [], []
+    for scan, labels, pose in case.frames:
+        pts, sem = read_semantickitti(scan, labels)
+        world = pts @ pose[:3, :3].T + pose[:3, 3]
+        t0 = time.perf_counter()
+        ana.update(world, origin=pose[:3, 3])
+        ms.append((time.perf_counter() - t0) * 1e3)
+        all_pts.append(world)
+        all_sem.append(sem)
+    t0 = time.perf_counter()
+    grid = build_costmap(ana.cloud, veh)
+    grid_ms = (time.perf_counter() - t0) * 1e3
+    last = case.frames[-1][2][:2, 3]
+    scores = score_labelled_grid(
+        grid, np.concatenate(all_pts), np.concatenate(all_sem), height_max=veh.height_max, sensor_xy=last
+    )
+    return {"case": case.name, "vehicle": vehicle, **scores.as_dict(), "analysis_ms": ms, "grid_ms": grid_ms,
+            "_grid": grid, "_cloud": ana.cloud}  # fmt: skip
+
+
+def _trav(args: list[str]) -> tuple[int, str]:
+    """``trav ARGS`` in this process; (exit code, stderr + stdout)."""
+    from scenarios.cli import main as trav
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = trav(args)
+        except SystemExit as exc:  # argparse
+            code = int(exc.code or 0)
+    return int(code or 0), (err.getvalue() + out.getvalue()).strip()
+
+
+def free_area_m2(grid, start_xy=(0.0, 0.0)) -> float:
+    """Area of the non-lethal known cells 4-connected to the cell of ``start_xy``, m^2."""
+    from scipy import ndimage
+
+    free = np.isfinite(grid.cost)
+    lab, _ = ndimage.label(free)
+    r, c, inside = grid.world_to_index(np.asarray([start_xy], dtype=np.float64))
+    if not inside[0] or lab[r[0], c[0]] == 0:
+        return 0.0
+    return float(np.count_nonzero(lab == lab[r[0], c[0]]) * grid.resolution_m**2)
+
+
+def ground_shares(cloud) -> dict[str, float]:
+    """Shares T > 0 / T = 0 / unknown of the lowest surface voxel of each column, by range band."""
+    surf = cloud.surface
+    xyz = cloud.xyz[surf]
+    t = cloud.traversability[surf]
+    col = np.floor(xyz[:, :2] / cloud.voxel_m).astype(np.int64)
+    key = col[:, 0] * 1_000_003 + col[:, 1]
+    order = np.lexsort((xyz[:, 2], key))
+    first = order[np.r_[True, key[order][1:] != key[order][:-1]]]
+    rng = np.hypot(xyz[first, 0], xyz[first, 1])
+    out = {}
+    for lo, hi in ((0.0, 3.0), (3.0, 6.0), (6.0, 12.0)):
+        m = (rng >= lo) & (rng < hi)
+        n = max(1, int(m.sum()))
+        tt = t[first][m]
+        out[f"ground_{lo:g}_{hi:g}_traversable"] = float(np.count_nonzero(tt > 0) / n)
+        out[f"ground_{lo:g}_{hi:g}_lethal"] = float(np.count_nonzero(tt == 0) / n)
+    return out
+
+
+def run_monoforce(robot: str, vehicle: str, out: Path, goal: tuple[float, float] = (6.0, 0.0)) -> dict:
+    """The CLI on one monoforce scan in base_footprint: analyse, costmap, plan."""
+    from costmap import load_grid
+    from perception import load_analysed
+
+    root = MONOFORCE / robot
+    d = out / robot
+    d.mkdir(parents=True, exist_ok=True)
+    cloud_file = sorted((root / "clouds").glob("*.npz"))[0]
+    t0 = time.perf_counter()
+    code, msg = _trav(["analyse", str(cloud_file), "--extrinsics", str(root / "calibration" / "transformations.yaml"),
+                       "--world-frame", "base_footprint", "--vehicle", vehicle, "-o", str(d / "analysed.npz")])  # fmt: skip
+    analyse_s = time.perf_counter() - t0
+    if code:
+        return {"robot": robot, "vehicle": vehicle, "error": msg}
+    code, msg = _trav(["costmap", str(d / "analysed.npz"), "--vehicle", vehicle, "-o", str(d / "grid.npz")])
+    if code:
+        return {"robot": robot, "vehicle": vehicle, "error": msg}
+    t0 = time.perf_counter()
+    plan_code, plan_msg = _trav(["plan", str(d / "grid.npz"), "--vehicle", vehicle, "--start", "0,0,0",
+                                 "--goal", f"{goal[0]:g},{goal[1]:g}", "-o", str(d / "plan.json")])  # fmt: skip
+    plan_s = time.perf_counter() - t0
+    grid = load_grid(d / "grid.npz")
+    cloud = load_analysed(d / "analysed.npz")
+    row = {"robot": robot, "vehicle": vehicle, "plan_ok": plan_code == 0, "plan_message": plan_msg.splitlines()[-1:],
+           "free_area_m2": free_area_m2(grid), "analyse_s": analyse_s, "plan_s": plan_s, **ground_shares(cloud)}  # fmt: skip
+    if plan_code == 0:
+        plan = json.loads((d / "plan.json").read_text())
+        row["path_length_m"] = plan.get("length_m")
+    row["_grid"], row["_cloud"] = grid, cloud
+    row["_plan"] = json.loads((d / "plan.json").read_text()) if plan_code == 0 else None
+    return row
+
+
+def draw(row: dict, path: Path, title: str, view_m: float) -> None:
+    """T top-down and the cost grid (with the plan if any)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cloud, grid = row["_cloud"], row["_grid"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6), constrained_layout=True)
+    surf = cloud.surface
+    xyz, t = cloud.xyz, cloud.traversability
+    ax = axes[0]
+    ax.scatter(xyz[~surf, 0], xyz[~surf, 1], s=0.3, c="0.85", label="overhead / held back")
+    unk = surf & np.isnan(t)
+    ax.scatter(xyz[unk, 0], xyz[unk, 1], s=0.5, c="0.55", label="unknown")
+    ok = surf & np.isfinite(t)
+    order = np.argsort(xyz[ok, 2])
+    sc = ax.scatter(
+        xyz[ok, 0][order], xyz[ok, 1][order], s=0.6, c=t[ok][order], cmap="RdYlGn", vmin=0, vmax=1
+    )
+    fig.colorbar(sc, ax=ax, label="T")
+    ax.set_title(f"{title}: T per point")
+    cost = np.asarray(grid.cost, dtype=np.float64)
+    img = np.where(np.isposinf(cost), -1.0, np.log10(np.where(np.isfinite(cost), cost, np.nan)))
+    x0, x1, y0, y1 = grid.extent_m
+    ax = axes[1]
+    shown = np.ma.masked_invalid(img)
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_under("black")
+    cmap.set_bad("0.8")
+    im = ax.imshow(shown, origin="lower", extent=(x0, x1, y0, y1), cmap=cmap, vmin=0, vmax=1.2,
+                   interpolation="nearest")  # fmt: skip
+    fig.colorbar(im, ax=ax, label="log10 cost per m (black lethal, grey unknown)")
+    plan = row.get("_plan")
+    if plan and plan.get("poses"):
+        p = np.asarray(plan["poses"], dtype=np.float64)
+        ax.plot(p[:, 0], p[:, 1], "m-", lw=2, label="plan")
+    ax.set_title(f"{title}: cost grid" + ("" if plan else " (no plan)"))
+    for ax in axes:
+        ax.plot(0, 0, "mo", ms=6)
+        ax.set_xlim(-view_m, view_m)
+        ax.set_ylim(-view_m, view_m)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x, m")
+        ax.set_ylabel("y, m")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--vehicles", nargs="+", default=["rover", "tall"])
+    ap.add_argument("--out", type=Path, default=Path("build/real_terrain"))
+    ap.add_argument("--only", choices=("kitti", "monoforce"))
+    ap.add_argument("--figures", type=Path, help="draw figures into this folder")
+    ap.add_argument("--tag", default="after", help="figure name suffix (before / after)")
+    ap.add_argument("--json", type=Path, help="write every row as JSON")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an AnalysisParams field for the SemanticKITTI runs (repeatable)")  # fmt: skip
+    a = ap.parse_args(argv)
+    from dataclasses import fields
+
+    from perception import AnalysisParams
+
+    kinds = {f.name: type(f.default) for f in fields(AnalysisParams)}
+    params = AnalysisParams(**{k: kinds[k](v) for k, v in (s.split("=", 1) for s in a.set)}).validate()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    rows: list[dict] = []
+    if a.only != "monoforce":
+        print(
+            "\nSemanticKITTI, 0.2 m cells within 25 m (ground: lethal by T/gap, unknown; obstacles: lethal inflated)"
+        )
+        print(
+            f"{'case':15s} {'vehicle':8s} {'ground':>7s} {'lethal':>7s} {'unknown':>8s} {'obst.':>6s} {'lethal':>7s} {'ms':>6s}"
+        )
+        for case in kitti_cases():
+            for v in a.vehicles:
+                r = run_kitti(case, v, params)
+                rows.append(r)
+                print(f"{r['case']:15s} {v:8s} {r['ground_cells']:7d} {r['ground_lethal']:7.1%} {r['ground_unknown']:8.1%} "
+                      f"{r['obstacle_cells']:6d} {r['obstacle_lethal']:7.1%} {np.median(r['analysis_ms']):6.0f}")  # fmt: skip
+                if a.figures and v == a.vehicles[0] and case.name in ("spvnas_000000", "seq00_fused"):
+                    draw(r, a.figures / f"real_terrain_{case.name}_{a.tag}.png", f"{case.name} / {v}", 25.0)
+    if a.only != "kitti":
+        print(
+            "\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal 6,0"
+        )
+        print(
+            f"{'robot':11s} {'vehicle':8s} {'plan':5s} {'free m2':>8s} {'T>0 0-3':>8s} {'3-6':>5s} {'6-12':>5s}  message"
+        )
+        for robot in ROBOTS:
+            r = run_monoforce(robot, a.vehicles[0], a.out, GOALS[robot])
+            rows.append(r)
+            if "error" in r:
+                print(f"{robot:11s} error: {r['error']}")
+                continue
+            print(f"{robot:11s} {r['vehicle']:8s} {'ok' if r['plan_ok'] else 'FAIL':5s} {r['free_area_m2']:8.1f} "
+                  f"{r['ground_0_3_traversable']:8.0%} {r['ground_3_6_traversable']:5.0%} {r['ground_6_12_traversable']:5.0%}  "
+                  f"{' '.join(r['plan_message'])[:90]}")  # fmt: skip
+            if a.figures:
+                draw(r, a.figures / f"real_terrain_{robot}_{a.tag}.png", f"{robot} / {r['vehicle']}", 10.0)
+    print(f"\nload average {os.getloadavg()[0]:.1f}")
+    if a.json:
+        clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(clean, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
