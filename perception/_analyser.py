@@ -421,8 +421,10 @@ class TraversabilityAnalyser:
         return rows
 
     def _fill_ground(self, base: np.ndarray, fp: tuple[float, float], scan_index: int) -> np.ndarray:
-        """The ground under the scanning vehicle and its blind zone, where no real return is: synthetic
-        voxels (``_footprint.py``). Returns the rows added or moved (sorted)."""
+        """The ground under the scanning vehicle, and on the first scan its blind zone, where no real
+        return is: synthetic voxels (``_footprint.py``). Later scans fill the footprint alone: by then
+        the ground around the vehicle was seen from farther away, and a ditch the vehicle drives up
+        to must not be filled. Returns the rows added or moved (sorted)."""
         s, p = self._store, self.params
         v = p.voxel_m
         reach = 0.5 * np.hypot(*fp) + p.blind_fill_m + 1.0  # the footprint's ring of real returns too
@@ -437,7 +439,7 @@ class TraversabilityAnalyser:
             base,
             length_m=fp[0],
             width_m=fp[1],
-            fill_m=p.blind_fill_m,
+            fill_m=p.blind_fill_m if scan_index == 0 else 0.0,
             voxel_m=v,
             real_ij=np.stack([ri[first], rj[first]], axis=1),
             real_z=s.xyz[rows[first], 2],

@@ -156,9 +156,9 @@ class AnalysisParams:
         Given the scanning vehicle's pose (``update(..., base_pose=...)``), returns within this
         margin of its body box are its own and dropped, m.
     blind_fill_m : float
-        Given that pose, the ground the vehicle stands on and its blind zone up to this far beyond
-        its footprint are filled on its contact plane where no real return is (``_footprint.py``),
-        m; 0: the footprint alone.
+        Given that pose, the ground the vehicle stands on is filled where no real return is, and on
+        the analyser's first scan also its blind zone up to this far beyond its footprint
+        (``_footprint.py``), m; 0: the footprint alone.
     ground_fill_m : float
         A column whose surface points are all permeable takes the mean support of the columns with
         a solid point within this distance (a square), m; 0: none (its ground is unknown).
