@@ -460,8 +460,8 @@ class TraversabilityAnalyser:
     def _rays(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
-        Hit and passed below: transparent (permeable). Passed through its voxel below the point, or
-        below it anywhere while it is not transparent, and not hit: a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
+        Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point) or
+        through its voxel below it (a transparent one): a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
         the analysis, ``layer`` 0).
         Returns the sorted rows whose evidence changed what the analysis reads (their columns are
         re-analysed).
@@ -491,7 +491,11 @@ class TraversabilityAnalyser:
         hit[fu.index] = True
         seen = rows[under & hit[rows]]
         newly = seen[~s.transparent[seen]]
-        missed = rows[~hit[rows] & (through | under & ~s.transparent[rows])]
+        # a solid point is gone when a ray passes below it (nothing stands under it any more); a
+        # permeable one (rays passed below it while it stood) only when a ray passes through its own
+        # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
+        transparent = s.transparent[rows]
+        missed = rows[~hit[rows] & np.where(transparent, through, under)]
         s.transparent[newly] = True
         cleared = _EMPTY
         if p.clear_misses > 0 and len(missed):

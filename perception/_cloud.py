@@ -58,6 +58,11 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
 }
 
 
+# Fields newer than the first file format: optional in the constructor, and files written before
+# them read as NaN (not assessed).
+_OPTIONAL = ("vegetation_m", "ground_m")
+
+
 @dataclass(frozen=True)
 class AnalysedCloud:
     """A snapshot of the analysed cloud. Arrays are (N,) unless noted; see :data:`FIELDS`.
@@ -77,20 +82,25 @@ class AnalysedCloud:
     slope_deg: np.ndarray
     roughness: np.ndarray
     step_m: np.ndarray
-    vegetation_m: np.ndarray
-    ground_m: np.ndarray
     layer: np.ndarray
     surface: np.ndarray
     gap_m: np.ndarray
     class_id: np.ndarray
     updated: np.ndarray
     last_seen: np.ndarray
+    vegetation_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
+    ground_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
     voxel_m: float = 0.1
     vehicle: str = ""
     frame_id: str = "world"
 
     def __post_init__(self) -> None:
         n = None
+        for name in _OPTIONAL:
+            if getattr(self, name) is None:
+                object.__setattr__(
+                    self, name, np.full(len(np.asarray(self.xyz).reshape(-1, 3)), np.nan, np.float32)
+                )
         for name, (dtype, _) in FIELDS.items():
             arr = np.asarray(getattr(self, name))
             if arr.dtype != dtype:
@@ -131,8 +141,6 @@ class AnalysedCloud:
 
 
 _META = [f.name for f in fields(AnalysedCloud) if f.name not in FIELDS]
-# Fields newer than the first file format: files written before them read as NaN (not assessed).
-_OPTIONAL = ("vegetation_m", "ground_m")
 
 
 def _fill_optional(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -109,8 +109,9 @@ def support_surface(
     support : (A, B) float32 ndarray, m
         Height of the supporting surface; NaN where no surface point, or no support within reach.
     vegetation : (A, B) float32 ndarray, m
-        ``top - support`` (>= 0): the permeable vegetation standing on the support; NaN where the
-        support is unknown.
+        ``top - support`` (>= 0): the permeable vegetation standing on the support; where it is more
+        than ``peak_min_m``, the highest vegetated top of the 3 x 3 columns around less the
+        support (a thicket's face is no lower than its top); NaN where the support is unknown.
     """
     support = solid_top.astype(np.float32, copy=True)
     missing = np.isfinite(top) & ~np.isfinite(solid_top)
@@ -148,4 +149,16 @@ def support_surface(
         support[peak] = opened[peak]
     with np.errstate(invalid="ignore"):
         vegetation = np.maximum(top - support, 0.0).astype(np.float32)
+        # a column of vegetation is as tall as the vegetation beside it: the face of a thicket is seen
+        # lower than its top (the top behind it, in the next column, occludes it)
+        vegetated = vegetation > peak_min_m
+        canopy = cv2.dilate(
+            np.where(vegetated, top, -np.inf).astype(np.float32),
+            np.ones((3, 3), np.uint8),
+            borderType=cv2.BORDER_CONSTANT,
+            borderValue=-np.inf,
+        )
+        vegetation = np.where(vegetated, np.maximum(vegetation, canopy - support), vegetation).astype(
+            np.float32
+        )
     return support, vegetation

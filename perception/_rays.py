@@ -12,9 +12,10 @@ column between the ground and the ceiling, or the ray would have ended on it. Tw
   (grass, leaves, a twig, the foliage of a low plant): it does not support the vehicle, and the
   supporting ground of the column lies below it (``_ground.py``). A rock, a kerb, a trunk or a
   wall is never passed below: the ray would have hit it.
-- **What leaves.** A surface point that a scan's ray passes *through* (its voxel, lower than the
-  point: a ray grazing above a surface passes its voxel too), or below anywhere while the point is
-  not transparent, *without hitting it* has a miss; after ``clear_misses`` scans in a row with
+- **What leaves.** A solid surface point that a scan's ray passes below, or a transparent one that
+  a ray passes *through* (its own voxel, lower than the point), *without hitting it* has a miss (a
+  solid face's voxel is crossed in front of the face by rays that miss it, so that is no evidence
+  for a solid point); after ``clear_misses`` scans in a row with
   a miss and no hit it is cleared: an object that stood on the ground there is gone (a box carried
   off, a person who walked past; its lower voxels go first, then the upper ones, now floating).
   Overhead points (the underside of a canopy, branches) are never cleared by rays passing below
@@ -34,15 +35,16 @@ import numpy as np
 
 from ._fusion import unpack_keys
 
-__all__ = ["LAYERS", "RayCeiling", "ray_ceiling"]
+__all__ = ["MAX_WINDOW_PX", "RayCeiling", "ray_ceiling"]
 
-#: Voxel layers around the sensor's height whose lowest ray is kept per column.
-LAYERS = 64
+#: Largest half-width of the traced window, columns: returns farther from the sensor (horizontally)
+#: are not traced (1024 columns: 102 m at 0.1 m voxels), so a tiny voxel cannot ask for a huge image.
+MAX_WINDOW_PX = 1024
 
 
 @dataclass(frozen=True)
 class RayCeiling:
-    """The lowest ray height of one scan over each column of a window.
+    """Where the rays of one scan passed, over the columns of a window.
 
     Attributes
     ----------
@@ -51,50 +53,75 @@ class RayCeiling:
     ceiling : (A, B) float32 ndarray, m
         Lowest height at which a ray of the scan passed over the column on its way to a return in
         another column; +inf where none did.
-    k0 : int
-        Voxel layer of the first of ``layer_low``'s layers.
-    layer_low : (A, B, LAYERS) uint8 ndarray
-        The lowest ray in each voxel of the column, as ``255 * (z - bottom) / voxel_m`` of its
-        layer (255: no ray), for the ``LAYERS`` layers from ``k0`` (the sensor's height -3.2 m to
-        +3.2 m at 0.1 m voxels).
+    sample_pix : (S,) int64 ndarray
+        Flat pixel of every ray sample (one per column a ray crossed, one voxel edge apart).
+    sample_z : (S,) float32 ndarray, m
+        The ray's height there.
     voxel_m : float
     """
 
     i0: int
     j0: int
     ceiling: np.ndarray
-    k0: int = 0
-    layer_low: np.ndarray | None = None
+    sample_pix: np.ndarray
+    sample_z: np.ndarray
     voxel_m: float = 0.1
 
     @classmethod
     def none(cls) -> RayCeiling:
         """No evidence (no origin, no traceable return)."""
         return cls(
-            0, 0, np.full((0, 0), np.inf, dtype=np.float32), 0, np.zeros((0, 0, LAYERS), dtype=np.uint8)
+            0, 0, np.full((0, 0), np.inf, dtype=np.float32), np.zeros(0, np.int64), np.zeros(0, np.float32)
         )
 
-    def below_in_voxel(self, i: np.ndarray, j: np.ndarray, z: np.ndarray, margin_m: float) -> np.ndarray:
-        """Whether a ray passed through the voxel of point (i, j, z) at least ``margin_m`` below z;
-        (N,) -> (N,) bool."""
-        a, b = self.ceiling.shape
-        v = self.voxel_m
-        k = np.floor(np.asarray(z) / v).astype(np.int64)
-        ii, jj, kk = np.asarray(i) - self.i0, np.asarray(j) - self.j0, k - self.k0
-        inside = (ii >= 0) & (ii < a) & (jj >= 0) & (jj < b) & (kk >= 0) & (kk < LAYERS)
-        out = np.zeros(len(ii), dtype=bool)
-        low = self.layer_low[ii[inside], jj[inside], kk[inside]]
-        limit = np.floor(255.0 * ((z[inside] - margin_m) / v - k[inside]))
-        out[inside] = (low < 255) & (low < limit)
-        return out
-
-    def at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """Ceiling of world columns (i, j); +inf outside the window. (N,) int -> (N,) float32."""
+    def _pix(self, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b = self.ceiling.shape
         ii, jj = np.asarray(i) - self.i0, np.asarray(j) - self.j0
         inside = (ii >= 0) & (ii < a) & (jj >= 0) & (jj < b)
-        out = np.full(len(ii), np.inf, dtype=np.float32)
-        out[inside] = self.ceiling[ii[inside], jj[inside]]
+        return np.where(inside, ii * b + jj, 0), inside
+
+    def at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """Ceiling of world columns (i, j); +inf outside the window. (N,) int -> (N,) float32."""
+        flat, inside = self._pix(i, j)
+        return np.where(inside, self.ceiling.ravel()[flat], np.inf).astype(np.float32)
+
+    def below_in_voxel(self, i: np.ndarray, j: np.ndarray, z: np.ndarray, margin_m: float) -> np.ndarray:
+        """Whether a ray passed through the voxel of each point (i, j, z) at least ``margin_m`` below
+        the point; (N,) -> (N,) bool.
+
+        The points' voxels are laid out in a slot table (per column one slot per layer between its
+        lowest and highest point) and every ray sample in one of them lowers that slot's minimum:
+        memory grows with the points asked about, not with the window.
+        """
+        n = len(z)
+        out = np.zeros(n, dtype=bool)
+        if n == 0 or len(self.sample_z) == 0:
+            return out
+        v = self.voxel_m
+        flat, inside = self._pix(i, j)
+        k = np.floor(np.asarray(z) / v).astype(np.int64)
+        q = np.flatnonzero(inside)
+        if len(q) == 0:
+            return out
+        a, b = self.ceiling.shape
+        col_id = np.full(a * b, -1, dtype=np.int64)
+        ucols, cinv = np.unique(flat[q], return_inverse=True)
+        col_id[ucols] = np.arange(len(ucols))
+        kmin = np.full(len(ucols), np.iinfo(np.int64).max)
+        kmax = np.full(len(ucols), np.iinfo(np.int64).min)
+        np.minimum.at(kmin, cinv, k[q])
+        np.maximum.at(kmax, cinv, k[q])
+        span = kmax - kmin + 1
+        base = np.concatenate([[0], np.cumsum(span)[:-1]])
+        low = np.full(int(span.sum()), np.inf, dtype=np.float32)
+        sc = col_id[self.sample_pix]
+        has = sc >= 0
+        sc, sz = sc[has], self.sample_z[has]
+        sk = np.floor(sz / np.float32(v)).astype(np.int64)
+        ok = (sk >= kmin[sc]) & (sk <= kmax[sc])
+        np.minimum.at(low, base[sc[ok]] + sk[ok] - kmin[sc[ok]], sz[ok])
+        slot = base[cinv] + k[q] - kmin[cinv]
+        out[q] = low[slot] < np.asarray(z)[q] - margin_m
         return out
 
 
@@ -132,7 +159,7 @@ def ray_ceiling(
         return RayCeiling.none()
     d = means - origin
     dh = np.hypot(d[:, 0], d[:, 1])
-    take = (dh >= 2 * voxel_m) & (dh <= range_m)
+    take = (dh >= 2 * voxel_m) & (dh <= min(range_m, MAX_WINDOW_PX * voxel_m))
     if not take.any():
         return RayCeiling.none()
     d, dh, keys, p = d[take], dh[take], keys[take], means[take]
@@ -156,12 +183,4 @@ def ray_ceiling(
     flat = (ci - i0) * b + (cj - j0)
     ceiling = np.full(a * b, np.inf, dtype=np.float32)
     np.minimum.at(ceiling, flat, z)
-    k0 = int(np.floor(origin[2] / voxel_m)) - LAYERS // 2
-    zv = z / np.float32(voxel_m)
-    k = np.floor(zv).astype(np.int64)
-    layer = k - k0
-    keep = (layer >= 0) & (layer < LAYERS)
-    frac = np.minimum(np.floor(255.0 * (zv - k)), 254).astype(np.uint8)
-    low = np.full(a * b * LAYERS, 255, dtype=np.uint8)
-    np.minimum.at(low, flat[keep] * LAYERS + layer[keep], frac[keep])
-    return RayCeiling(i0, j0, ceiling.reshape(a, b), k0, low.reshape(a, b, LAYERS), voxel_m)
+    return RayCeiling(i0, j0, ceiling.reshape(a, b), flat, z, voxel_m)
