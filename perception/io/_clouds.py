@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
+from .._limits import MAX_ARRAY_BYTES, MAX_POINTS, check_count
 from ._las import read_las_fields
+from ._npy import read_npy, read_npz
 from ._plypcd import read_pcd_fields, read_ply_fields
-from ._points import _one_line, xyz_from_columns
+from ._points import xyz_from_columns
 
 __all__ = ["CLOUD_SUFFIXES", "read_cloud", "read_cloud_fields"]
 
@@ -96,6 +98,10 @@ def read_cloud_fields(path: str | Path) -> dict[str, np.ndarray]:
     return _read_text(path, _TEXT_EXTRA.get(suffix, "extra"))
 
 
+def _numeric(dtype: np.dtype) -> bool:
+    return dtype.kind in "iuf" and dtype.shape == ()
+
+
 def _from_array(arr: np.ndarray, path: Path, extra: str = "extra") -> dict[str, np.ndarray]:
     if arr.dtype.names:
         missing = [k for k in ("x", "y", "z") if k not in arr.dtype.names]
@@ -104,7 +110,13 @@ def _from_array(arr: np.ndarray, path: Path, extra: str = "extra") -> dict[str, 
                 f"cloud {path}: structured array has no field(s) {', '.join(missing)} "
                 f"(fields: {', '.join(arr.dtype.names)})"
             )
+        for k in ("x", "y", "z"):
+            if not _numeric(arr.dtype.fields[k][0]):
+                raise InputError(
+                    f"cloud {path}: field '{k}' must be one number per point, got dtype {arr.dtype.fields[k][0]}"
+                )
         flat = arr.reshape(-1)
+        check_count(len(flat), MAX_POINTS, "the number of points", f"cloud {path}")
         xyz = xyz_from_columns(flat["x"], flat["y"], flat["z"], organised=True)
         out = {"xyz": xyz}
         out.update({k: np.array(flat[k]) for k in arr.dtype.names if k not in ("x", "y", "z")})
@@ -113,8 +125,9 @@ def _from_array(arr: np.ndarray, path: Path, extra: str = "extra") -> dict[str, 
         raise InputError(
             f"cloud {path}: array must be (N, 3) or (N, >3) with x, y, z first, got shape {arr.shape}"
         )
-    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
-        raise InputError(f"cloud {path}: array must be numeric, got dtype {arr.dtype}")
+    if not _numeric(arr.dtype):
+        raise InputError(f"cloud {path}: array must be integers or floats, got dtype {arr.dtype}")
+    check_count(len(arr), MAX_POINTS, "the number of points", f"cloud {path}")
     out = {"xyz": np.ascontiguousarray(arr[:, :3], dtype=np.float64)}
     if arr.shape[1] > 3:
         out[extra] = np.ascontiguousarray(arr[:, 3:])
@@ -122,27 +135,20 @@ def _from_array(arr: np.ndarray, path: Path, extra: str = "extra") -> dict[str, 
 
 
 def _load_npy(path: Path) -> np.ndarray:
-    try:
-        return np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"cloud {path}: unreadable NPY ({_one_line(exc)})") from None
+    return read_npy(path, what="cloud")
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            for key in ("cloud", "xyz", "points", "positions"):
-                if key in z.files:
-                    return _from_array(z[key], path)
-            if len(z.files) == 1:
-                return _from_array(z[z.files[0]], path)
-            raise InputError(
-                f"cloud {path}: NPZ has no 'cloud', 'xyz' or 'points' array (has {', '.join(z.files)})"
-            )
-    except InputError:
-        raise
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"cloud {path}: unreadable NPZ ({_one_line(exc)})") from None
+    keys = ("cloud", "xyz", "points", "positions")
+    names, _ = read_npz(path, what="cloud", members=())
+    for key in keys:
+        if key in names:
+            return _from_array(read_npz(path, what="cloud", members=[key])[1][key], path)
+    if len(names) == 1:
+        return _from_array(read_npz(path, what="cloud")[1][names[0]], path)
+    raise InputError(
+        f"cloud {path}: NPZ has no 'cloud', 'xyz' or 'points' array (has {', '.join(names) or 'nothing'})"
+    )
 
 
 def _read_kitti(path: Path) -> dict[str, np.ndarray]:
@@ -151,11 +157,17 @@ def _read_kitti(path: Path) -> dict[str, np.ndarray]:
         raise InputError(
             f"cloud {path}: KITTI .bin must hold float32 x 4 per point; {size} bytes is not a multiple of 16"
         )
+    check_count(size // 16, MAX_POINTS, "the number of points", f"cloud {path}")
     arr = np.fromfile(path, dtype="<f4").reshape(-1, 4)
     return {"xyz": arr[:, :3].astype(np.float64), "intensity": arr[:, 3].copy()}
 
 
 def _read_text(path: Path, extra: str) -> dict[str, np.ndarray]:
+    if path.stat().st_size > MAX_ARRAY_BYTES:
+        raise InputError(
+            f"cloud {path}: a text cloud of {path.stat().st_size / 1e9:.3g} GB is more than the limit of "
+            f"{MAX_ARRAY_BYTES / 1e9:.3g} GB (convert it to a binary format)"
+        )
     lines = path.read_text(errors="replace").splitlines()
     # .pts (and some .xyz writers) start with a line holding only the point count
     first = next((i for i, ln in enumerate(lines) if ln.strip()), None)

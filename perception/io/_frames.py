@@ -19,6 +19,8 @@ import numpy as np
 from .._camera import CameraModel
 from .._errors import InputError
 from ._clouds import read_cloud_fields
+from ._images import check_image
+from ._points import _one_line
 from ._poses import PoseTrack, read_pose_csv, stamp_from_path
 from ._tf import as_rigid, invert_rigid, transform_points
 
@@ -102,9 +104,23 @@ def read_image(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"image {path} does not exist")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    check_image(path, where=f"image {path}")
+    try:
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise InputError(f"image {path}: OpenCV cannot decode it ({_one_line(exc)})") from None
     if img is None:
         raise InputError(f"image {path}: OpenCV cannot decode it")
+    if (
+        img.dtype not in (np.uint8, np.uint16)
+        or img.ndim not in (2, 3)
+        or (img.ndim == 3 and img.shape[2] not in (1, 3, 4))
+    ):
+        raise InputError(
+            f"image {path}: {img.dtype} pixels with shape {img.shape}; expected 8 or 16 bit grey or colour"
+        )
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
     if img.dtype == np.uint16:
         img = (img >> 8).astype(np.uint8)
     if img.ndim == 2:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
+from ._las_header import check_las_header
 from ._points import _one_line
 
 __all__ = ["read_las_fields"]
@@ -21,13 +22,23 @@ _SKIP = {"X", "Y", "Z"}  # raw integer coordinates; the scaled ones are in xyz
 
 def read_las_fields(path: Path) -> dict[str, np.ndarray]:
     """Read a LAS/LAZ file: ``xyz`` (N, 3) float64 (scaled) plus every other point dimension, (N,)."""
+    import struct
+
     import laspy
 
+    check_las_header(path)
     try:
         las = laspy.read(path)
     except laspy.errors.LaspyException as exc:
         raise InputError(f"cloud {path}: unreadable LAS/LAZ ({_one_line(exc)})") from None
-    except (OSError, ValueError, EOFError) as exc:
+    except (
+        OSError,
+        ValueError,
+        EOFError,
+        struct.error,
+        IndexError,
+        RuntimeError,
+    ) as exc:  # lazrs: RuntimeError
         raise InputError(
             f"cloud {path}: unreadable LAS/LAZ ({type(exc).__name__}: {_one_line(exc)})"
         ) from None

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
+from .._limits import MAX_POINTS, check_count
 from ._points import xyz_from_columns
 
 __all__ = ["read_pcd_fields", "read_ply_fields"]
@@ -85,6 +86,22 @@ def _ascii_table(lines: list[bytes], n: int, ncols: int, path: Path, what: str) 
     return table
 
 
+def _ascii_column(values: np.ndarray, code: str, path: Path, name: str) -> np.ndarray:
+    """An ASCII column cast to its declared type; integers that do not fit (300 as uchar) are refused."""
+    dtype = np.dtype(code)
+    if dtype.kind in "iu":
+        info = np.iinfo(dtype)
+        bad = ~((values >= info.min) & (values <= info.max) & (np.floor(values) == values))
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise _fail(
+                path,
+                f"property '{name}' is {dtype} ({info.min}..{info.max}, whole numbers) but point {k} holds "
+                f"{values[k]:g}",
+            )
+    return values.astype(dtype)
+
+
 @dataclass(frozen=True)
 class _PlyElement:
     name: str
@@ -128,6 +145,8 @@ def read_ply_fields(path: Path) -> dict[str, np.ndarray]:
         raise _fail(path, f"PLY has no 'vertex' element (elements: {', '.join(names) or 'none'})")
     iv = names.index("vertex")
     vertex = elements[iv]
+    for e in elements[: iv + 1]:
+        check_count(e.count, MAX_POINTS, f"the {e.name} count", f"cloud {path}")
     if vertex.has_list or any(e.has_list for e in elements[:iv]):
         raise _fail(path, "list properties in or before the vertex element are not supported")
     prop_names = [p for p, _ in vertex.props]
@@ -137,7 +156,7 @@ def read_ply_fields(path: Path) -> dict[str, np.ndarray]:
         lines = data[end:].splitlines()
         skip = sum(e.count for e in elements[:iv])
         table = _ascii_table(lines[skip:], vertex.count, len(vertex.props), path, "vertices")
-        cols = {p: table[:, i].astype(t) for i, (p, t) in enumerate(vertex.props)}
+        cols = {p: _ascii_column(table[:, i], t, path, p) for i, (p, t) in enumerate(vertex.props)}
         return _xyz_fields(cols, path, prop_names)
     order = _PLY_FORMATS[fmt]
 
@@ -194,8 +213,14 @@ def read_pcd_fields(path: Path) -> dict[str, np.ndarray]:
             f"PCD header declares {len(fields)} FIELDS but {len(sizes)} SIZE, {len(types)} TYPE "
             f"and {len(counts)} COUNT entries",
         )
+    if width < 0 or height < 0 or n < 0:
+        raise _fail(path, f"PCD header WIDTH {width}, HEIGHT {height}, POINTS {n} must be >= 0")
     if n != width * height:
         raise _fail(path, f"PCD header POINTS {n} != WIDTH x HEIGHT = {width} x {height}")
+    check_count(n, MAX_POINTS, "POINTS", f"cloud {path}")
+    for f, c in zip(fields, counts, strict=False):
+        if c < 1 or (f in ("x", "y", "z") and c != 1):
+            raise _fail(path, f"PCD field '{f}' has COUNT {c}; it must be >= 1, and 1 for x, y and z")
     bad = [f"{f}:{t}{s}" for f, t, s in zip(fields, types, sizes, strict=True) if (t, s) not in _PCD_TYPES]
     if bad:
         raise _fail(path, f"PCD field type(s) not understood: {', '.join(bad)}")
@@ -237,6 +262,11 @@ def _pcd_compressed(path: Path, data: bytes, end: int, n: int, rec: np.dtype) ->
             f"{n} points x {rec.itemsize} bytes = {n * rec.itemsize}",
         )
     _check_tail(path, data, end, end + 8 + int(packed), "compressed data", exact=True)
+    if int(unpacked) > 100 * int(packed) + 64:  # LZF packs at most 264 bytes into 3
+        raise _fail(
+            path,
+            f"binary_compressed data of {int(packed)} bytes cannot unpack to {int(unpacked)} (corrupt?)",
+        )
     if n == 0:
         return {f: np.zeros((0, *rec[f].shape), rec[f].base) for f in rec.names}
     import open3d as o3d

@@ -13,6 +13,7 @@ import numpy as np
 from .._camera import CameraModel
 from .._errors import InputError
 from ._calibration import camera_from_info
+from ._images import check_image
 from ._points import xyz_from_columns
 
 __all__ = [
@@ -172,7 +173,14 @@ def compressed_image_to_rgb(msg: Any, *, where: str = "CompressedImage") -> np.n
     if "compresseddepth" in str(msg.format).lower():
         raise InputError(f"{where}: compressedDepth images are not colour images (format {msg.format!r})")
     buf = np.asarray(msg.data, dtype=np.uint8).ravel()
-    img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if buf.size:
+        check_image(buf.tobytes(), where=where)
+    try:
+        img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    except cv2.error as exc:
+        raise InputError(
+            f"{where}: cannot decode the {msg.format!r} image ({' '.join(str(exc).split())})"
+        ) from None
     if img is None:
         raise InputError(f"{where}: cannot decode the {msg.format!r} image ({buf.size} bytes)")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
