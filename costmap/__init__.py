@@ -8,7 +8,17 @@
 
 from ._api import costmap_from_file
 from ._builder import FULL_REBUILD_FRACTION, MAX_CELLS, CostmapBuilder, build_costmap
-from ._grid import LAYERS, LETHAL, UNKNOWN, CostGrid, LethalReason, load_grid, save_grid, world_to_cell
+from ._grid import (
+    LAYERS,
+    LETHAL,
+    RESOLUTION_RANGE_M,
+    UNKNOWN,
+    CostGrid,
+    LethalReason,
+    load_grid,
+    save_grid,
+    world_to_cell,
+)
 from ._params import Combine, CostmapParams, UnknownPolicy
 from ._png import save_png
 from ._raster import STAT_LAYERS, cell_stats
@@ -33,6 +43,7 @@ __all__ = [
     "LAYERS",
     "LETHAL",
     "MAX_CELLS",
+    "RESOLUTION_RANGE_M",
     "ROS_MODES",
     "RULES",
     "STAT_LAYERS",

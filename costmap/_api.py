@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from perception import InputError, Vehicle, load_analysed, load_vehicle
+from perception import InputError, Vehicle, atomic_outputs, check_outputs, load_analysed, load_vehicle
 
 from ._builder import build_costmap
 from ._grid import CostGrid, save_grid
@@ -49,8 +49,10 @@ def costmap_from_file(
     Raises
     ------
     InputError, ConfigError
-        Bad paths or suffixes (checked before any work), an unreadable cloud, a bad vehicle, or a
-        cloud analysed for another vehicle.
+        Bad paths or suffixes (checked before any work), an output that would replace the input
+        or another output, an unreadable cloud, a bad vehicle, or a cloud analysed for another
+        vehicle. The grid, the PNG and the ROS map's YAML and PGM are written together or not at
+        all (:func:`perception.atomic_outputs`): a failure leaves every existing file as it was.
     """
     output = Path(output)
     if output.suffix.lower() != ".npz":
@@ -59,15 +61,19 @@ def costmap_from_file(
         raise InputError(f"PNG output {png}: use the .png suffix")
     if ros_map is not None and Path(ros_map).suffix.lower() not in (".yaml", ".yml"):
         raise InputError(f"ROS map output {ros_map}: use the .yaml suffix")
+    pgm = Path(ros_map).with_suffix(".pgm") if ros_map is not None else None
+    check_outputs([output, png, ros_map, pgm], [analysed])
     veh = load_vehicle(vehicle)
     params = (params if params is not None else CostmapParams()).validate()
     cloud = load_analysed(analysed)
     grid = build_costmap(cloud, veh, params)
     if png is not None and png_layer not in grid.layers:
         raise InputError(f"PNG layer '{png_layer}' is not a grid layer ({', '.join(grid.layers)})")
-    save_grid(output, grid)
-    if png is not None:
-        save_png(png, grid, png_layer)
-    if ros_map is not None:
-        save_ros_map(ros_map, grid, mode=ros_mode)
+    with atomic_outputs() as stage:
+        save_grid(stage(output), grid)
+        if png is not None:
+            save_png(stage(png), grid, png_layer)
+        if ros_map is not None:
+            stage(pgm)  # the PGM save_ros_map writes beside its YAML
+            save_ros_map(stage(ros_map), grid, mode=ros_mode)
     return grid

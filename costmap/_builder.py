@@ -123,6 +123,7 @@ class CostmapBuilder:
             self.vehicle.name,
             self.params.describe(self.vehicle),
             self._frame_id,
+            self.vehicle.to_toml(),
         )
 
     # -- update -----------------------------------------------------------------------------------

@@ -4,7 +4,8 @@ Geometry, written once here: cell (i, j) -- row i along y, column j along x -- c
 ``x in [origin_x + j*res, origin_x + (j+1)*res)`` and ``y in [origin_y + i*res, origin_y + (i+1)*res)``.
 
 File contract (NPZ): ``origin`` (2,) float64 m, ``resolution`` () float64 m, one (H, W) array per
-layer under its name, ``vehicle``, ``cost_rule`` and ``frame_id`` as strings.
+layer under its name, ``vehicle``, ``cost_rule``, ``frame_id`` and ``vehicle_toml`` (the whole vehicle
+the costs were computed for, :meth:`perception.Vehicle.to_toml`) as strings.
 """
 
 from __future__ import annotations
@@ -18,10 +19,12 @@ from types import MappingProxyType
 import numpy as np
 
 from perception import InputError, atomic_path
+from perception.io import read_npz
 
 __all__ = [
     "LAYERS",
     "LETHAL",
+    "RESOLUTION_RANGE_M",
     "UNKNOWN",
     "CostGrid",
     "LethalReason",
@@ -35,6 +38,11 @@ LETHAL = float("inf")
 
 #: Value of an unknown cell in a float layer (``np.isnan`` tests for it).
 UNKNOWN = float("nan")
+
+#: Cell edges a grid may have, m: from a centimetre map to a 10 m regional one.
+RESOLUTION_RANGE_M = (0.01, 10.0)
+
+_META = ("vehicle", "cost_rule", "frame_id", "vehicle_toml")
 
 
 class LethalReason(IntFlag):
@@ -112,6 +120,9 @@ class CostGrid:
     cost_rule : str
         A one-line description of the cost rule (stored in files).
     frame_id : str
+    vehicle_toml : str
+        The vehicle the costs were computed for, as :meth:`perception.Vehicle.to_toml` writes it
+        ("" when unknown): :func:`planner.plan` refuses to plan for another vehicle on the grid.
     """
 
     origin_xy_m: np.ndarray
@@ -120,6 +131,7 @@ class CostGrid:
     vehicle: str = ""
     cost_rule: str = ""
     frame_id: str = "world"
+    vehicle_toml: str = ""
 
     def __post_init__(self) -> None:
         origin = np.asarray(self.origin_xy_m, dtype=np.float64).reshape(-1)
@@ -206,7 +218,13 @@ class CostGrid:
         merged = dict(self.layers)
         merged.update(layers)
         return CostGrid(
-            self.origin_xy_m, self.resolution_m, merged, self.vehicle, self.cost_rule, self.frame_id
+            self.origin_xy_m,
+            self.resolution_m,
+            merged,
+            self.vehicle,
+            self.cost_rule,
+            self.frame_id,
+            self.vehicle_toml,
         )
 
 
@@ -216,49 +234,74 @@ def save_grid(path: str | Path, grid: CostGrid) -> Path:
     if path.suffix.lower() != ".npz":
         raise InputError(f"grid output {path}: use the .npz suffix")
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(
-            fh,
-            origin=grid.origin_xy_m,
-            resolution=np.float64(grid.resolution_m),
-            vehicle=np.str_(grid.vehicle),
-            cost_rule=np.str_(grid.cost_rule),
-            frame_id=np.str_(grid.frame_id),
-            **dict(grid.layers),
-        )
+        np.savez_compressed(fh, **grid_arrays(grid))
     return path
 
 
+def grid_arrays(grid: CostGrid) -> dict[str, np.ndarray]:
+    """The arrays of the file contract, by member name."""
+    return {
+        "origin": grid.origin_xy_m,
+        "resolution": np.float64(grid.resolution_m),
+        **{k: np.str_(getattr(grid, k)) for k in _META},
+        **dict(grid.layers),
+    }
+
+
 def load_grid(path: str | Path) -> CostGrid:
-    """Read a grid written by :func:`save_grid`.
+    """Read a grid written by :func:`save_grid`, checking it before trusting it.
 
     Raises
     ------
     InputError
-        Missing or unreadable file, or one without ``origin``, ``resolution`` and ``cost``.
+        Missing or unreadable file; no ``origin``, ``resolution`` or ``cost``; an origin that is not
+        two finite numbers; a resolution outside :data:`RESOLUTION_RANGE_M`; a layer that is not a
+        2-D array of numbers, or of another shape than the others; more cells than
+        :data:`costmap.MAX_CELLS` (checked on the headers, before the layers are read).
     """
+    from ._builder import MAX_CELLS
+
     path = Path(path)
+    where = f"grid {path}"
     if not path.is_file():
-        raise InputError(f"grid {path} does not exist")
+        raise InputError(f"{where} does not exist")
+    names, z = read_npz(path, what="grid", max_bytes=MAX_CELLS * 8)
+    missing = [k for k in ("origin", "resolution", "cost") if k not in names]
+    if missing:
+        raise InputError(f"{path}: not a cost grid, missing {', '.join(missing)}")
+    origin, res = z["origin"], z["resolution"]
+    if origin.dtype.kind not in "iuf" or origin.shape != (2,) or not np.isfinite(origin).all():
+        raise InputError(f"{where}: 'origin' must be two finite numbers (x, y), got {origin!r}")
+    if res.dtype.kind not in "iuf" or res.shape != () or not np.isfinite(res):
+        raise InputError(f"{where}: 'resolution' must be one finite number, got {res!r}")
+    lo, hi = RESOLUTION_RANGE_M
+    if not lo <= float(res) <= hi:
+        raise InputError(f"{where}: 'resolution' must be in [{lo:g}, {hi:g}] m, got {float(res)!r}")
+    meta = {}
+    for k in _META:
+        v = z.get(k, np.str_(""))
+        if v.shape != () or v.dtype.kind not in "US":
+            raise InputError(f"{where}: '{k}' must be a string, got {v!r}")
+        meta[k] = str(v)
+    layers = {k: v for k, v in z.items() if k not in ("origin", "resolution", *_META)}
+    for name, arr in layers.items():
+        if arr.dtype.kind not in "biuf" or arr.dtype.shape != ():
+            raise InputError(f"{where}: layer '{name}' must hold numbers, got dtype {arr.dtype}")
+        if arr.ndim != 2:
+            raise InputError(f"{where}: layer '{name}' must be 2-D, got shape {arr.shape}")
+        if arr.size > MAX_CELLS:
+            raise InputError(f"{where}: layer '{name}' has {arr.size:,} cells, more than {MAX_CELLS:,}")
+    if layers["cost"].dtype.kind != "f":
+        raise InputError(f"{where}: layer 'cost' must be floats (per metre, inf lethal, NaN unknown)")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ("origin", "resolution", "cost") if k not in z.files]
-            if missing:
-                raise InputError(f"{path}: not a cost grid, missing {', '.join(missing)}")
-            meta = {k: str(z[k]) if k in z.files else "" for k in ("vehicle", "cost_rule", "frame_id")}
-            layers = {
-                k: z[k]
-                for k in z.files
-                if k not in ("origin", "resolution", "vehicle", "cost_rule", "frame_id")
-            }
-            return CostGrid(
-                z["origin"],
-                float(z["resolution"]),
-                layers,
-                meta["vehicle"],
-                meta["cost_rule"],
-                meta["frame_id"] or "world",
-            )
-    except InputError:
-        raise
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"{path}: unreadable grid NPZ ({exc})") from None
+        return CostGrid(
+            origin,
+            float(res),
+            layers,
+            meta["vehicle"],
+            meta["cost_rule"],
+            meta["frame_id"] or "world",
+            meta["vehicle_toml"],
+        )
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None

@@ -10,6 +10,8 @@ from typing import Any
 
 from perception import ConfigError, Vehicle
 
+from ._grid import RESOLUTION_RANGE_M
+
 __all__ = ["Combine", "CostmapParams", "UnknownPolicy"]
 
 
@@ -103,7 +105,8 @@ class CostmapParams:
                 f.name,
                 "must be a finite number",
             )
-        need(self.resolution_m > 0, "resolution_m", "must be > 0 m")
+        lo, hi = RESOLUTION_RANGE_M
+        need(lo <= self.resolution_m <= hi, "resolution_m", f"must be in [{lo:g}, {hi:g}] m")
         need(self.margin_m >= 0, "margin_m", "must be >= 0 m")
         need(
             isinstance(self.grow_step_cells, int) and not isinstance(self.grow_step_cells, bool),

@@ -8,7 +8,16 @@ by PCA, ground types from images, final assessment), see ``docs/method.md``.
 from ._analyse_files import AnalyseOptions, ScanReport, analyse_bag, analyse_files, analyse_frames
 from ._analyser import TraversabilityAnalyser
 from ._assess import assess
-from ._atomic import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
+from ._atomic import (
+    atomic_dir,
+    atomic_outputs,
+    atomic_path,
+    atomic_paths,
+    check_outputs,
+    write_bytes_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 from ._camera import CameraModel
 from ._classes import (
     CLASS_COLORS,
@@ -30,7 +39,8 @@ from ._labels import (
     project_labels,
     visible_pixels,
 )
-from ._params import AnalysisParams
+from ._limits import MAX_ARRAY_BYTES, MAX_IMAGE_PIXELS, MAX_POINTS
+from ._params import VOXEL_RANGE_M, AnalysisParams
 from ._results import ScanStats, UpdateResult
 from ._segmentation import (
     MODEL_FORMAT,
@@ -44,16 +54,22 @@ from ._segmentation import (
 )
 from ._support import UNCONFIRMED_LAYER
 from ._vehicle import DRIVES, Vehicle, load_vehicle, preset_names, vehicle_from_mapping
+from ._vehicle import LIMITS as VEHICLE_LIMITS
 
 __all__ = [
     "CLASS_COLORS",
     "CLASS_NAMES",
     "DRIVES",
     "FIELDS",
+    "MAX_ARRAY_BYTES",
+    "MAX_IMAGE_PIXELS",
+    "MAX_POINTS",
     "MODEL_FORMAT",
     "NUM_CLASSES",
     "UNCONFIRMED_LAYER",
     "UNKNOWN_CLASS",
+    "VEHICLE_LIMITS",
+    "VOXEL_RANGE_M",
     "AnalyseOptions",
     "AnalysedCloud",
     "AnalysisParams",
@@ -77,7 +93,11 @@ __all__ = [
     "analyse_frames",
     "apply_camera_labels",
     "assess",
+    "atomic_dir",
+    "atomic_outputs",
     "atomic_path",
+    "atomic_paths",
+    "check_outputs",
     "class_id",
     "colors_to_ids",
     "fuse_votes",

@@ -6,6 +6,9 @@
   files are moved into place (signals held back meanwhile) and the journal is removed. A process
   killed before the journal exists leaves the old files; one killed after it leaves a journal that
   the next write to the folder rolls forward, so the group is always all old or all new.
+- :func:`atomic_outputs` does the same for writers that add files of their own (a ROS map's YAML
+  writes its PGM beside it): each writes into a staging folder under its final names, and every
+  file that appears there is moved into place with the others.
 - :func:`atomic_dir` replaces a whole folder the same way (``trav simulate``'s output).
 
 Temporary files are named ``.<name>.trav-<pid>-<token>.tmp<suffix>`` (folders ``.tmpdir``): an
@@ -29,6 +32,7 @@ from typing import Any
 
 __all__ = [
     "atomic_dir",
+    "atomic_outputs",
     "atomic_path",
     "atomic_paths",
     "check_outputs",
@@ -197,6 +201,65 @@ def _commit(pairs: list[tuple[Path, Path]], token: str) -> None:
             for j in journals:
                 _remove(j.with_name(j.name + ".part"))
                 _remove(j)
+
+
+class _Stage:
+    """The callable :func:`atomic_outputs` yields: a staging path for each output path."""
+
+    def __init__(self, token: str) -> None:
+        self.token = token
+        self.dirs: dict[Path, Path] = {}  # target folder -> its staging folder
+        self.names: set[str] = set()
+
+    def __call__(self, path: str | os.PathLike[str]) -> Path:
+        target = Path(path)
+        key = os.path.realpath(target)
+        if key in self.names:
+            raise ValueError(f"atomic_outputs: {target} is staged twice")
+        self.names.add(key)
+        folder = target.parent
+        if folder not in self.dirs:
+            _prepare(target)
+            stage = folder / f".stage.trav-{os.getpid()}-{self.token}.tmpdir"
+            stage.mkdir(mode=0o700)
+            self.dirs[folder] = stage
+        return self.dirs[folder] / target.name
+
+
+@contextlib.contextmanager
+def atomic_outputs() -> Iterator[Any]:
+    """Yield ``stage(path) -> Path``: write each output to ``stage(output)`` instead of ``output``.
+
+    On success every file written into the staging folders (also those a writer adds beside its
+    own, such as a ROS map's PGM) replaces the file of the same name beside its output, all together
+    as in :func:`atomic_paths`; on any exception nothing is moved and the staging folders are removed.
+
+    Examples
+    --------
+    >>> with atomic_outputs() as stage:  # doctest: +SKIP
+    ...     save_grid(stage("grid.npz"), grid)
+    ...     save_ros_map(stage("maps/grid.yaml"), grid)  # maps/grid.pgm comes along
+    """
+    stage = _Stage(secrets.token_hex(6))
+    try:
+        yield stage
+        mode = 0o666 & ~_umask()
+        pairs = []
+        for folder, sdir in stage.dirs.items():
+            for e in sorted(os.scandir(sdir), key=lambda e: e.name):
+                if _TMP.match(e.name):
+                    continue  # a writer's own temporary file, not an output
+                if e.is_dir(follow_symlinks=False):
+                    raise ValueError(
+                        f"atomic_outputs: a writer made the folder {e.name}; only files are moved"
+                    )
+                os.chmod(e.path, mode)
+                pairs.append((Path(e.path), folder / e.name))
+        if pairs:
+            _commit(pairs, stage.token)
+    finally:
+        for sdir in stage.dirs.values():
+            _remove(sdir)
 
 
 @contextlib.contextmanager

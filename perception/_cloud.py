@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ._atomic import atomic_path
+from ._cloud_check import check_analysed_arrays, check_voxel
 from ._errors import InputError
 
 __all__ = ["FIELDS", "AnalysedCloud", "load_analysed", "save_analysed"]
@@ -169,57 +170,71 @@ def load_analysed(path: str | Path) -> AnalysedCloud:
     Raises
     ------
     InputError
-        When the file is missing, unreadable or lacks a field.
+        When the file is missing, unreadable or lacks a field, or a field holds what an analysed
+        cloud cannot (:func:`perception._cloud_check.check_analysed_arrays`: T outside [0, 1],
+        negative free heights, unknown class ids or layers, NaN points).
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"analysed cloud {path} does not exist")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = [k for k in FIELDS if k not in z.files]
-                if missing:
-                    raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
-                arrays = {k: z[k] for k in FIELDS}
-                meta = {k: z[k].item() if k in z.files else None for k in _META}
-        except (OSError, ValueError, EOFError) as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"{path}: unreadable NPZ ({exc})") from None
-        kw = {k: (float(v) if k == "voxel_m" else str(v)) for k, v in meta.items() if v is not None}
-        return AnalysedCloud(**arrays, **kw)
-    if suffix == ".ply":
-        return _read_ply(path)
-    raise InputError(f"analysed cloud {path}: unsupported suffix {path.suffix!r}; use .npz or .ply")
-
-
-def _read_ply(path: Path) -> AnalysedCloud:
-    import open3d as o3d
-
-    head = path.read_bytes()[:4096]
-    if not head.startswith(b"ply"):
-        raise InputError(f"{path}: not a PLY file")
-    pc = o3d.t.io.read_point_cloud(str(path))
-    names = set(pc.point)
-    missing = [k for k in FIELDS if k != "xyz" and k not in names]
-    if "positions" not in names or missing:
+        arrays, meta = _read_npz(path)
+    elif suffix == ".ply":
+        arrays, meta = _read_ply(path)
+    else:
+        raise InputError(f"analysed cloud {path}: unsupported suffix {path.suffix!r}; use .npz or .ply")
+    where = f"analysed cloud {path}"
+    checked = check_analysed_arrays(arrays, FIELDS, where)
+    lengths = {k: len(v) for k, v in checked.items()}
+    if len(set(lengths.values())) > 1:
         raise InputError(
-            f"{path}: not an analysed cloud, missing field(s) {', '.join(missing or ['x, y, z'])}"
+            f"{where}: fields of different lengths ({', '.join(f'{k} {n}' for k, n in lengths.items())})"
         )
-    arrays = {"xyz": pc.point.positions.numpy().astype(np.float64)}
-    for k in FIELDS:
-        if k != "xyz":
-            arrays[k] = pc.point[k].numpy().reshape(-1)
-    if any(len(a) != len(arrays["xyz"]) for a in arrays.values()):
-        raise InputError(f"{path}: truncated PLY (fields of different lengths)")
+    kw: dict[str, object] = {}
+    for key, value in meta.items():
+        if key == "voxel_m":
+            kw[key] = check_voxel(value, where)
+        else:
+            v = np.asarray(value)
+            if v.shape != () or v.dtype.kind not in "US":
+                raise InputError(f"{where}: '{key}' must be a string, got {value!r}")
+            kw[key] = str(v)
+    return AnalysedCloud(**checked, **kw)  # type: ignore[arg-type]
+
+
+def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+    from .io._npy import read_npz
+
+    names, arrays = read_npz(path, what="analysed cloud", members=[*FIELDS, *_META])
+    missing = [k for k in FIELDS if k not in names]
+    if missing:
+        raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
+    return {k: arrays[k] for k in FIELDS}, {k: arrays[k] for k in _META if k in arrays}
+
+
+def _read_ply(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+    from .io._plypcd import read_ply_fields
+
+    cols = read_ply_fields(path)  # the header checked against the data (open3d is silent on damage)
+    missing = [k for k in FIELDS if k != "xyz" and k not in cols]
+    if missing:
+        raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
+    arrays = {k: cols[k] for k in FIELDS}
     meta: dict[str, object] = {}
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
     for line in head.split(b"end_header")[0].decode("latin-1").splitlines():
         if line.startswith("comment trav-stack "):
             for item in line.split()[2:]:
                 key, _, value = item.partition("=")
                 if key == "voxel_m":
-                    meta[key] = float(value)
+                    try:
+                        meta[key] = float(value)
+                    except ValueError:
+                        raise InputError(
+                            f"{path}: 'voxel_m' in the header must be a number, got {value!r}"
+                        ) from None
                 elif key in ("vehicle", "frame_id"):
                     meta[key] = value
-    return AnalysedCloud(**arrays, **meta)  # type: ignore[arg-type]
+    return arrays, meta

@@ -11,7 +11,11 @@ from dataclasses import dataclass, fields
 
 from ._errors import ConfigError
 
-__all__ = ["AnalysisParams"]
+__all__ = ["VOXEL_RANGE_M", "AnalysisParams"]
+
+#: Voxel edges the analysis takes, m: below 1 cm a scan's noise fills every voxel with one point;
+#: above 5 m a voxel is bigger than the vehicles it is for.
+VOXEL_RANGE_M = (0.01, 5.0)
 
 
 @dataclass(frozen=True)
@@ -162,6 +166,11 @@ class AnalysisParams:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"analysis parameter '{f.name}' must be a finite number, got {v!r}")
+        lo, hi = VOXEL_RANGE_M
+        if not lo <= self.voxel_m <= hi:
+            raise ConfigError(
+                f"analysis parameter 'voxel_m' must be in [{lo:g}, {hi:g}] m, got {self.voxel_m!r}"
+            )
         positive = ("voxel_m", "change_threshold_m", "slope_radius_m", "gap_min_m", "step_sample_m")
         for name in positive:
             if getattr(self, name) <= 0:
@@ -237,8 +246,6 @@ class AnalysisParams:
                 f"analysis parameter 'drop_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
                 f"got {self.drop_reach_m!r}"
             )
-        if self.voxel_m < 0.01:
-            raise ConfigError(f"analysis parameter 'voxel_m' must be >= 0.01 m, got {self.voxel_m!r}")
         return self
 
     # Derived sizes in voxels/pixels ------------------------------------------------------------

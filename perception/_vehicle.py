@@ -13,7 +13,8 @@ A vehicle is a TOML file or the name of a built-in preset (``perception/vehicles
     unknown = 0.0         # g of unlabelled points, and of classes the table does not list
 
 Every other key has a default (see :class:`Vehicle`). Loading rejects unknown keys, wrong types and
-values out of range with a :class:`ConfigError` naming the key and the value.
+values out of range (:data:`LIMITS`) with a :class:`ConfigError` naming the key and the value; so does
+constructing a :class:`Vehicle` directly (``Vehicle(..., height_min=-1)``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import numpy as np
 from ._classes import CLASS_NAMES, NUM_CLASSES
 from ._errors import ConfigError
 
-__all__ = ["DRIVES", "Vehicle", "load_vehicle", "preset_names", "vehicle_from_mapping"]
+__all__ = ["DRIVES", "LIMITS", "Vehicle", "load_vehicle", "preset_names", "vehicle_from_mapping"]
 
 #: Drive kinematics: ``diff`` (skid-steer/differential, turns on the spot), ``omni`` (holonomic),
 #: ``car`` (Ackermann; needs ``min_turning_radius`` > 0; ``reverse`` picks Reeds-Shepp over Dubins).
@@ -69,6 +70,10 @@ class Vehicle:
     drive: str = "diff"
     reverse: bool = True  # car drive: may reverse (Reeds-Shepp) or not (Dubins)
     description: str = ""
+
+    def __post_init__(self) -> None:
+        """Check every field against its type and :data:`LIMITS` (ConfigError naming the key)."""
+        _validate(self)
 
     @property
     def is_variable_height(self) -> bool:
@@ -127,6 +132,91 @@ def _toml_value(v: Any) -> str:
 _REQUIRED = ("name", "height_min", "height_max", "theta_max_deg", "h_max", "w_theta", "w_h")
 _FIELDS = {f.name: f for f in fields(Vehicle)}
 
+#: Physical range of every numeric key: (lowest, highest, lowest allowed, highest allowed). The
+#: bounds are far beyond any ground vehicle the method is for (a mining truck is 15 m long, 8 m
+#: wide and 8 m tall) but keep absurd values (a 1e6 m wide body, 1e9 m/s) from planning.
+LIMITS: dict[str, tuple[float, float, bool, bool]] = {
+    "height_min": (0.0, 20.0, False, True),  # m
+    "height_max": (0.0, 20.0, False, True),  # m
+    "theta_max_deg": (0.0, 90.0, False, False),  # deg
+    "h_max": (0.0, 5.0, False, True),  # m
+    "w_theta": (0.0, 1.0, True, True),
+    "w_h": (0.0, 1.0, True, True),
+    "length": (0.0, 30.0, False, True),  # m
+    "width": (0.0, 30.0, False, True),  # m
+    "ground_clearance": (0.0, 5.0, True, True),  # m
+    "v_max": (0.0, 50.0, False, True),  # m/s
+    "a_max": (0.0, 20.0, False, True),  # m/s^2
+    "j_max": (0.0, 200.0, False, True),  # m/s^3
+    "a_lat_max": (0.0, 20.0, True, True),  # m/s^2
+    "v_creep": (0.0, 50.0, True, False),  # m/s, and < v_max
+    "min_turning_radius": (0.0, 100.0, True, True),  # m
+}
+
+
+class _KeyError(ConfigError):
+    """A bad vehicle key; ``detail`` is the message without its source."""
+
+    def __init__(self, source: str, detail: str) -> None:
+        super().__init__(f"{source}: {detail}")
+        self.detail = detail
+
+
+def _range_text(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+    if hi == math.inf:
+        return f"must be {'>=' if lo_in else '>'} {lo:g}"
+    return f"must be in {'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def _validate(v: Vehicle) -> None:
+    """The checks of :meth:`Vehicle.__post_init__`; numbers are stored as floats, ``ground`` read-only."""
+    src = f"vehicle {v.name!r}" if isinstance(v.name, str) else "vehicle"
+
+    def fail(key: str, what: str, value: Any) -> None:
+        raise _KeyError(src, f"key '{key}' {what}, got {value!r}")
+
+    for key in ("name", "drive", "description"):
+        if not isinstance(getattr(v, key), str):
+            fail(key, "must be a string", getattr(v, key))
+    if not v.name.strip():
+        fail("name", "must not be empty", v.name)
+    if not isinstance(v.reverse, bool | np.bool_):
+        fail("reverse", "must be true or false", v.reverse)
+    for key, (lo, hi, lo_in, hi_in) in LIMITS.items():
+        value = getattr(v, key)
+        if isinstance(value, bool | np.bool_) or not isinstance(
+            value, int | float | np.integer | np.floating
+        ):
+            fail(key, "must be a number", value)
+        if not math.isfinite(value):
+            fail(key, "must be finite", value)
+        if not ((lo <= value if lo_in else lo < value) and (value <= hi if hi_in else value < hi)):
+            fail(key, _range_text(lo, hi, lo_in, hi_in), value)
+        object.__setattr__(v, key, float(value))
+    if v.height_min > v.height_max:
+        fail("height_min", f"must be <= height_max ({v.height_max})", v.height_min)
+    if abs(v.w_theta + v.w_h - 1.0) >= 1e-6:
+        fail("w_h", f"must make w_theta + w_h = 1 (w_theta = {v.w_theta})", v.w_h)
+    if v.drive not in DRIVES:
+        fail("drive", f"must be one of {', '.join(DRIVES)}", v.drive)
+    if v.drive == "car" and v.min_turning_radius <= 0:
+        fail("min_turning_radius", "must be > 0 for drive = 'car'", v.min_turning_radius)
+    if v.v_creep >= v.v_max:
+        fail("v_creep", f"must be < v_max ({v.v_max})", v.v_creep)
+    if not isinstance(v.ground, Mapping):
+        fail("ground", "must be a table of class name -> g", v.ground)
+    ground: dict[str, float] = {}
+    for name, g in v.ground.items():
+        if name != "unknown" and name not in CLASS_NAMES:
+            raise _KeyError(
+                src, f"key 'ground.{name}' is not a RUGD class (known: unknown, {', '.join(CLASS_NAMES)})"
+            )
+        if isinstance(g, bool) or not isinstance(g, int | float) or not 0.0 <= g <= 1.0:
+            fail(f"ground.{name}", "must be a number in [0, 1]", g)
+        ground[str(name)] = float(g)
+    ground.setdefault("unknown", 0.0)
+    object.__setattr__(v, "ground", MappingProxyType(ground))
+
 
 def _number(data: Mapping[str, Any], key: str, src: str) -> float:
     v = data[key]
@@ -166,51 +256,14 @@ def vehicle_from_mapping(data: Mapping[str, Any], *, source: str = "vehicle") ->
             kw[key] = data[key]
         else:
             kw[key] = _number(data, key, src)
-    if not kw["name"].strip():
-        raise ConfigError(f"{src}: key 'name' must not be empty")
-
-    def need(ok: bool, key: str, what: str) -> None:
-        if not ok:
-            value = kw.get(key, data.get(key))
-            raise ConfigError(f"{src}: key '{key}' {what}, got {value!r}")
-
-    for key in ("height_min", "height_max", "h_max", "length", "width", "v_max", "a_max", "j_max"):
-        if key in kw:
-            need(kw[key] > 0, key, "must be > 0")
-    for key in ("ground_clearance", "min_turning_radius", "a_lat_max", "v_creep"):
-        if key in kw:
-            need(kw[key] >= 0, key, "must be >= 0")
-    need(kw["height_min"] <= kw["height_max"], "height_min", f"must be <= height_max ({kw['height_max']})")
-    need(0 < kw["theta_max_deg"] < 90, "theta_max_deg", "must be in (0, 90) degrees")
-    for key in ("w_theta", "w_h"):
-        need(0 <= kw[key] <= 1, key, "must be in [0, 1]")
-    need(
-        abs(kw["w_theta"] + kw["w_h"] - 1.0) < 1e-6,
-        "w_h",
-        f"must make w_theta + w_h = 1 (w_theta = {kw['w_theta']})",
-    )
-    drive = kw.get("drive", "diff")
-    need(drive in DRIVES, "drive", f"must be one of {', '.join(DRIVES)}")
-    if drive == "car":
-        need(kw.get("min_turning_radius", 0.0) > 0, "min_turning_radius", "must be > 0 for drive = 'car'")
-    v_max = kw.get("v_max", _FIELDS["v_max"].default)
-    need(kw.get("v_creep", 0.2) < v_max, "v_creep", f"must be < v_max ({v_max})")
-
     ground_raw = data.get("ground", {"unknown": 0.0})
     if not isinstance(ground_raw, Mapping):
         raise ConfigError(f"{src}: key 'ground' must be a table of class name -> g, got {ground_raw!r}")
-    ground: dict[str, float] = {}
-    for name, g in ground_raw.items():
-        if name != "unknown" and name not in CLASS_NAMES:
-            raise ConfigError(
-                f"{src}: key 'ground.{name}' is not a RUGD class (known: unknown, {', '.join(CLASS_NAMES)})"
-            )
-        if isinstance(g, bool) or not isinstance(g, (int, float)) or not 0.0 <= g <= 1.0:
-            raise ConfigError(f"{src}: key 'ground.{name}' must be a number in [0, 1], got {g!r}")
-        ground[name] = float(g)
-    ground.setdefault("unknown", 0.0)
-    kw["ground"] = MappingProxyType(ground)
-    return Vehicle(**kw)
+    kw["ground"] = ground_raw
+    try:
+        return Vehicle(**kw)
+    except _KeyError as exc:
+        raise ConfigError(f"{src}: {exc.detail}") from None
 
 
 def preset_names() -> list[str]:

@@ -1,7 +1,8 @@
 """Readers for what real robots record: point clouds, camera calibration, poses and ROS bags.
 
 - Clouds: :func:`read_cloud` / :func:`read_cloud_fields` (PLY, PCD, LAS/LAZ, KITTI .bin, NPY/NPZ,
-  text), with headers checked against the data.
+  text), with headers checked against the data and the size limits (:func:`read_npy`,
+  :func:`read_npz`, :func:`check_las_header`, :func:`check_image`) before anything is allocated.
 - Calibration: :func:`read_camera_info` (ROS camera_info YAML), :func:`read_transforms`
   (``T_<parent>__<child>`` extrinsics) into a :class:`FrameGraph`, :func:`camera_from_calibration`.
 - Poses: :func:`read_pose_csv` into a :class:`PoseTrack` (linear + SLERP at scan stamps).
@@ -18,6 +19,9 @@ from ._calibration import (
 )
 from ._clouds import CLOUD_SUFFIXES, read_cloud, read_cloud_fields
 from ._frames import CameraImage, Frame, fit_camera_to_image, iter_file_frames, read_image
+from ._images import check_image
+from ._las_header import LasHeader, check_las_header
+from ._npy import read_npy, read_npz
 from ._poses import PoseCoverageError, PoseTrack, parse_stamp, read_pose_csv, stamp_from_path
 from ._rosbag import bag_topics, iter_bag_frames, read_bag_tf
 from ._rosmsg import (
@@ -38,6 +42,7 @@ __all__ = [
     "CameraImage",
     "Frame",
     "FrameGraph",
+    "LasHeader",
     "PoseCoverageError",
     "PoseTrack",
     "as_rigid",
@@ -45,6 +50,8 @@ __all__ = [
     "camera_from_calibration",
     "camera_from_info",
     "camera_info_to_camera",
+    "check_image",
+    "check_las_header",
     "compressed_image_to_rgb",
     "fit_camera_to_image",
     "image_to_rgb",
@@ -59,6 +66,8 @@ __all__ = [
     "read_cloud",
     "read_cloud_fields",
     "read_image",
+    "read_npy",
+    "read_npz",
     "read_pose_csv",
     "read_transforms",
     "stamp_from_path",

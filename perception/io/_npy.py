@@ -28,8 +28,8 @@ __all__ = ["read_npy", "read_npz"]
 _HEADER_ERRORS = (ValueError, SyntaxError, TypeError, tokenize.TokenError, EOFError, OverflowError)
 
 
-def _read_array(fh: BinaryIO, available: int, where: str) -> np.ndarray:
-    """One NPY stream whose body may hold at most ``available`` bytes."""
+def _read_array(fh: BinaryIO, available: int, where: str, limit: int = MAX_ARRAY_BYTES) -> np.ndarray:
+    """One NPY stream whose body may hold at most ``available`` bytes, and at most ``limit``."""
     fmt = np.lib.format
     try:
         version = fmt.read_magic(fh)
@@ -46,10 +46,10 @@ def _read_array(fh: BinaryIO, available: int, where: str) -> np.ndarray:
     if not all(isinstance(s, int) and s >= 0 for s in shape):
         raise InputError(f"{where}: bad array shape {shape!r} in the header")
     nbytes = math.prod(shape) * dtype.itemsize
-    if nbytes > MAX_ARRAY_BYTES:
+    if nbytes > limit:
         raise InputError(
             f"{where}: the header declares a {' x '.join(map(str, shape))} {dtype} array "
-            f"({nbytes / 1e9:.3g} GB), more than the limit of {MAX_ARRAY_BYTES / 1e9:.3g} GB"
+            f"({nbytes / 1e9:.3g} GB), more than the limit of {limit / 1e9:.3g} GB"
         )
     if nbytes > available:
         raise InputError(
@@ -83,7 +83,11 @@ def read_npy(path: str | Path, *, what: str = "file") -> np.ndarray:
 
 
 def read_npz(
-    path: str | Path, *, what: str = "file", members: Iterable[str] | None = None
+    path: str | Path,
+    *,
+    what: str = "file",
+    members: Iterable[str] | None = None,
+    max_bytes: int = MAX_ARRAY_BYTES,
 ) -> tuple[list[str], dict[str, np.ndarray]]:
     """The arrays of an NPZ archive.
 
@@ -94,6 +98,8 @@ def read_npz(
         What the file is, for messages (``"cloud"``, ``"grid"``).
     members : iterable of str, optional
         Read only these names (those present); default all.
+    max_bytes : int
+        Largest array to read, bytes (checked on its header, before it is read).
 
     Returns
     -------
@@ -113,7 +119,7 @@ def read_npz(
     try:
         zf = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError) as exc:
-        raise InputError(f"{where}: not a valid NPZ archive ({_one_line(exc)})") from None
+        raise InputError(f"{where}: unreadable NPZ, not a zip archive ({_one_line(exc)})") from None
     with zf:
         infos = [i for i in zf.infolist() if not i.is_dir()]
         names = [i.filename[:-4] if i.filename.endswith(".npy") else i.filename for i in infos]
@@ -124,14 +130,14 @@ def read_npz(
                 continue
             if not info.filename.endswith(".npy"):
                 raise InputError(f"{where}: member {info.filename!r} is not an NPY array")
-            if info.file_size > MAX_ARRAY_BYTES + 100_000:
+            if info.file_size > max_bytes + 100_000:
                 raise InputError(
                     f"{where}: member {name!r} unpacks to {info.file_size / 1e9:.3g} GB, more than the "
-                    f"limit of {MAX_ARRAY_BYTES / 1e9:.3g} GB"
+                    f"limit of {max_bytes / 1e9:.3g} GB"
                 )
             try:
                 with zf.open(info) as fh:
-                    out[name] = _read_array(fh, info.file_size, f"{where}, member {name!r}")
+                    out[name] = _read_array(fh, info.file_size, f"{where}, member {name!r}", max_bytes)
             except (zipfile.BadZipFile, zlib.error, NotImplementedError, EOFError, OSError) as exc:
                 raise InputError(f"{where}, member {name!r}: corrupt archive ({_one_line(exc)})") from None
     return names, out
