@@ -7,12 +7,13 @@ is a reason (``plan`` raises it or returns it with an INVALID_START / INVALID_GO
 from __future__ import annotations
 
 import math
+import tomllib
 from typing import Any
 
 import numpy as np
 
 from costmap import CostGrid
-from perception import InputError, Vehicle, load_vehicle
+from perception import ConfigError, InputError, Vehicle, load_vehicle, vehicle_from_mapping
 
 from ._footprint import Footprint, FootprintMasks
 from ._ompl import EXCLUDED_PLANNERS, PLANNERS
@@ -21,6 +22,26 @@ from ._smooth import SmoothParams
 from ._speed import SpeedParams
 
 __all__: list[str] = []
+
+#: Largest seed OMPL's random number generator takes here.
+MAX_SEED = 2**32 - 1
+
+#: Longest side of the vehicle's body in grid cells: the heading-binned body masks grow with its
+#: square (~2 s at 100 cells, ~1 min at 300 on a 1000 x 1000 grid); a coarser grid plans the same body.
+MAX_BODY_CELLS = 256
+
+#: The vehicle keys a cost grid depends on (the analysis' thresholds and weights, the ground
+#: factors, the inflation by the half-width): a grid built for another value of any is refused.
+GRID_VEHICLE_KEYS = (
+    "height_min",
+    "height_max",
+    "theta_max_deg",
+    "h_max",
+    "w_theta",
+    "w_h",
+    "width",
+    "ground",
+)
 
 
 def _is_number(value: Any) -> bool:
@@ -52,8 +73,11 @@ def _check_args(
         raise InputError(f"planner '{planner}' is not supported: {EXCLUDED_PLANNERS[key]}")
     if key not in PLANNERS:
         raise InputError(f"unknown planner '{planner}' (choose one of {', '.join(sorted(PLANNERS))})")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 1):
-        raise InputError(f"seed must be an integer >= 1, got {seed!r}")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 1 <= seed <= MAX_SEED
+    ):
+        raise InputError(f"seed must be an integer in [1, {MAX_SEED}], got {seed!r}")
+    _check_grid(grid, veh)
     if unknown_cost is not None and not (
         _is_number(unknown_cost) and math.isfinite(unknown_cost) and unknown_cost >= 1
     ):
@@ -62,6 +86,39 @@ def _check_args(
     smoothing.validate()
     (speed or SpeedParams()).validate()
     return veh, key, smoothing
+
+
+def _check_grid(grid: CostGrid, veh: Vehicle) -> None:
+    """InputError unless ``grid`` is at least 2 x 2 cells, was built for ``veh`` (the keys of
+    :data:`GRID_VEHICLE_KEYS`, when the grid records its vehicle; else its name, when it has one)
+    and holds the vehicle's body in at most :data:`MAX_BODY_CELLS` cells a side."""
+    h, w = grid.shape
+    if h < 2 or w < 2:
+        raise InputError(f"grid is {h} x {w} cells; planning needs at least 2 x 2")
+    if grid.vehicle_toml:
+        try:
+            built = vehicle_from_mapping(tomllib.loads(grid.vehicle_toml), source="the grid's vehicle")
+        except (tomllib.TOMLDecodeError, ConfigError) as exc:
+            raise InputError(f"grid's recorded vehicle is unreadable ({exc})") from None
+        for key in GRID_VEHICLE_KEYS:
+            a, b = getattr(built, key), getattr(veh, key)
+            if (dict(a) if key == "ground" else a) != (dict(b) if key == "ground" else b):
+                shown = "its ground factors differ" if key == "ground" else f"{key} {a!r} there, {b!r} here"
+                raise InputError(
+                    f"grid was built for vehicle '{built.name}', not for '{veh.name}' ({shown}); "
+                    f"build the grid for this vehicle (trav costmap --vehicle {veh.name})"
+                )
+    elif grid.vehicle and grid.vehicle != veh.name:
+        raise InputError(
+            f"grid was built for vehicle '{grid.vehicle}', not for '{veh.name}'; build the grid for this "
+            f"vehicle (trav costmap --vehicle {veh.name})"
+        )
+    side = max(veh.length, veh.width) / grid.resolution_m
+    if side > MAX_BODY_CELLS:
+        raise InputError(
+            f"the vehicle's {veh.length:g} x {veh.width:g} m body is {side:.0f} cells long at "
+            f"{grid.resolution_m:g} m per cell, more than {MAX_BODY_CELLS}; plan on a coarser grid"
+        )
 
 
 def _pose(name: str, value: Any) -> np.ndarray:
@@ -155,6 +212,11 @@ def _check_endpoints(
     the first one that is not, the start first. ``yaws``: the start's and goal's yaw, rad, to check the
     body at (a car's), or None for some heading (a 2-D vehicle turns on the spot)."""
     s_yaw, g_yaw = yaws if yaws is not None else (None, None)
+    same_yaw = yaws is None or math.isclose(math.remainder(s_yaw - g_yaw, math.tau), 0.0, abs_tol=1e-9)
+    if np.array_equal(s_pose[:2], g_pose[:2]) and same_yaw:
+        raise InputError(
+            f"start and goal are the same pose ({s_pose[0]:g}, {s_pose[1]:g}): there is nothing to plan"
+        )
     for name, p, yaw, status in (
         ("start", s_pose, s_yaw, PlanStatus.INVALID_START),
         ("goal", g_pose, g_yaw, PlanStatus.INVALID_GOAL),

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from costmap import CostGrid, LethalReason
-from perception import InputError, load_vehicle
+from perception import ConfigError, InputError, load_vehicle
 from planner import (
     MAX_HEADINGS,
     CellCosts,
@@ -203,7 +203,9 @@ def test_footprint_of_a_vehicle():
     assert (fp.length_m, fp.width_m, fp.margin_m) == (3.0, 1.6, 0.1)
     assert fp.circumradius_m == pytest.approx(math.hypot(1.6, 0.9))
     with pytest.raises(InputError, match=r"Footprint\.width_m"):
-        Footprint.of(dataclasses.replace(LONG, width=0.0))
+        Footprint(3.0, 0.0).validate()
+    with pytest.raises(ConfigError, match="key 'width'"):  # no such vehicle can be made (issue 15)
+        dataclasses.replace(LONG, width=0.0)
     with pytest.raises(InputError, match=r"Footprint\.max_sweep_error_m"):
         Footprint.of(LONG, max_sweep_error_m=math.nan)
 
