@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -25,7 +24,7 @@ import numpy as np
 
 from . import io as pio
 from ._analyser import TraversabilityAnalyser
-from ._atomic import atomic_path, write_json_atomic
+from ._atomic import atomic_paths, check_outputs, write_json_atomic
 from ._camera import CameraModel
 from ._cloud import AnalysedCloud, save_analysed
 from ._errors import ConfigError, InputError
@@ -60,6 +59,9 @@ class AnalyseOptions:
         onnxruntime threads of the default segmenter.
     projection : ProjectionParams
         Depth buffer and vote weights of :func:`perception.project_labels`.
+    allow_empty : bool
+        Take scans without a finite point (else such a scan is an :class:`InputError`, "no finite
+        points": an empty or all-NaN file is almost always a broken recording).
     """
 
     pose_tolerance_s: float = 0.1
@@ -68,6 +70,7 @@ class AnalyseOptions:
     label_width_px: int | None = 640
     threads: int = 2
     projection: ProjectionParams = field(default_factory=ProjectionParams)
+    allow_empty: bool = False
 
     def validate(self) -> AnalyseOptions:
         """Check every field and return ``self``; :class:`ConfigError` names a bad one."""
@@ -141,6 +144,11 @@ def _check_outputs(out: str | Path, stats_path: str | Path | None) -> Path:
     if stats_path is not None and Path(stats_path).suffix.lower() != ".json":
         raise InputError(f"stats file {stats_path}: use a .json suffix")
     return out
+
+
+def _file(vehicle: Vehicle | str | Path) -> Path | None:
+    """The vehicle's TOML file, when it is one."""
+    return Path(vehicle) if isinstance(vehicle, str | Path) and Path(vehicle).is_file() else None
 
 
 def _segmenter(wanted: bool, model: str | Path | None, threads: int) -> object | None:
@@ -226,6 +234,10 @@ def analyse_frames(
             raise InputError(f"{frame.source}: scan is in frame {frame.frame_id!r} but the first one is in "
                              f"{frame_id!r}; give poses for every scan or for none")  # fmt: skip
         frame_id = frame.frame_id
+        if not opts.allow_empty and not np.isfinite(frame.points).all(axis=1).any():
+            raise InputError(
+                f"{frame.source}: no finite points (an empty scan; allow_empty / --allow-empty takes it)"
+            )
         result = analyser.update(frame.points, origin=frame.T_world_from_sensor[:3, 3])
         relabelled, seg_ms, label_ms = 0, 0.0, 0.0
         if frame.images:
@@ -245,10 +257,10 @@ def analyse_frames(
         raise InputError("no scans to analyse")
     cloud = replace(analyser.cloud, frame_id=frame_id)
     # both files appear together or not at all (each is written to a temporary file first)
-    with atomic_path(out) as tmp, atomic_path(stats_path) if stats_path else nullcontext() as tmp_stats:
-        save_analysed(tmp, cloud)
-        if tmp_stats is not None:
-            write_json_atomic(tmp_stats, reports)
+    with atomic_paths(out, *([stats_path] if stats_path else [])) as tmps:
+        save_analysed(tmps[0], cloud)
+        if stats_path:
+            write_json_atomic(tmps[1], reports)
     return cloud
 
 
@@ -399,6 +411,7 @@ def analyse_files(
     if not paths:
         raise InputError("no cloud files given")
     _check_outputs(out, stats_path)
+    check_outputs([out, stats_path], [*paths, *images, *cameras, extrinsics, poses, model, _file(vehicle)])
     veh, opts = load_vehicle(vehicle), (options if options is not None else AnalyseOptions()).validate()
     for p in (*paths, *map(Path, images)):
         if not p.is_file():
@@ -481,6 +494,7 @@ def analyse_bag(
         the bag's topics, a cloud without x/y/z names its fields), and inconsistent options.
     """
     _check_outputs(out, stats_path)
+    check_outputs([out, stats_path], [bag, camera, extrinsics, model, _file(vehicle)])
     veh, opts = load_vehicle(vehicle), (options if options is not None else AnalyseOptions()).validate()
     if not cloud_topic:
         raise InputError(f"bag {bag}: name the cloud topic")  # (None from the CLI)

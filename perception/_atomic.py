@@ -336,7 +336,7 @@ def check_outputs(
     ----------
     outputs, inputs : iterable of path or None
         What a command writes and what it reads (None entries are skipped). A folder among the
-        inputs protects everything under it.
+        inputs protects everything under it; an output folder may not hold an input.
 
     Raises
     ------
@@ -357,6 +357,8 @@ def check_outputs(
                 raise InputError(f"output {out} would replace the input {src}; write it elsewhere")
             if src.is_dir() and real.startswith(os.path.realpath(src) + os.sep):
                 raise InputError(f"output {out} lies inside the input folder {src}; write it elsewhere")
+            if out.is_dir() and os.path.realpath(src).startswith(real + os.sep):
+                raise InputError(f"output folder {out} holds the input {src}; write it elsewhere")
 
 
 def _json_safe(obj: Any) -> Any:

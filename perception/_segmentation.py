@@ -25,7 +25,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ._atomic import atomic_path
+from ._atomic import atomic_paths
 from ._classes import CLASS_NAMES, NUM_CLASSES, ids_to_colors
 from ._errors import InputError, ModelError
 
@@ -309,6 +309,8 @@ class Segmenter:
                 raise ModelError(
                     f"{self.path}: output has shape {out.shape}, expected (N, {NUM_CLASSES}, h, w)"
                 )
+            if not np.isfinite(out[:n]).all():
+                raise ModelError(f"{self.path}: the model gives NaN or inf logits (a broken model or input)")
             outs.append(out[:n])
         return np.concatenate(outs).astype(np.float32, copy=False)
 
@@ -443,9 +445,12 @@ def read_image(path: str | Path) -> np.ndarray:
     """Read an image file (PNG, JPEG, ...) as (H, W, 3) uint8 RGB; alpha is dropped, grey expanded."""
     from PIL import Image, UnidentifiedImageError
 
+    from .io._images import check_image
+
     p = Path(path)
     if not p.is_file():
         raise InputError(f"image file not found: {p}")
+    check_image(p, where=f"image {p}")  # its pixel count, before PIL decodes it
     try:
         with Image.open(p) as im:
             return np.asarray(im.convert("RGB"))
@@ -492,7 +497,7 @@ def segment_file(
     seg = model if isinstance(model, Segmenter) else Segmenter(model, threads=threads)
     result = seg.predict(rgb)[0]
     over_path = out.with_name(f"{out.stem}_overlay.png")
-    for path, arr in ((out, result.colors()), (over_path, overlay(rgb, result.class_id, alpha=alpha))):
-        with atomic_path(path) as tmp:
+    with atomic_paths(out, over_path) as tmps:  # the pair appears together or not at all
+        for tmp, arr in zip(tmps, (result.colors(), overlay(rgb, result.class_id, alpha=alpha)), strict=True):
             Image.fromarray(arr).save(tmp, format="PNG")
     return out, over_path

@@ -10,37 +10,61 @@
   Ray) and ``trav regress`` (:func:`regress`). See ``docs/running.md``.
 """
 
-from ._console import print_run_summary
-from ._eval import EvalReport, VehicleEval, evaluate, print_report
-from ._expect import Check, check_expectations
-from ._regress import TOLERANCES, RegressionReport, Tolerance, compare_reports, regress
-from ._run import LABEL_SOURCES, RunParams, RunResult, run_scenario, simulate_frames
-from ._safety import PathSafety, path_safety
-from ._score import Scores, observed_mask, predicted_lethal, score_grids, score_maps, surface_seen
-from ._study import BACKENDS, StudyResult, StudyTask, run_study
-from .sim import (
-    LIDAR_PRESETS,
-    TRUTH_LAYERS,
-    Frame,
-    LidarSpec,
-    RenderStyle,
-    Scan,
-    Scenario,
-    SimulationResult,
-    TruthParams,
-    World,
-    WorldSpec,
-    build_world,
-    compute_truth,
-    iter_frames,
-    load_scenario,
-    random_world,
-    render_training_views,
-    render_view,
-    scenario_names,
-    simulate,
-    simulate_scan,
-)
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Names are imported on first use (PEP 562), so that ``import scenarios.cli`` (the ``trav`` command)
+# stays light: ``trav --help`` must not pay for numpy, open3d and the planner (bench/cli_startup.py).
+_LAZY: dict[str, tuple[str, ...]] = {
+    "._console": ("print_run_summary",),
+    "._eval": ("EvalReport", "VehicleEval", "evaluate", "print_report"),
+    "._expect": ("Check", "check_expectations"),
+    "._regress": ("TOLERANCES", "RegressionReport", "Tolerance", "compare_reports", "regress"),
+    "._run": ("LABEL_SOURCES", "RunParams", "RunResult", "run_scenario", "simulate_frames"),
+    "._safety": ("PathSafety", "path_safety"),
+    "._score": ("Scores", "observed_mask", "predicted_lethal", "score_grids", "score_maps", "surface_seen"),
+    "._study": ("BACKENDS", "StudyResult", "StudyTask", "run_study"),
+    ".sim": (
+        "LIDAR_PRESETS",
+        "TRUTH_LAYERS",
+        "Frame",
+        "LidarSpec",
+        "RenderStyle",
+        "Scan",
+        "Scenario",
+        "SimulationResult",
+        "TruthParams",
+        "World",
+        "WorldSpec",
+        "build_world",
+        "compute_truth",
+        "iter_frames",
+        "load_scenario",
+        "random_world",
+        "render_training_views",
+        "render_view",
+        "scenario_names",
+        "simulate",
+        "simulate_scan",
+    ),
+}
+_WHERE = {name: mod for mod, names in _LAZY.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    mod = _WHERE.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "BACKENDS",

@@ -7,7 +7,7 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-__all__ = ["print_run_summary", "stage_progress"]
+__all__ = ["err_console", "print_run_summary", "progress_bar", "say", "stage_progress"]
 
 _STAGES = {"scans": "scans fused", "plan": "planning", "score": "scoring"}
 
@@ -82,3 +82,30 @@ def print_run_summary(results: Sequence[Any], console: Any = None) -> None:
     for r in results:
         for msg in r.failures:
             con.print(f"[red]FAIL[/red] {msg}")
+
+
+def say(args: Any, text: str) -> None:
+    """Print a verb's summary line to stderr (stdout is for data), unless ``args.quiet``."""
+    import sys
+
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr)
+
+
+def err_console(args: Any) -> Any:
+    """A rich console on stderr, silent with ``args.quiet``."""
+    from rich.console import Console
+
+    return Console(stderr=True, quiet=bool(getattr(args, "quiet", False)))
+
+
+@contextlib.contextmanager
+def progress_bar(args: Any, description: str) -> Iterator[Callable[[int, int], None]]:
+    """A rich progress bar on stderr (none with ``args.quiet``); yields ``progress(done, total)``."""
+    from rich.progress import Progress
+
+    with Progress(
+        console=err_console(args), transient=True, disable=bool(getattr(args, "quiet", False))
+    ) as bar:
+        task = bar.add_task(description, total=None)
+        yield lambda done, total: bar.update(task, completed=done, total=total or None)

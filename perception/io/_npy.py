@@ -40,7 +40,9 @@ def _read_array(fh: BinaryIO, available: int, where: str, limit: int = MAX_ARRAY
         else:
             raise ValueError(f"NPY version {version} is not supported")
     except _HEADER_ERRORS as exc:
-        raise InputError(f"{where}: not a valid NPY array ({_one_line(exc) or type(exc).__name__})") from None
+        raise InputError(
+            f"{where}: unreadable NPY, bad header ({_one_line(exc) or type(exc).__name__})"
+        ) from None
     if dtype.hasobject:
         raise InputError(f"{where}: holds Python objects (dtype {dtype}); only plain arrays are read")
     if not all(isinstance(s, int) and s >= 0 for s in shape):

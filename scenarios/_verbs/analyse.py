@@ -7,6 +7,12 @@ import argparse
 
 NAME = "analyse"
 HELP = "fuse LiDAR/stereo scans (files or a ROS bag; images, poses) into a per-point traversability cloud"
+EXAMPLES = """
+trav analyse scan.pcd --vehicle rover -o cloud.npz
+trav analyse 1666_0.npz 1667_0.npz --vehicle tall --poses poses.csv -o map.ply --stats stats.json
+trav analyse scan.npz --image front.png --camera calib/cameras/front.yaml --vehicle rover -o cloud.npz
+trav analyse --bag run.bag --cloud-topic /points --tf --vehicle my_vehicle.toml -o cloud.npz
+"""
 _BAG_ONLY = ("cloud_topic", "image_topic", "camera_info_topic", "pose_topic", "tf")
 _FILES_ONLY = ("image", "poses", "stamp")
 
@@ -16,7 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add = parser.add_argument
     add("clouds", nargs="*", metavar="CLOUD", help="scans in fusion order (PLY, PCD, LAS, NPY, NPZ, ...)")
     add("--vehicle", required=True, help="preset name or vehicle TOML")
-    add("-o", "--out", required=True, metavar="OUT", help="analysed cloud, .npz or .ply")
+    add("-o", "--output", metavar="OUT", help="analysed cloud, .npz or .ply (required)")
+    add("--out", dest="output", help=argparse.SUPPRESS)  # the name before -o/--output everywhere
+    add("--allow-empty", action="store_true", help="take scans without a finite point (else an error)")
     add("--voxel", type=float, default=0.1, metavar="M", help="voxel edge, m (0.1)")
     add("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
     add = parser.add_argument_group("camera labels (images go to the scan of the stamp in their name, else in order)").add_argument
@@ -52,6 +60,11 @@ def run(args: argparse.Namespace) -> int:
     from perception import AnalyseOptions, InputError, analyse_bag, analyse_files
     from perception.io import parse_stamp
 
+    from .._console import say
+
+    if not args.output:
+        raise InputError("the -o/--output file is required (.npz or .ply)")
+
     wrong = [o for o in (_FILES_ONLY if args.bag else _BAG_ONLY) if getattr(args, o)]
     if wrong:
         raise InputError(
@@ -63,19 +76,20 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("with --bag give at most one --camera and one --camera-frame")
     reports: list = []
     opts = AnalyseOptions(pose_tolerance_s=args.pose_tolerance, pose_max_gap_s=args.pose_max_gap, threads=args.threads,
-                          image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None)  # fmt: skip
+                          image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None,
+                          allow_empty=args.allow_empty)  # fmt: skip
     common = dict(extrinsics=args.extrinsics, world_frame=args.world_frame, model=args.model, voxel_m=args.voxel,
                   stats_path=args.stats, options=opts, on_scan=reports.append)  # fmt: skip
     if args.bag:
-        cloud = analyse_bag(args.bag, args.vehicle, args.out, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
+        cloud = analyse_bag(args.bag, args.vehicle, args.output, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
                             camera_info_topic=args.camera_info_topic, camera=next(iter(args.camera), None),
                             camera_frame=next(iter(args.camera_frame), None), pose_topic=args.pose_topic,
                             use_tf=args.tf, lidar_frame=args.lidar_frame or "os_sensor", **common)  # fmt: skip
     else:
-        cloud = analyse_files(args.clouds, args.vehicle, args.out, images=args.image, cameras=args.camera,
+        cloud = analyse_files(args.clouds, args.vehicle, args.output, images=args.image, cameras=args.camera,
                               camera_frames=args.camera_frame, lidar_frame=args.lidar_frame, poses=args.poses,
                               stamps_ns=[parse_stamp(s) for s in args.stamp] or None, **common)  # fmt: skip
-    print(_summary(args.out, cloud, reports))
+    say(args, _summary(args.output, cloud, reports))
     return 0
 
 

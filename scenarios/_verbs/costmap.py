@@ -6,6 +6,11 @@ import argparse
 
 NAME = "costmap"
 HELP = "rasterise an analysed cloud (NPZ/PLY from trav analyse) into a multi-layer cost grid"
+EXAMPLES = """
+trav costmap cloud.npz --vehicle rover -o grid.npz
+trav costmap cloud.ply --vehicle tall -o grid.npz --resolution 0.1 --png grid.png --png-layer traversability
+trav costmap cloud.npz --vehicle rover -o grid.npz --ros-map maps/grid.yaml --unknown lethal
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,11 +30,13 @@ def run(args: argparse.Namespace) -> int:
 
     from costmap import CostmapParams, costmap_from_file
 
+    from .._console import say
+
     params = CostmapParams(resolution_m=args.resolution, unknown_policy=args.unknown)
     grid = costmap_from_file(args.analysed, args.vehicle, args.output, params=params, png=args.png,
                              png_layer=args.png_layer, ros_map=args.ros_map)  # fmt: skip
     h, w = grid.shape
     known = int(np.count_nonzero(~np.isnan(grid.layers["traversability"])))
     lethal = int(np.count_nonzero(np.isposinf(grid.cost)))
-    print(f"{args.output}: {w} x {h} cells at {grid.resolution_m:g} m, {known} known, {lethal} lethal")
+    say(args, f"{args.output}: {w} x {h} cells at {grid.resolution_m:g} m, {known} known, {lethal} lethal")
     return 0

@@ -6,6 +6,11 @@ import argparse
 
 NAME = "eval"
 HELP = "score the perception on a scenario: lethal recall, false-lethal rate, T/slope/free-height MAE"
+EXAMPLES = """
+trav eval small                                  (scores of every vehicle -> small.eval.json)
+trav eval rubble_field --vehicle rover --classes none -o rubble.json
+trav eval my_world.toml --vehicle my_vehicle.toml --range-noise 0.03 --outliers 0.01
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,9 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
+    from pathlib import Path
 
-    from perception import InputError, write_json_atomic
+    from perception import InputError, check_outputs, write_json_atomic
     from scenarios import evaluate, load_scenario, print_report
+
+    from .._console import err_console, say
 
     sc = load_scenario(args.scenario)
     lidar = sc.rig.lidar
@@ -43,9 +51,10 @@ def run(args: argparse.Namespace) -> int:
                 f"--range-noise must be in [0, 1] m and --outliers in [0, 1), got {noise}, {rate}"
             )
         lidar = replace(lidar, range_noise_m=noise, outlier_rate=rate)
-    report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes)
-    print_report(report)
     out = args.output or f"{sc.name}.eval.json"
+    check_outputs([out], [args.scenario if Path(args.scenario).is_file() else None])
+    report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes)
+    print_report(report, console=err_console(args))
     write_json_atomic(out, report.to_dict())
-    print(f"scores written to {out}")
+    say(args, f"scores written to {out}")
     return 0 if report.ok else 1

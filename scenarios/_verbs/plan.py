@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from perception import InputError
-
 NAME = "plan"
 HELP = "plan a path over a cost grid (OMPL) with a terrain-aware speed profile (Ruckig) -> PLAN.json"
+EXAMPLES = """
+trav plan grid.npz --vehicle rover --start 1,5 --goal 11,5 -o plan.json
+trav plan grid.npz --vehicle tractor --start=-3,1,0 --goal 20,4,1.57 -o plan.json --time 5 --seed 7
+"""
 
 
 def _pose(text: str) -> tuple[float, ...]:
@@ -38,11 +40,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from costmap import load_grid
+    from perception import InputError, check_outputs
     from planner import plan, save_plan
+
+    from .._console import say
 
     if not args.output.lower().endswith(".json"):
         raise InputError(f"plan output {args.output}: use the .json suffix")
+    check_outputs([args.output], [args.grid, args.vehicle if Path(args.vehicle).is_file() else None])
     grid = load_grid(args.grid)
     result = plan(
         grid,
@@ -55,10 +63,11 @@ def run(args: argparse.Namespace) -> int:
     )
     save_plan(args.output, result)
     if not result.ok:
-        print(f"trav plan: {result.status.value}: {result.reason} (written to {args.output})")
+        say(args, f"trav plan: {result.status.value}: {result.reason} (written to {args.output})")
         return 1
-    print(
+    say(
+        args,
         f"trav plan: {result.length_m:.2f} m, cost {result.cost:.2f}, {result.traversal_time_s:.1f} s "
-        f"({result.profile.time_ratio:.3f} x the optimum) -> {args.output}"
+        f"({result.profile.time_ratio:.3f} x the optimum) -> {args.output}",
     )
     return 0

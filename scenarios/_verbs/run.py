@@ -6,6 +6,11 @@ import argparse
 
 NAME = "run"
 HELP = "run a scenario end to end: scans + camera -> cost grid -> path + speed profile, scored against truth"
+EXAMPLES = """
+trav run                                         (the built-in 'small' with its first vehicle)
+trav run water_crossing --vehicle tall -o build/water_tall --labels truth
+trav run my_world.toml --vehicle my_vehicle.toml --view
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from scenarios import RunParams, load_scenario, print_run_summary, run_scenario
 
-    from .._console import stage_progress
+    from .._console import err_console, say, stage_progress
 
     sc = load_scenario(args.scenario)
     vehicle = sc.vehicle(args.vehicle).name
@@ -49,10 +54,11 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         plan_time_s=args.plan_time,
     )
-    with stage_progress() as progress:
+    con = err_console(args)
+    with stage_progress(con) as progress:
         result = run_scenario(
             sc, vehicle=vehicle, out_dir=out, params=params, view=args.view, progress=progress
         )
-    print_run_summary([result])
-    print(f"trav run: wrote {out}/run.rrd, report.md, metrics.json (open with: rerun {out}/run.rrd)")
+    print_run_summary([result], console=con)
+    say(args, f"trav run: wrote {out}/run.rrd, report.md, metrics.json (open with: rerun {out}/run.rrd)")
     return 0 if result.ok else 1

@@ -6,6 +6,10 @@ import argparse
 
 NAME = "segment"
 HELP = "segment a camera image into RUGD's 25 ground types; write the colour mask and an overlay"
+EXAMPLES = """
+trav segment frame.jpg -o frame_mask.png          (also frame_mask_overlay.png)
+trav segment frame.png --model my_unet.onnx --alpha 0.3 -o out/mask.png
+"""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,10 +29,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from perception import segment_file
+    from pathlib import Path
 
+    from perception import check_outputs, segment_file
+
+    from .._console import say
+
+    out = Path(args.output)
+    check_outputs([out, out.with_name(f"{out.stem}_overlay.png")], [args.image, args.model])
     mask, over = segment_file(
         args.image, args.output, model=args.model, threads=args.threads, alpha=args.alpha
     )
-    print(f"wrote {mask} and {over}")
+    say(args, f"wrote {mask} and {over}")
     return 0

@@ -10,6 +10,11 @@ from ._batch import add_batch_arguments
 NAME = "study"
 DEFAULT_LABELS = "model"
 HELP = "speed-adaptation study over scenarios x vehicles (local process pool or Ray) -> CSV + plots"
+EXAMPLES = """
+trav study --scenarios small rubble_field --vehicles rover tall -o build/study
+trav study --scenarios small --labels truth --workers 2 -o build/study --runs
+trav study --scenarios small --backend ray --ray-address HEAD:6379 -o build/study
+"""
 
 
 def _names(text: str) -> list[str]:
@@ -34,9 +39,9 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.progress import Progress
-
     from scenarios import RunParams, run_study
+
+    from .._console import progress_bar, say
 
     scenarios = [n for s in args.scenarios for n in _names(s)]
     vehicles = [n for v in args.vehicles for n in _names(v)] if args.vehicles else None
@@ -44,19 +49,19 @@ def run(args: argparse.Namespace) -> int:
     # left to finish their tasks, and no results file is written
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        with Progress() as bar:
-            task = bar.add_task("study pairs", total=None)
+        with progress_bar(args, "study pairs") as progress:
             result = run_study(
                 scenarios, vehicles, out_dir=args.output, workers=args.workers,
                 params=RunParams(labels=args.labels, attempts=args.attempts),
                 backend=args.backend, ray_address=args.ray_address, keep_runs=args.runs,
-                progress=lambda done, total: bar.update(task, completed=done, total=total),
+                progress=progress,
             )  # fmt: skip
     finally:
         signal.signal(signal.SIGTERM, previous)
     found = sum(r["path_found"] for r in result.rows)
-    print(
+    say(
+        args,
         f"trav study: {len(result.rows)} pairs ({found} with a path) in {result.wall_s:.1f} s on "
-        f"{result.workers} {result.backend} worker(s) -> {args.output}/results.csv"
+        f"{result.workers} {result.backend} worker(s) -> {args.output}/results.csv",
     )
     return 0

@@ -10,6 +10,10 @@ import argparse
 
 NAME = "train-segmentation"
 HELP = "train the ground-type segmentation UNet (needs torch) and export it to ONNX"
+EXAMPLES = """
+trav train-segmentation --rugd ../shared/data/rugd --sim 192 -o perception/models/unet_rugd.onnx
+trav train-segmentation --rugd my_rugd_layout --epochs 5 --report scores.json -o model.onnx
+"""
 
 SIM_SIZE = (344, 275)  # width, height of the simulator renders, pixels (half a RUGD frame)
 SIM_VALIDATION_SEED_OFFSET = 1_000_003  # held-out renders come from a seed the training never sees
@@ -45,16 +49,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     from dataclasses import replace
 
-    from perception import InputError, TravStackError, write_json_atomic
+    from perception import InputError, TravStackError, check_outputs, write_json_atomic
     from perception.training import RUGD_VALIDATION_FRAMES, samples_from_arrays, train_segmentation_model
+
+    from .._console import say
 
     try:
         from perception.training import TrainConfig
     except ModuleNotFoundError as exc:  # torch is the optional extra `train`
         raise TravStackError(str(exc)) from None
 
+    check_outputs([args.output, args.report], [args.rugd])
     if args.sim < 0 or (args.sim_val is not None and args.sim_val < 0):
         raise InputError(f"--sim and --sim-val must be >= 0, got {args.sim} and {args.sim_val}")
     config = replace(TrainConfig(), seed=args.seed, threads=args.threads)
@@ -74,7 +82,12 @@ def run(args: argparse.Namespace) -> int:
         notes = {"sim_size": [w, h], "sim_seed": args.seed, "sim_validation_seed": seed_val}
 
     def progress(epoch: int, loss: float, seconds: float) -> None:
-        print(f"epoch {epoch:3d}/{config.epochs}  loss {loss:.4f}  {seconds:6.0f} s", flush=True)
+        if not args.quiet:
+            print(
+                f"epoch {epoch:3d}/{config.epochs}  loss {loss:.4f}  {seconds:6.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
 
     hold_out = RUGD_VALIDATION_FRAMES if args.hold_out is None else [n for n in args.hold_out.split(",") if n]
     report = train_segmentation_model(
@@ -87,12 +100,13 @@ def run(args: argparse.Namespace) -> int:
         data_notes=notes,
         progress=progress,
     )
-    print(
+    say(
+        args,
         f"wrote {report.path} ({report.path.stat().st_size / 1e6:.1f} MB, {report.parameters} parameters, "
-        f"version {report.info.version}) in {report.seconds:.0f} s of training"
+        f"version {report.info.version}) in {report.seconds:.0f} s of training",
     )
     for name, s in report.scores.items():
-        print(f"\nheld-out {name}:\n{s.table()}")
+        say(args, f"\nheld-out {name}:\n{s.table()}")
     if args.report:
         write_json_atomic(
             args.report,

@@ -15,19 +15,31 @@ Layout of the output folder (documented in ``docs/simulation.md``)::
     truth/<vehicle>.npz                truth layers of the final world (CostGrid NPZ contract)
     truth/pass<k>/<vehicle>.npz        truth of the world during pass k (scenarios with several passes)
 
-Stamps are ``<seconds:06d>_<nanoseconds:09d>``. Every file is written atomically, and the same
-scenario gives the same bytes.
+Stamps are ``<seconds:06d>_<nanoseconds:09d>``. The same scenario gives the same bytes. The folder
+is written whole or not at all: everything goes to a new folder beside it, which then replaces it
+(:func:`perception.atomic_dir`), so no file of an earlier simulation stays behind and a run that is
+interrupted or fails leaves the old folder as it was. A folder that holds something else (another
+scenario's simulation, other files) is refused unless ``force``.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from perception import CameraModel, InputError, ids_to_colors, write_json_atomic, write_text_atomic
+from perception import (
+    CameraModel,
+    InputError,
+    atomic_dir,
+    check_outputs,
+    ids_to_colors,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 from ._calibration import camera_info_yaml, transformations_yaml
 from ._camera_sim import RenderStyle, render_view
@@ -167,6 +179,7 @@ def simulate(
     scan_format: str = "npz",
     images: bool = True,
     truth: bool = True,
+    force: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """Simulate a scenario and write its scans, images, poses, calibration and truth to ``out_dir``.
@@ -175,23 +188,75 @@ def simulate(
     ----------
     scenario : Scenario, built-in name or TOML path
     out_dir : path
-        Created if missing; existing files of the same names are replaced.
+        Created if missing; a folder of an earlier simulation of the same scenario (or an empty one)
+        is replaced as a whole.
     scan_format : {"npz", "ply"}
     images : bool
         Render and write the camera images and masks.
     truth : bool
         Write the truth layers of every vehicle.
+    force : bool
+        Replace ``out_dir`` also when it holds something else (another scenario, other files).
     progress : callable(done, total), optional
         Called after each scan.
 
     Returns
     -------
     SimulationResult
+
+    Raises
+    ------
+    InputError
+        A bad scenario or format; ``out_dir`` is a file, holds the scenario file, or holds something
+        else than a simulation of this scenario (without ``force``).
     """
     if scan_format not in ("npz", "ply"):
         raise InputError(f"simulate: scan_format must be 'npz' or 'ply', got {scan_format!r}")
     sc = load_scenario(scenario)
-    out = Path(out_dir)
+    final = Path(out_dir)
+    _check_folder(final, sc, scenario, force)
+    with atomic_dir(final) as out:
+        result = _write(sc, out, scan_format=scan_format, images=images, truth=truth, progress=progress)
+    return replace(result, out_dir=final)
+
+
+def _check_folder(out: Path, sc: Scenario, scenario: object, force: bool) -> None:
+    """InputError unless ``out`` is missing, empty, or a simulation of ``sc`` (or ``force``)."""
+    sources = [scenario if isinstance(scenario, str | Path) and Path(scenario).is_file() else None]
+    check_outputs([out], sources)
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise InputError(f"output folder {out} is a file")
+    if sc.base_dir is not None and Path(sc.base_dir).resolve().is_relative_to(out.resolve()):
+        raise InputError(
+            f"output folder {out} holds the scenario's own files ({sc.base_dir}); write elsewhere"
+        )
+    entries = [e.name for e in out.iterdir()]
+    if not entries or force:
+        return
+    try:
+        owner = json.loads((out / "meta.json").read_text()).get("scenario")
+    except (OSError, ValueError, AttributeError):
+        owner = None
+    if owner == sc.name:
+        return
+    what = f"a simulation of '{owner}'" if owner else f"{len(entries)} entries that are no simulation"
+    raise InputError(
+        f"output folder {out} holds {what}; give another folder, or --force (force=True) to replace it"
+    )
+
+
+def _write(
+    sc: Scenario,
+    out: Path,
+    *,
+    scan_format: str,
+    images: bool,
+    truth: bool,
+    progress: Callable[[int, int], None] | None,
+) -> SimulationResult:
+    """Every file of the simulation, into the (new, empty) folder ``out``."""
     total = sum(pose_count(ps.trajectory) for ps in sc.passes)
     files: dict[str, list[str]] = {"scans": [], "images": [], "masks": [], "truth": []}
     stamps, lidar_poses, base_poses = [], [], []

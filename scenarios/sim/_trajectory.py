@@ -14,7 +14,10 @@ import numpy as np
 from ._schema import param
 from ._terrain import Heightfield
 
-__all__ = ["TrajectorySpec", "mount_transform", "pose_count", "trajectory_poses"]
+__all__ = ["MAX_SCANS", "TrajectorySpec", "mount_transform", "pose_count", "trajectory_poses"]
+
+#: Most scans one trajectory may give (each is tens of thousands of points and a camera image).
+MAX_SCANS = 10_000
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,12 @@ class TrajectorySpec:
     def _check(self) -> list[tuple[str, str]]:
         if (self.waypoints_m is None) == (self.poses is None):
             return [("waypoints_m", "or 'poses' must be given (exactly one of them)")]
+        if self.waypoints_m is not None:
+            length = float(np.hypot(*np.diff(np.asarray(self.waypoints_m, dtype=np.float64), axis=0).T).sum())
+            scans = length / self.spacing_m
+            if scans > MAX_SCANS:
+                why = f"gives {scans:.3g} scans along the {length:.3g} m path (at most {MAX_SCANS})"
+                return [("spacing_m", why)]
         return []
 
 

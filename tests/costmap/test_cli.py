@@ -27,7 +27,7 @@ def test_costmap_verb_writes_all_files(tmp_path, capsys):
         "--png", str(tmp_path / "grid.png"), "--ros-map", str(tmp_path / "grid.yaml"),
     ])  # fmt: skip
     assert code == 0
-    assert "cells at 0.25 m" in capsys.readouterr().out
+    assert "cells at 0.25 m" in capsys.readouterr().err
     grid = load_grid(out)
     assert grid.resolution_m == 0.25 and grid.vehicle == "tall"
     assert np.isposinf(grid.sample("cost", np.array([[3.0, 3.0]]))[0])  # under the 1.5 m slab

@@ -91,7 +91,7 @@ def test_analyse_writes_the_cloud_and_stats(tmp_path, scans, capsys, suffix):
         ["analyse", str(scans[0]), str(scans[1]), "--vehicle", "tall", "-o", str(out), "--stats", str(stats)]
     )
     assert rc == 0
-    line = capsys.readouterr().out
+    line = capsys.readouterr().err
     assert str(out) in line and "2 scan(s)" in line and "lethal" in line and "ms" in line
     cloud = load_analysed(out)
     assert len(cloud) > 900 and cloud.vehicle == "tall" and set(cloud.arrays()) == set(FIELDS)

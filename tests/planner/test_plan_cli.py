@@ -28,7 +28,7 @@ def test_plan_writes_plan_json(grid_file, tmp_path, capsys):
     assert d["status"] == "ok" and d["planner"] == "bitstar" and d["statistics"]["seed"] == 3
     assert set(d["speed_profile"]) >= {"s", "t", "v", "a", "v_limit", "time_ratio", "max_overspeed_mps"}
     assert d["poses"][0][:2] == [1.0, 1.0] and d["poses"][-1][:2] == [14.0, 14.0]
-    assert "m, cost" in capsys.readouterr().out
+    assert "m, cost" in capsys.readouterr().err
 
 
 def test_no_path_exits_1(grid_file, tmp_path, capsys):
@@ -36,7 +36,7 @@ def test_no_path_exits_1(grid_file, tmp_path, capsys):
     argv = ["plan", str(grid_file), "--vehicle", "rover", "--start", "1,1", "--goal", "12.25,2.75"]
     assert main([*argv, "-o", str(out), "--time", "0.2"]) == 1
     assert json.loads(out.read_text())["status"] == "no_path"
-    assert "no_path" in capsys.readouterr().out
+    assert "no_path" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -68,7 +68,7 @@ def test_regress_report_and_baseline_round_trip(tmp_path, capsys):
     code = main(["regress", "--scenarios", "small", "--labels", "truth", "--attempts", "1", "--workers", "1",
                  "--baseline", str(tmp_path / "faster.json"), "-o", str(tmp_path / "r2.json")])  # fmt: skip
     assert code == 1
-    text = capsys.readouterr().out
+    text = capsys.readouterr().err
     assert "REGRESSION" in text and "plan.traversal_time_s" in text
     assert [r["case"] for r in json.loads((tmp_path / "r2.json").read_text())["regressions"]] == [
         "small/rover"

@@ -127,7 +127,7 @@ def test_cli_exit_codes(tmp_path, capsys):
         )
         == 1
     )
-    out = capsys.readouterr().out
+    out = capsys.readouterr().err
     assert "FAIL" in out and "traversal time" in out and "expected <= 1 s" in out
     assert main(["run", "no_such_scenario", "-o", str(tmp_path / "x")]) == 2
     assert main(["run", "small", "--vehicle", "no_such_vehicle", "-o", str(tmp_path / "x")]) == 2

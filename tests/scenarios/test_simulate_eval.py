@@ -52,7 +52,7 @@ def test_trav_eval_small(tmp_path, capsys):
     for v in report["vehicles"].values():
         assert v["scores"]["lethal_recall"] >= 0.98 and v["scores"]["false_lethal_rate"] <= 0.05
         assert v["scores"]["true_lethal"] > 50
-    assert "recall" in capsys.readouterr().out
+    assert "recall" in capsys.readouterr().err
 
 
 def test_trav_simulate_and_errors(tmp_path, capsys):

@@ -105,7 +105,7 @@ def test_cli_study(tmp_path, capsys):
             str(tmp_path),
         ]
     )
-    assert code == 0 and "1 pairs (1 with a path)" in capsys.readouterr().out
+    assert code == 0 and "1 pairs (1 with a path)" in capsys.readouterr().err
     assert (
         main(
             [
