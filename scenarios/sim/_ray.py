@@ -10,12 +10,44 @@ Each task is ``ray.remote(num_cpus=1)`` of the study's task function: the same p
 
 from __future__ import annotations
 
+import socket
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from perception import InputError
 
-__all__ = ["run_on_ray"]
+__all__ = ["RAY_CONNECT_TIMEOUT_S", "run_on_ray"]
+
+#: How long the cluster's address may take to answer (name lookup and TCP connect), s. Ray itself
+#: waits minutes for an unreachable head node, retrying.
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def _check_reachable(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """InputError unless ``HOST:PORT`` (or ``ray://HOST:PORT``) accepts a TCP connection within
+    ``timeout_s``; other forms (``auto``) are left to Ray, which rejects bad ones at once."""
+    rest = address.split("://", 1)[-1]
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit():
+        return
+    outcome: dict[str, object] = {}
+
+    def probe() -> None:  # in a thread: the name lookup has no timeout of its own
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+                outcome["ok"] = True
+        except (OSError, ValueError) as exc:
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=probe, name="ray-address-probe", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 1.0)
+    if "ok" not in outcome:
+        why = outcome.get("error") or "no answer"
+        raise InputError(
+            f"ray: cannot reach the cluster at {address} within {timeout_s:g} s ({' '.join(str(why).split())})"
+        )
 
 
 def _import_ray() -> Any:
@@ -55,6 +87,8 @@ def run_on_ray(
     InputError
         Ray not installed, or the cluster cannot be reached.
     """
+    if address:
+        _check_reachable(address)
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
