@@ -276,7 +276,7 @@ def load_grid(path: str | Path) -> CostGrid:
         raise InputError(f"{where}: 'resolution' must be one finite number, got {res!r}")
     lo, hi = RESOLUTION_RANGE_M
     if not lo <= float(res) <= hi:
-        raise InputError(f"{where}: 'resolution' must be in [{lo:g}, {hi:g}] m, got {float(res)!r}")
+        raise InputError(f"{where}: 'resolution' must be in [{lo:g}, {hi:g}] m, got {float(res):g}")
     meta = {}
     for k in _META:
         v = z.get(k, np.str_(""))

@@ -9,6 +9,7 @@ from enum import StrEnum
 from typing import Any
 
 from perception import ConfigError, Vehicle
+from perception._errors import value_text
 
 from ._grid import RESOLUTION_RANGE_M
 
@@ -94,7 +95,7 @@ class CostmapParams:
 
         def need(ok: bool, key: str, what: str) -> None:
             if not ok:
-                raise ConfigError(f"costmap parameter '{key}' {what}, got {getattr(self, key)!r}")
+                raise ConfigError(f"costmap parameter '{key}' {what}, got {value_text(getattr(self, key))}")
 
         for f in fields(self):
             v = getattr(self, f.name)

@@ -118,7 +118,14 @@ def _temp_name(target: Path, token: str, kind: str) -> Path:
 
 
 def _prepare(target: Path) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        from ._errors import InputError
+
+        raise InputError(
+            f"output {target}: a part of its folder is a file, or a link that leads nowhere"
+        ) from None
     remove_stale(target.parent)
 
 
@@ -179,6 +186,9 @@ def atomic_paths(*paths: str | os.PathLike[str]) -> Iterator[tuple[Path, ...]]:
 
 
 def _commit(pairs: list[tuple[Path, Path]], token: str) -> None:
+    for _, target in pairs:  # the one way a rename of a file can fail here: before anything moves
+        if target.is_dir():
+            raise IsADirectoryError(21, "Is a directory (an output must be a file)", str(target))
     if len(pairs) == 1:
         os.replace(*pairs[0])
         return

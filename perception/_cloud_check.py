@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ._classes import NUM_CLASSES
-from ._errors import InputError
+from ._errors import InputError, value_text
 from ._params import VOXEL_RANGE_M
 
 __all__ = ["check_analysed_arrays", "check_voxel"]
@@ -61,12 +61,14 @@ def check_analysed_arrays(
                 bad = ~np.isfinite(arr) | (arr != np.round(arr))
                 if bad.any():
                     raise InputError(
-                        f"{where}: field '{name}' must be whole numbers, got {arr[bad].flat[0]!r}"
+                        f"{where}: field '{name}' must be whole numbers, got {value_text(arr[bad].flat[0])}"
                     )
             if dtype.kind == "b" and arr.dtype.kind != "b":
                 bad = (arr != 0) & (arr != 1)
                 if bad.any():
-                    raise InputError(f"{where}: field '{name}' must be 0 or 1, got {arr[bad].flat[0]!r}")
+                    raise InputError(
+                        f"{where}: field '{name}' must be 0 or 1, got {value_text(arr[bad].flat[0])}"
+                    )
             if name == "xyz" and arr.size and not np.isfinite(arr).all():
                 raise InputError(f"{where}: field 'xyz' holds NaN or inf (an analysed cloud has none)")
             if name in _RANGES and arr.size:
@@ -76,7 +78,7 @@ def check_analysed_arrays(
                     bad |= np.isnan(arr)
                 if bad.any():
                     raise InputError(
-                        f"{where}: field '{name}' must be in [{lo:g}, {hi:g}], got {arr[bad].flat[0]!r}"
+                        f"{where}: field '{name}' must be in [{lo:g}, {hi:g}], got {value_text(arr[bad].flat[0])}"
                     )
         out[name] = arr.astype(dtype, copy=False)
     return out
@@ -89,5 +91,5 @@ def check_voxel(value: object, where: str) -> float:
         raise InputError(f"{where}: 'voxel_m' must be one finite number, got {value!r}")
     lo, hi = VOXEL_RANGE_M
     if not lo <= float(v) <= hi:
-        raise InputError(f"{where}: 'voxel_m' must be in [{lo:g}, {hi:g}] m, got {float(v)!r}")
+        raise InputError(f"{where}: 'voxel_m' must be in [{lo:g}, {hi:g}] m, got {float(v):g}")
     return float(v)

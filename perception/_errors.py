@@ -29,3 +29,13 @@ class ConfigError(TravStackError, ValueError):
 
 class ModelError(TravStackError):
     """A segmentation model whose inputs, outputs or metadata do not fit."""
+
+
+def value_text(value: object) -> str:
+    """A value as an error message shows it: numbers short (``1e+09``, ``-1``, ``nan``), numpy scalars
+    as plain numbers, everything else as ``repr``."""
+    if hasattr(value, "item") and getattr(value, "shape", None) == ():
+        value = value.item()  # type: ignore[union-attr]
+    if isinstance(value, float):
+        return f"{value:g}"
+    return repr(value)

@@ -169,7 +169,7 @@ class AnalysisParams:
         lo, hi = VOXEL_RANGE_M
         if not lo <= self.voxel_m <= hi:
             raise ConfigError(
-                f"analysis parameter 'voxel_m' must be in [{lo:g}, {hi:g}] m, got {self.voxel_m!r}"
+                f"analysis parameter 'voxel_m' must be in [{lo:g}, {hi:g}] m, got {self.voxel_m:g}"
             )
         positive = ("voxel_m", "change_threshold_m", "slope_radius_m", "gap_min_m", "step_sample_m")
         for name in positive:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ._classes import CLASS_NAMES, NUM_CLASSES
-from ._errors import ConfigError
+from ._errors import ConfigError, value_text
 
 __all__ = ["DRIVES", "LIMITS", "Vehicle", "load_vehicle", "preset_names", "vehicle_from_mapping"]
 
@@ -173,7 +173,7 @@ def _validate(v: Vehicle) -> None:
     src = f"vehicle {v.name!r}" if isinstance(v.name, str) else "vehicle"
 
     def fail(key: str, what: str, value: Any) -> None:
-        raise _KeyError(src, f"key '{key}' {what}, got {value!r}")
+        raise _KeyError(src, f"key '{key}' {what}, got {value_text(value)}")
 
     for key in ("name", "drive", "description"):
         if not isinstance(getattr(v, key), str):

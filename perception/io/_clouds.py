@@ -165,8 +165,8 @@ def _read_kitti(path: Path) -> dict[str, np.ndarray]:
 def _read_text(path: Path, extra: str) -> dict[str, np.ndarray]:
     if path.stat().st_size > MAX_ARRAY_BYTES:
         raise InputError(
-            f"cloud {path}: a text cloud of {path.stat().st_size / 1e9:.3g} GB is more than the limit of "
-            f"{MAX_ARRAY_BYTES / 1e9:.3g} GB (convert it to a binary format)"
+            f"cloud {path}: a text cloud of {path.stat().st_size / 2**30:.3g} GiB is more than the limit of "
+            f"{MAX_ARRAY_BYTES / 2**30:.3g} GiB (convert it to a binary format)"
         )
     lines = path.read_text(errors="replace").splitlines()
     # .pts (and some .xyz writers) start with a line holding only the point count

@@ -51,7 +51,7 @@ def _read_array(fh: BinaryIO, available: int, where: str, limit: int = MAX_ARRAY
     if nbytes > limit:
         raise InputError(
             f"{where}: the header declares a {' x '.join(map(str, shape))} {dtype} array "
-            f"({nbytes / 1e9:.3g} GB), more than the limit of {limit / 1e9:.3g} GB"
+            f"({nbytes / 2**30:.3g} GiB), more than the limit of {limit / 2**30:.3g} GiB"
         )
     if nbytes > available:
         raise InputError(
@@ -134,8 +134,8 @@ def read_npz(
                 raise InputError(f"{where}: member {info.filename!r} is not an NPY array")
             if info.file_size > max_bytes + 100_000:
                 raise InputError(
-                    f"{where}: member {name!r} unpacks to {info.file_size / 1e9:.3g} GB, more than the "
-                    f"limit of {max_bytes / 1e9:.3g} GB"
+                    f"{where}: member {name!r} unpacks to {info.file_size / 2**30:.3g} GiB, more than the "
+                    f"limit of {max_bytes / 2**30:.3g} GiB"
                 )
             try:
                 with zf.open(info) as fh:

@@ -53,18 +53,19 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from perception import InputError, TravStackError, check_outputs, write_json_atomic
-    from perception.training import RUGD_VALIDATION_FRAMES, samples_from_arrays, train_segmentation_model
 
     from .._console import say
+
+    check_outputs([args.output, args.report], [args.rugd])
+    if args.sim < 0 or (args.sim_val is not None and args.sim_val < 0):
+        raise InputError(f"--sim and --sim-val must be >= 0, got {args.sim} and {args.sim_val}")
+    from perception.training import RUGD_VALIDATION_FRAMES, samples_from_arrays, train_segmentation_model
 
     try:
         from perception.training import TrainConfig
     except ModuleNotFoundError as exc:  # torch is the optional extra `train`
         raise TravStackError(str(exc)) from None
 
-    check_outputs([args.output, args.report], [args.rugd])
-    if args.sim < 0 or (args.sim_val is not None and args.sim_val < 0):
-        raise InputError(f"--sim and --sim-val must be >= 0, got {args.sim} and {args.sim_val}")
     config = replace(TrainConfig(), seed=args.seed, threads=args.threads)
     if args.epochs is not None:
         config = replace(config, epochs=args.epochs)

@@ -241,7 +241,12 @@ def _check_folder(out: Path, sc: Scenario, scenario: object, force: bool) -> Non
         owner = None
     if owner == sc.name:
         return
-    what = f"a simulation of '{owner}'" if owner else f"{len(entries)} entries that are no simulation"
+    n = len(entries)
+    what = (
+        f"a simulation of '{owner}'"
+        if owner
+        else ("1 entry that is" if n == 1 else f"{n} entries that are") + " no simulation"
+    )
     raise InputError(
         f"output folder {out} holds {what}; give another folder, or --force (force=True) to replace it"
     )
