@@ -86,3 +86,29 @@ def test_ground_factor_lookup():
     v = vehicle_from_mapping({**BASE, "ground": {"unknown": 0.1, "water": 1.0, "asphalt": 0.0}})
     ids = np.array([-1, class_id("water"), class_id("asphalt"), class_id("grass"), 99])
     np.testing.assert_allclose(v.ground_factor(ids), [0.1, 1.0, 0.0, 0.1, 0.1])
+
+
+def test_a_vehicle_is_checked_on_construction_as_on_load():
+    """Issue 15: ``Vehicle(height_min=-1, theta_max_deg=400)`` raised nothing; now the same named-key
+    message as the TOML loader's (without the file's name)."""
+    import dataclasses
+
+    from perception import VEHICLE_LIMITS, ConfigError, Vehicle, vehicle_from_mapping
+
+    base = dict(name="v", height_min=0.5, height_max=0.5, theta_max_deg=20.0, h_max=0.1, w_theta=0.5, w_h=0.5)
+    with pytest.raises(ConfigError, match=r"^vehicle 'v': key 'height_min' must be in \(0, 20\], got -1$"):
+        Vehicle(**{**base, "height_min": -1})
+    with pytest.raises(ConfigError, match=r"key 'theta_max_deg' must be in \(0, 90\), got 400"):
+        Vehicle(**{**base, "theta_max_deg": 400})
+    with pytest.raises(ConfigError, match=r"^src: key 'theta_max_deg' must be in \(0, 90\), got 400$"):
+        vehicle_from_mapping({**base, "theta_max_deg": 400}, source="src")
+    with pytest.raises(ConfigError, match="key 'width'"):
+        dataclasses.replace(Vehicle(**base), width=1e6)
+    with pytest.raises(ConfigError, match="key 'ground.lava' is not a RUGD class"):
+        Vehicle(**base, ground={"lava": 0.5})
+    v = Vehicle(**{**base, "height_min": 1, "height_max": 2})  # ints become floats
+    assert isinstance(v.height_min, float) and dict(v.ground) == {"unknown": 0.0}
+    for name in ("rover", "tall", "tractor", "forklift"):  # the presets lie within the limits
+        veh = load_vehicle(name)
+        for key, (lo, hi, _, _) in VEHICLE_LIMITS.items():
+            assert lo <= getattr(veh, key) <= hi, (name, key)
