@@ -104,7 +104,7 @@ def test_a_vehicle_is_checked_on_construction_as_on_load():
         vehicle_from_mapping({**base, "theta_max_deg": 400}, source="src")
     with pytest.raises(ConfigError, match="key 'width'"):
         dataclasses.replace(Vehicle(**base), width=1e6)
-    with pytest.raises(ConfigError, match="key 'ground.lava' is not a RUGD class"):
+    with pytest.raises(ConfigError, match=r"key 'ground\.lava' is not a RUGD class"):
         Vehicle(**base, ground={"lava": 0.5})
     v = Vehicle(**{**base, "height_min": 1, "height_max": 2})  # ints become floats
     assert isinstance(v.height_min, float) and dict(v.ground) == {"unknown": 0.0}
