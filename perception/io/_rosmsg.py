@@ -95,6 +95,8 @@ def pointcloud2_to_fields(msg: Any, *, where: str = "PointCloud2") -> dict[str, 
         if code is None:
             raise InputError(f"{where}: field {f.name!r} has unknown PointField datatype {f.datatype}")
         count = max(int(f.count), 1)
+        if f.name in ("x", "y", "z") and count != 1:
+            raise InputError(f"{where}: field {f.name!r} has count {count}; x, y and z must have count 1")
         size = np.dtype(code).itemsize * count
         if int(f.offset) + size > point_step:
             raise InputError(
