@@ -246,12 +246,40 @@ def _pcd_compressed(path: Path, data: bytes, end: int, n: int, rec: np.dtype) ->
     got = len(attrs.get("positions", ()))
     if got != n:
         raise _fail(path, f"binary_compressed data decodes to {got} points, header says {n} (corrupt?)")
+    return _pcd_fields_from_open3d(path, attrs, rec)
+
+
+def _pcd_fields_from_open3d(path: Path, attrs: dict[str, np.ndarray], rec: np.dtype) -> dict[str, np.ndarray]:
+    """The header's fields, by their own names, dtypes and counts, from Open3D's attributes.
+
+    Open3D renames and repacks: x/y/z -> ``positions``, normal_x/y/z -> ``normals`` (N, 3), the packed
+    ``rgb``/``rgba`` word -> ``colors`` (N, 3 or 4) uint8. Undone here, so that a ``binary_compressed``
+    file gives exactly the fields its ``binary`` twin gives.
+    """
     cols: dict[str, np.ndarray] = {}
     for key, arr in attrs.items():
+        arr = arr.reshape(len(arr), -1)
         if key == "positions":
             cols.update(x=arr[:, 0], y=arr[:, 1], z=arr[:, 2])
+        elif key == "normals":
+            cols.update(normal_x=arr[:, 0], normal_y=arr[:, 1], normal_z=arr[:, 2])
+        elif key == "colors":
+            c = arr.astype(np.uint32)  # PCL's packing: (a << 24) | (r << 16) | (g << 8) | b
+            word = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+            cols["rgb"] = word
+            if c.shape[1] == 4:
+                cols["rgba"] = word | (c[:, 3] << 24)
         else:
-            cols[{"normals": "normal", "colors": "rgb"}.get(key, key)] = (
-                arr[:, 0] if arr.shape[1] == 1 else arr
-            )
-    return cols
+            cols[key] = arr[:, 0] if arr.shape[1] == 1 else arr
+    out: dict[str, np.ndarray] = {}
+    lost = [f for f in rec.names if f not in cols]
+    if lost:
+        names = ", ".join(lost)
+        raise _fail(path, f"binary_compressed field(s) {names} could not be decoded; save the cloud as binary PCD")
+    for f in rec.names:
+        dt, shape = rec[f].base.newbyteorder("="), rec[f].shape
+        col = cols[f]
+        if f in ("rgb", "rgba") and dt != col.dtype:  # a packed colour stored as float: the same bits
+            col = col.astype(np.uint32).view(np.float32) if dt.itemsize == 4 else col.astype(dt)
+        out[f] = np.ascontiguousarray(col, dtype=dt).reshape((len(col), *shape))
+    return out

@@ -255,3 +255,31 @@ def test_monoforce_structured(shared_data):
     xyz = read_cloud(shared_data / "monoforce" / "marv" / "clouds" / "1727353472_601360559.npz")
     assert xyz.shape == (131072, 3) and xyz.dtype == np.float64
     assert np.isfinite(xyz).all(1).sum() == 91900  # the rest are no returns: NaN rows
+
+
+@pytest.mark.parametrize("rgb_type", ["U", "F"])
+def test_pcd_binary_and_binary_compressed_give_the_same_fields(tmp_path, rgb_type):
+    """Same names, dtypes, shapes and values: normal_x/y/z and the packed rgb word, as the header says."""
+    import open3d as o3d
+
+    pc = _o3d_cloud()
+    pc.point.normals = o3d.core.Tensor(RNG.normal(size=(200, 3)).astype(np.float32))
+    colors = RNG.integers(0, 256, (200, 3)).astype(np.uint8)
+    pc.point.colors = o3d.core.Tensor(colors)
+    got = {}
+    for mode in ("binary", "binary_compressed"):
+        p = tmp_path / f"{mode}.pcd"
+        o3d.t.io.write_point_cloud(str(p), pc, write_ascii=False, compressed=mode == "binary_compressed")
+        data = p.read_bytes()
+        if rgb_type == "F":  # PCL's usual layout: the packed colour word typed as a float
+            assert b"TYPE F F F F F F U U F" in data[:400]
+            p.write_bytes(data.replace(b"TYPE F F F F F F U U F", b"TYPE F F F F F F F U F", 1))
+        got[mode] = read_cloud_fields(p)
+    binary, compressed = got["binary"], got["binary_compressed"]
+    assert list(binary) == list(compressed)
+    assert {"normal_x", "normal_y", "normal_z", "rgb", "ring", "intensity"} <= set(binary)
+    for name in binary:
+        assert binary[name].dtype == compressed[name].dtype and binary[name].shape == compressed[name].shape, name
+        np.testing.assert_array_equal(binary[name].view(np.uint8), compressed[name].view(np.uint8), err_msg=name)
+    word = binary["rgb"].view(np.uint32)
+    np.testing.assert_array_equal(np.stack([word >> 16, (word >> 8) & 255, word & 255], axis=1), colors)
