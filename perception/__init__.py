@@ -21,6 +21,7 @@ from ._classes import (
     read_colormap,
 )
 from ._cloud import FIELDS, AnalysedCloud, load_analysed, save_analysed
+from ._colors import UNKNOWN_COLOR, class_colors, traversability_colors
 from ._errors import ConfigError, InputError, ModelError, TravStackError
 from ._labels import (
     ClassVotes,
@@ -54,6 +55,7 @@ __all__ = [
     "NUM_CLASSES",
     "UNCONFIRMED_LAYER",
     "UNKNOWN_CLASS",
+    "UNKNOWN_COLOR",
     "AnalyseOptions",
     "AnalysedCloud",
     "AnalysisParams",
@@ -78,6 +80,7 @@ __all__ = [
     "apply_camera_labels",
     "assess",
     "atomic_path",
+    "class_colors",
     "class_id",
     "colors_to_ids",
     "fuse_votes",
@@ -92,6 +95,7 @@ __all__ = [
     "save_analysed",
     "segment_file",
     "shipped_model_path",
+    "traversability_colors",
     "vehicle_from_mapping",
     "visible_pixels",
     "write_bytes_atomic",

@@ -2,17 +2,21 @@
 
 One row per voxel of the persistent database (the mean point of the voxel's latest measurement).
 Written as NPZ (arrays by field name, ``xyz`` as (N, 3)) or as binary PLY (the same fields as
-per-vertex properties; bools as uchar, small ints as int, readable by Open3D and CloudCompare).
+per-vertex properties; bools as uchar, small ints as int, readable by Open3D and CloudCompare), whose
+vertices are also coloured for viewers: ``red``/``green``/``blue`` by T (red lethal, yellow, green
+perfect, grey unknown) and, when any point has a class, ``class_red``/``class_green``/``class_blue`` in
+RUGD's colours. The metadata (voxel size, vehicle, frame, local origin) is a header comment.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from ._atomic import atomic_path
+from ._colors import class_colors, traversability_colors
 from ._errors import InputError
 
 __all__ = ["FIELDS", "AnalysedCloud", "load_analysed", "save_analysed"]
@@ -60,6 +64,10 @@ class AnalysedCloud:
         Name of the vehicle the analysis was made for.
     frame_id : str
         Frame of ``xyz`` (z must point up, against gravity).
+    local_origin_m : (3,) float64 ndarray, m
+        Where this frame's zero lies in the input's coordinates: input = ``xyz + local_origin_m``. A
+        geo-referenced input (UTM) is analysed near zero, in float64 read and shifted once
+        (``trav analyse --origin``); zeros when the input was used as it was.
     """
 
     xyz: np.ndarray
@@ -76,8 +84,15 @@ class AnalysedCloud:
     voxel_m: float = 0.1
     vehicle: str = ""
     frame_id: str = "world"
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
+        origin = np.asarray(self.local_origin_m, dtype=np.float64).reshape(-1)
+        if origin.shape != (3,) or not np.all(np.isfinite(origin)):
+            raise InputError(
+                f"analysed cloud local_origin_m must be 3 finite numbers, got {self.local_origin_m!r}"
+            )
+        object.__setattr__(self, "local_origin_m", origin)
         n = None
         for name, (dtype, _) in FIELDS.items():
             arr = np.asarray(getattr(self, name))
@@ -115,6 +130,7 @@ class AnalysedCloud:
             voxel_m=self.voxel_m,
             vehicle=self.vehicle,
             frame_id=self.frame_id,
+            local_origin_m=self.local_origin_m,
         )
 
 
@@ -154,12 +170,22 @@ def _write_ply(path: Path, cloud: AnalysedCloud) -> None:
         if name != "xyz":
             col = np.ascontiguousarray(arr.astype(_ply_dtype(arr.dtype)).reshape(-1, 1))
             setattr(pc.point, name, o3d.core.Tensor(col))
+    # viewers (Open3D's legacy reader, CloudCompare, MeshLab) show red/green/blue as the colour
+    pc.point.colors = o3d.core.Tensor(traversability_colors(cloud.traversability))
+    if np.any(cloud.class_id >= 0):
+        rgb = class_colors(cloud.class_id)
+        for k, channel in enumerate(("class_red", "class_green", "class_blue")):
+            setattr(pc.point, channel, o3d.core.Tensor(np.ascontiguousarray(rgb[:, k : k + 1])))
     if not o3d.t.io.write_point_cloud(str(path), pc, write_ascii=False, compressed=False):
         raise InputError(f"could not write PLY {path}")
-    # Open3D has no PLY comments for metadata: keep it in a sidecar-free way by a header comment.
+    # Open3D writes no metadata: it goes into a header comment (repr: floats read back exactly).
     data = path.read_bytes()
     head = b"comment Created by Open3D\n"
-    meta = f"comment trav-stack voxel_m={cloud.voxel_m} vehicle={cloud.vehicle} frame_id={cloud.frame_id}\n"
+    origin = ",".join(repr(float(v)) for v in cloud.local_origin_m)
+    meta = (
+        f"comment trav-stack voxel_m={cloud.voxel_m} vehicle={cloud.vehicle} frame_id={cloud.frame_id} "
+        f"local_origin_m={origin}\n"
+    )
     path.write_bytes(data.replace(head, head + meta.encode(), 1))
 
 
@@ -182,12 +208,12 @@ def load_analysed(path: str | Path) -> AnalysedCloud:
                 if missing:
                     raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
                 arrays = {k: z[k] for k in FIELDS}
-                meta = {k: z[k].item() if k in z.files else None for k in _META}
+                meta = {k: (z[k] if z[k].ndim else z[k].item()) if k in z.files else None for k in _META}
         except (OSError, ValueError, EOFError) as exc:
             if isinstance(exc, InputError):
                 raise
             raise InputError(f"{path}: unreadable NPZ ({exc})") from None
-        kw = {k: (float(v) if k == "voxel_m" else str(v)) for k, v in meta.items() if v is not None}
+        kw = {k: _meta_value(k, v) for k, v in meta.items() if v is not None}
         return AnalysedCloud(**arrays, **kw)
     if suffix == ".ply":
         return _read_ply(path)
@@ -218,8 +244,18 @@ def _read_ply(path: Path) -> AnalysedCloud:
         if line.startswith("comment trav-stack "):
             for item in line.split()[2:]:
                 key, _, value = item.partition("=")
-                if key == "voxel_m":
-                    meta[key] = float(value)
-                elif key in ("vehicle", "frame_id"):
-                    meta[key] = value
+                if key in _META:
+                    meta[key] = _meta_value(key, value.split(",") if key == "local_origin_m" else value)
     return AnalysedCloud(**arrays, **meta)  # type: ignore[arg-type]
+
+
+def _meta_value(key: str, value: object) -> object:
+    """A metadata field of a file, typed as the dataclass has it."""
+    try:
+        if key == "voxel_m":
+            return float(value)  # type: ignore[arg-type]
+        if key == "local_origin_m":
+            return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"analysed cloud metadata {key}: not a number ({value!r})") from None
+    return str(value)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from costmap import CostGrid
-from perception import atomic_path, write_text_atomic
+from perception import atomic_path, traversability_colors, write_text_atomic
 
 from ._safety import resample_path
 
@@ -27,13 +27,9 @@ _LETHAL = np.array([13, 13, 13, 255], np.uint8)
 
 
 def t_colors(t: np.ndarray) -> np.ndarray:
-    """(N,) T in [0, 1] (NaN unknown) -> (N, 3) uint8 RGB: red 0, yellow 0.5, green 1, grey unknown."""
-    from matplotlib import colormaps
-
-    t = np.asarray(t, dtype=np.float64)
-    rgb = (colormaps["RdYlGn"](np.clip(np.nan_to_num(t, nan=0.0), 0, 1))[:, :3] * 255).astype(np.uint8)
-    rgb[~np.isfinite(t)] = 128
-    return rgb
+    """(N,) T in [0, 1] (NaN unknown) -> (N, 3) uint8 RGB: red 0, yellow 0.5, green 1, grey unknown
+    (:func:`perception.traversability_colors`, the scheme of every output)."""
+    return traversability_colors(t)
 
 
 def cost_rgba(grid: CostGrid) -> np.ndarray:

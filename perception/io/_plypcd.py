@@ -275,7 +275,9 @@ def _pcd_fields_from_open3d(path: Path, attrs: dict[str, np.ndarray], rec: np.dt
     lost = [f for f in rec.names if f not in cols]
     if lost:
         names = ", ".join(lost)
-        raise _fail(path, f"binary_compressed field(s) {names} could not be decoded; save the cloud as binary PCD")
+        raise _fail(
+            path, f"binary_compressed field(s) {names} could not be decoded; save the cloud as binary PCD"
+        )
     for f in rec.names:
         dt, shape = rec[f].base.newbyteorder("="), rec[f].shape
         col = cols[f]

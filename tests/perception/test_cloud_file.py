@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -84,3 +86,46 @@ def test_atomic_write_uses_umask_mode(tmp_path):
         assert (p.stat().st_mode & 0o777) == 0o644
     finally:
         os.umask(old)
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".ply"])
+def test_local_origin_round_trips_exactly(tmp_path, suffix):
+    origin = np.array([273_500.0, 5_274_500.0, 312.25])
+    c = replace(_cloud(), local_origin_m=origin + 1e-7)  # not representable as a short decimal
+    back = load_analysed(save_analysed(tmp_path / f"o{suffix}", c))
+    np.testing.assert_array_equal(back.local_origin_m, origin + 1e-7)
+    assert back.select(np.arange(3)).local_origin_m.tolist() == (origin + 1e-7).tolist()
+    with pytest.raises(InputError, match="local_origin_m"):
+        replace(c, local_origin_m=[1.0, np.nan, 0.0])
+
+
+def test_ply_is_coloured_by_traversability_and_by_class(tmp_path):
+    """Open3D's legacy reader (what most viewers do) sees red lethal, green perfect, grey unknown."""
+    import open3d as o3d
+
+    from perception import CLASS_COLORS
+
+    c = _cloud()
+    t = c.traversability.copy()
+    t[:3] = [0.0, 1.0, np.nan]
+    ids = c.class_id.copy()
+    ids[:2] = [-1, 3]
+    c = replace(c, traversability=t, class_id=ids)
+    p = save_analysed(tmp_path / "c.ply", c)
+    legacy = o3d.io.read_point_cloud(str(p))
+    rgb = np.rint(np.asarray(legacy.colors) * 255).astype(int)
+    assert len(rgb) == len(c)
+    r, g, b = rgb[0]
+    assert r > 150 and g < 80 and b < 80  # T = 0: red
+    r, g, b = rgb[1]
+    assert g > 90 and r < 60  # T = 1: green
+    np.testing.assert_array_equal(rgb[2], [128, 128, 128])  # not assessed: grey
+    head = p.read_bytes()[:2000].decode("latin-1")
+    assert "property uchar red" in head and "property uchar class_red" in head
+    cls = o3d.t.io.read_point_cloud(str(p)).point
+    class_rgb = np.concatenate([cls[k].numpy() for k in ("class_red", "class_green", "class_blue")], axis=1)
+    np.testing.assert_array_equal(class_rgb[1], CLASS_COLORS[3])
+    np.testing.assert_array_equal(class_rgb[0], [128, 128, 128])
+    unclassified = replace(c, class_id=np.full(len(c), -1, np.int16))
+    head = save_analysed(tmp_path / "u.ply", unclassified).read_bytes()[:2000]
+    assert b"class_red" not in head and b"property uchar red" in head

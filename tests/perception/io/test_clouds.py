@@ -279,7 +279,11 @@ def test_pcd_binary_and_binary_compressed_give_the_same_fields(tmp_path, rgb_typ
     assert list(binary) == list(compressed)
     assert {"normal_x", "normal_y", "normal_z", "rgb", "ring", "intensity"} <= set(binary)
     for name in binary:
-        assert binary[name].dtype == compressed[name].dtype and binary[name].shape == compressed[name].shape, name
-        np.testing.assert_array_equal(binary[name].view(np.uint8), compressed[name].view(np.uint8), err_msg=name)
+        assert (
+            binary[name].dtype == compressed[name].dtype and binary[name].shape == compressed[name].shape
+        ), name
+        np.testing.assert_array_equal(
+            binary[name].view(np.uint8), compressed[name].view(np.uint8), err_msg=name
+        )
     word = binary["rgb"].view(np.uint32)
     np.testing.assert_array_equal(np.stack([word >> 16, (word >> 8) & 255, word & 255], axis=1), colors)
