@@ -8,9 +8,10 @@ from perception import InputError, Vehicle, load_analysed, load_vehicle
 
 from ._builder import build_costmap
 from ._grid import CostGrid, save_grid
+from ._gridmap import GRID_MAP_TOPIC, save_grid_map_bag
 from ._params import CostmapParams
 from ._png import save_png
-from ._ros import save_ros_map
+from ._ros import ROS_MODES, save_ros_map
 
 __all__ = ["costmap_from_file"]
 
@@ -25,6 +26,8 @@ def costmap_from_file(
     png_layer: str = "cost",
     ros_map: str | Path | None = None,
     ros_mode: str = "raw",
+    grid_map: str | Path | None = None,
+    grid_map_topic: str = GRID_MAP_TOPIC,
 ) -> CostGrid:
     """Read an analysed cloud (NPZ or PLY from ``trav analyse``), build its grid, write the files.
 
@@ -40,7 +43,11 @@ def costmap_from_file(
     png : path, optional
         A picture of ``png_layer``.
     ros_map : path, optional
-        A map_server ``.yaml`` (and ``.pgm`` beside it) in ``ros_mode``.
+        A map_server ``.yaml`` (and ``.pgm`` beside it) in ``ros_mode`` (``raw`` or ``trinary``), with
+        the Nav2 parameters beside them (:func:`save_ros_map`).
+    grid_map : path, optional
+        A ROS 2 bag folder with one ``grid_map_msgs/msg/GridMap`` on ``grid_map_topic``
+        (:func:`save_grid_map_bag`).
 
     Returns
     -------
@@ -59,6 +66,12 @@ def costmap_from_file(
         raise InputError(f"PNG output {png}: use the .png suffix")
     if ros_map is not None and Path(ros_map).suffix.lower() not in (".yaml", ".yml"):
         raise InputError(f"ROS map output {ros_map}: use the .yaml suffix")
+    if ros_mode not in ROS_MODES:
+        raise InputError(f"ROS map mode must be one of {', '.join(ROS_MODES)}, got {ros_mode!r}")
+    if grid_map is not None and Path(grid_map).exists() and not (Path(grid_map) / "metadata.yaml").is_file():
+        raise InputError(
+            f"grid_map bag {grid_map}: exists and is not a ROS 2 bag folder; choose another path"
+        )
     veh = load_vehicle(vehicle)
     params = (params if params is not None else CostmapParams()).validate()
     cloud = load_analysed(analysed)
@@ -70,4 +83,6 @@ def costmap_from_file(
         save_png(png, grid, png_layer)
     if ros_map is not None:
         save_ros_map(ros_map, grid, mode=ros_mode)
+    if grid_map is not None:
+        save_grid_map_bag(grid_map, grid, topic=grid_map_topic)
     return grid

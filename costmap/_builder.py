@@ -82,6 +82,7 @@ class CostmapBuilder:
         else:
             self._origin, self._shape = np.zeros(2), (0, 0)
         self._frame_id = "world"
+        self._local_origin = np.zeros(3)
         self._reset(self._shape, layers=False)  # layers on first use
 
     # -- state ------------------------------------------------------------------------------------
@@ -123,6 +124,7 @@ class CostmapBuilder:
             self.vehicle.name,
             self.params.describe(self.vehicle),
             self._frame_id,
+            self._local_origin.copy(),
         )
 
     # -- update -----------------------------------------------------------------------------------
@@ -149,6 +151,7 @@ class CostmapBuilder:
                 f"the analysed cloud was made for vehicle '{cloud.vehicle}', not '{self.vehicle.name}'"
             )
         self._frame_id = cloud.frame_id
+        self._local_origin = cloud.local_origin_m
         n = len(cloud)
         if n < self._n or self._n == 0:
             return self._full(cloud, n)

@@ -4,7 +4,8 @@ Geometry, written once here: cell (i, j) -- row i along y, column j along x -- c
 ``x in [origin_x + j*res, origin_x + (j+1)*res)`` and ``y in [origin_y + i*res, origin_y + (i+1)*res)``.
 
 File contract (NPZ): ``origin`` (2,) float64 m, ``resolution`` () float64 m, one (H, W) array per
-layer under its name, ``vehicle``, ``cost_rule`` and ``frame_id`` as strings.
+layer under its name, ``vehicle``, ``cost_rule`` and ``frame_id`` as strings, ``local_origin_m``
+(3,) float64 m (absent in older files: zeros).
 """
 
 from __future__ import annotations
@@ -112,6 +113,9 @@ class CostGrid:
     cost_rule : str
         A one-line description of the cost rule (stored in files).
     frame_id : str
+    local_origin_m : (3,) float64 ndarray, m
+        Where the frame's zero lies in the input's coordinates (the analysed cloud's, e.g. a UTM
+        point): input = grid position + ``local_origin_m``. Zeros when the input was used as it was.
     """
 
     origin_xy_m: np.ndarray
@@ -120,8 +124,13 @@ class CostGrid:
     vehicle: str = ""
     cost_rule: str = ""
     frame_id: str = "world"
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
+        local = np.asarray(self.local_origin_m, dtype=np.float64).reshape(-1)
+        if local.shape != (3,) or not np.all(np.isfinite(local)):
+            raise InputError(f"grid local_origin_m must be three finite numbers, got {self.local_origin_m!r}")
+        object.__setattr__(self, "local_origin_m", local)
         origin = np.asarray(self.origin_xy_m, dtype=np.float64).reshape(-1)
         if origin.shape != (2,) or not np.all(np.isfinite(origin)):
             raise InputError(f"grid origin must be two finite numbers (x, y), got {self.origin_xy_m!r}")
@@ -206,7 +215,13 @@ class CostGrid:
         merged = dict(self.layers)
         merged.update(layers)
         return CostGrid(
-            self.origin_xy_m, self.resolution_m, merged, self.vehicle, self.cost_rule, self.frame_id
+            self.origin_xy_m,
+            self.resolution_m,
+            merged,
+            self.vehicle,
+            self.cost_rule,
+            self.frame_id,
+            self.local_origin_m,
         )
 
 
@@ -223,9 +238,13 @@ def save_grid(path: str | Path, grid: CostGrid) -> Path:
             vehicle=np.str_(grid.vehicle),
             cost_rule=np.str_(grid.cost_rule),
             frame_id=np.str_(grid.frame_id),
+            local_origin_m=grid.local_origin_m,
             **dict(grid.layers),
         )
     return path
+
+
+_NOT_LAYERS = ("origin", "resolution", "vehicle", "cost_rule", "frame_id", "local_origin_m")
 
 
 def load_grid(path: str | Path) -> CostGrid:
@@ -245,11 +264,7 @@ def load_grid(path: str | Path) -> CostGrid:
             if missing:
                 raise InputError(f"{path}: not a cost grid, missing {', '.join(missing)}")
             meta = {k: str(z[k]) if k in z.files else "" for k in ("vehicle", "cost_rule", "frame_id")}
-            layers = {
-                k: z[k]
-                for k in z.files
-                if k not in ("origin", "resolution", "vehicle", "cost_rule", "frame_id")
-            }
+            layers = {k: z[k] for k in z.files if k not in _NOT_LAYERS}
             return CostGrid(
                 z["origin"],
                 float(z["resolution"]),
@@ -257,6 +272,7 @@ def load_grid(path: str | Path) -> CostGrid:
                 meta["vehicle"],
                 meta["cost_rule"],
                 meta["frame_id"] or "world",
+                z["local_origin_m"] if "local_origin_m" in z.files else np.zeros(3),
             )
     except InputError:
         raise

@@ -1,14 +1,17 @@
 """ROS map_server files: a YAML description and a PGM image, readable by Nav2 and ROS 1 tools.
 
-Occupancy (0-100, -1 unknown) from cost: ``min(99, round(100 * (1 - 1/cost)))`` on finite cells
-(with the default cost rule ``cost = 1/T`` this is ``100 * (1 - T)``), 100 where lethal, -1 where
-unknown (NaN). PGM row 0 is the top of the map (the highest y), so rows are flipped against the
-grid; ``origin`` in the YAML is the grid's lower-left corner (x, y, yaw = 0).
+Occupancy (0-100, -1 unknown) from cost: the Nav2 profile of ``_nav2.py`` (:func:`occupancy_from_cost`):
+0-98 graded, 99 lethal only by inflation (inscribed), 100 lethal, -1 unknown. PGM row 0 is the top of
+the map (the highest y), so rows are flipped against the grid; ``origin`` in the YAML is the grid's
+lower-left corner (x, y, yaw = 0). Beside the pair, ``<stem>_nav2_params.yaml`` holds the Nav2
+parameters that make a static layer keep the graded costs (:func:`costmap.nav2_params_text`).
 
 Modes (map_server's):
 - ``raw`` (default): the pixel is the occupancy itself, 0-100, and 255 for unknown (as Nav2's
-  map_saver writes raw maps; Nav2 reads any pixel above 100 as -1, ROS 1 reads 255 as -1). Keeps
-  the continuous cost.
+  map_saver writes raw maps; Nav2 reads any pixel above 100 as -1, ROS 1 reads 255 as -1). The
+  graded values survive map_server, but Nav2's static layer keeps them only with
+  ``trinary_costmap: false`` (its default ``true`` reads every value below ``lethal_cost_threshold``
+  as free).
 - ``trinary``: map_saver's classic picture: 254 free (occupancy <= 100 free_thresh), 0 occupied
   (>= 100 occupied_thresh), 205 unknown and everything in between. Loads as 0 / 100 / -1 only.
 
@@ -25,8 +28,9 @@ import numpy as np
 from perception import ConfigError, InputError, write_bytes_atomic, write_text_atomic
 
 from ._grid import CostGrid
+from ._nav2 import nav2_params_text, occupancy_from_cost
 
-__all__ = ["ROS_MODES", "RosMap", "load_ros_map", "occupancy_from_cost", "save_ros_map"]
+__all__ = ["ROS_MODES", "RosMap", "load_ros_map", "nav2_params_path", "save_ros_map"]
 
 #: Modes :func:`save_ros_map` writes.
 ROS_MODES = ("raw", "trinary")
@@ -50,6 +54,8 @@ class RosMap:
     negate : bool
     occupied_thresh, free_thresh : float
     image : Path
+    nav2_params : Path or None
+        The Nav2 parameter file written beside the map (None when read back).
     """
 
     occupancy: np.ndarray
@@ -61,25 +67,13 @@ class RosMap:
     occupied_thresh: float
     free_thresh: float
     image: Path
+    nav2_params: Path | None = None
 
 
-def occupancy_from_cost(cost: np.ndarray) -> np.ndarray:
-    """ROS occupancy of each cell.
-
-    Parameters
-    ----------
-    cost : (H, W) float ndarray, per metre (>= 1, +inf lethal, NaN unknown)
-
-    Returns
-    -------
-    (H, W) int8 ndarray: 0-99 traversable (rising with cost), 100 lethal, -1 unknown.
-    """
-    c = np.asarray(cost, dtype=np.float64)
-    occ = np.full(c.shape, -1, dtype=np.int8)
-    finite = np.isfinite(c)
-    occ[finite] = np.clip(np.rint(100.0 * (1.0 - 1.0 / np.maximum(c[finite], 1.0))), 0, 99)
-    occ[np.isposinf(c)] = 100
-    return occ
+def nav2_params_path(map_yaml: str | Path) -> Path:
+    """Where :func:`save_ros_map` puts the Nav2 parameters of ``map_yaml``: ``<stem>_nav2_params.yaml``."""
+    p = Path(map_yaml)
+    return p.with_name(f"{p.stem}_nav2_params.yaml")
 
 
 def _check_thresholds(mode: str, occupied: float, free: float) -> None:
@@ -103,9 +97,10 @@ def save_ros_map(
     occupied_thresh: float = 0.65,
     free_thresh: float = 0.196,
 ) -> RosMap:
-    """Write ``grid``'s cost as a map_server pair ``path`` (YAML) + the same name with ``.pgm``.
+    """Write ``grid``'s cost as a map_server pair ``path`` (YAML) + the same name with ``.pgm``, and the
+    Nav2 parameters beside them (:func:`nav2_params_path`).
 
-    Both files are written atomically, the image first.
+    The files are written atomically, the image first, the YAML last.
 
     Returns
     -------
@@ -125,7 +120,7 @@ def save_ros_map(
     if mode not in ROS_MODES:
         raise ConfigError(f"ROS map mode must be one of {', '.join(ROS_MODES)}, got {mode!r}")
     _check_thresholds(mode, occupied_thresh, free_thresh)
-    occ = occupancy_from_cost(grid.cost)
+    occ = occupancy_from_cost(grid.cost, grid.layers.get("lethal"))
     if mode == "raw":
         pixels = np.where(occ < 0, 255, occ).astype(np.uint8)
         loaded = occ
@@ -143,7 +138,11 @@ def save_ros_map(
         raise InputError(f"could not encode the ROS map image {image}")
     write_bytes_atomic(image, buf.tobytes())
     x0, y0 = (float(v) for v in grid.origin_xy_m)
+    lx, ly, lz = (float(v) for v in grid.local_origin_m)
+    params = nav2_params_path(path)
+    write_text_atomic(params, nav2_params_text(path, grid))
     text = (
+        f"# trav-stack: Nav2 parameters in {params.name}; this frame's zero is at [{lx!r}, {ly!r}, {lz!r}]\n"
         f"image: {image.name}\n"
         f"mode: {mode}\n"
         f"resolution: {grid.resolution_m!r}\n"
@@ -153,8 +152,18 @@ def save_ros_map(
         f"free_thresh: {free_thresh!r}\n"
     )
     write_text_atomic(path, text)
-    return RosMap(loaded, grid.resolution_m, grid.origin_xy_m.copy(), 0.0, mode, False,
-                  occupied_thresh, free_thresh, image)  # fmt: skip
+    return RosMap(
+        loaded,
+        grid.resolution_m,
+        grid.origin_xy_m.copy(),
+        0.0,
+        mode,
+        False,
+        occupied_thresh,
+        free_thresh,
+        image,
+        params,
+    )
 
 
 def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:

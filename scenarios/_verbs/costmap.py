@@ -17,7 +17,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cost of unknown cells: keep NaN (default), lethal, fixed (3 per m), free (1)")  # fmt: skip
     parser.add_argument("--png", metavar="GRID.png", help="also a picture of a layer")
     parser.add_argument("--png-layer", default="cost", metavar="LAYER", help="layer of the picture (cost)")
-    parser.add_argument("--ros-map", metavar="GRID.yaml", help="also a ROS map_server YAML + PGM")
+    parser.add_argument(
+        "--ros-map",
+        metavar="GRID.yaml",
+        help="also a ROS map_server YAML + PGM and the Nav2 parameters (GRID_nav2_params.yaml)",
+    )
+    parser.add_argument(
+        "--ros-mode",
+        choices=["raw", "trinary"],
+        default="raw",
+        help="map_server mode: raw keeps graded costs (default), trinary free/occupied/unknown",
+    )
+    parser.add_argument(
+        "--grid-map",
+        metavar="BAG_DIR",
+        help="also a ROS 2 bag with one grid_map_msgs/GridMap holding every layer",
+    )
+    parser.add_argument(
+        "--grid-map-topic", default="/grid_map", metavar="TOPIC", help="its topic (/grid_map)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
 
     params = CostmapParams(resolution_m=args.resolution, unknown_policy=args.unknown)
     grid = costmap_from_file(args.analysed, args.vehicle, args.output, params=params, png=args.png,
-                             png_layer=args.png_layer, ros_map=args.ros_map)  # fmt: skip
+                             png_layer=args.png_layer, ros_map=args.ros_map, ros_mode=args.ros_mode,
+                             grid_map=args.grid_map, grid_map_topic=args.grid_map_topic)  # fmt: skip
     h, w = grid.shape
     known = int(np.count_nonzero(~np.isnan(grid.layers["traversability"])))
     lethal = int(np.count_nonzero(np.isposinf(grid.cost)))

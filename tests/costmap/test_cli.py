@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from costmap_synth import with_overhang
 
-from costmap import load_grid, load_ros_map
+from costmap import load_grid, load_grid_map_bag, load_ros_map
 from perception import save_analysed
 from scenarios.cli import main
 
@@ -52,9 +52,22 @@ def test_costmap_verb_user_errors_exit_2(tmp_path, capsys):
         (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--resolution", "0"], "resolution_m"),
         (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--ros-map", str(tmp_path / "m.pgm")], ".yaml"),
         (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--png", str(tmp_path / "p.png"), "--png-layer", "height"], "PNG layer 'height'"),
+        (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--grid-map", str(src)], "not a ROS 2 bag"),
     ]  # fmt: skip
     for argv, message in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
         assert err.startswith("trav costmap: error:") and message in err and "\n" not in err
     assert not (tmp_path / "g.npz").exists()
+
+
+def test_costmap_verb_writes_the_nav2_profile_and_the_grid_map_bag(tmp_path):
+    src = _analysed(tmp_path, vehicle="rover")
+    argv = ["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--ros-map",
+            str(tmp_path / "m.yaml"), "--ros-mode", "trinary", "--grid-map", str(tmp_path / "bag"),
+            "--grid-map-topic", "/terrain"]  # fmt: skip
+    assert main(argv) == 0
+    assert load_ros_map(tmp_path / "m.yaml").mode == "trinary"
+    assert (tmp_path / "m_nav2_params.yaml").is_file()
+    back = load_grid_map_bag(tmp_path / "bag", topic="/terrain")
+    np.testing.assert_array_equal(back.cost, load_grid(tmp_path / "g.npz").cost)

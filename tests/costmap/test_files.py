@@ -20,8 +20,12 @@ def _grid():
 
 def test_occupancy_from_cost():
     occ = occupancy_from_cost(_grid().cost)
-    np.testing.assert_array_equal(occ, [[0, 20, 50, 75], [100, -1, 0, 99], [0, 0, -1, 100]])
+    np.testing.assert_array_equal(occ, [[0, 20, 50, 75], [100, -1, 0, 98], [0, 0, -1, 100]])
     assert occ.dtype == np.int8
+    lethal = np.zeros((3, 4), np.uint8)
+    lethal[1, 0], lethal[2, 3] = 4, 4 | 1  # inflation only -> inscribed (99); an obstacle stays 100
+    occ = occupancy_from_cost(_grid().cost, lethal)
+    assert occ[1, 0] == 99 and occ[2, 3] == 100
 
 
 def test_raw_ros_files_load_back_with_the_values_written(tmp_path):
