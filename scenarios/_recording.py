@@ -3,12 +3,18 @@
 Entities (world frame, metres, z up):
 
 * ``world/scan`` -- each scan's points, on the ``scan`` timeline (sequence) and ``sim_time``
-  (duration, the scan's stamp); ``world/sensor`` the base pose of that scan; ``camera/<name>``
-  the rendered image and, with ``labels = "model"``, ``camera/<name>/segmentation`` the UNet's classes.
+  (duration, the scan's stamp); ``world/sensor`` the base pose of that scan.
+* ``world/camera/<name>`` -- each camera: its pose in the world (``Transform3D``, camera from world
+  inverted), its ``Pinhole`` (K, resolution, RDF optical axes) and the rendered ``Image``, so the
+  viewer places the picture in 3-D; with ``labels = "model"``, ``world/camera/<name>/segmentation``
+  the UNet's classes in RUGD colours.
 * ``world/terrain/traversability`` and ``world/terrain/class`` -- the final analysed cloud coloured
   by T (red 0 -> green 1, grey unknown, not a driving surface) and by RUGD class (static).
-* ``world/cost_grid`` -- the cost grid as an ``rr.GridMap`` (RGBA: log-scaled cost, black lethal,
-  grey unknown), under the terrain; ``world/path`` the path as a line strip on the true ground;
+* ``world/cost_grid`` -- the cost grid's values as an ``rr.GridMap``: the Nav2 profile's occupancy
+  (``costmap.occupancy_from_cost``: 0-98 graded, 99 inscribed, 100 lethal, 255 unknown; what the ROS
+  map holds) in one U8 channel with rerun's ``Costmap`` colour map, under the terrain;
+  ``grid/<layer>`` every layer of the grid as an ``rr.Tensor`` of its own values (row 0 = the
+  highest y, as a picture); ``world/path`` the path as a line strip on the true ground;
   ``world/violations`` truly lethal cells under the footprint, if any (static).
 * ``world/vehicle`` -- the vehicle driving the planned profile on the ``drive`` timeline (duration,
   10 Hz), a box of its length, width and height; ``speed/v``, ``speed/v_limit`` and
@@ -16,26 +22,36 @@ Entities (world frame, metres, z up):
 
 The stream is created with :meth:`RecordingStream.save` (a file sink, to a temporary file that
 replaces ``run.rrd`` when the run ends) before anything is logged; with ``view`` a viewer is spawned
-and gets the same stream (``set_sinks(FileSink, GrpcSink)``), never otherwise.
+and gets the same stream (``set_sinks(FileSink, GrpcSink)``), never otherwise. Each run has its own
+recording id (:func:`recording_id`: scenario, vehicle, seed, UTC time and a random suffix), kept in
+``metrics.json``, so that two recordings open in one viewer stay apart.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import time
+import uuid
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from perception import CLASS_COLORS, CLASS_NAMES, Vehicle, atomic_path
+from costmap import occupancy_from_cost
+from perception import CLASS_COLORS, CLASS_NAMES, Vehicle, atomic_path, class_colors, traversability_colors
 
-from ._report import cost_rgba, t_colors
 from .sim._scenario import Scenario
 
-__all__ = ["RunRecorder"]
+__all__ = ["RunRecorder", "recording_id"]
 
 _DRIVE_HZ = 10.0
+
+
+def recording_id(scenario: Scenario, vehicle: Vehicle) -> str:
+    """A recording id of its own for each run: ``<scenario>-<vehicle>-<seed>-<UTC time>-<8 hex>``."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return f"{scenario.name}-{vehicle.name}-{scenario.seed}-{stamp}-{uuid.uuid4().hex[:8]}"
 
 
 class RunRecorder:
@@ -57,7 +73,8 @@ class RunRecorder:
         self._rr = rr
         self._stack = contextlib.ExitStack()
         tmp = self._stack.enter_context(atomic_path(path))
-        rec = rr.RecordingStream("trav-stack", recording_id=f"{scenario.name}-{vehicle.name}-{scenario.seed}")
+        self.recording_id = recording_id(scenario, vehicle)
+        rec = rr.RecordingStream("trav-stack", recording_id=self.recording_id)
         if view:
             rr.spawn(connect=False, recording=rec)
             rec.set_sinks(rr.FileSink(str(tmp)), rr.GrpcSink())
@@ -67,7 +84,7 @@ class RunRecorder:
         self.vehicle = vehicle
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log(
-            "camera",
+            "world/camera",
             rr.AnnotationContext(
                 [(i, name, tuple(int(c) for c in CLASS_COLORS[i])) for i, name in enumerate(CLASS_NAMES)]
             ),
@@ -83,9 +100,20 @@ class RunRecorder:
         T = np.asarray(frame.world_from_base)
         rec.log("world/sensor", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         for k, (cam, rgb, _mask) in enumerate(frame.images):
-            rec.log(f"camera/{cam.name}", rr.Image(rgb))
+            path = f"world/camera/{cam.name}"
+            world_from_cam = np.linalg.inv(np.asarray(cam.T_cam_from_ref, dtype=np.float64))
+            rec.log(path, rr.Transform3D(translation=world_from_cam[:3, 3], mat3x3=world_from_cam[:3, :3]))
+            rec.log(
+                path,
+                rr.Pinhole(
+                    image_from_camera=cam.K,
+                    resolution=[cam.width, cam.height],
+                    camera_xyz=rr.ViewCoordinates.RDF,
+                ),
+            )
+            rec.log(path, rr.Image(rgb))
             if segmentations is not None and k < len(segmentations):
-                rec.log(f"camera/{cam.name}/segmentation", rr.SegmentationImage(segmentations[k].class_id))
+                rec.log(f"{path}/segmentation", rr.SegmentationImage(segmentations[k].class_id))
 
     def log_result(self, result: Any) -> None:
         """Log the final terrain, the cost grid, the path and the drive along the speed profile."""
@@ -96,29 +124,12 @@ class RunRecorder:
         if len(cloud.xyz):
             rec.log(
                 "world/terrain/traversability",
-                rr.Points3D(cloud.xyz, colors=t_colors(cloud.traversability), radii=0.03),
+                rr.Points3D(cloud.xyz, colors=traversability_colors(cloud.traversability), radii=0.03),
                 static=True,
             )
-            ids = np.asarray(cloud.class_id, dtype=np.int64)
-            colors = np.where(ids[:, None] >= 0, np.asarray(CLASS_COLORS)[np.clip(ids, 0, None)], 128).astype(
-                np.uint8
-            )
+            colors = class_colors(cloud.class_id)
             rec.log("world/terrain/class", rr.Points3D(cloud.xyz, colors=colors, radii=0.03), static=True)
-        rgba = cost_rgba(grid)
-        h, w = grid.shape
-        rec.log(
-            "world/cost_grid",
-            rr.GridMap(
-                data=np.ascontiguousarray(rgba).tobytes(),
-                format=rr.components.ImageFormat(
-                    width=w, height=h, color_model="RGBA", channel_datatype="U8"
-                ),
-                cell_size=grid.resolution_m,
-                translation=[float(grid.origin_xy_m[0]), float(grid.origin_xy_m[1]), z_floor],
-                opacity=0.8,
-            ),
-            static=True,
-        )
+        self._log_grid(grid, z_floor)
         if not pl.ok:
             return
         z = np.nan_to_num(truth.sample("height", pl.poses[:, :2]), nan=z_floor) + 0.1
@@ -169,6 +180,30 @@ class RunRecorder:
             rec.log("speed/v_limit", rr.Scalars(float(prof.v_limit[i])))
             if v_true is not None and math.isfinite(v_true[i]):
                 rec.log("speed/v_limit_true", rr.Scalars(float(v_true[i])))
+
+    def _log_grid(self, grid: Any, z_floor: float) -> None:
+        """The cost grid's values: the Nav2 profile as a GridMap in the world, every layer as a tensor."""
+        rr, rec = self._rr, self.rec
+        occ = occupancy_from_cost(grid.cost, grid.layers.get("lethal")).view(np.uint8)  # -1 -> 255
+        h, w = grid.shape
+        rec.log(
+            "world/cost_grid",
+            rr.GridMap(
+                data=np.ascontiguousarray(occ).tobytes(),  # row 0 = lowest y, as an OccupancyGrid
+                format=rr.components.ImageFormat(width=w, height=h, color_model="L", channel_datatype="U8"),
+                cell_size=grid.resolution_m,
+                translation=[float(grid.origin_xy_m[0]), float(grid.origin_xy_m[1]), z_floor],
+                colormap=rr.components.Colormap.Costmap,
+                opacity=0.8,
+            ),
+            static=True,
+        )
+        for name, layer in grid.layers.items():
+            rec.log(
+                f"grid/{name}",
+                rr.Tensor(np.ascontiguousarray(layer[::-1]), dim_names=["y", "x"]),
+                static=True,
+            )
 
     def close(self) -> None:
         """Flush the stream and move the file into place."""

@@ -287,6 +287,7 @@ def run_scenario(
     out = Path(out_dir) if out_dir is not None else None
     tick = time.perf_counter()
     recorder = RunRecorder(out / "run.rrd", sc, veh, view=view) if out is not None else None
+    recording = {"file": "run.rrd", "recording_id": recorder.recording_id} if recorder is not None else {}
     try:
         result = _run(sc, veh, p, out, recorder, progress, frames, timings)
         record_s = timings.pop("record_scans_s", 0.0)
@@ -302,7 +303,8 @@ def run_scenario(
         raise
 
     def timed() -> dict[str, Any]:
-        return {**result.metrics, "timings_s": {k: round(v, 3) for k, v in timings.items()}}
+        extra = {"recording": recording} if recording else {}
+        return {**result.metrics, **extra, "timings_s": {k: round(v, 3) for k, v in timings.items()}}
 
     if out is not None:
         t = time.perf_counter()

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -65,9 +68,25 @@ def test_recording_holds_the_documented_entities(demo):
     assert raw[:4] == b"RRF2"
     # entity paths and archetype names sit in the (uncompressed) chunk schemas
     for name in (b"world/scan", b"world/terrain/traversability", b"world/terrain/class", b"world/cost_grid",
-                 b"world/path", b"world/vehicle", b"speed/v", b"speed/v_limit", b"camera/", b"GridMap",
+                 b"world/path", b"world/vehicle", b"speed/v", b"speed/v_limit", b"world/camera/", b"GridMap",
+                 b"Pinhole", b"Transform3D", b"Tensor", b"grid/cost", b"grid/traversability",
                  b"LineStrips3D", b"Scalars", b"drive"):  # fmt: skip
         assert name in raw, name
+    rec = json.loads((demo.out_dir / "metrics.json").read_text())["recording"]
+    assert rec["file"] == "run.rrd" and rec["recording_id"].startswith("small-rover-")
+    assert rec["recording_id"].encode() in raw  # the id the viewer keys the recording by
+    rerun_cli = Path(sys.executable).with_name("rerun")  # rerun-sdk's viewer binary checks every archetype
+    done = subprocess.run(
+        [str(rerun_cli), "rrd", "verify", str(demo.out_dir / "run.rrd")], capture_output=True
+    )
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+
+
+def test_recordings_get_ids_of_their_own():
+    from scenarios._recording import recording_id
+
+    sc, veh = load_scenario("small"), load_vehicle("rover")
+    assert recording_id(sc, veh) != recording_id(sc, veh)
 
 
 def test_the_speed_profile_stays_under_its_limit_and_the_path_on_free_truth(demo):
@@ -83,7 +102,9 @@ def test_same_scenario_and_seed_give_the_same_metrics(demo):
     again = run_scenario()  # the demo's run again, without files
 
     def strip(m):
-        return json.dumps({k: v for k, v in m.items() if k != "timings_s"}, sort_keys=True, default=str)
+        return json.dumps(
+            {k: v for k, v in m.items() if k not in ("timings_s", "recording")}, sort_keys=True, default=str
+        )
 
     assert strip(again.metrics) == strip(demo.metrics)
     assert np.array_equal(again.plan.poses, demo.plan.poses)
