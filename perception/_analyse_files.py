@@ -30,6 +30,7 @@ from ._camera import CameraModel
 from ._cloud import AnalysedCloud, save_analysed
 from ._errors import ConfigError, InputError
 from ._labels import ProjectionParams, apply_camera_labels
+from ._origin import parse_origin, resolve_origin, shift_frame
 from ._params import AnalysisParams
 from ._results import ScanStats
 from ._vehicle import Vehicle, load_vehicle
@@ -178,6 +179,7 @@ def analyse_frames(
     model: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
+    origin: str | Sequence[float] | None = "auto",
 ) -> AnalysedCloud:
     """Fuse frames in order into one analysed cloud, label it from their images, and write it.
 
@@ -197,6 +199,10 @@ def analyse_frames(
     options : AnalyseOptions, optional
     on_scan : callable, optional
         Called with each :class:`ScanReport` (progress output).
+    origin : "auto", "none" or (3,) float, m
+        The local origin subtracted (float64) from every frame before the analysis and recorded as
+        the cloud's ``local_origin_m`` (``perception._origin``): ``auto`` moves an axis whose median
+        over the first scan lies beyond 1 km (a UTM tile) by that median rounded to 100 m.
 
     Returns
     -------
@@ -215,7 +221,10 @@ def analyse_frames(
     analyser = TraversabilityAnalyser(load_vehicle(vehicle), AnalysisParams(voxel_m=voxel_m))
     timed = None if segmenter is None else _TimedSegmenter(segmenter)
     reports: list[dict[str, object]] = []
+    if origin is not None and not (isinstance(origin, str) and parse_origin(origin) == "auto"):
+        origin = resolve_origin(origin, np.zeros((0, 3)))  # checked before the first scan is read
     frame_id: str | None = None
+    local: np.ndarray | None = None
     source = iter(frames)
     while True:
         t0 = time.perf_counter()
@@ -226,6 +235,8 @@ def analyse_frames(
             raise InputError(f"{frame.source}: scan is in frame {frame.frame_id!r} but the first one is in "
                              f"{frame_id!r}; give poses for every scan or for none")  # fmt: skip
         frame_id = frame.frame_id
+        local = resolve_origin(origin, frame.points) if local is None else local
+        frame = shift_frame(frame, local)
         result = analyser.update(frame.points, origin=frame.T_world_from_sensor[:3, 3])
         relabelled, seg_ms, label_ms = 0, 0.0, 0.0
         if frame.images:
@@ -243,7 +254,7 @@ def analyse_frames(
             on_scan(report)
     if frame_id is None:
         raise InputError("no scans to analyse")
-    cloud = replace(analyser.cloud, frame_id=frame_id)
+    cloud = replace(analyser.cloud, frame_id=frame_id, local_origin_m=local)
     # both files appear together or not at all (each is written to a temporary file first)
     with atomic_path(out) as tmp, atomic_path(stats_path) if stats_path else nullcontext() as tmp_stats:
         save_analysed(tmp, cloud)
@@ -351,6 +362,7 @@ def analyse_files(
     stats_path: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
+    origin: str | Sequence[float] | None = "auto",
 ) -> AnalysedCloud:
     """Fuse cloud files (with their camera images and poses) into one analysed cloud and write it.
 
@@ -358,8 +370,8 @@ def analyse_files(
     ----------
     clouds : sequence of path
         Scans in fusion order (any :func:`perception.io.read_cloud` format), in the frame ``lidar_frame``.
-    vehicle, out, model, voxel_m, stats_path, options, on_scan
-        As :func:`analyse_frames`.
+    vehicle, out, model, voxel_m, stats_path, options, on_scan, origin
+        As :func:`analyse_frames` (``origin``: geo-referenced clouds, e.g. LAS tiles in UTM).
     images : sequence of path
         Camera images. Matched to the clouds **by stamp** when every cloud and image file name starts
         with one (``<sec>_<nsec>``, as monoforce's): each image goes to the scan nearest in time within
@@ -427,7 +439,7 @@ def analyse_files(
                                 tolerance_s=opts.pose_tolerance_s, max_gap_s=gap)  # fmt: skip
     segmenter = _segmenter(bool(images), model, opts.threads)
     return analyse_frames(_with_images(base, matched, imgs, cams), veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
-                          options=opts, on_scan=on_scan)  # fmt: skip
+                          options=opts, on_scan=on_scan, origin=origin)  # fmt: skip
 
 
 def analyse_bag(
@@ -450,6 +462,7 @@ def analyse_bag(
     stats_path: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
+    origin: str | Sequence[float] | None = "auto",
 ) -> AnalysedCloud:
     """Fuse the scans of a ROS bag (with camera images and poses) into one analysed cloud and write it.
 
@@ -466,7 +479,7 @@ def analyse_bag(
         cloud's frame) is found as in :func:`analyse_files`.
     extrinsics : path, optional
         ``T_<parent>__<child>`` transforms added to (and overriding) the bag's tf_static.
-    vehicle, out, model, voxel_m, stats_path, options, on_scan
+    vehicle, out, model, voxel_m, stats_path, options, on_scan, origin
         As :func:`analyse_frames`.
 
     Returns
@@ -496,4 +509,4 @@ def analyse_bag(
                                  image_tolerance_s=opts.image_tolerance_s, tolerance_s=opts.pose_tolerance_s,
                                  max_gap_s=gap)  # fmt: skip
     return analyse_frames(source, veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
-                          options=opts, on_scan=on_scan)  # fmt: skip
+                          options=opts, on_scan=on_scan, origin=origin)  # fmt: skip

@@ -181,6 +181,7 @@ def plan(
         g_pose,
         veh.name,
         grid.frame_id,
+        local_origin_m=grid.local_origin_m.copy(),
     )
 
 

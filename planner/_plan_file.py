@@ -32,6 +32,7 @@ def plan_to_dict(p: Plan) -> dict[str, Any]:
         "planner": p.planner,
         "vehicle": p.vehicle,
         "frame_id": p.frame_id,
+        "local_origin_m": np.asarray(p.local_origin_m, dtype=np.float64).tolist(),
         "start": p.start.tolist(),
         "goal": p.goal.tolist(),
         "length_m": p.length_m,
@@ -93,6 +94,7 @@ def load_plan(path: str | Path) -> Plan:
             np.array([math.nan if v is None else v for v in d.get("goal", nan3)], dtype=np.float64),
             str(d.get("vehicle", "")),
             str(d.get("frame_id", "world")),
+            local_origin_m=np.asarray(d.get("local_origin_m", [0.0, 0.0, 0.0]), dtype=np.float64).reshape(3),
         )
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"plan {path}: bad or missing field ({exc})") from None

@@ -55,6 +55,8 @@ class Plan:
         As requested (yaw NaN when not given).
     vehicle : str
     frame_id : str
+    local_origin_m : (3,) float64 ndarray, m
+        The grid's: where the frame's zero lies in the input's coordinates (input = pose + origin).
     """
 
     status: PlanStatus
@@ -70,6 +72,7 @@ class Plan:
     goal: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     vehicle: str = ""
     frame_id: str = "world"
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def ok(self) -> bool:
@@ -102,4 +105,5 @@ def _failed(
         goal,
         vehicle.name,
         grid.frame_id,
+        local_origin_m=grid.local_origin_m.copy(),
     )

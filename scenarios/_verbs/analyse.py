@@ -19,6 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("-o", "--out", required=True, metavar="OUT", help="analysed cloud, .npz or .ply")
     add("--voxel", type=float, default=0.1, metavar="M", help="voxel edge, m (0.1)")
     add("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
+    add("--origin", default="auto", metavar="auto|none|X,Y,Z",
+        help="local origin subtracted from every point, recorded in the outputs (auto: a UTM tile's rounded median)")
     add = parser.add_argument_group("camera labels (images go to the scan of the stamp in their name, else in order)").add_argument
     add("--image", action="append", default=[], metavar="IMG", help="camera image (repeat)")
     add("--camera", action="append", default=[], metavar="CAM.yaml",
@@ -50,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from perception import AnalyseOptions, InputError, analyse_bag, analyse_files
+    from perception._origin import parse_origin
     from perception.io import parse_stamp
 
     wrong = [o for o in (_FILES_ONLY if args.bag else _BAG_ONLY) if getattr(args, o)]
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     opts = AnalyseOptions(pose_tolerance_s=args.pose_tolerance, pose_max_gap_s=args.pose_max_gap, threads=args.threads,
                           image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None)  # fmt: skip
     common = dict(extrinsics=args.extrinsics, world_frame=args.world_frame, model=args.model, voxel_m=args.voxel,
-                  stats_path=args.stats, options=opts, on_scan=reports.append)  # fmt: skip
+                  stats_path=args.stats, options=opts, on_scan=reports.append, origin=parse_origin(args.origin))  # fmt: skip
     if args.bag:
         cloud = analyse_bag(args.bag, args.vehicle, args.out, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
                             camera_info_topic=args.camera_info_topic, camera=next(iter(args.camera), None),
@@ -85,9 +88,10 @@ def _summary(out: str, cloud, reports: list) -> str:
     t, n = cloud.traversability[cloud.surface], max(int(cloud.surface.sum()), 1)
     points = sum(r.stats.points_in - r.stats.points_dropped for r in reports)
     labelled = np.count_nonzero(cloud.class_id >= 0) / max(len(cloud), 1)
+    shift = f" (local origin {cloud.local_origin_m.tolist()} m)" if cloud.local_origin_m.any() else ""
     return (
         f"{out}: {len(reports)} scan(s), {points} points -> {len(cloud)} voxels ({cloud.surface.sum()} surface) "
-        f"in frame {cloud.frame_id}; {sum(len(r.images) for r in reports)} image(s), {labelled:.1%} of the "
+        f"in frame {cloud.frame_id}{shift}; {sum(len(r.images) for r in reports)} image(s), {labelled:.1%} of the "
         f"voxels with a class; traversable (T > 0) {np.count_nonzero(t > 0) / n:.1%}, lethal (T = 0) "
         f"{np.count_nonzero(t == 0) / n:.1%}, unknown {np.count_nonzero(np.isnan(t)) / n:.1%}; "
         f"{sum(r.stats.total_ms for r in reports):.0f} ms analysis + {sum(r.label_ms for r in reports):.0f} ms labels"
