@@ -23,8 +23,8 @@ with ``v = min(98, round(100 * (1 - 1/c)))`` on finite cells (``100 * (1 - T)`` 
 rule ``c = 1/T``), the formula of :func:`occupancy_from_cost`. A graded cell has 99 levels on the
 way through the static layer; :func:`nav2_costs` gives the exact value Nav2 then holds.
 ``inscribed_obstacle_cost_value`` is a parameter since Nav2 Lyrical; before it, 99 loads as 251
-(high cost, not inscribed), so on Humble/Jazzy/Kilted keep Nav2's own inflation layer for the
-inscribed radius.
+(high cost, not inscribed), so on Humble/Jazzy/Kilted keep Nav2's own inflation layer (with the
+vehicle's footprint) to mark the inscribed cells again.
 """
 
 from __future__ import annotations
