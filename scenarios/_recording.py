@@ -40,6 +40,7 @@ import numpy as np
 
 from costmap import occupancy_from_cost
 from perception import CLASS_COLORS, CLASS_NAMES, Vehicle, atomic_path, class_colors, traversability_colors
+from perception.io import invert_rigid
 
 from .sim._scenario import Scenario
 
@@ -101,7 +102,7 @@ class RunRecorder:
         rec.log("world/sensor", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         for k, (cam, rgb, _mask) in enumerate(frame.images):
             path = f"world/camera/{cam.name}"
-            world_from_cam = np.linalg.inv(np.asarray(cam.T_cam_from_ref, dtype=np.float64))
+            world_from_cam = invert_rigid(cam.T_cam_from_ref)
             rec.log(path, rr.Transform3D(translation=world_from_cam[:3, 3], mat3x3=world_from_cam[:3, :3]))
             rec.log(
                 path,

@@ -6,9 +6,9 @@ import ast
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
-from conftest import ROOT
-
+ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("perception", "costmap", "planner", "scenarios")
 
 # distribution name -> the module it is imported as (where the two differ)
