@@ -5,7 +5,8 @@ Geometry, written once here: cell (i, j) -- row i along y, column j along x -- c
 
 File contract (NPZ): ``origin`` (2,) float64 m, ``resolution`` () float64 m, one (H, W) array per
 layer under its name, ``vehicle``, ``cost_rule``, ``frame_id`` and ``vehicle_toml`` (the whole vehicle
-the costs were computed for, :meth:`perception.Vehicle.to_toml`) as strings.
+the costs were computed for, :meth:`perception.Vehicle.to_toml`) as strings, ``local_origin_m`` (3,)
+float64 m (absent in older files: zeros; no ``vehicle_toml``: "").
 """
 
 from __future__ import annotations
@@ -120,6 +121,9 @@ class CostGrid:
     cost_rule : str
         A one-line description of the cost rule (stored in files).
     frame_id : str
+    local_origin_m : (3,) float64 ndarray, m
+        Where the frame's zero lies in the input's coordinates (the analysed cloud's, e.g. a UTM
+        point): input = grid position + ``local_origin_m``. Zeros when the input was used as it was.
     vehicle_toml : str
         The vehicle the costs were computed for, as :meth:`perception.Vehicle.to_toml` writes it
         ("" when unknown): :func:`planner.plan` refuses to plan for another vehicle on the grid.
@@ -131,9 +135,14 @@ class CostGrid:
     vehicle: str = ""
     cost_rule: str = ""
     frame_id: str = "world"
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     vehicle_toml: str = ""
 
     def __post_init__(self) -> None:
+        local = np.asarray(self.local_origin_m, dtype=np.float64).reshape(-1)
+        if local.shape != (3,) or not np.all(np.isfinite(local)):
+            raise InputError(f"grid local_origin_m must be three finite numbers, got {self.local_origin_m!r}")
+        object.__setattr__(self, "local_origin_m", local)
         origin = np.asarray(self.origin_xy_m, dtype=np.float64).reshape(-1)
         if origin.shape != (2,) or not np.all(np.isfinite(origin)):
             raise InputError(f"grid origin must be two finite numbers (x, y), got {self.origin_xy_m!r}")
@@ -224,6 +233,7 @@ class CostGrid:
             self.vehicle,
             self.cost_rule,
             self.frame_id,
+            self.local_origin_m,
             self.vehicle_toml,
         )
 
@@ -244,8 +254,12 @@ def grid_arrays(grid: CostGrid) -> dict[str, np.ndarray]:
         "origin": grid.origin_xy_m,
         "resolution": np.float64(grid.resolution_m),
         **{k: np.str_(getattr(grid, k)) for k in _META},
+        "local_origin_m": grid.local_origin_m,
         **dict(grid.layers),
     }
+
+
+_NOT_LAYERS = ("origin", "resolution", "local_origin_m", *_META)
 
 
 def load_grid(path: str | Path) -> CostGrid:
@@ -283,7 +297,10 @@ def load_grid(path: str | Path) -> CostGrid:
         if v.shape != () or v.dtype.kind not in "US":
             raise InputError(f"{where}: '{k}' must be a string, got {v!r}")
         meta[k] = str(v)
-    layers = {k: v for k, v in z.items() if k not in ("origin", "resolution", *_META)}
+    local = z.get("local_origin_m", np.zeros(3))
+    if local.dtype.kind not in "iuf" or local.shape != (3,) or not np.isfinite(local).all():
+        raise InputError(f"{where}: 'local_origin_m' must be three finite numbers, got {local!r}")
+    layers = {k: v for k, v in z.items() if k not in _NOT_LAYERS}
     for name, arr in layers.items():
         if arr.dtype.kind not in "biuf" or arr.dtype.shape != ():
             raise InputError(f"{where}: layer '{name}' must hold numbers, got dtype {arr.dtype}")
@@ -301,6 +318,7 @@ def load_grid(path: str | Path) -> CostGrid:
             meta["vehicle"],
             meta["cost_rule"],
             meta["frame_id"] or "world",
+            local,
             meta["vehicle_toml"],
         )
     except InputError as exc:

@@ -30,6 +30,7 @@ from ._classes import (
     read_colormap,
 )
 from ._cloud import FIELDS, AnalysedCloud, load_analysed, save_analysed
+from ._colors import UNKNOWN_COLOR, class_colors, traversability_colors
 from ._errors import ConfigError, InputError, ModelError, TravStackError
 from ._labels import (
     ClassVotes,
@@ -68,6 +69,7 @@ __all__ = [
     "NUM_CLASSES",
     "UNCONFIRMED_LAYER",
     "UNKNOWN_CLASS",
+    "UNKNOWN_COLOR",
     "VEHICLE_LIMITS",
     "VOXEL_RANGE_M",
     "AnalyseOptions",
@@ -98,6 +100,7 @@ __all__ = [
     "atomic_path",
     "atomic_paths",
     "check_outputs",
+    "class_colors",
     "class_id",
     "colors_to_ids",
     "fuse_votes",
@@ -112,6 +115,7 @@ __all__ = [
     "save_analysed",
     "segment_file",
     "shipped_model_path",
+    "traversability_colors",
     "vehicle_from_mapping",
     "visible_pixels",
     "write_bytes_atomic",

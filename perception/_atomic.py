@@ -186,31 +186,46 @@ def atomic_paths(*paths: str | os.PathLike[str]) -> Iterator[tuple[Path, ...]]:
 
 
 def _commit(pairs: list[tuple[Path, Path]], token: str) -> None:
-    for _, target in pairs:  # the one way a rename of a file can fail here: before anything moves
-        if target.is_dir():
+    """Move every temporary file (or folder) onto its target; journalled when there are several."""
+    for tmp, target in pairs:  # the ways a rename can fail here, found before anything moves
+        if tmp.is_dir() and target.exists() and not target.is_dir():
+            raise NotADirectoryError(20, "Not a directory (an output folder is a file here)", str(target))
+        if not tmp.is_dir() and target.is_dir():
             raise IsADirectoryError(21, "Is a directory (an output must be a file)", str(target))
+    olds: list[Path] = []
     if len(pairs) == 1:
-        os.replace(*pairs[0])
-        return
-    folders = list(dict.fromkeys(t.parent for _, t in pairs))
-    journals = [f / f".trav-commit-{os.getpid()}-{token}.json" for f in folders]
-    doc = {
-        "pairs": [[os.path.abspath(a), os.path.abspath(b)] for a, b in pairs],
-        "journals": [os.path.abspath(j) for j in journals],
-    }
-    text = json.dumps(doc)
-    with _signals_held():
-        try:
-            for j in journals:
-                part = j.with_name(j.name + ".part")
-                part.write_text(text)
-                os.replace(part, j)
-            for tmp, target in pairs:
-                os.replace(tmp, target)
-        finally:
-            for j in journals:
-                _remove(j.with_name(j.name + ".part"))
-                _remove(j)
+        _move(*pairs[0], token, olds)
+    else:
+        folders = list(dict.fromkeys(t.parent for _, t in pairs))
+        journals = [f / f".trav-commit-{os.getpid()}-{token}.json" for f in folders]
+        doc = {
+            "pairs": [[os.path.abspath(a), os.path.abspath(b)] for a, b in pairs],
+            "journals": [os.path.abspath(j) for j in journals],
+        }
+        text = json.dumps(doc)
+        with _signals_held():
+            try:
+                for j in journals:
+                    part = j.with_name(j.name + ".part")
+                    part.write_text(text)
+                    os.replace(part, j)
+                for tmp, target in pairs:
+                    _move(tmp, target, token, olds)
+            finally:
+                for j in journals:
+                    _remove(j.with_name(j.name + ".part"))
+                    _remove(j)
+    for old in olds:
+        _remove(old)
+
+
+def _move(tmp: Path, target: Path, token: str, olds: list[Path]) -> None:
+    """``os.replace``, and for a folder onto a folder: the old one aside first (into ``olds``)."""
+    if tmp.is_dir() and target.is_dir() and not target.is_symlink():
+        old = _temp_name(target, token, "old")
+        os.replace(target, old)
+        olds.append(old)
+    os.replace(tmp, target)
 
 
 class _Stage:
@@ -240,9 +255,10 @@ class _Stage:
 def atomic_outputs() -> Iterator[Any]:
     """Yield ``stage(path) -> Path``: write each output to ``stage(output)`` instead of ``output``.
 
-    On success every file written into the staging folders (also those a writer adds beside its
-    own, such as a ROS map's PGM) replaces the file of the same name beside its output, all together
-    as in :func:`atomic_paths`; on any exception nothing is moved and the staging folders are removed.
+    On success every file or folder written into the staging folders (also those a writer adds
+    beside its own, such as a ROS map's PGM) replaces the one of the same name beside its output
+    (a folder replaces a folder whole), all together as in :func:`atomic_paths`; on any exception
+    nothing is moved and the staging folders are removed.
 
     Examples
     --------
@@ -259,11 +275,8 @@ def atomic_outputs() -> Iterator[Any]:
             for e in sorted(os.scandir(sdir), key=lambda e: e.name):
                 if _TMP.match(e.name):
                     continue  # a writer's own temporary file, not an output
-                if e.is_dir(follow_symlinks=False):
-                    raise ValueError(
-                        f"atomic_outputs: a writer made the folder {e.name}; only files are moved"
-                    )
-                os.chmod(e.path, mode)
+                if not e.is_dir(follow_symlinks=False):
+                    os.chmod(e.path, mode)
                 pairs.append((Path(e.path), folder / e.name))
         if pairs:
             _commit(pairs, stage.token)

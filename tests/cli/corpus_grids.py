@@ -198,6 +198,21 @@ cases(
             ],
         ),
         (
+            "gridmap-under-file",
+            r"a part of its folder is a file",
+            lambda d: [
+                _old_outputs(d),
+                "--vehicle",
+                "rover",
+                "-o",
+                str(d / "grid.npz"),
+                "--png",
+                str(d / "grid.png"),
+                "--grid-map",
+                under_file(d, "bag"),
+            ],
+        ),
+        (
             "ros-long-name",
             r"File name too long",
             lambda d: [
