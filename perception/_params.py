@@ -14,8 +14,8 @@ from ._errors import ConfigError
 __all__ = ["VOXEL_RANGE_M", "AnalysisParams"]
 
 #: Voxel edges the analysis takes, m: below 1 cm a scan's noise fills every voxel with one point;
-#: above 5 m a voxel is bigger than the vehicles it is for.
-VOXEL_RANGE_M = (0.01, 5.0)
+#: above 10 m (the cost grid's coarsest cell too) a voxel is bigger than any vehicle it is for.
+VOXEL_RANGE_M = (0.01, 10.0)
 
 
 @dataclass(frozen=True)

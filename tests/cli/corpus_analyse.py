@@ -123,7 +123,7 @@ cases(
             lambda d: [_raw_npz(d), "--vehicle", "rover", "--out", str(d / "s.npz")],
         ),
         # options
-        ("voxel-huge", r"'voxel_m' must be in \[0\.01, 5\] m, got 1e\+09", analyse(cloud, "--voxel", "1e9")),
+        ("voxel-huge", r"'voxel_m' must be in \[0\.01, 10\] m, got 1e\+09", analyse(cloud, "--voxel", "1e9")),
         ("voxel-zero", r"'voxel_m' must be in", analyse(cloud, "--voxel", "0")),
         ("voxel-nan", r"'voxel_m' must be a finite number", analyse(cloud, "--voxel", "nan")),
         ("voxel-word", r"argument --voxel: invalid float value", analyse(cloud, "--voxel", "fine")),

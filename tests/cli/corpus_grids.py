@@ -102,7 +102,7 @@ cases(
         ),
         (
             "voxel-huge",
-            r"'voxel_m' must be in \[0\.01, 5\] m, got 1e\+09",
+            r"'voxel_m' must be in \[0\.01, 10\] m, got 1e\+09",
             costmap(_an_meta(voxel_m=np.float64(1e9))),
         ),
         ("voxel-array", r"'voxel_m' must be one finite number", costmap(_an_meta(voxel_m=np.ones(3)))),

@@ -54,7 +54,7 @@ def test_a_utm_las_tile_is_analysed_and_every_output_records_the_origin(tmp_path
     assert "5.27" in capsys.readouterr().err
 
     assert main([*argv, str(tmp_path / "a.ply")]) == 0
-    assert "local origin [273500.0, 5274500.0, 0.0]" in capsys.readouterr().out
+    assert "local origin [273500.0, 5274500.0, 0.0]" in capsys.readouterr().err
     cloud = load_analysed(tmp_path / "a.ply")
     np.testing.assert_array_equal(cloud.local_origin_m, [273_500.0, 5_274_500.0, 0.0])
     utm = cloud.xyz + cloud.local_origin_m  # back in the input's coordinates, float64
