@@ -221,3 +221,86 @@ def test_a_grid_without_its_vehicle_record_still_plans(tmp_path):
         str(tmp_path / "p.json"),
     ]
     assert main([*argv, "--time", "0.2", "--planner", "rrtconnect", "--seed", "1", "-q"]) == 0
+
+
+def _library_errors():
+    import errno
+    import struct
+    import zipfile
+    import zlib
+
+    import cv2
+    import laspy
+    import yaml
+    from PIL import Image
+
+    def cv2_error():
+        try:
+            cv2.resize(np.zeros((0, 0), np.uint8), (1, 1))
+        except cv2.error as exc:
+            return exc
+
+    return [
+        zipfile.BadZipFile("File is not a zip file"),
+        zlib.error("Error -3 while decompressing data"),
+        struct.error("unpack requires a buffer of 4 bytes"),
+        Image.DecompressionBombError("Image size (2500000000 pixels) exceeds limit"),
+        cv2_error(),
+        laspy.errors.LaspyException("Invalid file signature"),
+        yaml.YAMLError("while parsing"),
+        UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid start byte"),
+        MemoryError(),
+        OSError(errno.ENAMETOOLONG, "File name too long", "x" * 300),
+        OSError(errno.ELOOP, "Too many levels of symbolic links", "a/x.npz"),
+    ]
+
+
+@pytest.mark.parametrize("exc", _library_errors(), ids=lambda e: type(e).__name__)
+def test_library_errors_at_the_edge_are_one_line(exc, monkeypatch, tmp_path, capsys):
+    """What reaches the CLI's edge from a format library is one line and exit 2 (the readers turn
+    what they know into InputError first; this is the net under them)."""
+    import scenarios._verbs.plan as plan_verb
+
+    def boom(args):
+        raise exc
+
+    monkeypatch.setattr(plan_verb, "run", boom)
+    argv = [
+        "plan",
+        "g.npz",
+        "--vehicle",
+        "rover",
+        "--start",
+        "1,1",
+        "--goal",
+        "2,2",
+        "-o",
+        str(tmp_path / "p.json"),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("trav plan: error: "), err
+
+
+def test_a_bug_is_not_hidden_as_a_user_error(monkeypatch, tmp_path):
+    import scenarios._verbs.plan as plan_verb
+
+    def bug(args):
+        return {}["missing"]
+
+    monkeypatch.setattr(plan_verb, "run", bug)
+    with pytest.raises(KeyError):
+        main(
+            [
+                "plan",
+                "g.npz",
+                "--vehicle",
+                "rover",
+                "--start",
+                "1,1",
+                "--goal",
+                "2,2",
+                "-o",
+                str(tmp_path / "p.json"),
+            ]
+        )
