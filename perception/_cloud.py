@@ -2,17 +2,22 @@
 
 One row per voxel of the persistent database (the mean point of the voxel's latest measurement).
 Written as NPZ (arrays by field name, ``xyz`` as (N, 3)) or as binary PLY (the same fields as
-per-vertex properties; bools as uchar, small ints as int, readable by Open3D and CloudCompare).
+per-vertex properties; bools as uchar, small ints as int, readable by Open3D and CloudCompare), whose
+vertices are also coloured for viewers: ``red``/``green``/``blue`` by T (red lethal, yellow, green
+perfect, grey unknown) and, when any point has a class, ``class_red``/``class_green``/``class_blue`` in
+RUGD's colours. The metadata (voxel size, vehicle, frame, local origin) is a header comment.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from ._atomic import atomic_path
+from ._cloud_check import check_analysed_arrays, check_voxel
+from ._colors import class_colors, traversability_colors
 from ._errors import InputError
 
 __all__ = ["FIELDS", "AnalysedCloud", "load_analysed", "save_analysed"]
@@ -75,6 +80,10 @@ class AnalysedCloud:
         Name of the vehicle the analysis was made for.
     frame_id : str
         Frame of ``xyz`` (z must point up, against gravity).
+    local_origin_m : (3,) float64 ndarray, m
+        Where this frame's zero lies in the input's coordinates: input = ``xyz + local_origin_m``. A
+        geo-referenced input (UTM) is analysed near zero, in float64 read and shifted once
+        (``trav analyse --origin``); zeros when the input was used as it was.
     """
 
     xyz: np.ndarray
@@ -93,8 +102,15 @@ class AnalysedCloud:
     voxel_m: float = 0.1
     vehicle: str = ""
     frame_id: str = "world"
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
+        origin = np.asarray(self.local_origin_m, dtype=np.float64).reshape(-1)
+        if origin.shape != (3,) or not np.all(np.isfinite(origin)):
+            raise InputError(
+                f"analysed cloud local_origin_m must be 3 finite numbers, got {self.local_origin_m!r}"
+            )
+        object.__setattr__(self, "local_origin_m", origin)
         n = None
         for name in _OPTIONAL:
             if getattr(self, name) is None:
@@ -137,6 +153,7 @@ class AnalysedCloud:
             voxel_m=self.voxel_m,
             vehicle=self.vehicle,
             frame_id=self.frame_id,
+            local_origin_m=self.local_origin_m,
         )
 
 
@@ -184,12 +201,22 @@ def _write_ply(path: Path, cloud: AnalysedCloud) -> None:
         if name != "xyz":
             col = np.ascontiguousarray(arr.astype(_ply_dtype(arr.dtype)).reshape(-1, 1))
             setattr(pc.point, name, o3d.core.Tensor(col))
+    # viewers (Open3D's legacy reader, CloudCompare, MeshLab) show red/green/blue as the colour
+    pc.point.colors = o3d.core.Tensor(traversability_colors(cloud.traversability))
+    if np.any(cloud.class_id >= 0):
+        rgb = class_colors(cloud.class_id)
+        for k, channel in enumerate(("class_red", "class_green", "class_blue")):
+            setattr(pc.point, channel, o3d.core.Tensor(np.ascontiguousarray(rgb[:, k : k + 1])))
     if not o3d.t.io.write_point_cloud(str(path), pc, write_ascii=False, compressed=False):
         raise InputError(f"could not write PLY {path}")
-    # Open3D has no PLY comments for metadata: keep it in a sidecar-free way by a header comment.
+    # Open3D writes no metadata: it goes into a header comment (repr: floats read back exactly).
     data = path.read_bytes()
     head = b"comment Created by Open3D\n"
-    meta = f"comment trav-stack voxel_m={cloud.voxel_m} vehicle={cloud.vehicle} frame_id={cloud.frame_id}\n"
+    origin = ",".join(repr(float(v)) for v in cloud.local_origin_m)
+    meta = (
+        f"comment trav-stack voxel_m={cloud.voxel_m} vehicle={cloud.vehicle} frame_id={cloud.frame_id} "
+        f"local_origin_m={origin}\n"
+    )
     path.write_bytes(data.replace(head, head + meta.encode(), 1))
 
 
@@ -199,58 +226,84 @@ def load_analysed(path: str | Path) -> AnalysedCloud:
     Raises
     ------
     InputError
-        When the file is missing, unreadable or lacks a field.
+        When the file is missing, unreadable or lacks a field, or a field holds what an analysed
+        cloud cannot (:func:`perception._cloud_check.check_analysed_arrays`: T outside [0, 1],
+        negative free heights, unknown class ids or layers, NaN points).
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"analysed cloud {path} does not exist")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = [k for k in FIELDS if k not in z.files and k not in _OPTIONAL]
-                if missing:
-                    raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
-                arrays = _fill_optional({k: z[k] for k in FIELDS if k in z.files})
-                meta = {k: z[k].item() if k in z.files else None for k in _META}
-        except (OSError, ValueError, EOFError) as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"{path}: unreadable NPZ ({exc})") from None
-        kw = {k: (float(v) if k == "voxel_m" else str(v)) for k, v in meta.items() if v is not None}
-        return AnalysedCloud(**arrays, **kw)
-    if suffix == ".ply":
-        return _read_ply(path)
-    raise InputError(f"analysed cloud {path}: unsupported suffix {path.suffix!r}; use .npz or .ply")
-
-
-def _read_ply(path: Path) -> AnalysedCloud:
-    import open3d as o3d
-
-    head = path.read_bytes()[:4096]
-    if not head.startswith(b"ply"):
-        raise InputError(f"{path}: not a PLY file")
-    pc = o3d.t.io.read_point_cloud(str(path))
-    names = set(pc.point)
-    missing = [k for k in FIELDS if k != "xyz" and k not in names and k not in _OPTIONAL]
-    if "positions" not in names or missing:
+        arrays, meta = _read_npz(path)
+    elif suffix == ".ply":
+        arrays, meta = _read_ply(path)
+    else:
+        raise InputError(f"analysed cloud {path}: unsupported suffix {path.suffix!r}; use .npz or .ply")
+    where = f"analysed cloud {path}"
+    checked = check_analysed_arrays(arrays, FIELDS, where)
+    lengths = {k: len(v) for k, v in checked.items()}
+    if len(set(lengths.values())) > 1:
         raise InputError(
-            f"{path}: not an analysed cloud, missing field(s) {', '.join(missing or ['x, y, z'])}"
+            f"{where}: fields of different lengths ({', '.join(f'{k} {n}' for k, n in lengths.items())})"
         )
-    arrays = {"xyz": pc.point.positions.numpy().astype(np.float64)}
-    for k in FIELDS:
-        if k != "xyz" and k in names:
-            arrays[k] = pc.point[k].numpy().reshape(-1)
-    arrays = _fill_optional(arrays)
-    if any(len(a) != len(arrays["xyz"]) for a in arrays.values()):
-        raise InputError(f"{path}: truncated PLY (fields of different lengths)")
+    kw: dict[str, object] = {}
+    for key, value in meta.items():
+        if key == "voxel_m":
+            kw[key] = check_voxel(value, where)
+        elif key == "local_origin_m":
+            v = np.asarray(value)
+            if v.dtype.kind not in "iuf" or v.shape != (3,) or not np.isfinite(v).all():
+                raise InputError(f"{where}: 'local_origin_m' must be three finite numbers, got {value!r}")
+            kw[key] = v.astype(np.float64)
+        else:
+            v = np.asarray(value)
+            if v.shape != () or v.dtype.kind not in "US":
+                raise InputError(f"{where}: '{key}' must be a string, got {value!r}")
+            kw[key] = str(v)
+    return AnalysedCloud(**checked, **kw)  # type: ignore[arg-type]
+
+
+def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+    from .io._npy import read_npz
+
+    names, arrays = read_npz(path, what="analysed cloud", members=[*FIELDS, *_META])
+    missing = [k for k in FIELDS if k not in names and k not in _OPTIONAL]
+    if missing:
+        raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
+    fields_ = _fill_optional({k: arrays[k] for k in FIELDS if k in arrays})
+    return fields_, {k: arrays[k] for k in _META if k in arrays}
+
+
+def _read_ply(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+    from .io._plypcd import read_ply_fields
+
+    cols = read_ply_fields(path)  # the header checked against the data (open3d is silent on damage)
+    missing = [k for k in FIELDS if k != "xyz" and k not in cols and k not in _OPTIONAL]
+    if missing:
+        raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
+    arrays = _fill_optional({k: cols[k] for k in FIELDS if k in cols})
     meta: dict[str, object] = {}
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
     for line in head.split(b"end_header")[0].decode("latin-1").splitlines():
         if line.startswith("comment trav-stack "):
             for item in line.split()[2:]:
                 key, _, value = item.partition("=")
                 if key == "voxel_m":
-                    meta[key] = float(value)
+                    try:
+                        meta[key] = float(value)
+                    except ValueError:
+                        raise InputError(
+                            f"{path}: 'voxel_m' in the header must be a number, got {value!r}"
+                        ) from None
+                elif key == "local_origin_m":
+                    try:
+                        meta[key] = np.array([float(v) for v in value.split(",")])
+                    except ValueError:
+                        raise InputError(
+                            f"{path}: 'local_origin_m' in the header must be three numbers, got {value!r}"
+                        ) from None
                 elif key in ("vehicle", "frame_id"):
                     meta[key] = value
-    return AnalysedCloud(**arrays, **meta)  # type: ignore[arg-type]
+    return arrays, meta
