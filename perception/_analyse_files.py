@@ -249,9 +249,8 @@ def analyse_frames(
             )
         local = resolve_origin(origin, frame.points) if local is None else local
         frame = shift_frame(frame, local)
-        result = analyser.update(
-            frame.points, origin=frame.T_world_from_sensor[:3, 3], base_pose=frame.T_world_from_base
-        )
+        origin_xyz = frame.T_world_from_sensor[:3, 3] if frame.origin_known else None
+        result = analyser.update(frame.points, origin=origin_xyz, base_pose=frame.T_world_from_base)
         relabelled, seg_ms, label_ms = 0, 0.0, 0.0
         if frame.images:
             if timed is None:
@@ -358,14 +357,13 @@ def _with_images(base: Iterable, matched: list, images: list[Path], cameras: lis
         yield replace(frame, images=tuple(shots)) if shots else frame
 
 
-def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None) -> Iterator:
-    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it)."""
+def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None, placed: bool = True) -> Iterator:
+    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it),
+    and whether the sensor's position is known (``placed``)."""
     for frame in frames:
-        yield (
-            frame
-            if T_sensor_from_base is None
-            else replace(frame, T_world_from_base=frame.T_world_from_sensor @ T_sensor_from_base)
-        )
+        if T_sensor_from_base is not None:
+            frame = replace(frame, T_world_from_base=frame.T_world_from_sensor @ T_sensor_from_base)
+        yield frame if placed else replace(frame, origin_known=False)
 
 
 def analyse_files(
@@ -470,7 +468,9 @@ def analyse_files(
                                 tolerance_s=opts.pose_tolerance_s, max_gap_s=gap)  # fmt: skip
     segmenter = _segmenter(bool(images), model, opts.threads)
     base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
-    framed = _with_base(_with_images(base, matched, imgs, cams), base_from)
+    # world-frame clouds with nothing to place their sensor: its position is unknown
+    placed = poses is not None or fixed is not None or sensor != "world"
+    framed = _with_base(_with_images(base, matched, imgs, cams), base_from, placed)
     return analyse_frames(framed, veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
                           options=opts, on_scan=on_scan, origin=origin)  # fmt: skip
 

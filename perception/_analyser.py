@@ -294,8 +294,11 @@ class TraversabilityAnalyser:
             dirty = np.union1d(dirty, confirmed)
         clock.lap("support")
 
+        recheck = _EMPTY
         if origin is not None:
-            dirty = np.union1d(dirty, self._rays(fu, vox, org))
+            newly, cleared = self._rays(fu, vox, org)
+            dirty = np.union1d(dirty, cleared)
+            recheck = newly
         clock.lap("rays")
 
         dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
@@ -303,7 +306,7 @@ class TraversabilityAnalyser:
 
         relabelled, resolid = self._fuse_classes(fu, vox, ids)
         if len(resolid):
-            dirty = np.union1d(dirty, resolid)
+            recheck = np.union1d(recheck, resolid)
         if len(replaced):
             dirty = np.union1d(dirty, replaced)
         if base is not None:
@@ -311,8 +314,10 @@ class TraversabilityAnalyser:
         clock.lap("classes")
 
         analysed = _EMPTY
-        if len(dirty):
-            analysed = analyse_region(s, dirty, self.vehicle, self.params, self._g_table, lap=clock.lap)
+        if len(dirty) or len(recheck):
+            analysed = analyse_region(
+                s, dirty, self.vehicle, self.params, self._g_table, lap=clock.lap, recheck=recheck
+            )
             analysed = np.union1d(analysed, dirty[s.cleared[dirty]])  # cleared: written, not analysed
         # points whose only change is their class or drop: T re-assessed from the stored slope and step
         relabelled = np.union1d(relabelled, dropped)
@@ -457,18 +462,18 @@ class TraversabilityAnalyser:
         s.last_seen[fu.index] = scan_index
         return np.union1d(added, back)
 
-    def _rays(self, fu, vox, origin: np.ndarray) -> np.ndarray:
+    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
         Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point) or
         through its voxel below it (a transparent one): a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
         the analysis, ``layer`` 0).
-        Returns the sorted rows whose evidence changed what the analysis reads (their columns are
-        re-analysed).
+        Returns the sorted rows newly transparent (to be checked) and the rows cleared (their columns
+        changed).
         """
         s, p = self._store, self.params
         if p.ray_reach_m <= 0 or len(vox) == 0:
-            return _EMPTY
+            return _EMPTY, _EMPTY
         trusted = s.confirmed[fu.index]
         ceil = ray_ceiling(
             vox.keys[trusted],
@@ -480,7 +485,7 @@ class TraversabilityAnalyser:
         )
         a, b = ceil.ceiling.shape
         if a == 0:
-            return _EMPTY
+            return _EMPTY, _EMPTY
         rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
         rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
         i, j, _ = unpack_keys(s.keys[rows])
@@ -503,7 +508,7 @@ class TraversabilityAnalyser:
             cleared = missed[s.misses[missed] >= p.clear_misses]
             if len(cleared):
                 self._clear_rows(cleared)
-        return np.union1d(newly, cleared)
+        return newly, cleared
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).
@@ -615,12 +620,14 @@ class TraversabilityAnalyser:
             ]
             analysed = _EMPTY
             if len(resolid):
-                analysed = analyse_region(s, np.sort(resolid), self.vehicle, self.params, self._g_table)
+                analysed = analyse_region(
+                    s, _EMPTY, self.vehicle, self.params, self._g_table, recheck=np.sort(resolid)
+                )
             only = _not_in_sorted(changed, analysed)
             self._reassess(only)
-            changed = _merge_sorted(analysed, only)
-            s.updated[changed] = True
-            self._prev_updated = np.union1d(self._prev_updated, changed)
+            touched = _merge_sorted(analysed, only)
+            s.updated[touched] = True
+            self._prev_updated = np.union1d(self._prev_updated, touched)
         return changed
 
     def _bbox(self, rows: np.ndarray) -> np.ndarray | None:

@@ -37,6 +37,11 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
         np.dtype(np.float32),
         "sqrt of the smallest PCA eigenvalue, m (RMS distance to the local plane)",
     ),
+    "slope_radius_m": (
+        np.dtype(np.float32),
+        "radius of the PCA disc that decided the slope, m (wider: sparser data); NaN where none found a "
+        "plane or the slope was not evaluated (a step decided)",
+    ),
     "step_m": (
         np.dtype(np.float32),
         "step height read across an edge through this column, m; 0 where no edge",
@@ -65,7 +70,7 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
 
 # Fields newer than the first file format: optional in the constructor, and files written before
 # them read as NaN (not assessed).
-_OPTIONAL = ("vegetation_m", "ground_m")
+_OPTIONAL = ("slope_radius_m", "vegetation_m", "ground_m")
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,7 @@ class AnalysedCloud:
     class_id: np.ndarray
     updated: np.ndarray
     last_seen: np.ndarray
+    slope_radius_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
     vegetation_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
     ground_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
     voxel_m: float = 0.1

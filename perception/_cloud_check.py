@@ -25,6 +25,7 @@ _RANGES: dict[str, tuple[float, float]] = {
     "roughness": (0.0, math.inf),
     "step_m": (0.0, math.inf),
     "vegetation_m": (0.0, math.inf),
+    "slope_radius_m": (0.0, math.inf),
     "gap_m": (0.0, math.inf),
     "class_id": (-1, NUM_CLASSES - 1),
     "layer": (0, 127),

@@ -179,7 +179,18 @@ def _step_heights(
     # Each sample minus the height its side's slope explains over its offset: on an even slope both
     # reduce to the edge pixel's height and the step is 0; a step keeps its height.
     step = (top - (tg0 * t0 + tg1 * t1) * voxel_m) - (bottom - (bg0 * b0 + bg1 * b1) * voxel_m)
-    top_pix = (p0 + t0.astype(np.int64)) * b + (p1 + t1.astype(np.int64))
+    # the pixel the step belongs to: the nearest uphill sample within a quarter of the step of the top
+    # (the riser's own column, not the plateau behind it that ties with it)
+    near = top - 0.25 * np.maximum(step, 0.0)
+    top_pix = np.full(len(cand), -1, dtype=np.int64)
+    for d in range(1, sample_px + 1):
+        q0 = np.rint(p0 + d * u0).astype(np.int64)
+        q1 = np.rint(p1 + d * u1).astype(np.int64)
+        inside = (q0 >= 0) & (q0 < a) & (q1 >= 0) & (q1 < b)
+        q = np.where(inside, q0 * b + q1, 0)
+        hit = (top_pix < 0) & inside & kn[q] & (z[q] >= near)
+        top_pix = np.where(hit, q, top_pix)
+    top_pix = np.where(top_pix < 0, (p0 + t0.astype(np.int64)) * b + (p1 + t1.astype(np.int64)), top_pix)
     low_side = centre < 0.5 * (top + bottom)
     return np.maximum(step, 0.0).astype(np.float32), top_pix, low_side
 

@@ -78,6 +78,7 @@ def support_surface(
     low_px: int = 0,
     peak_px: int = 0,
     peak_min_m: float = 0.05,
+    peak_max_m: float = np.inf,
     rigid: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The support and the vegetation height of every column.
@@ -99,8 +100,9 @@ def support_surface(
         The lowest consistent returns: a support narrower than a ``2 peak_px + 1`` square (removed by
         a grey opening with it) that rises more than ``peak_min_m`` above the opened support is a
         tuft, not ground: its rise counts as vegetation (tall, it is lethal all the same); 0: none.
-    peak_min_m : float, m
-        Smallest rise of such a peak (noise, and the cut an opening makes on a crest).
+    peak_min_m, peak_max_m : float, m
+        The rises a tuft may have: less is noise (and the cut an opening makes on a crest); more is
+        a post, a pole, a stem, kept solid (a step).
     rigid : (A, B) bool ndarray, optional
         Columns whose support point is of a rigid class (a narrow rock, a post): never a tuft.
 
@@ -143,7 +145,8 @@ def support_surface(
     if peak_px > 0:
         opened = _opening(support, peak_px)
         with np.errstate(invalid="ignore"):
-            peak = support - opened > peak_min_m
+            rise = support - opened
+            peak = (rise > peak_min_m) & (rise <= peak_max_m)
         if rigid is not None:
             peak &= ~rigid
         support[peak] = opened[peak]

@@ -153,9 +153,13 @@ class AnalysisParams:
         until a scan hits it again); 0 never clears.
     peak_width_m : float
         The lowest consistent returns (``_ground.py``): a support narrower than this square (a grey
-        opening removes it) standing more than ``edge_min_step_m`` above the surface around it is a
-        tuft of grass or litter: its rise is vegetation, not a step (a rigid class from the camera
-        keeps it solid), m; at most 0.1 m keeps every support.
+        opening removes it) standing more than half the vehicle's ``h_max`` (at least
+        ``edge_min_step_m``: less is noise) above the surface around it is a tuft of grass or litter:
+        its rise is vegetation, not a step (a rigid class from the camera keeps it solid), m; at most
+        0.1 m keeps every support.
+    peak_height_max_m : float
+        The tallest such tuft (and never more than the vehicle's ``vegetation_max_m``): a narrower
+        thing standing higher is a post, a pole or a stem, and stays a step, m.
     body_margin_m : float
         Given the scanning vehicle's pose (``update(..., base_pose=...)``), returns within this
         margin of its body box are its own and dropped, m.
@@ -165,7 +169,11 @@ class AnalysisParams:
         (``_footprint.py``), m; 0: the footprint alone.
     ground_fill_m : float
         A column whose surface points are all permeable takes the mean support of the columns with
-        a solid point within this distance (a square), m; 0: none (its ground is unknown).
+        a solid point within this distance (a square), m; 0: none.
+    ground_low_m : float
+        Where there is none that close, the lowest support within this distance (a square): the
+        deepest its ground can be, so that the vegetation height (a body floating over ground seen
+        beside it) is not underestimated, m; 0: none (its ground is unknown).
     """
 
     voxel_m: float = 0.1
@@ -200,7 +208,9 @@ class AnalysisParams:
     ray_margin_m: float = 0.05
     clear_misses: int = 4
     ground_fill_m: float = 0.2
+    ground_low_m: float = 0.5
     peak_width_m: float = 0.3
+    peak_height_max_m: float = 0.3
     body_margin_m: float = 0.1
     blind_fill_m: float = 1.0
 
@@ -239,9 +249,11 @@ class AnalysisParams:
             "ray_range_m",
             "ray_margin_m",
             "ground_fill_m",
+            "ground_low_m",
             "body_margin_m",
             "blind_fill_m",
             "peak_width_m",
+            "peak_height_max_m",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
@@ -323,11 +335,12 @@ class AnalysisParams:
                 f"analysis parameter 'rise_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
                 f"got {self.rise_radius_m!r}"
             )
-        if self.ground_fill_m > 10 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'ground_fill_m' must be <= 10 voxels ({10 * self.voxel_m:g} m), "
-                f"got {self.ground_fill_m!r}"
-            )
+        for name in ("ground_fill_m", "ground_low_m"):
+            if getattr(self, name) > 10 * self.voxel_m:
+                raise ConfigError(
+                    f"analysis parameter '{name}' must be <= 10 voxels ({10 * self.voxel_m:g} m), "
+                    f"got {getattr(self, name)!r}"
+                )
         return self
 
     # Derived sizes in voxels/pixels ------------------------------------------------------------
@@ -347,15 +360,22 @@ class AnalysisParams:
         return (*radii, far) if far > radii[-1] else radii
 
     @property
-    def slope_reach_px(self) -> int:
-        """Columns (along either axis) from a query to the farthest column any of its slope discs
-        reads, at least 1: a grown disc is summed over blocks of ``f`` columns (``_slope.adaptive_pca``)."""
+    def slope_level_reach_px(self) -> tuple[int, ...]:
+        """Per slope disc (:attr:`slope_radii_px`): columns (along either axis) from a query to the
+        farthest column that disc reads, at least 1; a grown disc is summed over blocks of ``f``
+        columns (``_slope.adaptive_pca``)."""
         radii = self.slope_radii_px
-        reach = math.floor(radii[0] + 1e-9)
+        out = [max(1, math.floor(radii[0] + 1e-9))]
         for r in radii[1:]:
             f = max(1, round(r / radii[0]))
-            reach = max(reach, math.floor(r / f + 1e-9) * f + f - 1)
-        return max(1, reach)
+            out.append(max(out[-1], math.floor(r / f + 1e-9) * f + f - 1))
+        return tuple(out)
+
+    @property
+    def slope_reach_px(self) -> int:
+        """Columns (along either axis) from a query to the farthest column any of its slope discs
+        reads, at least 1."""
+        return self.slope_level_reach_px[-1]
 
     @property
     def overhead_radius_px(self) -> int:
@@ -388,16 +408,38 @@ class AnalysisParams:
         return round(self.rise_radius_m / self.voxel_m)
 
     @property
+    def ground_low_px(self) -> int:
+        """Reach of the lowest-support fill of all-permeable columns, pixels (0: none)."""
+        return round(self.ground_low_m / self.voxel_m)
+
+    @property
     def ground_fill_px(self) -> int:
         """Reach of the ground fill of all-permeable columns, pixels (0: none)."""
         return round(self.ground_fill_m / self.voxel_m)
 
     @property
+    def support_reach_px(self) -> int:
+        """Pixels around a changed column whose layers, support or vegetation height can change
+        (``_region.py``): the overhead-only radius, the ground fills, the tuft opening and the 3 x 3
+        canopy of the vegetation height, one after the other."""
+        fill = max(self.ground_fill_px, self.ground_low_px) + 2 * self.peak_px + 1
+        return self.overhead_radius_px + fill
+
+    @property
+    def analysis_reach_px(self) -> int:
+        """Pixels around a changed support whose step, slope or T can change: the edge stencil and a
+        step handed to its top sample, or the edge stencil and the widest slope disc (edge columns are
+        no slope neighbours), or the coarse step rule's square."""
+        return max(
+            self.edge_reach_px + self.step_sample_px,
+            self.edge_reach_px + self.slope_reach_px,
+            self.rise_radius_px,
+        )
+
+    @property
     def zone_px(self) -> int:
-        """Pixels around a changed column whose analysis can change (``_region.py``): the overhead-only
-        radius, the ground fill, the edge stencil and the widest slope disc, one after the other."""
-        reach = max(self.edge_reach_px + self.slope_reach_px, self.rise_radius_px)
-        return self.overhead_radius_px + self.ground_fill_px + 2 * self.peak_px + reach
+        """Pixels around a changed column whose analysis can change at most (``_region.py``)."""
+        return self.support_reach_px + self.analysis_reach_px
 
     @property
     def edge_reach_px(self) -> int:

@@ -1,21 +1,26 @@
-"""Re-analysis of the region a scan changed: layers, support, edges, slopes and T of its columns.
+"""Re-analysis of the region a scan changed: the Point-Update-State rule, change by change.
 
 What a voxel column's analysis reads, and how far (``docs/method.md``, Section 6):
 
-- Eq. 1 layers, the surface and the free height: the column itself;
-- overhead-only columns (Section 2): the Eq. 1 max-height image within ``overhead_radius_px``;
-- the support and the vegetation height (Section 2a, ``_ground.py``): the column, and the solid
-  tops within ``ground_fill_px`` for a column that has none;
-- edges and steps on the support image (Section 3): ``edge_reach_px``;
-- the slope (Section 4, PCA of the support points within the largest disc, edges excluded):
-  ``slope_reach_px``, and the edges of those columns.
+- Eq. 1 layers, the surface and the free height: the column itself; overhead-only columns
+  (Section 2): the Eq. 1 max-height image within ``overhead_radius_px``;
+- the support and the vegetation height (Section 2a, ``_ground.py``): the column's solid points, and
+  the solid tops within the fills' reach, the tuft opening and the 3 x 3 canopy: together with the
+  layers, ``support_reach_px`` from a changed column;
+- edges and steps on the support image (Section 3): ``edge_reach_px``, and a step is handed to its
+  top sample up to ``step_sample_px`` away; the coarse step rule: ``rise_radius_px``;
+- the slope (Section 4, PCA of the support points within the disc that first decides, edge columns
+  left out): the disc's reach (``slope_level_reach_px``), plus the edges it leaves out.
 
-So a change of a column can change the outputs of the columns within ``zone_px`` (the sum of those
-reaches), and those outputs read the inputs within ``zone_px`` of them. An update re-analyses
-every column in the **zone** (the dirty columns dilated by ``zone_px``) from the database rows of
-the **window** (the zone dilated by ``zone_px`` again) and writes the zone's rows only: the result
-equals a full re-analysis of the database, at the cost of the dirty region alone. Voxels no scan
-has confirmed (``_support.py``) and voxels cleared by later rays (``_rays.py``) are left out.
+An update recomputes the layers and the support of every column within ``support_reach_px`` of the
+dirty ones and compares them with the stored ones: the **changed** columns are those whose support,
+vegetation height or rows' layers changed (the dirty ones among them). Steps and T are re-assessed
+within ``analysis_reach_px`` of a changed column; slopes are recomputed where a changed column lies
+within the reach of the disc that decided the stored slope (a query the first disc decides, and
+whose first disc saw no change, keeps its slope: the wider discs are never read for it). Every
+other row keeps its values bit for bit; the result equals a full re-analysis of the database
+(``tests/perception/test_fusion.py``). Voxels no scan has confirmed (``_support.py``) and voxels
+cleared by later rays (``_rays.py``) are left out.
 """
 
 from __future__ import annotations
@@ -36,6 +41,16 @@ from ._vehicle import Vehicle
 __all__ = ["analyse_region"]
 
 _MASK = (1 << KEY_BITS) - 1
+#: The per-point results of the assessment: NaN for points that are not surface.
+_ASSESSED = (
+    "traversability",
+    "slope_deg",
+    "roughness",
+    "slope_radius_m",
+    "step_m",
+    "vegetation_m",
+    "ground_m",
+)
 
 
 def _per_pixel_last(values: np.ndarray, pix: np.ndarray, mask: np.ndarray, n_pix: int) -> np.ndarray:
@@ -61,6 +76,18 @@ def _per_pixel_first(values: np.ndarray, pix: np.ndarray, mask: np.ndarray, n_pi
     return out
 
 
+def _changed(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """Elementwise ``new != old`` where NaN equals NaN."""
+    return (new != old) & ~(np.isnan(new) & np.isnan(old))
+
+
+def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    """(A, B) bool dilated by a (2r + 1)^2 square."""
+    if r <= 0:
+        return mask.copy()
+    return cv2.dilate(mask.astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)).astype(bool)
+
+
 def analyse_region(
     store: VoxelStore,
     dirty: np.ndarray,
@@ -68,16 +95,21 @@ def analyse_region(
     params: AnalysisParams,
     g_table: np.ndarray,
     lap=lambda stage: None,
+    *,
+    recheck: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Re-analyse the zone of the ``dirty`` rows' columns; returns the rows written.
+    """Re-analyse what the ``dirty`` rows' columns affect; returns the rows written.
 
     Parameters
     ----------
     store : VoxelStore
         The database, updated in place.
     dirty : (D,) int64 ndarray
-        Rows whose column changed (new, moved, newly confirmed, cleared, newly permeable or with a
-        new solidity class), sorted, non-empty.
+        Rows whose column changed (new, moved, newly confirmed, cleared, synthetic ground added or
+        replaced), sorted.
+    recheck : (R,) int64 ndarray, optional
+        Rows whose evidence changed (newly permeable by the rays, a class of another solidity): their
+        columns changed only if that changes a point's solidity, the support or the layers.
     vehicle, params
         Vehicle limits and analysis settings.
     g_table : (NUM_CLASSES + 1,) float32 ndarray
@@ -88,24 +120,30 @@ def analyse_region(
     Returns
     -------
     (M,) int64 ndarray
-        Sorted rows of the zone (re-analysed; cleared and held-back rows excluded).
+        Sorted rows (re)analysed; cleared and held-back rows are never among them.
     """
     s, p = store, params
     v = p.voxel_m
-    zone_r = p.zone_px
     ro = p.overhead_radius_px
-    cols = np.unique(column_keys(s.keys[dirty]))
+    sup_r, reach = p.support_reach_px, p.analysis_reach_px
+    recheck = np.zeros(0, dtype=np.int64) if recheck is None else recheck
+    cols = np.unique(column_keys(s.keys[np.concatenate([dirty, recheck])]))
     ci = (cols >> KEY_BITS) - KEY_OFFSET
     cj = (cols & _MASK) - KEY_OFFSET
-    halo = 2 * zone_r
+    di, dj, _ = unpack_keys(s.keys[dirty])
+    # outputs can change within sup_r + reach of a dirty column and read the inputs within reach of
+    # those (two more pixels give Canny's hysteresis some context beyond the pixels it decides)
+    halo = sup_r + 2 * reach + 2
     i0, i1 = int(ci.min()) - halo, int(ci.max()) + halo
     j0, j1 = int(cj.min()) - halo, int(cj.max()) + halo
     a, b = i1 - i0 + 1, j1 - j0 + 1
     n_pix = a * b
-    dirty_img = np.zeros((a, b), dtype=np.uint8)
-    dirty_img[ci - i0, cj - j0] = 1
-    zone_pix = cv2.dilate(dirty_img, np.ones((2 * zone_r + 1, 2 * zone_r + 1), np.uint8)).ravel().astype(bool)
-    near = cv2.dilate(dirty_img, np.ones((2 * halo + 1, 2 * halo + 1), np.uint8)).ravel().astype(bool)
+    touched = np.zeros((a, b), dtype=bool)
+    touched[ci - i0, cj - j0] = True
+    dirty_img = np.zeros((a, b), dtype=bool)
+    dirty_img[di - i0, dj - j0] = True
+    near = _dilate(touched, halo).ravel()
+    maybe = _dilate(touched, sup_r).ravel()  # where layers and support may have changed
     rows = s.rows_in_rect(i0, i1, j0, j1)  # key order: by pixel, bottom-up within a pixel
     wi, wj, _ = unpack_keys(s.keys[rows])
     pix = (wi - i0) * b + (wj - j0)
@@ -140,7 +178,17 @@ def analyse_region(
     sidx = np.flatnonzero(surface)
     if len(sidx):
         lowest[sidx[np.r_[True, pix[sidx][1:] != pix[sidx][:-1]]]] = True
-    solid = surface & ((solidity > 0) | ~s.transparent[rows] & ((solidity == 0) | lowest))
+    # a permeable point with a free height below it (Eq. 1's gap_min_m, to the next point down) is no
+    # vegetation growing from the ground but something hanging in the vehicle's way (a branch, a
+    # table top): solid
+    below = np.full(len(rows), np.nan)
+    if len(sidx) > 1:
+        same = pix[sidx][1:] == pix[sidx][:-1]
+        below[sidx[1:][same]] = z[sidx[1:][same]] - z[sidx[:-1][same]]
+    with np.errstate(invalid="ignore"):
+        hanging = below >= p.gap_min_m
+    permeable = (s.transparent[rows] & ~hanging) | (solidity < 0) & ~lowest
+    solid = surface & ((solidity > 0) | ~permeable)
     top = _per_pixel_last(z, pix, surface, n_pix).reshape(a, b)
     solid_top = _per_pixel_last(z, pix, solid, n_pix).reshape(a, b)
     rigid = _per_pixel_last(solidity.astype(np.float32), pix, solid, n_pix).reshape(a, b) > 0
@@ -148,11 +196,25 @@ def analyse_region(
         top,
         solid_top,
         fill_px=p.ground_fill_px,
-        low_px=p.rise_radius_px,
+        low_px=p.ground_low_px,
         peak_px=p.peak_px,
-        peak_min_m=p.edge_min_step_m,
+        peak_min_m=max(p.edge_min_step_m, 0.5 * vehicle.h_max),
+        peak_max_m=min(p.peak_height_max_m, vehicle.vegetation_max_m),
         rigid=rigid,
     )
+    sup, veg = support.ravel(), vegetation.ravel()
+    # what changed, against the stored analysis (a column's surface rows all hold its support)
+    old_sup = _per_pixel_last(s.ground_m[rows], pix, s.surface[rows], n_pix)
+    old_veg = _per_pixel_last(s.vegetation_m[rows], pix, s.surface[rows], n_pix)
+    row_changed = (
+        (lay.layer != s.layer[rows])
+        | (surface != s.surface[rows])
+        | _changed(gap, s.gap_m[rows])
+        | (solid != s.solid[rows])
+    ) & maybe[pix]
+    changed = dirty_img.ravel() | maybe & (_changed(sup, old_sup) | _changed(veg, old_veg))
+    changed[pix[row_changed]] = True
+    changed_img = changed.reshape(a, b)
     lap("ground")
 
     # -- edges and steps on the support (Section 3) -------------------------------------------------
@@ -166,35 +228,62 @@ def analyse_region(
         fill_px=p.hole_fill_px,
     )
     step = edges.step_m.ravel()
+    # a face inside one column (a wall or a ditch's side seen edge-on, its foot in the same column):
+    # its solid points reach from below the support by more than the vehicle can step up
+    low_solid = _per_pixel_first(z, pix, solid, n_pix)
+    with np.errstate(invalid="ignore"):
+        face = sup - low_solid
+        step = np.where(face > vehicle.h_max, np.fmax(step, face), step)
     lap("edges")
 
-    # -- slopes: PCA of the support points (Section 4) ----------------------------------------------
-    sup = support.ravel()
+    # -- slopes: PCA of the support points (Section 4), where a disc that decides may have changed ---
     known = np.isfinite(sup)
-    cand = np.flatnonzero(known & ~edges.edge.ravel())
-    query = np.flatnonzero(known & zone_pix & ~(step > vehicle.h_max))
+    levels = p.slope_level_reach_px
+    radii_m = np.asarray(p.slope_radii_px, dtype=np.float32) * np.float32(v)
+    old_level = _per_pixel_last(s.slope_radius_m[rows], pix, s.surface[rows], n_pix)
+    redo = _dilate(changed_img, p.edge_reach_px + p.step_sample_px).ravel()  # a step may have gone
+    for k, r in enumerate(levels):
+        near_k = _dilate(changed_img, p.edge_reach_px + r).ravel()
+        # level k's disc reads this far: a query decided at a smaller disc keeps it (that disc saw
+        # nothing change); undecided ones (NaN) may now decide at any level
+        if k == 0:
+            redo |= near_k
+        else:
+            redo |= near_k & ~(old_level < radii_m[k] - 1e-6)
+    query = np.flatnonzero(known & redo & ~(step > vehicle.h_max))
     slope_px = np.full(n_pix, np.nan, dtype=np.float32)
     rough_px = np.full(n_pix, np.nan, dtype=np.float32)
-    if len(query) and len(cand):
-        pi, pj = np.divmod(np.arange(n_pix, dtype=np.int64), b)
-        ij = np.stack([pi + i0, pj + j0], axis=1)
-        izs = np.zeros(n_pix, dtype=np.int64)
-        izs[known] = np.floor(sup[known] / v).astype(np.int64)
-        xyz = np.column_stack([(ij[:, 0] + 0.5) * v, (ij[:, 1] + 0.5) * v, sup.astype(np.float64)])
-        res = adaptive_pca(
-            ij[cand],
-            izs[cand],
-            xyz[cand],
-            ij[query],
-            izs[query],
-            radii_px=p.slope_radii_px,
-            kz=p.slope_radius_px,
-            min_neighbours=p.min_neighbours,
-            min_spread_m=p.min_spread_m,
-            max_plane_ratio=p.plane_ratio_max,
-            min_plane_aspect=p.plane_aspect_min,
+    level_px = np.full(n_pix, np.nan, dtype=np.float32)
+    if len(query):
+        pi, pj = np.divmod(query, b)
+        q_ij = np.stack([pi + i0, pj + j0], axis=1)
+        q_iz = np.floor(sup[query] / v).astype(np.int64)
+        e_ij, e_iz, e_xyz = _support_points(
+            s, rows, pix, z, solid, sup, solid_top.ravel(), edges.edge.ravel(), (i0, j0, b), v
         )
-        slope_px[query], rough_px[query] = res.slope_deg, res.roughness
+        if len(e_iz):
+            res = adaptive_pca(
+                e_ij,
+                e_iz,
+                e_xyz,
+                q_ij,
+                q_iz,
+                radii_px=p.slope_radii_px,
+                kz=p.slope_radius_px,
+                min_neighbours=p.min_neighbours,
+                min_spread_m=p.min_spread_m,
+                max_plane_ratio=p.plane_ratio_max,
+                min_plane_aspect=p.plane_aspect_min,
+            )
+            slope_px[query], rough_px[query] = res.slope_deg, res.roughness
+            decided = res.level >= 0
+            level_px[query[decided]] = radii_m[res.level[decided]]
+    lap("slope")
+
+    # -- assessment and write-back ------------------------------------------------------------------
+    # steps (and the coarse rule) may change within their stencils' reach of a changed column; T where
+    # a step, a support, a vegetation height or a slope changed
+    reassess = _dilate(changed_img, p.edge_reach_px + p.step_sample_px).ravel()
     rp = p.rise_radius_px
     if rp > 0:
         # the coarse rule where the fine one has no answer (no plane at any disc: sparse far rings, a
@@ -202,30 +291,56 @@ def analyse_region(
         # drivable slope explains plus a step the vehicle can climb
         allowance = np.sqrt(2) * rp * v * np.tan(np.radians(vehicle.theta_max_deg))
         rise = window_rise(support, radius_px=rp).ravel() - allowance
+        stored_slope = _per_pixel_last(s.slope_deg[rows], pix, s.surface[rows], n_pix)
+        no_plane = np.where(redo, np.isnan(slope_px), np.isnan(stored_slope)) & known
+        reassess |= _dilate(changed_img, rp).ravel() & no_plane
         with np.errstate(invalid="ignore"):
-            coarse = np.isnan(slope_px) & known & (rise > vehicle.h_max)
+            coarse = reassess & no_plane & (rise > vehicle.h_max)
         step = np.where(coarse, np.fmax(step, rise), step)
-        slope_px[coarse] = np.nan
-    lap("slope")
-
-    # -- assessment and write-back of the zone -------------------------------------------------------
-    in_zone = zone_pix[pix]
-    zr, zp, zs = rows[in_zone], pix[in_zone], surface[in_zone]
-    s.layer[zr] = lay.layer[in_zone]
-    s.surface[zr] = zs
-    s.gap_m[zr] = gap[in_zone]
-    sr, sp_ = zr[zs], zp[zs]
-    s.slope_deg[sr] = slope_px[sp_]
-    s.roughness[sr] = rough_px[sp_]
-    s.step_m[sr] = step[sp_]
-    s.vegetation_m[sr] = vegetation.ravel()[sp_]
-    s.ground_m[sr] = sup[sp_]
+        slope_px[coarse], level_px[coarse] = np.nan, np.nan
+    write_layers = changed[pix] | row_changed
+    lr = rows[write_layers]
+    s.layer[lr], s.surface[lr], s.gap_m[lr] = (
+        lay.layer[write_layers],
+        surface[write_layers],
+        gap[write_layers],
+    )
+    s.solid[lr] = solid[write_layers]
+    sel = surface & (reassess[pix] | redo[pix])
+    sr, sp = rows[sel], pix[sel]
+    re = redo[sp]  # these got a new slope (or none: lethal by step)
+    s.slope_deg[sr[re]], s.roughness[sr[re]] = slope_px[sp[re]], rough_px[sp[re]]
+    s.slope_radius_m[sr[re]] = level_px[sp[re]]
+    s.step_m[sr] = step[sp]
+    s.vegetation_m[sr] = veg[sp]
+    s.ground_m[sr] = sup[sp]
     g = g_table[s.class_id[sr].astype(np.int64) + 1]
     s.traversability[sr] = assess(
         s.slope_deg[sr], s.step_m[sr], g, vehicle, drop_m=s.drop_m[sr], vegetation_m=s.vegetation_m[sr]
     )
-    over = zr[~zs]
-    for name in ("traversability", "slope_deg", "roughness", "step_m", "vegetation_m", "ground_m"):
+    over = rows[~surface & write_layers]
+    for name in _ASSESSED:
         getattr(s, name)[over] = np.nan
     lap("assess")
-    return np.sort(zr)
+    return np.union1d(lr, sr)
+
+
+def _support_points(s, rows, pix, z, solid, sup, solid_top, on_edge, window, v):
+    """The slope neighbours (sorted by column, then layer): the measured support points, with the
+    solid voxel under each (a slope puts two voxels of ground in a column; one point per column
+    would tilt with the voxel grid), and the filled or opened supports at their columns' centres;
+    no edge column. Returns (E, 2) columns, (E,) layers and (E, 3) points."""
+    i0, j0, b = window
+    known = np.isfinite(sup)
+    with np.errstate(invalid="ignore"):
+        near_top = solid & (z >= sup[pix] - v - 1e-6) & (z <= sup[pix] + 1e-6) & ~on_edge[pix]
+    synth = np.flatnonzero(known & ~on_edge & ~(solid_top == sup))  # not a measured point
+    wr = rows[near_top]
+    ri, rj, rk = unpack_keys(s.keys[wr])
+    si, sj = np.divmod(synth, b)
+    e_ij = np.concatenate([np.stack([ri, rj], axis=1), np.stack([si + i0, sj + j0], axis=1)])
+    e_iz = np.concatenate([rk, np.floor(sup[synth] / v).astype(np.int64)])
+    centre = (np.stack([si + i0, sj + j0], axis=1) + 0.5) * v
+    e_xyz = np.concatenate([s.xyz[wr], np.column_stack([centre, sup[synth]])])
+    order = np.lexsort((e_iz, e_ij[:, 1], e_ij[:, 0]))
+    return e_ij[order], e_iz[order], e_xyz[order]

@@ -22,6 +22,7 @@ _INIT = {
     "traversability": np.nan,
     "slope_deg": np.nan,
     "roughness": np.nan,
+    "slope_radius_m": np.nan,
     "step_m": np.nan,
     "vegetation_m": np.nan,
     "ground_m": np.nan,
@@ -46,8 +47,11 @@ _RAYS = {"transparent": (np.bool_, False), "misses": (np.int8, 0), "cleared": (n
 # Internal per-row state of the footprint fill (``_footprint.py``): ground the scanning vehicle stood
 # on or could not see around it, not measured (real returns in its column replace it).
 _FILL = {"synthetic": (np.bool_, False)}
+# Internal per-row result of the last analysis (``_region.py``): whether the point is solid, i.e. may be
+# its column's support (the next analysis compares to tell which columns changed).
+_ANALYSIS = {"solid": (np.bool_, False)}
 # Every internal per-row array with its dtype and initial value.
-_STATE = {**_FLAGS, **_DROPS, **_RAYS, **_FILL}
+_STATE = {**_FLAGS, **_DROPS, **_RAYS, **_FILL, **_ANALYSIS}
 
 
 class VoxelStore:

@@ -79,6 +79,9 @@ class Frame:
         Pose of the scanning vehicle's ground-contact frame (``base_footprint``: z = 0 on the
         ground) at ``stamp_ns``, where the extrinsics know it; the analysis then drops the
         vehicle's own returns and fills the ground it stands on (``perception/_footprint.py``).
+    origin_known : bool
+        False when nothing placed the sensor (world-frame clouds without poses): its position is
+        then unknown, and the analysis follows no ray back to it.
     """
 
     index: int
@@ -91,6 +94,7 @@ class Frame:
     images: tuple[CameraImage, ...] = ()
     source: str = ""
     T_world_from_base: np.ndarray | None = None
+    origin_known: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fields", MappingProxyType(dict(self.fields)))

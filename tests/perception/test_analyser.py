@@ -173,11 +173,14 @@ def test_params_validate_names_the_field(kw, key):
 
 def test_slope_radii_and_their_reach():
     # the grown disc (1 m) is summed over 4 x 4 column blocks within 2.5 blocks: it reads 2 * 4 + 3
-    # columns along an axis; without growth the first disc reads 2
-    assert AnalysisParams().slope_radii_px == (2.5, 10.0) and AnalysisParams().slope_reach_px == 11
-    assert AnalysisParams(slope_radius_growth=2.0).slope_radii_px == (2.5, 5.0)
-    assert AnalysisParams(slope_radius_growth=1.0).slope_radii_px == (2.5,)
-    assert AnalysisParams(slope_radius_growth=1.0).slope_reach_px == 2
+    # columns along an axis; the far disc (2 m) over 8 x 8 blocks: 2 * 8 + 7; the first disc reads 2
+    p = AnalysisParams()
+    assert p.slope_radii_px == (2.5, 10.0, 20.0) and p.slope_level_reach_px == (2, 11, 23)
+    assert p.slope_reach_px == 23
+    assert AnalysisParams(slope_radius_far_m=0.0).slope_radii_px == (2.5, 10.0)
+    assert AnalysisParams(slope_radius_growth=2.0).slope_radii_px == (2.5, 5.0, 20.0)
+    one = AnalysisParams(slope_radius_growth=1.0, slope_radius_far_m=0.0)
+    assert one.slope_radii_px == (2.5,) and one.slope_reach_px == 2
 
 
 def test_unknown_slope_is_no_traversable_evidence():

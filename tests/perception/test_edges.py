@@ -1,4 +1,7 @@
-"""Edges and step heights on the max-height image; steps and a pothole through the analyser."""
+"""Edges and step heights on the support image; steps and a pothole through the analyser.
+
+The step of an edge belongs to its upper side (``EdgeResult.step_m``): Canny may mark either side of
+a sharp step, and the pixels below it are ground a wheel stands on."""
 
 from __future__ import annotations
 
@@ -25,8 +28,11 @@ def test_step_height_is_read_across_the_edge(h, dtype):
     res = detect_edges(img, **KW)
     rows = np.flatnonzero(res.edge.any(axis=1))
     assert set(rows) <= {19, 20} and res.edge[:, 3:-3].any(axis=0).all()
-    np.testing.assert_allclose(res.step_m[res.edge], h, atol=1e-5)
-    assert np.all(res.step_m[~res.edge] == 0)
+    # the step sits on the riser's top row, all along it, and nowhere else
+    np.testing.assert_allclose(res.step_m[20, 3:-3], h, atol=1e-5)
+    stepped = res.step_m > 0
+    stepped[20] = False
+    assert not stepped.any()
 
 
 @pytest.mark.parametrize("slope_deg", [10.0, 25.0, 40.0])
@@ -43,7 +49,8 @@ def test_step_on_a_slope_is_measured_without_the_slope():
     res = detect_edges(img, **KW)
     inner = res.edge[3:-3]
     assert inner.any(axis=1).all()
-    np.testing.assert_allclose(res.step_m[3:-3][inner], 0.2, atol=0.01)
+    np.testing.assert_allclose(res.step_m[3:-3, 20], 0.2, atol=0.01)  # the kerb's top column
+    assert np.all(res.step_m[3:-3][:, np.r_[0:20, 21:40]] == 0)
 
 
 def test_unknown_pixels_never_create_edges():
@@ -62,8 +69,9 @@ def test_thin_wall_is_a_step_on_both_sides():
     img = np.zeros((40, 40), dtype=np.float32)
     img[20] = 2.0  # one pixel wide, 2 m tall
     res = detect_edges(img, **KW)
-    assert res.edge[19, 3:-3].all() and res.edge[21, 3:-3].all()
-    np.testing.assert_allclose(res.step_m[res.edge], 2.0, atol=1e-5)
+    assert res.edge[19, 3:-3].all() and res.edge[21, 3:-3].all()  # Canny finds both sides ...
+    np.testing.assert_allclose(res.step_m[20, 3:-3], 2.0, atol=1e-5)  # ... and the wall gets the step
+    assert np.all(res.step_m[np.r_[0:20, 21:40]] == 0)
 
 
 def test_no_data_at_all():

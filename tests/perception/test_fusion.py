@@ -160,7 +160,9 @@ def test_incremental_updates_equal_one_analysis_of_the_final_database(boxes, sta
     carry none.
     """
     rng = np.random.default_rng(seed)
-    ana = TraversabilityAnalyser("tall", AnalysisParams(support_min_points=3 if stage else 0))
+    # without ray evidence (its transparent and cleared voxels depend on every scan's rays, not on
+    # the final database alone: test_incremental_updates_equal_a_full_reanalysis_with_their_evidence)
+    ana = TraversabilityAnalyser("tall", AnalysisParams(support_min_points=3 if stage else 0, ray_reach_m=0.0))
     around = np.array([[0, 0, 0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
     lone = np.zeros((0, 3))
     for k, (x0, y0, h) in enumerate(boxes):
@@ -187,6 +189,44 @@ def test_incremental_updates_equal_one_analysis_of_the_final_database(boxes, sta
     for name in ANALYSIS_FIELDS:
         x, y = getattr(inc, name)[a], getattr(batch, name)[b]
         if x.dtype.kind == "f":  # equal up to float rounding (other windows, other reference points)
+            np.testing.assert_allclose(x, y, atol=1e-5, equal_nan=True, err_msg=name)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(0.3, 4.5), st.floats(0.3, 4.5), st.floats(0.1, 0.6)), min_size=2, max_size=4
+    ),
+    st.integers(0, 2**31 - 1),
+)
+def test_incremental_updates_equal_a_full_reanalysis_with_their_evidence(boxes, seed):
+    """The zone of an update is wide enough: with the ray evidence, the footprint fill and grass
+    that some scans label, re-analysing the whole final database (with the evidence the scans left)
+    gives what the updates gave, value for value."""
+    from perception._region import analyse_region
+
+    rng = np.random.default_rng(seed)
+    ana = TraversabilityAnalyser("rover")
+    for k, (x0, y0, h) in enumerate(boxes):
+        x0, y0, h = x0 + 0.00123, y0 + 0.00123, h + 0.00123
+        ground = ground_without(0, 6 + k, 0, 6, [(x0, x0 + 0.5, y0, y0 + 0.5)])
+        ground[:, 2] += 0.05 * np.sin(ground[:, 0])
+        tufts = rng.uniform([0, 0, 0.05], [6, 6, 0.3], (300, 3))  # grass, some of it seen through
+        pts = np.concatenate([ground, box(x0, x0 + 0.5, y0, y0 + 0.5, 0.0, h), tufts])
+        ids = np.where(np.arange(len(pts)) >= len(pts) - len(tufts), 3, -1)  # the tufts are grass
+        base = np.eye(4)
+        base[:3, 3] = [3.0 + 0.3 * k, 3.0, 0.0]
+        ana.update(pts, class_ids=ids, origin=np.array([3.0 + 0.3 * k, 3.0, 0.6]), base_pose=base)
+    inc = ana.cloud
+    s = ana._store
+    rows = np.flatnonzero(s.confirmed[: s.n] & ~s.cleared[: s.n])
+    analyse_region(s, rows, ana.vehicle, ana.params, ana._g_table)
+    full = ana.cloud
+    for name in ANALYSIS_FIELDS:
+        x, y = getattr(inc, name), getattr(full, name)
+        if x.dtype.kind == "f":
             np.testing.assert_allclose(x, y, atol=1e-5, equal_nan=True, err_msg=name)
         else:
             np.testing.assert_array_equal(x, y, err_msg=name)

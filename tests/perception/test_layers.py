@@ -141,8 +141,9 @@ def test_canopy_over_unseen_ground_is_overhead_not_a_step(vehicle):
             gap = c.gap_m[canopy_unseen]
             assert np.all((gap >= ana.vehicle.height_min) & (gap <= 2.425)) and np.all(gap > 2.0)
             assert np.all(c.step_m[beside] < 0.1) and np.all(c.traversability[beside] > 0.5)
-        else:  # read as a driving surface the canopy is a 2.4 m step beside the ground
-            assert c.surface[canopy_unseen].all() and np.any(c.traversability[beside] == 0)
+        else:  # read as a driving surface the canopy is a 2.4 m step beside the ground (on its side)
+            assert c.surface[canopy_unseen].all() and np.any(c.traversability[canopy_unseen] == 0)
+            assert np.any(c.step_m[canopy_unseen] > 2.0)
 
 
 @pytest.mark.parametrize("vehicle", ["rover", "tall"])

@@ -99,8 +99,9 @@ def test_tradr_2022_bank_is_steep_and_lethal_the_grass_before_it_is_not(tradr_20
     T = cloud.traversability
     near, bank = _near_and_bank(cloud, x, y)
     assert np.nanmedian(cloud.slope_deg[near]) < 8 and np.mean(T[near] > 0) > 0.8  # measured 5.5 deg, 0.89
-    # the bank's planes (weeds without a plane have no slope: lethal by step or roughness instead)
-    assert np.nanmedian(cloud.slope_deg[bank]) > 18 and np.mean(T[bank] == 0) > 0.7  # measured 23 deg, 0.79
+    # the bank's ground: 22-28 deg against the rover's 25, so about half of it is lethal by its slope
+    # (the weeds on it are vegetation over that ground now, not a wall of steps: docs/method.md)
+    assert np.nanmedian(cloud.slope_deg[bank]) > 18 and np.mean(T[bank] == 0) > 0.5  # measured 23 deg, 0.60
     assert np.nanmedian(cloud.slope_deg[bank]) > np.nanmedian(cloud.slope_deg[near]) + 10
     assert np.nanmedian(T[bank]) < np.nanmedian(T[near]) - 0.3
 

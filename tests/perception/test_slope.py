@@ -85,7 +85,7 @@ def test_roughness_is_the_rms_distance_to_the_plane():
     assert np.all(c.slope_deg[inner] < 10)
 
 
-def test_a_single_ring_has_no_slope_but_a_pole_is_vertical():
+def test_a_single_ring_has_no_slope_and_a_pole_is_a_step():
     ring = np.c_[np.linspace(0, 3, 300), np.full(300, 1.05), np.zeros(300)]  # one LiDAR line on flat ground
     ana = TraversabilityAnalyser("tall")
     ana.update(ring)
@@ -95,14 +95,14 @@ def test_a_single_ring_has_no_slope_but_a_pole_is_vertical():
     ana = TraversabilityAnalyser("tall")
     ana.update(np.concatenate([pole, surface(0, 2, 0, 2, 0.0)]))
     c = ana.cloud
-    in_pole = column_mask(c, 1.0, 1.1, 1.0, 1.1) & (c.xyz[:, 2] > 0.35) & (c.xyz[:, 2] < 0.75)
-    assert in_pole.sum() >= 3  # (its ends have fewer than min_neighbours points: unknown)
-    np.testing.assert_allclose(c.slope_deg[in_pole], 90.0, atol=1.0)
-    assert np.all(c.traversability[in_pole] == 0.0)
-    around = column_mask(c, 0.9, 1.2, 0.9, 1.2) & ~column_mask(c, 1.0, 1.1, 1.0, 1.1)
-    assert (
-        np.all(c.traversability[around & (c.step_m > 0.9)] == 0.0) and (around & (c.step_m > 0.9)).sum() >= 4
-    )
+    # the pole's column is a 1 m step on the support: lethal, its slope not evaluated (the paper)
+    in_pole = column_mask(c, 1.0, 1.1, 1.0, 1.1) & c.surface
+    assert in_pole.sum() >= 10
+    np.testing.assert_allclose(c.step_m[in_pole], 1.0, atol=0.06)
+    assert np.all(c.traversability[in_pole] == 0.0) and np.all(np.isnan(c.slope_deg[in_pole]))
+    # the ground round it is not the pole: flat and free
+    around = column_mask(c, 0.8, 1.3, 0.8, 1.3) & ~column_mask(c, 1.0, 1.1, 1.0, 1.1)
+    assert np.all(c.step_m[around] == 0.0) and np.all(c.traversability[around] == 1.0)
 
 
 def test_too_few_neighbours_give_nan():
@@ -133,7 +133,7 @@ def test_rings_too_far_apart_for_one_disc_get_their_plane_from_the_grown_disc(de
     assert inner.sum() == 60  # 3 rings x 20 columns
     np.testing.assert_allclose(c.slope_deg[inner], deg, atol=1.0)
     assert np.all(c.traversability[inner] > 0)
-    single = TraversabilityAnalyser("rover", AnalysisParams(slope_radius_growth=1.0))
+    single = TraversabilityAnalyser("rover", AnalysisParams(slope_radius_growth=1.0, slope_radius_far_m=0.0))
     single.update(pts)  # each 0.25 m disc holds one ring: a line, no plane
     assert np.all(np.isnan(single.cloud.slope_deg[inner])) and np.all(
         np.isnan(single.cloud.traversability[inner])
@@ -147,7 +147,8 @@ def test_a_ring_with_a_few_points_above_it_is_no_plane_and_grows():
     grass += np.c_[
         rng.uniform(-0.15, 0.15, len(grass)), np.zeros(len(grass)), rng.uniform(0.04, 0.08, len(grass))
     ]
-    ana = TraversabilityAnalyser("rover", AnalysisParams(slope_radius_growth=1.0, support_min_points=0))
+    one = AnalysisParams(slope_radius_growth=1.0, slope_radius_far_m=0.0, support_min_points=0)
+    ana = TraversabilityAnalyser("rover", one)
     ana.update(np.concatenate([pts, grass]))
     base = ana.cloud.slope_deg
     ana = TraversabilityAnalyser("rover", AnalysisParams(support_min_points=0))
@@ -159,18 +160,17 @@ def test_a_ring_with_a_few_points_above_it_is_no_plane_and_grows():
     assert np.nanmedian(c.slope_deg[ground]) < 3 and np.mean(c.traversability[ground] > 0) > 0.85
 
 
-def test_clutter_without_a_plane_has_no_slope_and_is_lethal_when_rough():
+def test_a_heap_of_clutter_is_ringed_by_lethal_steps():
     rng = np.random.default_rng(4)
     floor = surface(0, 3, 0, 3, 0.0)
     heap = rng.uniform([1.0, 1.0, 0.0], [2.0, 2.0, 0.6], (6000, 3))  # a brush heap, 0.6 m high
-    ana = TraversabilityAnalyser("rover")  # h_max 0.12 m
+    ana = TraversabilityAnalyser("rover")  # h_max 0.12 m; no sensor origin: no ray shows it permeable
     ana.update(np.concatenate([floor, heap]))
     c = ana.cloud
-    # the heap above the two lowest voxels (those look for the ground plane in the grown disc)
-    inside = column_mask(c, 1.3, 1.7, 1.3, 1.7) & c.surface & (c.xyz[:, 2] > 0.25)
-    assert inside.sum() > 50
-    assert np.mean(np.isnan(c.slope_deg[inside])) > 0.6  # no plane in a heap
-    assert np.all(c.traversability[inside] == 0)  # rougher than h_max / 2, or on a step: lethal
+    # its outer columns stand on a 0.6 m step: lethal (its top is a plateau, as a box's would be)
+    rim = column_mask(c, 0.95, 2.05, 0.95, 2.05) & ~column_mask(c, 1.1, 1.9, 1.1, 1.9) & c.surface
+    rim &= c.xyz[:, 2] > 0.3
+    assert rim.sum() > 50 and np.mean(c.traversability[rim] == 0) > 0.9
     far = column_mask(c, 0.3, 0.7, 0.3, 2.7)
     assert np.all(c.traversability[far] == 1.0)
 
@@ -201,9 +201,9 @@ def test_adaptive_pca_first_disc_is_local_pca_and_grow_is_respected():
         adaptive_pca(ij, k, xyz, ij, k, radii_px=(5.0, 2.5), **kw)
 
 
-def test_a_new_lowest_voxel_stops_the_points_above_it_from_growing():
-    # rings 0.4 m apart; one column gets ground seen 0.5 m below its ring voxel later: that voxel is
-    # no longer among its column's two lowest, so it must lose its grown slope, as in one analysis
+def test_a_new_lowest_voxel_gives_the_same_result_as_one_analysis():
+    # rings 0.4 m apart; one column gets ground seen 0.5 m below its ring voxel later: the update must
+    # give what one analysis of all the points gives
     pts = _rings(0.0) + np.array([0.0, 0.0, 0.5])
     below = np.array([[1.413, 2.05, 0.0], [1.41, 2.06, 0.0], [1.42, 2.04, 0.01]])
     ana = TraversabilityAnalyser("rover", AnalysisParams(support_min_points=0))
@@ -216,4 +216,4 @@ def test_a_new_lowest_voxel_stops_the_points_above_it_from_growing():
     np.testing.assert_array_equal(a.xyz[ia], b.xyz[ib])
     np.testing.assert_allclose(a.slope_deg[ia], b.slope_deg[ib], atol=1e-4, equal_nan=True)
     column = column_mask(a, 1.4, 1.5, 2.0, 2.1) & (a.xyz[:, 2] > 0.4)
-    assert column.sum() == 1 and np.isnan(a.slope_deg[column]).all()
+    assert column.sum() == 1

@@ -176,9 +176,12 @@ def test_confirmation_by_a_later_scan_reanalyses_exactly_what_depends_on_it():
     np.testing.assert_array_equal(res.confirmed, [row])
     assert res.stats.confirmed == 1 and res.stats.unconfirmed == 4 and res.stats.new == 4
     assert row in res.analysed and after.surface[row] and after.layer[row] == 1
-    # it now makes a 0.55 m step: lethal for the tall vehicle around it
+    # it now hangs 0.55 m over the floor in the tall vehicle's way: its column stands on a 0.55 m step
+    # (the step's upper side); the floor beside it stays free ground
     lethal = res.analysed[after.traversability[res.analysed] == 0.0]
-    assert len(lethal) >= 4 and after.step_m[lethal].min() > 0.5
+    assert len(lethal) >= 2 and after.step_m[lethal].min() > 0.5
+    col = np.all(np.floor(after.xyz[:, :2] / 0.1) == np.floor(p[0, :2] / 0.1), axis=1)
+    assert np.all(after.traversability[col & after.surface] == 0.0)
     # exactly what depends on it was analysed: within the dependency reach, nothing else changed
     reach = (params.edge_reach_px + 2 * params.slope_radius_px + 2) * params.voxel_m
     assert np.abs(after.xyz[res.analysed, :2] - p[0, :2]).max() <= reach
@@ -189,7 +192,7 @@ def test_confirmation_by_a_later_scan_reanalyses_exactly_what_depends_on_it():
     for name in ("traversability", "step_m", "slope_deg"):
         a, b = getattr(after, name)[: len(before)], getattr(before, name)
         changed |= (a != b) & ~(np.isnan(a) & np.isnan(b))
-    assert changed[res.analysed].sum() > 5  # the step around it
+    assert changed[res.analysed].sum() >= 1  # the step in its column
     # and the incremental result is the batch analysis of the final database
     keep, batch = _batch(after, "tall")
     rows = _by_key(batch, _keys(after)[keep])
