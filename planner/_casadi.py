@@ -42,7 +42,7 @@ from ._ruckig import ProfileCase
 __all__ = ["OptimalProfile", "jerk_limited_optimum", "time_optimal_profile"]
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class OptimalProfile:
     """The LP optimum.
 

@@ -25,7 +25,7 @@ __all__ = ["PASSABLE", "MovingAIQuery", "read_movingai_map", "read_movingai_scen
 PASSABLE = ".GS"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MovingAIQuery:
     """One scenario line.
 
@@ -95,11 +95,11 @@ def read_movingai_scenarios(path: str | Path) -> list[MovingAIQuery]:
             sx, sy, gx, gy = (int(v) for v in parts[4:8])
             out.append(
                 MovingAIQuery(
-                    int(parts[0]),
-                    parts[1],
-                    np.array([sx + 0.5, sy + 0.5]),
-                    np.array([gx + 0.5, gy + 0.5]),
-                    float(parts[8]),
+                    bucket=int(parts[0]),
+                    map_name=parts[1],
+                    start_xy_m=np.array([sx + 0.5, sy + 0.5]),
+                    goal_xy_m=np.array([gx + 0.5, gy + 0.5]),
+                    optimal_length_m=float(parts[8]),
                 )
             )
         except ValueError:

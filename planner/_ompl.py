@@ -114,7 +114,7 @@ _SHAVE = 1.0 - 1e-9
 _TURN_WIDEN = 1e-9  # rad: turn sweeps of the turn-move-turn space (module text)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class OmplResult:
     """What OMPL returned.
 
@@ -480,14 +480,23 @@ def solve_ompl(
         if hasattr(pl, "numBatches"):
             stats["batches"] = int(pl.numBatches())
         if not solved:
-            return OmplResult(False, np.zeros((0, 3)), math.inf, status.asString(), stats), prob
+            empty = OmplResult(
+                solved=False,
+                vertices=np.zeros((0, 3)),
+                cost=math.inf,
+                status=status.asString(),
+                statistics=stats,
+            )
+            return empty, prob
         states = list(pdef.getSolutionPath().getStates())
         verts = np.array([prob._key(s) for s in states], dtype=np.float64)
         if space == "2d":
             verts = np.column_stack([verts, np.zeros(len(verts))])
         verts[:, :2] *= prob.scale
         cost = sum(prob.motion_cost(a, b) for a, b in itertools.pairwise(states)) * prob.scale
-        return OmplResult(True, verts, cost, status.asString(), stats), prob
+        return OmplResult(
+            solved=True, vertices=verts, cost=cost, status=status.asString(), statistics=stats
+        ), prob
     except BaseException:
         if prob is not None:
             prob.close()  # the caller never gets it: break the cycles through OMPL now

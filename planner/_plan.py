@@ -168,19 +168,18 @@ def plan(
     profile = _timed_profile(grid, poses, veh, speed, stats) if with_profile else None
     stats["total_time_s"] = time.perf_counter() - t_begin
     return Plan(
-        PlanStatus.OK,
-        poses,
-        length,
-        path_cost * res,
-        profile,
-        profile.traversal_time_s if profile is not None else math.nan,
-        key,
-        MappingProxyType(stats),
-        "",
-        s_pose,
-        g_pose,
-        veh.name,
-        grid.frame_id,
+        status=PlanStatus.OK,
+        poses=poses,
+        length_m=length,
+        cost=path_cost * res,
+        profile=profile,
+        traversal_time_s=profile.traversal_time_s if profile is not None else math.nan,
+        planner=key,
+        statistics=MappingProxyType(stats),
+        start=s_pose,
+        goal=g_pose,
+        vehicle=veh.name,
+        frame_id=grid.frame_id,
     )
 
 

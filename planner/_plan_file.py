@@ -70,29 +70,29 @@ def load_plan(path: str | Path) -> Plan:
         prof = None
         if sp is not None:
             prof = SpeedProfile(
-                *(np.asarray(sp[k], dtype=np.float64) for k in ("s", "t", "v", "a", "v_limit")),
-                _num(sp["traversal_time_s"]),
-                _num(sp["optimum_time_s"]),
-                _num(sp.get("lp_bound_time_s")),
-                _num(sp["time_ratio"]),
-                _num(sp["max_overspeed_mps"]),
-                dict(sp.get("statistics", {})),
+                **{k: np.asarray(sp[k], dtype=np.float64) for k in ("s", "t", "v", "a", "v_limit")},
+                traversal_time_s=_num(sp["traversal_time_s"]),
+                optimum_time_s=_num(sp["optimum_time_s"]),
+                lp_bound_time_s=_num(sp.get("lp_bound_time_s")),
+                time_ratio=_num(sp["time_ratio"]),
+                max_overspeed_mps=_num(sp["max_overspeed_mps"]),
+                statistics=dict(sp.get("statistics", {})),
             )
         nan3 = [math.nan] * 3
         return Plan(
-            PlanStatus(d["status"]),
-            np.asarray(d["poses"], dtype=np.float64).reshape(-1, 3),
-            _num(d["length_m"]),
-            _num(d["cost"]),
-            prof,
-            _num(d["traversal_time_s"]),
-            str(d["planner"]),
-            MappingProxyType(dict(d.get("statistics", {}))),
-            str(d.get("reason", "")),
-            np.array([math.nan if v is None else v for v in d.get("start", nan3)], dtype=np.float64),
-            np.array([math.nan if v is None else v for v in d.get("goal", nan3)], dtype=np.float64),
-            str(d.get("vehicle", "")),
-            str(d.get("frame_id", "world")),
+            status=PlanStatus(d["status"]),
+            poses=np.asarray(d["poses"], dtype=np.float64).reshape(-1, 3),
+            length_m=_num(d["length_m"]),
+            cost=_num(d["cost"]),
+            profile=prof,
+            traversal_time_s=_num(d["traversal_time_s"]),
+            planner=str(d["planner"]),
+            statistics=MappingProxyType(dict(d.get("statistics", {}))),
+            reason=str(d.get("reason", "")),
+            start=np.array([math.nan if v is None else v for v in d.get("start", nan3)], dtype=np.float64),
+            goal=np.array([math.nan if v is None else v for v in d.get("goal", nan3)], dtype=np.float64),
+            vehicle=str(d.get("vehicle", "")),
+            frame_id=str(d.get("frame_id", "world")),
         )
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"plan {path}: bad or missing field ({exc})") from None

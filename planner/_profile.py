@@ -19,7 +19,7 @@ from ._speed import SpeedLimits, SpeedParams
 __all__ = ["SpeedProfile", "speed_profile"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SpeedProfile:
     """Speed along the path (one sample per control cycle; reversals are stops).
 

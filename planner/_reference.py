@@ -41,7 +41,7 @@ __all__ = ["CONNECTIVITIES", "GridPath", "grid_offsets", "grid_optimum"]
 CONNECTIVITIES = (8, 16, 32)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class GridPath:
     """The optimum on the grid graph.
 
@@ -233,7 +233,7 @@ def grid_optimum(
     graph = csr_matrix((val, (src_node, dst_node)), shape=(n_nodes, n_nodes))
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
-        return GridPath(math.inf, math.inf, np.zeros((0, 2)), connectivity)
+        return GridPath(cost=math.inf, length_m=math.inf, xy=np.zeros((0, 2)), connectivity=connectivity)
     nodes = [g]
     while nodes[-1] != s:
         nodes.append(int(pred[nodes[-1]]))
@@ -245,4 +245,6 @@ def grid_optimum(
     path_uv = np.vstack([uv[0], centres, uv[1]])
     length = float(np.hypot(*np.diff(path_uv, axis=0).T).sum()) * res
     total = (float(dist[g]) + float(ends.sum())) * res
-    return GridPath(total, length, path_uv * res + grid.origin_xy_m, connectivity)
+    return GridPath(
+        cost=total, length_m=length, xy=path_uv * res + grid.origin_xy_m, connectivity=connectivity
+    )

@@ -29,7 +29,7 @@ class PlanStatus(enum.Enum):
     INVALID_GOAL = "invalid_goal"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Plan:
     """A planned, speed-limited path.
 
@@ -89,17 +89,17 @@ def _failed(
 ) -> Plan:
     """The plan of a failure: ``status`` and ``reason``, no poses, inf length, cost and time."""
     return Plan(
-        status,
-        np.zeros((0, 3)),
-        math.inf,
-        math.inf,
-        None,
-        math.inf,
-        planner,
-        MappingProxyType(stats),
-        reason,
-        start,
-        goal,
-        vehicle.name,
-        grid.frame_id,
+        status=status,
+        poses=np.zeros((0, 3)),
+        length_m=math.inf,
+        cost=math.inf,
+        profile=None,
+        traversal_time_s=math.inf,
+        planner=planner,
+        statistics=MappingProxyType(stats),
+        reason=reason,
+        start=start,
+        goal=goal,
+        vehicle=vehicle.name,
+        frame_id=grid.frame_id,
     )

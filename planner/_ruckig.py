@@ -104,7 +104,7 @@ class ProfileCase:
         return self.limit_mps[np.clip(k, 0, len(self.limit_mps) - 1)]
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class RuckigProfile:
     """The jerk-limited profile, one sample per control cycle (the last at the exact stop).
 

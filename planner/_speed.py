@@ -67,7 +67,7 @@ class SpeedParams:
                 raise ValueError(f"SpeedParams.{name} must be a finite number > 0, got {value!r}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SpeedLimits:
     """Piecewise-constant speed limits along a path.
 

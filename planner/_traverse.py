@@ -34,7 +34,7 @@ _ZERO = np.zeros(1)
 _ONE = np.ones(1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Traversal:
     """The cells a batch of N segments crosses.
 

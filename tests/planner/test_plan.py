@@ -14,8 +14,16 @@ from perception import InputError, load_vehicle
 from planner import (
     EXCLUDED_PLANNERS,
     CellCosts,
+    GridPath,
+    MovingAIQuery,
+    OptimalProfile,
+    Plan,
     PlanStatus,
+    RuckigProfile,
     SmoothParams,
+    SpeedLimits,
+    SpeedProfile,
+    Traversal,
     load_plan,
     plan,
     plan_to_dict,
@@ -242,3 +250,20 @@ def test_out_of_time_gives_the_grid_reference_path_when_it_is_valid(footprint):
     done = plan(grid, (1.0, 1.0), (1.0, 9.0), time_limit_s=2.0, **kw)
     assert done.ok and "fallback" not in done.statistics
     assert done.cost <= p.cost * 1.05
+
+
+def test_result_types_are_keyword_only():
+    """Plan and planner's other result types take keywords only (issue 15: 13 positional fields)."""
+    for cls in (
+        Plan,
+        GridPath,
+        MovingAIQuery,
+        OptimalProfile,
+        RuckigProfile,
+        SpeedLimits,
+        SpeedProfile,
+        Traversal,
+    ):
+        assert all(f.kw_only for f in dataclasses.fields(cls)), cls.__name__
+    with pytest.raises(TypeError):
+        Plan(PlanStatus.OK, np.zeros((0, 3)), 0.0, 0.0, None, 0.0, "bitstar")  # type: ignore[misc]

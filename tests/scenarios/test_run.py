@@ -219,8 +219,9 @@ def test_truth_reachable_follows_the_inflated_walls():
 
 
 def _plan(status: PlanStatus, goal=(9.0, 2.5)) -> Plan:
-    return Plan(status, np.zeros((0, 3)), math.inf, math.inf, None, math.inf, "rrtconnect",
-                start=np.array([1.0, 2.5, 0.0]), goal=np.array([*goal, 0.0]), reason="why")  # fmt: skip
+    return Plan(status=status, poses=np.zeros((0, 3)), length_m=math.inf, cost=math.inf, profile=None,
+                traversal_time_s=math.inf, planner="rrtconnect", start=np.array([1.0, 2.5, 0.0]),
+                goal=np.array([*goal, 0.0]), reason="why")  # fmt: skip
 
 
 def test_no_path_expectation_needs_a_truly_blocked_refusal():
