@@ -1,6 +1,7 @@
 """Time-optimal reference profiles under the same speed limits, in CasADi (the only module that imports
-casadi): a velocity-squared LP (HiGHS, or CLP) without a jerk limit -- a lower bound -- and the
-jerk-limited optimum, a nonconvex NLP solved by IPOPT from the LP's solution.
+casadi, on first use, so that importing planner does not load it): a velocity-squared LP (HiGHS, or
+CLP) without a jerk limit -- a lower bound -- and the jerk-limited optimum, a nonconvex NLP solved by
+IPOPT from the LP's solution.
 
 With ``b_i = v(s_i)**2`` at nodes ``s_0 = 0 < ... < s_N = L`` (the zone borders, subdivided to at
 most ``ds_max_m``) and constant acceleration between nodes (``b_{i+1} - b_i = 2 a_i (s_{i+1} - s_i)``):
@@ -32,7 +33,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import casadi
 import numpy as np
 
 from perception import InputError
@@ -118,6 +118,8 @@ def time_optimal_profile(
     -------
     OptimalProfile
     """
+    import casadi
+
     if not (math.isfinite(ds_max_m) and ds_max_m > 0):
         raise InputError(f"ds_max_m must be > 0, got {ds_max_m!r}")
     if solver not in ("highs", "clp") or not casadi.has_conic(solver):
@@ -173,6 +175,8 @@ def jerk_limited_optimum(
     OptimalProfile
         ``solver = "ipopt"``; ``converged`` is IPOPT's success flag.
     """
+    import casadi
+
     if not (math.isfinite(ds_max_m) and ds_max_m > 0):
         raise InputError(f"ds_max_m must be > 0, got {ds_max_m!r}")
     s, ub = _nodes(case, ds_max_m, refine_ends=True)

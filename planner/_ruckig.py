@@ -30,12 +30,14 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Ruckig, RuckigError, Trajectory
 
 from perception import InputError
+
+if TYPE_CHECKING:
+    from ruckig import Trajectory
 
 __all__ = ["ProfileCase", "RuckigProfile", "brake_distance", "ruckig_profile"]
 
@@ -204,8 +206,11 @@ class _Loop:
         self.a_max = case.a_max_mps2
         self.j_max = case.j_max_mps3
         self.dt = case.dt_s
-        self.otg = Ruckig(1)
-        self.inp = InputParameter(1)
+        import ruckig  # on first use: importing planner does not load it
+
+        self._rk = ruckig
+        self.otg = ruckig.Ruckig(1)
+        self.inp = ruckig.InputParameter(1)
         self.inp.max_acceleration = [self.a_max]
         self.inp.max_jerk = [self.j_max]
 
@@ -260,17 +265,17 @@ class _Loop:
         inp.max_velocity = [max(v_top, v)]
         inp.target_acceleration = [0.0]
         if target is None:  # velocity interface to v_top
-            inp.control_interface = ControlInterface.Velocity
+            inp.control_interface = self._rk.ControlInterface.Velocity
             inp.target_velocity = [v_top]
         else:
-            inp.control_interface = ControlInterface.Position
+            inp.control_interface = self._rk.ControlInterface.Position
             inp.min_velocity = [0.0]
             inp.target_position = [target[0]]
             inp.target_velocity = [target[1]]
-        traj = Trajectory(1)
+        traj = self._rk.Trajectory(1)
         try:
             self.otg.calculate(inp, traj)
-        except RuckigError:
+        except self._rk.RuckigError:
             return None
         return traj
 

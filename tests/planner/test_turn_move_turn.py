@@ -24,7 +24,8 @@ from planner import (
     plan,
     random_cost_grid,
 )
-from planner._ompl import _Problem, solve_ompl
+from planner._ompl import solve_ompl
+from planner._ompl_core import _Problem
 from planner._reference import _turn_groups, grid_offsets
 
 FAST = SmoothParams(time_limit_s=0.1)
