@@ -3,7 +3,8 @@
 ``plan(grid, start, goal, vehicle=...)`` fronts it all, as OMPL's SimpleSetup does: the state space
 from the vehicle's drive, the exact cell-cost objective and motion validator, BIT* by default, the
 post-processing, the speed limits from terrain, curvature and slope, Ruckig's online profile and
-CasADi's time optimum. See ``docs/planner.md``.
+CasADi's time optimum. See ``docs/planner.md``. OMPL, Ruckig and CasADi are imported on first use,
+so importing planner is cheap.
 """
 
 from ._casadi import OptimalProfile, jerk_limited_optimum, time_optimal_profile
@@ -19,6 +20,7 @@ from ._movingai import PASSABLE, MovingAIQuery, read_movingai_map, read_movingai
 from ._ompl import EXCLUDED_PLANNERS, PLANNERS, SPACES
 from ._plan import plan
 from ._plan_file import PLAN_FORMAT, load_plan, plan_to_dict, save_plan
+from ._png import save_plan_png
 from ._profile import SpeedProfile, speed_profile
 from ._reference import CONNECTIVITIES, GridPath, grid_optimum
 from ._result import Plan, PlanStatus
@@ -66,6 +68,7 @@ __all__ = [
     "rectangle_cells",
     "ruckig_profile",
     "save_plan",
+    "save_plan_png",
     "smooth_polyline",
     "speed_limits",
     "speed_profile",

@@ -1,6 +1,6 @@
 """The grid before OMPL, for :func:`planner.plan`: whether the goal can be reached at all and, for 2-D
-vehicles, the grid reference's cost bound (the box OMPL plans in) and its valid polyline (the
-fallback should OMPL find nothing)."""
+vehicles, the grid reference: its cost bound and its valid polyline (post-processed, the first valid
+path, and OMPL's rival), and the box OMPL plans in (:func:`_ellipse_box`)."""
 
 from __future__ import annotations
 
@@ -21,24 +21,29 @@ from ._traverse import CellCosts
 __all__: list[str] = []
 
 
+def _components(
+    cost: np.ndarray, unknown_cost: float | None, masks: FootprintMasks | None
+) -> list[np.ndarray]:
+    """The reachability labels, (H, W) int each (0: not free): the 4-connected traversable cells
+    (exactly the moves the validity rule allows) and, with a body, the 8-connected cells where some
+    heading is free (every valid path stays in them)."""
+    free = np.isfinite(np.where(np.isnan(cost), unknown_cost if unknown_cost is not None else np.inf, cost))
+    out = [ndimage.label(free)[0]]
+    if masks is not None:
+        out.append(ndimage.label(free & masks.some_heading_free(), structure=np.ones((3, 3), bool))[0])
+    return out
+
+
 def _walled_off(
     cost: np.ndarray, unknown_cost: float | None, masks: FootprintMasks | None, su: np.ndarray, gu: np.ndarray
 ) -> str:
     """'' when the cells of ``su`` and ``gu`` (cell units) are connected on the grid, else the reason."""
-    # reachability on the grid (4-connected: exactly the moves the validity rule allows; with a body,
-    # also 8-connected over cells where some heading is free: every valid path stays in them)
-    free = np.isfinite(np.where(np.isnan(cost), unknown_cost if unknown_cost is not None else np.inf, cost))
     cells = np.floor(np.stack([su, gu])).astype(np.int64)
-    walls = [(free, None)]
-    if masks is not None:
-        walls.append((free & masks.some_heading_free(), np.ones((3, 3), bool)))
-    for ok, structure in walls:
-        labels, _ = ndimage.label(ok, structure=structure)
+    for k, labels in enumerate(_components(cost, unknown_cost, masks)):
         if labels[cells[0, 1], cells[0, 0]] != labels[cells[1, 1], cells[1, 0]]:
-            reason = "the goal is walled off: no traversable cells connect it to the start"
-            if structure is not None:
-                reason = "the goal is walled off for the body: no cells where it fits connect it to the start"
-            return reason
+            if k == 0:
+                return "the goal is walled off: no traversable cells connect it to the start"
+            return "the goal is walled off for the body: no cells where it fits connect it to the start"
     return ""
 
 
@@ -53,10 +58,11 @@ def _grid_bound(
     unknown_cost: float | None,
     masks: FootprintMasks | None,
     stats: dict[str, Any],
-) -> tuple[tuple[float, float, float, float] | None, np.ndarray | None]:
-    """The box OMPL plans in (:func:`_ellipse_box`, cell units; None when the grid reference has no
-    valid path) and the grid reference's valid polyline from ``su`` to ``gu`` (cell units; None when
-    it has none). Records ``grid8_cost`` (cost x m) and ``bound_time_s`` in ``stats``."""
+) -> tuple[float, np.ndarray | None]:
+    """The grid reference's cost bound (cost x cell units: every path cheaper than it lies in the
+    ellipse of :func:`_ellipse_box`; inf when it has no valid path) and its valid polyline from ``su``
+    to ``gu`` (cell units; None when it has none). Records ``grid8_cost`` (cost x m) and
+    ``bound_time_s`` in ``stats``."""
     # every path cheaper than a valid grid path lies in the ellipse |x-s| + |x-g| <= c
     # (cost >= length): plan inside its bounding box -- a warm start that loses nothing
     res = grid.resolution_m
@@ -69,8 +75,7 @@ def _grid_bound(
         bound = ref.cost / res  # exact for a point, whether or not its polyline passes the rule
     stats["grid8_cost"] = bound * res
     stats["bound_time_s"] = time.perf_counter() - tick
-    bounds = _ellipse_box(su, gu, bound, costs.shape) if math.isfinite(bound) else None
-    return bounds, fallback
+    return bound, fallback
 
 
 def _bound_path(

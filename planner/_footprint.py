@@ -201,20 +201,24 @@ class FootprintMasks:
         off = np.arange(-r, r + 1, dtype=np.float64)
         dy, dx = np.meshgrid(off, off, indexing="ij")
         box = 0.5 + 0.5 / sub  # half an obstacle cell plus half a sub-cell of positions
-        for b in range(k if src.any() else 0):
-            th = b * self.bin_rad
-            c, s_ = math.cos(th), math.sin(th)
-            bit = np.uint64(1 << b)
-            for sy in range(sub):
-                for sx in range(sub):
+        acc = np.zeros((h, w), np.uint64)  # the bits of one sub-cell position, all bins
+        for sy in range(sub if src.any() else 0):
+            for sx in range(sub):
+                acc[:] = 0
+                done: dict[bytes, np.ndarray] = {}  # nearby sub-cells often share a kernel: dilate once
+                for b in range(k):
+                    th = b * self.bin_rad
                     # obstacle cell (a, b) minus positions in sub-cell (sx, sy): a box round this centre
                     cx, cy = dx + 0.5 - (sx + 0.5) / sub, dy + 0.5 - (sy + 0.5) / sub
-                    kern = _box_meets_rectangle(cx, cy, box, c, s_, hl + grow, hw + grow).astype(np.uint8)
-                    d = cv2.dilate(src, kern, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+                    kern = _box_meets_rectangle(
+                        cx, cy, box, math.cos(th), math.sin(th), hl + grow, hw + grow
+                    ).astype(np.uint8)
+                    key = kern.tobytes()
+                    if key not in done:
+                        done[key] = cv2.dilate(src, kern, borderType=cv2.BORDER_CONSTANT, borderValue=0)
                     # d[i, j] = any obstacle at (i + a, j + b) for the kernel's offsets (a, b)
-                    padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] |= (
-                        d.astype(np.uint64) * bit
-                    )
+                    np.bitwise_or(acc, np.uint64(1 << b), out=acc, where=done[key].view(bool))
+                padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] = acc
         self.flat = padded.ravel()
         self.stride = sub * w + 2
         self.full = np.uint64((1 << k) - 1)

@@ -368,12 +368,16 @@ def solve(
     time_limit_s: float = 1.0,
     seed: int = 1,
     bounds: tuple[float, float, float, float] | None = None,
+    cost_threshold: float | None = None,
 ) -> tuple[OmplResult, _Problem]:
     """Plan from ``start`` to ``goal`` (cell units u, v and yaw rad) with one OMPL planner (with the
     body when ``costs`` has a footprint, module text: 2-D vehicles then plan in ``"turn_move_turn"``,
     where the start's and the goal's yaw are free).
 
     ``bounds`` (u_lo, v_lo, u_hi, v_hi), cell units, restrict the sampled region (default: the grid).
+    ``cost_threshold`` (cost x cell units) is the objective's cost threshold: an optimising planner
+    stops as soon as its path costs less (OMPL's ``setCostThreshold``); None (default) lets it run
+    until ``time_limit_s``.
 
     Returns
     -------
@@ -390,6 +394,8 @@ def solve(
         prob = _Problem(costs, space, turning_radius_cells, bounds, (start[:2], goal[:2]))
         pdef = ob.ProblemDefinition(prob.si)
         pdef.setStartAndGoalStates(prob.make_state(*start), prob.make_state(*goal))
+        if cost_threshold is not None:
+            prob.objective.setCostThreshold(ob.Cost(float(cost_threshold) / prob.scale))
         pdef.setOptimizationObjective(prob.objective)
         pl = _make_planner(planner, prob.si)
         pl.setProblemDefinition(pdef)
@@ -407,6 +413,8 @@ def solve(
             "planning_units_per_cell": 1.0 / prob.scale,
             **prob.counts,
         }
+        if cost_threshold is not None:
+            stats["cost_threshold_cells"] = float(cost_threshold)
         if hasattr(pl, "numIterations"):
             stats["iterations"] = int(pl.numIterations())
         if hasattr(pl, "numBatches"):

@@ -1,9 +1,17 @@
 """``plan()``: OMPL over the cost grid, post-processing and the speed profile, in front of everything
 the way OMPL's SimpleSetup fronts SpaceInformation, ProblemDefinition and Planner.
 
-The steps, each in its module: the inputs' checks (``_validate``), reachability and the grid bound
-(``_bound``), OMPL and post-processing (``_solve``), the speed profile (``_profile``); the result
-types are in ``_result``, PLAN.json files in ``_plan_file``."""
+The steps, each in its module: the inputs' checks (``_validate``), the start and goal tolerance
+(``_snap``), reachability and the grid reference (``_bound``), OMPL and post-processing (``_solve``),
+the speed profile (``_profile``); the result types are in ``_result``, PLAN.json files in
+``_plan_file``.
+
+For 2-D vehicles the exact 8-connected grid optimum comes first: its polyline, post-processed, is the
+first valid path (``statistics["first_path_time_s"]``) and OMPL's rival. OMPL plans inside the
+ellipse that bounds every cheaper path and stops as soon as its own path costs less than
+``stop_ratio`` times the rival (by default at its first path); the cheaper of the two post-processed
+paths is returned (``statistics["source"]``). So a plan never costs more than the post-processed grid
+optimum, and the planning time is short where OMPL has nothing to add."""
 
 from __future__ import annotations
 
@@ -17,16 +25,17 @@ import numpy as np
 from costmap import CostGrid
 from perception import InputError, Vehicle
 
-from ._bound import _grid_bound, _walled_off
+from ._bound import _ellipse_box, _grid_bound, _walled_off
 from ._footprint import Footprint, FootprintMasks, footprint_masks, obstacle_cells
 from ._ompl import CURVE_SAGITTA
 from ._profile import SpeedProfile, speed_profile
 from ._result import Plan, PlanStatus, _failed
 from ._smooth import SmoothParams
-from ._solve import _costs_in_metres, _fallback_path, _solve_path, _space
+from ._snap import _check_tolerance, _snap_endpoints
+from ._solve import _costs_in_metres, _reference_path, _solve_path, _space
 from ._speed import SpeedParams, speed_limits
 from ._traverse import CellCosts
-from ._validate import _check_args, _check_endpoints, _cost_layer, _footprint, _pose
+from ._validate import _check_args, _check_endpoint, _check_endpoints, _cost_layer, _footprint, _pose
 
 __all__ = ["plan"]
 
@@ -47,6 +56,8 @@ def plan(
     with_profile: bool = True,
     raise_on_invalid: bool = True,
     footprint: Footprint | str = "vehicle",
+    stop_ratio: float | None = math.inf,
+    tolerance_m: float = 0.0,
 ) -> Plan:
     """Plan a path over ``grid`` with OMPL and give it a terrain-aware, jerk-limited speed profile.
 
@@ -62,8 +73,8 @@ def plan(
         A vehicle or a preset name; ``drive`` picks the space (diff/omni: 2-D; car: Reeds-Shepp if
         ``reverse`` else Dubins, with ``min_turning_radius``), and the motion limits set the speed.
     time_limit_s : float
-        OMPL's planning time, s (like ``SimpleSetup.solve(time)``; the grid bound, post-processing
-        and the profile come on top and are timed in ``statistics``).
+        OMPL's most planning time, s (like ``SimpleSetup.solve(time)``; the grid reference,
+        post-processing and the profile come on top and are timed in ``statistics``).
     planner : str
         One of :data:`planner.PLANNERS` (default BIT*).
     seed : int, optional
@@ -73,7 +84,12 @@ def plan(
     simplify : bool
         Post-process the path (never raising its cost nor entering an invalid cell).
     smoothing : SmoothParams, optional
+        The post-processing's budget (default ``SmoothParams()``: counted in sweeps, not seconds, so
+        that a seed gives the same path on any machine).
     speed : SpeedParams, optional
+        The speed limits and the profile. Default: ``SpeedParams(jerk_optimum=False)``, the Ruckig
+        profile with CasADi's LP bound as its yardstick (``optimum_time_s``); ``SpeedParams()`` also
+        solves the jerk-limited optimum (IPOPT, about 0.3-1 s per 100 m of path).
     with_profile : bool
         Compute the speed profile (default); without it ``profile`` is None and the traversal time
         NaN (for benchmarks of the path alone).
@@ -88,6 +104,16 @@ def plan(
         then the whole margin; maps of free cells), or a :class:`Footprint`. The cost stays the
         centre line's. With a body a 2-D vehicle is planned in SE(2), turn-move-turn (turns on the
         spot at the vertices, forward along the segments; the yaw of start and goal stays free).
+    stop_ratio : float or None
+        2-D vehicles: OMPL stops as soon as its path costs less than ``stop_ratio`` x the
+        post-processed grid optimum (OMPL's cost threshold): ``inf`` (default) at its first path,
+        1.0 once it beats the grid optimum; None: OMPL runs for its whole ``time_limit_s``. The
+        cheaper of the two post-processed paths is returned either way.
+    tolerance_m : float
+        A start or goal where the vehicle cannot stand, or a goal the start cannot reach, moves to the
+        nearest cell centre within this distance, m, where it can (Nav2's planner tolerance); what
+        moved is in ``statistics["snapped"]``, and the path starts or ends there (``start`` and
+        ``goal`` stay as requested). 0 (default): no tolerance.
 
     Returns
     -------
@@ -104,7 +130,10 @@ def plan(
     veh, key, smoothing = _check_args(
         grid, vehicle, time_limit_s, planner, seed, unknown_cost, smoothing, speed
     )
+    stop_ratio = _check_stop_ratio(stop_ratio)
+    tolerance_m = _check_tolerance(tolerance_m)
     s_pose, g_pose = _pose("start", start), _pose("goal", goal)
+    s_asked, g_asked = s_pose, g_pose
     cost = _cost_layer(grid)
     seed = int(seed) if seed is not None else int(np.random.SeedSequence().entropy % (2**31 - 1)) + 1
     stats: dict[str, Any] = {"seed": seed, "time_limit_s": float(time_limit_s)}
@@ -112,6 +141,18 @@ def plan(
     car = veh.drive == "car"
     masks = _body_masks(grid, _footprint(footprint, veh), car, stats)
     su, gu, s_yaw, g_yaw = _endpoints_in_cells(grid, s_pose, g_pose, car)
+    if tolerance_m > 0:
+        bad = tuple(
+            bool(_check_endpoint(n, p, grid, cost, unknown_cost is not None, masks, y if car else None))
+            for n, p, y in (("start", s_pose, s_yaw), ("goal", g_pose, g_yaw))
+        )
+        s_pose, g_pose, snapped = _snap_endpoints(
+            grid, cost, s_pose, g_pose, tolerance_m=tolerance_m, unknown_cost=unknown_cost, masks=masks,
+            yaws=(s_yaw, g_yaw) if car else None, invalid=bad,
+        )  # fmt: skip
+        if snapped:
+            stats["snapped"] = snapped
+            su, gu, s_yaw, g_yaw = _endpoints_in_cells(grid, s_pose, g_pose, car)
 
     invalid = _check_endpoints(
         grid,
@@ -126,19 +167,27 @@ def plan(
         status, why = invalid
         if raise_on_invalid:
             raise InputError(why)
-        return _failed(status, why, key, s_pose, g_pose, veh, grid, stats)
+        return _failed(status, why, key, s_asked, g_asked, veh, grid, stats)
 
     costs = CellCosts(cost, unknown_cost, footprint=masks)
     reason = _walled_off(cost, unknown_cost, masks, su, gu)
     if reason:
-        return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
+        return _failed(PlanStatus.NO_PATH, reason, key, s_asked, g_asked, veh, grid, stats)
 
-    bounds = None
-    fallback = None  # a valid polyline of the grid reference (2-D vehicles), should OMPL find nothing
-    if not car:
-        bounds, fallback = _grid_bound(
+    reference, ref_cost, bound = None, math.inf, math.inf
+    smooth = smoothing if simplify else None
+    if not car:  # the grid optimum's polyline, post-processed: the first valid path and OMPL's rival
+        bound, polyline = _grid_bound(
             grid, costs, s_pose, g_pose, su, gu, unknown_cost=unknown_cost, masks=masks, stats=stats
         )
+        if polyline is not None:
+            tick = time.perf_counter()
+            reference, ref_cost = _reference_path(costs, polyline, smooth)
+            stats["reference_time_s"] = time.perf_counter() - tick
+            if reference is not None:
+                stats["reference_cost"] = ref_cost * res
+                stats["first_path_time_s"] = time.perf_counter() - t_begin
+                bound = min(bound, ref_cost)  # every cheaper path lies in its ellipse too
     poses, path_cost, ompl_stats = _solve_path(
         costs,
         (float(su[0]), float(su[1]), s_yaw),
@@ -148,24 +197,26 @@ def plan(
         planner=key,
         time_limit_s=float(time_limit_s),
         seed=seed,
-        bounds=bounds,
-        smoothing=smoothing if simplify else None,
+        bounds=_ellipse_box(su, gu, bound, costs.shape) if math.isfinite(bound) else None,
+        cost_threshold=stop_ratio * ref_cost if reference is not None and stop_ratio is not None else None,
+        smoothing=smooth,
     )
     stats.update(_costs_in_metres(ompl_stats, res))  # report costs in cost x m, like Plan.cost
-    if poses is None and fallback is not None:
-        # OMPL ran out of time, but the grid reference's polyline is valid under the same checks:
-        # return it (smoothed) rather than no path
-        poses, path_cost = _fallback_path(costs, fallback, smoothing if simplify else None)
-        if poses is not None:
-            stats["fallback"] = "grid_optimum"
+    stats["source"] = "ompl"
+    if reference is not None and (poses is None or ref_cost < path_cost):
+        poses, path_cost = reference, ref_cost
+        stats["source"] = "grid_reference"
     if poses is None:
         reason = (
             f"{key} found no path within {time_limit_s:g} s ({stats['status']}); a longer time may find one"
         )
-        return _failed(PlanStatus.NO_PATH, reason, key, s_pose, g_pose, veh, grid, stats)
+        return _failed(PlanStatus.NO_PATH, reason, key, s_asked, g_asked, veh, grid, stats)
 
     length = _to_world(grid, poses, s_pose, g_pose)
-    profile = _timed_profile(grid, poses, veh, speed, stats) if with_profile else None
+    if with_profile:  # the jerk-limited optimum only when asked for (docstring)
+        profile = _timed_profile(grid, poses, veh, speed or SpeedParams(jerk_optimum=False), stats)
+    else:
+        profile = None
     stats["total_time_s"] = time.perf_counter() - t_begin
     return Plan(
         status=PlanStatus.OK,
@@ -176,11 +227,24 @@ def plan(
         traversal_time_s=profile.traversal_time_s if profile is not None else math.nan,
         planner=key,
         statistics=MappingProxyType(stats),
-        start=s_pose,
-        goal=g_pose,
+        start=s_asked,
+        goal=g_asked,
         vehicle=veh.name,
         frame_id=grid.frame_id,
     )
+
+
+def _check_stop_ratio(stop_ratio: Any) -> float | None:
+    """``stop_ratio`` as a float (or None); InputError unless it is None or a number > 0 (inf: stop at
+    the first path)."""
+    if stop_ratio is None:
+        return None
+    number = isinstance(stop_ratio, (int, float, np.integer, np.floating)) and not isinstance(
+        stop_ratio, bool
+    )
+    if not (number and stop_ratio > 0):
+        raise InputError(f"stop_ratio must be None or a number > 0 (inf allowed), got {stop_ratio!r}")
+    return float(stop_ratio)
 
 
 def _body_masks(

@@ -79,6 +79,14 @@ class SpeedProfile:
         }
 
 
+def _merge_equal(b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Zones ``(b, w)`` ((Z + 1,) borders, m, and (Z,) limits, m/s) with neighbours of equal limit
+    merged: the same limit everywhere, in fewer and longer zones (the Ruckig loop then cruises
+    through them at once, and the optima place their nodes along the merged zones)."""
+    change = np.concatenate([[True], w[1:] != w[:-1]])
+    return np.append(b[:-1][change], b[-1]), w[change]
+
+
 def speed_profile(limits: SpeedLimits, vehicle: Vehicle, params: SpeedParams | None = None) -> SpeedProfile:
     """Jerk-limited profile (Ruckig) and its time optimum (CasADi) under ``limits``.
 
@@ -109,7 +117,8 @@ def speed_profile(limits: SpeedLimits, vehicle: Vehicle, params: SpeedParams | N
     for lo, hi in itertools.pairwise(cuts):
         i0 = int(np.searchsorted(b, lo - 1e-9, side="left"))
         i1 = int(np.searchsorted(b, hi + 1e-9, side="right")) - 1
-        case = ProfileCase(b[i0 : i1 + 1] - lo, w[i0:i1], vehicle.a_max, vehicle.j_max, params.dt_s)
+        zb, zw = _merge_equal(b[i0 : i1 + 1] - lo, w[i0:i1])
+        case = ProfileCase(zb, zw, vehicle.a_max, vehicle.j_max, params.dt_s)
         prof = ruckig_profile(case)
         tick = time.perf_counter()
         lp = time_optimal_profile(case)

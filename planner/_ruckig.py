@@ -21,6 +21,14 @@ Ruckig's velocity-interface profile from ``(v, a)`` to ``(w_k, 0)`` (closed form
 as a zone of limit 0. Only zones within ``d_stop + v a_max / j_max`` can bind (braking to a speed above 0 can take
 longer than stopping, by at most the final jerk phase). A move must also respect the
 limit of every zone it enters during the cycle (checked at each entry and on sub-samples).
+
+**Cruising.** At the zone's limit with no acceleration, ``(v, a) = (w_c, 0)``, a cycle is a plain
+cruise step ``s + w_c dt`` as long as it lands inside the zone (an acceleration would exceed ``w_c``
+on the first sub-sample, still in the zone) and at a safe point: not beyond ``b_k - d(w_c -> w_k)``
+for any lower zone ahead, nor ``L - d(w_c -> 0)``. :meth:`_Loop.cruise` counts those cycles in
+closed form and the loop emits them at once instead of asking Ruckig cycle by cycle: the same samples
+up to rounding (tested), at a cost that no longer grows with long uniform stretches (a street at top
+speed, unknown ground at creep speed).
 """
 
 from __future__ import annotations
@@ -251,6 +259,23 @@ class _Loop:
             slacks.append(self.length - s - brake_distance(v, a, 0.0, self.a_max, self.j_max))
         return self.w[c] - peak, slacks, limits
 
+    def cruise(self, s: float, v: float, a: float) -> int:
+        """How many cycles from (s, v, a) are plain cruise steps at the zone's limit (module text);
+        0 unless ``v`` is that limit and ``a`` is 0."""
+        c = self.zone(s)
+        w = self.w[c]
+        if abs(a) > 1e-12 or abs(v - w) > 1e-12 or w <= 0.0:
+            return 0
+        stop = brake_distance(w, 0.0, 0.0, self.a_max, self.j_max)
+        last = self.length - stop  # the latest safe point (every binding zone below)
+        reach = stop + w * self.a_max / self.j_max  # no braking to a lower speed takes longer
+        for k in self._chain(c, math.inf):
+            if self.b[k] - reach > last:
+                break  # this zone and those after it cannot bind before ``last``
+            last = min(last, self.b[k] - brake_distance(w, 0.0, self.w[k], self.a_max, self.j_max))
+        end = min(self.b[c + 1] - 1e-9, last - 1e-9)  # strictly inside the zone, safe with a margin
+        return max(0, math.ceil((end - s) / (w * self.dt)) - 1)
+
     def safe(self, s: float, v: float, a: float) -> bool:
         now, slacks, _ = self.slack(s, v, a)
         return now >= -_TOL and min(slacks, default=0.0) >= -_TOL
@@ -340,12 +365,15 @@ class _Loop:
         return best
 
 
-def ruckig_profile(case: ProfileCase) -> RuckigProfile:
+def ruckig_profile(case: ProfileCase, *, skip_cruise: bool = True) -> RuckigProfile:
     """Jerk-limited, time-efficient profile from rest to rest under the zone limits.
 
     Parameters
     ----------
     case : ProfileCase
+    skip_cruise : bool
+        Emit the cycles of steady cruising at once (module text: the same samples up to rounding);
+        False asks Ruckig every cycle (for checks).
 
     Returns
     -------
@@ -360,19 +388,35 @@ def ruckig_profile(case: ProfileCase) -> RuckigProfile:
     out = [(0.0, 0.0, 0.0, 0.0)]
     moves = {"go": 0, "brake_into_zone": 0, "brake": 0}
     cycle_us: list[float] = []
+    cruises: list[np.ndarray] = []  # blocks of cruise samples, emitted at once (inserted below)
+    at: list[int] = []  # where each block goes: after this many samples of ``out``
+    cruised = 0
     max_cycles = int(20 * length / (0.05 * float(np.min(case.limit_mps))) / dt) + 10_000
-    for _ in range(max_cycles):
+    cycles = 0
+    while cycles < max_cycles:
+        m = loop.cruise(s, v, a) if skip_cruise else 0
+        if m > 0:
+            k = np.arange(1, m + 1, dtype=np.float64)
+            cruises.append(np.column_stack([t + k * dt, s + k * (v * dt), np.full(m, v), np.zeros(m)]))
+            at.append(len(out))
+            t, s, a = t + m * dt, s + m * (v * dt), 0.0
+            cycles += m
+            cruised += m
+            moves["go"] += m
         tick = time.perf_counter()
         kind, tau, s, v, a = loop.step(s, v, a)
         moves[kind] += 1
         t += tau
         out.append((t, s, v, a))
         cycle_us.append((time.perf_counter() - tick) * 1e6)
+        cycles += 1
         if s >= length - 1e-9 and abs(v) <= 1e-9:
             break
     else:
         raise InputError(f"speed profile did not reach the end within {max_cycles} cycles: {case!r}")
     arr = np.array(out)
+    if cruises:
+        arr = np.insert(arr, np.repeat(at, [len(c) for c in cruises]), np.vstack(cruises), axis=0)
     if abs(arr[-1, 1] - length) > 1e-6 or abs(arr[-1, 2]) > 1e-6:
         raise InputError(f"speed profile ended at s = {arr[-1, 1]}, v = {arr[-1, 2]}: {case!r}")
     arr[-1, 1:] = (length, 0.0, 0.0)  # the last move lands on the end up to rounding
@@ -388,7 +432,8 @@ def ruckig_profile(case: ProfileCase) -> RuckigProfile:
         time_s=float(arr[-1, 0]),
         max_overspeed_mps=over,
         statistics={
-            "cycles": len(cycle_us),
+            "cycles": cycles,
+            "cruise_cycles": cruised,
             "median_cycle_us": float(np.median(cycle_us)) if cycle_us else 0.0,
             "moves": moves,
         },

@@ -21,10 +21,19 @@ vertices, so the vertices that move (or are rounded, or dropped) together are th
 instead of every other one, which keeps simultaneous changes independent.
 
 Curved paths (car-like vehicles) are only shortcut, through the planner's own connections.
+
+**Budget.** The work is bounded by counts, not by the clock, so that a path and a seed always give the
+same result, whatever the machine's load: at most ``max_sweeps`` relaxation sweeps (a sweep moves
+each parity once) and, for curved paths, at most ``max_connections`` connections tried.
+``SmoothParams.time_limit_s`` adds a wall-clock cap on top (None by default: with a cap the result
+can depend on the load). A sweep only re-examines the vertices whose neighbourhood changed since they
+were last examined at the current step (a vertex whose two segments and turns are unchanged would
+find no better move again), so late sweeps are cheap and the result is the same as re-examining all.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -45,8 +54,13 @@ class SmoothParams:
 
     Attributes
     ----------
-    time_limit_s : float
-        Wall-clock budget of the whole post-processing, s.
+    max_sweeps : int
+        Most relaxation sweeps (the step-count budget; module text).
+    max_connections : int
+        Most connections tried by the shortcut of curved paths.
+    time_limit_s : float or None
+        An optional wall-clock cap of the whole post-processing, s (None: none, the default; with a
+        cap, results can depend on the machine's load).
     spacing : float
         Densification spacing before relaxing, cells.
     step : float
@@ -57,7 +71,9 @@ class SmoothParams:
         Rounds of corner rounding.
     """
 
-    time_limit_s: float = 0.25
+    max_sweeps: int = 50
+    max_connections: int = 2000
+    time_limit_s: float | None = None
     spacing: float = 3.0
     step: float = 1.0
     min_step: float = 1.0 / 64.0
@@ -65,11 +81,21 @@ class SmoothParams:
 
     def validate(self) -> None:
         """Raise ValueError naming a bad field."""
-        for name in ("time_limit_s", "spacing", "step", "min_step"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SmoothParams.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.corner_passes < 0:
-            raise ValueError(f"SmoothParams.corner_passes must be >= 0, got {self.corner_passes!r}")
+        for name in ("spacing", "step", "min_step"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"SmoothParams.{name} must be a finite number > 0, got {value!r}")
+        t = self.time_limit_s
+        if t is not None and not (isinstance(t, (int, float)) and t > 0):
+            raise ValueError(f"SmoothParams.time_limit_s must be None or a number > 0, got {t!r}")
+        for name in ("max_sweeps", "max_connections", "corner_passes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"SmoothParams.{name} must be an integer >= 0, got {value!r}")
+
+    def deadline(self) -> float:
+        """``time.perf_counter()`` value at which the cap ends (inf without one)."""
+        return math.inf if self.time_limit_s is None else time.perf_counter() + self.time_limit_s
 
 
 def _segment_costs(costs: CellCosts, p: np.ndarray) -> np.ndarray:
@@ -86,15 +112,19 @@ def _shortcut(costs: CellCosts, p: np.ndarray) -> np.ndarray:
     while i < n - 1:
         js = np.arange(i + 1, n)
         src = np.repeat(p[i : i + 1], len(js), axis=0)
-        direct, ok = costs.segments(src, p[js])
-        if costs.footprint is not None:
-            # the turn at i (from the kept path) and at j (onto the rest of the path) must stay valid
-            if len(keep) >= 2:
-                ok &= costs.turns(np.repeat(p[keep[-2] : keep[-2] + 1], len(js), axis=0), src, p[js])
-            inner = js < n - 1
-            ok[inner] &= costs.turns(src[inner], p[js[inner]], p[js[inner] + 1])
+        # the centre line first (cheap), the body only on the jumps that pass it and are not costlier
+        direct, ok = costs.segments(src, p[js], body=False)
         better = ok & (direct <= (cum[js] - cum[i]) * (1.0 + _EPS))
         better[0] = True  # the next vertex is always reachable along the path itself
+        if costs.footprint is not None:
+            k = np.flatnonzero(better[1:]) + 1
+            ok_k = costs.body_free(src[k], p[js[k]])
+            # the turn at i (from the kept path) and at j (onto the rest of the path) must stay valid
+            if len(keep) >= 2:
+                ok_k &= costs.turns(np.repeat(p[keep[-2] : keep[-2] + 1], len(k), axis=0), src[k], p[js[k]])
+            inner = js[k] < n - 1
+            ok_k[inner] &= costs.turns(src[k][inner], p[js[k][inner]], p[js[k][inner] + 1])
+            better[k] = ok_k
         i = int(js[np.flatnonzero(better)[-1]])
         keep.append(i)
     return p[keep]
@@ -135,46 +165,69 @@ def _turns_around(
     return ok
 
 
-def _relax_pass(costs: CellCosts, p: np.ndarray, seg: np.ndarray, step: float, parity: int) -> int:
-    """Move the interior vertices of one parity in place; returns how many moved."""
+def _relax_pass(
+    costs: CellCosts, p: np.ndarray, seg: np.ndarray, step: float, parity: int, active: np.ndarray
+) -> np.ndarray:
+    """Move the interior vertices of one parity that are ``active`` ((len(p),) bool) in place; returns
+    the indices of those that moved."""
     idx = np.arange(1 + parity, len(p) - 1, _stride(costs))
+    idx = idx[active[idx]]
     if len(idx) == 0:
-        return 0
+        return idx
     cand = (p[idx][:, None, :] + step * _DIRS[None]).reshape(-1, 2)
     prev = np.repeat(p[idx - 1], len(_DIRS), axis=0)
     nxt = np.repeat(p[idx + 1], len(_DIRS), axis=0)
-    c1, ok1 = costs.segments(prev, cand)
-    c2, ok2 = costs.segments(cand, nxt)
-    ok = ok1 & ok2
+    # the centre line of both sides in one batch; the body only where a move would gain
+    c12, ok12 = costs.segments(np.vstack([prev, cand]), np.vstack([cand, nxt]), body=False)
+    c1, c2 = c12[: len(cand)], c12[len(cand) :]
+    current = seg[idx - 1] + seg[idx]
+    ok = ok12[: len(cand)] & ok12[len(cand) :] & (c1 + c2 < np.repeat(current, len(_DIRS)) * (1.0 - 1e-12))
     if costs.footprint is not None:
-        rep = np.repeat(idx, len(_DIRS))
-        ok &= costs.turns(prev, cand, nxt) & _turns_around(costs, p, rep, cand, cand)
+        k = np.flatnonzero(ok)
+        both = costs.body_free(np.vstack([prev[k], cand[k]]), np.vstack([cand[k], nxt[k]]))
+        rep = np.repeat(idx, len(_DIRS))[k]
+        ok[k] = (
+            both[: len(k)]
+            & both[len(k) :]
+            & costs.turns(prev[k], cand[k], nxt[k])
+            & _turns_around(costs, p, rep, cand[k], cand[k])
+        )
     total = np.where(ok, c1 + c2, np.inf).reshape(len(idx), len(_DIRS))
     best = np.argmin(total, axis=1)
     best_cost = total[np.arange(len(idx)), best]
-    current = seg[idx - 1] + seg[idx]
-    move = best_cost < current * (1.0 - 1e-12)
-    if not move.any():
-        return 0
+    move = np.isfinite(best_cost)
     m = idx[move]
+    if len(m) == 0:
+        return m
     p[m] = cand.reshape(len(idx), len(_DIRS), 2)[move, best[move]]
     c1 = c1.reshape(len(idx), len(_DIRS))[move, best[move]]
     c2 = c2.reshape(len(idx), len(_DIRS))[move, best[move]]
     seg[m - 1] = c1
     seg[m] = c2
-    return int(move.sum())
+    return m
 
 
 def _relax(costs: CellCosts, p: np.ndarray, params: SmoothParams, deadline: float) -> np.ndarray:
     p = _densify(p, params.spacing)
     seg = _segment_costs(costs, p)
     step = params.step
-    while step >= params.min_step and time.perf_counter() < deadline:
+    reach = _stride(costs)  # a move changes what the vertices this far away can do (their segments, turns)
+    # active[i]: vertex i may have a better move at this step (its neighbourhood changed since it last
+    # had none); vertices move by parity, so a vertex is cleared once its own parity has been examined
+    active = np.ones(len(p), bool)
+    sweeps = 0
+    while step >= params.min_step and sweeps < params.max_sweeps and time.perf_counter() < deadline:
         before = float(seg.sum())
         for parity in range(_stride(costs)):
-            _relax_pass(costs, p, seg, step, parity)
+            idx = np.arange(1 + parity, len(p) - 1, _stride(costs))
+            moved = _relax_pass(costs, p, seg, step, parity, active)
+            active[idx] = False
+            for d in range(-reach, reach + 1):
+                active[np.clip(moved + d, 0, len(p) - 1)] = True
+        sweeps += 1
         if before - float(seg.sum()) <= _STALL * before:  # (almost) nothing gained: finer steps
             step *= 0.5
+            active[:] = True
     return p
 
 
@@ -239,7 +292,7 @@ def smooth_polyline(costs: CellCosts, uv: np.ndarray, params: SmoothParams | Non
     base_cost, base_ok = costs.polyline(p0)
     if len(p0) < 3 or not base_ok:
         return p0.copy()
-    deadline = time.perf_counter() + params.time_limit_s
+    deadline = params.deadline()
     p = _shortcut(costs, p0)
     p = _relax(costs, p, params, deadline)
     for _ in range(params.corner_passes):
@@ -258,7 +311,8 @@ def shortcut_curved(
     vertices: np.ndarray,
     connect: Callable[[np.ndarray, np.ndarray], float],
     *,
-    time_limit_s: float = 0.25,
+    max_connections: int = 2000,
+    deadline: float = math.inf,
 ) -> np.ndarray:
     """Greedy shortcut of a curved path through the planner's own connections.
 
@@ -268,7 +322,10 @@ def shortcut_curved(
         Poses (u, v, yaw) of the planner's path.
     connect : callable
         ``connect(a, b) -> cost`` of the planner's curve between two poses, inf when invalid.
-    time_limit_s : float
+    max_connections : int
+        Most shortcuts tried (the budget; the path's own connections are not counted).
+    deadline : float
+        ``time.perf_counter()`` value after which no more are tried (none by default).
 
     Returns
     -------
@@ -281,14 +338,15 @@ def shortcut_curved(
         return v.copy()
     seg = np.array([connect(v[k], v[k + 1]) for k in range(n - 1)])
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    deadline = time.perf_counter() + time_limit_s
     keep = [0]
     i = 0
+    tried = 0
     while i < n - 1:
         nxt = i + 1
         for j in range(n - 1, i + 1, -1):
-            if time.perf_counter() >= deadline:
+            if tried >= max_connections or time.perf_counter() >= deadline:
                 break
+            tried += 1
             if connect(v[i], v[j]) <= (cum[j] - cum[i]) * (1.0 + _EPS):
                 nxt = j
                 break

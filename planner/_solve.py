@@ -1,6 +1,5 @@
 """OMPL, then post-processing, for :func:`planner.plan`: the state space of a vehicle, the solve with
-its statistics, and the grid reference's polyline post-processed in its place should OMPL find
-nothing."""
+its statistics, and the grid reference's polyline post-processed (OMPL's rival)."""
 
 from __future__ import annotations
 
@@ -58,7 +57,12 @@ def _solve_path(
         else:
             verts = result.vertices
             if smoothing is not None:
-                verts = shortcut_curved(verts, problem.pose_cost, time_limit_s=smoothing.time_limit_s)
+                verts = shortcut_curved(
+                    verts,
+                    problem.pose_cost,
+                    max_connections=smoothing.max_connections,
+                    deadline=smoothing.deadline(),
+                )
             poses = problem.dense_poses(verts)
             cost = sum(problem.pose_cost(a, b) for a, b in itertools.pairwise(verts))
             ok = math.isfinite(cost)
@@ -74,19 +78,19 @@ def _solve_path(
 def _costs_in_metres(stats: dict[str, Any], res: float) -> dict[str, Any]:
     """``stats`` of :func:`_solve_path` with its path costs (cell units) in cost x m, like
     ``Plan.cost``: ``raw_cost_cells`` and ``cost_cells`` become ``raw_cost`` and ``cost`` (in place)."""
-    for k in ("raw_cost_cells", "cost_cells"):
+    for k in ("raw_cost_cells", "cost_cells", "cost_threshold_cells"):
         if k in stats:
             stats[k[: -len("_cells")]] = stats.pop(k) * res
     return stats
 
 
-def _fallback_path(
-    costs: CellCosts, fallback: np.ndarray, smoothing: SmoothParams | None
+def _reference_path(
+    costs: CellCosts, polyline: np.ndarray, smoothing: SmoothParams | None
 ) -> tuple[np.ndarray | None, float]:
-    """The grid reference's polyline ``fallback`` (cell units) post-processed like :func:`_solve_path`'s
-    (smoothed unless ``smoothing`` is None): (poses (K, 3) in cell units and rad, or None when it is
-    not valid, cost in cell units)."""
-    uv = _dedupe(smooth_polyline(costs, fallback, smoothing)) if smoothing is not None else fallback
+    """The grid reference's polyline (cell units) post-processed like :func:`_solve_path`'s (smoothed
+    unless ``smoothing`` is None): (poses (K, 3) in cell units and rad, or None when it is not valid,
+    cost in cell units)."""
+    uv = _dedupe(smooth_polyline(costs, polyline, smoothing)) if smoothing is not None else polyline
     path_cost, ok = costs.polyline(uv)
     if not ok:
         return None, path_cost

@@ -231,6 +231,7 @@ class CellCosts:
         yaw0: np.ndarray | None = None,
         yaw1: np.ndarray | None = None,
         widen_rad: float = 0.0,
+        body: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Exact costs and validity of segments.
 
@@ -241,6 +242,9 @@ class CellCosts:
             The body's yaw at both ends (car-like motions, whose yaw is not the chord's direction);
             the footprint is checked over the shorter turn between them, widened by ``widen_rad``.
             Default: the direction of each segment.
+        body : bool
+            Check the footprint too (default); False checks the centre line only, a cheap first
+            screen (:meth:`body_free` then checks the body on the survivors).
 
         Returns
         -------
@@ -256,20 +260,34 @@ class CellCosts:
         bad[tr.seg[~np.isfinite(piece_cost)]] = True
         bad[tr.touch_seg[self._at(self._bad, tr.touch_row, tr.touch_col)]] = True
         fp = self.footprint
-        if fp is not None:
+        if fp is not None and body:
             if yaw0 is None or yaw1 is None:
-                d = np.asarray(p1, dtype=np.float64).reshape(-1, 2) - p0
-                masks = fp.bits[fp.bins(np.arctan2(d[:, 1], d[:, 0]))]
+                bad |= ~self.body_free(p0, p1)
             else:
                 masks = fp.sweep_masks(yaw0, yaw1, widen_rad)
-            fseg, fcell = fp.segment_cells(p0, p1)
-            bad[fseg[(fp.flat[fcell] & masks[fseg]) != 0]] = True
+                fseg, fcell = fp.segment_cells(p0, p1)
+                bad[fseg[(fp.flat[fcell] & masks[fseg]) != 0]] = True
         with np.errstate(invalid="ignore"):
             total = np.bincount(
                 tr.seg, weights=np.where(np.isfinite(piece_cost), piece_cost * tr.length, 0.0), minlength=n
             )
         total[bad] = np.inf
         return total, ~bad
+
+    def body_free(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """(N,) bool: the body is clear along each straight segment ``p0 -> p1`` ((N, 2) cell units) at
+        its heading (every sub-cell it crosses free in the heading's bin); True without a footprint.
+        The footprint half of :meth:`segments`."""
+        p0 = np.asarray(p0, dtype=np.float64).reshape(-1, 2)
+        fp = self.footprint
+        if fp is None or len(p0) == 0:
+            return np.ones(len(p0), bool)
+        d = np.asarray(p1, dtype=np.float64).reshape(-1, 2) - p0
+        masks = fp.bits[fp.bins(np.arctan2(d[:, 1], d[:, 0]))]
+        fseg, fcell = fp.segment_cells(p0, p1)
+        free = np.ones(len(p0), bool)
+        free[fseg[(fp.flat[fcell] & masks[fseg]) != 0]] = False
+        return free
 
     def cell_bad(self, row: int, col: int) -> bool:
         """One cell (row, col): outside the grid or not traversable (the scalar :meth:`point_valid`)."""

@@ -9,6 +9,9 @@ from perception import InputError
 NAME = "plan"
 HELP = "plan a path over a cost grid (OMPL) with a terrain-aware speed profile (Ruckig) -> PLAN.json"
 
+#: plan()'s argument names in its messages -> this verb's options.
+_FLAGS = {"unknown_cost": "--unknown-cost", "tolerance_m": "--tolerance", "time_limit_s": "--time"}
+
 
 def _pose(text: str) -> tuple[float, ...]:
     try:
@@ -32,33 +35,72 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--goal", required=True, type=_pose, metavar="X,Y[,YAW]", help="goal, m (yaw rad)")
     parser.add_argument("-o", "--output", required=True, metavar="PLAN.json", help="where to write the plan")
-    parser.add_argument("--time", type=float, default=1.0, metavar="S", help="OMPL planning time, s (1.0)")
+    parser.add_argument(
+        "--time", type=float, default=1.0, metavar="S", help="OMPL's most planning time, s (1.0)"
+    )
     parser.add_argument("--planner", default="bitstar", help="OMPL planner (bitstar)")
     parser.add_argument("--seed", type=int, default=None, help="seed of OMPL's random numbers")
+    parser.add_argument(
+        "--unknown-cost",
+        type=float,
+        default=None,
+        metavar="C",
+        help="cost per metre (>= 1) of unknown cells, which are then traversable (default: not)",
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="move a start or goal where the vehicle cannot stand, or an unreachable goal, to the "
+        "nearest valid cell within M metres (0)",
+    )
+    parser.add_argument(
+        "--png", metavar="PLAN.png", help="also a picture of the cost grid, the path and the body"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from costmap import load_grid
-    from planner import plan, save_plan
+    from perception import load_vehicle
+    from planner import plan, save_plan, save_plan_png
 
     if not args.output.lower().endswith(".json"):
         raise InputError(f"plan output {args.output}: use the .json suffix")
+    if args.png is not None and not args.png.lower().endswith(".png"):
+        raise InputError(f"--png {args.png}: use the .png suffix")
     grid = load_grid(args.grid)
-    result = plan(
-        grid,
-        args.start,
-        args.goal,
-        vehicle=args.vehicle,
-        time_limit_s=args.time,
-        planner=args.planner,
-        seed=args.seed,
-    )
+    vehicle = load_vehicle(args.vehicle)
+    try:
+        result = plan(
+            grid,
+            args.start,
+            args.goal,
+            vehicle=vehicle,
+            time_limit_s=args.time,
+            planner=args.planner,
+            seed=args.seed,
+            unknown_cost=args.unknown_cost,
+            tolerance_m=args.tolerance,
+        )
+    except InputError as exc:  # name the options as this verb spells them
+        text = str(exc).replace("pass unknown_cost", "pass --unknown-cost C")
+        for name, flag in _FLAGS.items():
+            text = text.replace(name, flag)
+        raise InputError(text) from None
     save_plan(args.output, result)
+    if args.png is not None:
+        save_plan_png(args.png, grid, result, vehicle=vehicle)
+    for name, snap in result.statistics.get("snapped", {}).items():
+        x, y = snap["used"]
+        print(f"trav plan: {name} moved {snap['distance_m']:.2f} m to ({x:g}, {y:g}) (--tolerance)")
     if not result.ok:
         print(f"trav plan: {result.status.value}: {result.reason} (written to {args.output})")
         return 1
+    prof = result.profile
+    yardstick = "optimum" if prof.statistics.get("optimum", "").startswith("jerk") else "LP bound"
     print(
         f"trav plan: {result.length_m:.2f} m, cost {result.cost:.2f}, {result.traversal_time_s:.1f} s "
-        f"({result.profile.time_ratio:.3f} x the optimum) -> {args.output}"
+        f"({prof.time_ratio:.3f} x the {yardstick}) -> {args.output}"
     )
     return 0

@@ -28,7 +28,7 @@ from planner import (
 )
 from planner._footprint import _CACHE_SIZE, MAX_SUBCELL_COUNT
 
-FAST = SmoothParams(time_limit_s=0.1)
+FAST = SmoothParams(max_sweeps=60)
 ORIGIN = np.zeros(2)
 SQRT2 = math.sqrt(2.0)
 #: A long, narrow 2-D vehicle: 3.0 x 1.0 m, turns on the spot (circumradius 1.58 m).

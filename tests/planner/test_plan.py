@@ -30,7 +30,7 @@ from planner import (
     save_plan,
 )
 
-FAST = SmoothParams(time_limit_s=0.1)
+FAST = SmoothParams(max_sweeps=60)
 
 
 def _grid(cost: np.ndarray, res: float = 0.25, **layers: np.ndarray) -> CostGrid:
@@ -243,13 +243,13 @@ def test_out_of_time_gives_the_grid_reference_path_when_it_is_valid(footprint):
     grid = _grid(cost)
     kw = {"vehicle": "rover", "seed": 1, "with_profile": False, "footprint": footprint}
     p = plan(grid, (1.0, 1.0), (1.0, 9.0), time_limit_s=1e-3, **kw)  # far too little for OMPL
-    assert p.ok and p.statistics["fallback"] == "grid_optimum"
+    assert p.ok and p.statistics["source"] == "grid_reference"
     assert _valid(grid, p.poses) and p.poses[:, 0].max() > 8.5  # through the gap, not the wall
     np.testing.assert_allclose(p.poses[[0, -1], :2], [[1.0, 1.0], [1.0, 9.0]])
     assert p.cost >= p.length_m - 1e-9  # cost >= 1 per metre
-    done = plan(grid, (1.0, 1.0), (1.0, 9.0), time_limit_s=2.0, **kw)
-    assert done.ok and "fallback" not in done.statistics
-    assert done.cost <= p.cost * 1.05
+    done = plan(grid, (1.0, 1.0), (1.0, 9.0), time_limit_s=2.0, stop_ratio=None, **kw)
+    assert done.ok and done.statistics["source"] in ("ompl", "grid_reference")
+    assert done.cost <= p.cost * (1 + 1e-9)  # never costlier than the post-processed reference
 
 
 def test_result_types_are_keyword_only():

@@ -30,7 +30,7 @@ def test_never_costlier_never_invalid(seed):
     raw = _random_valid_polyline(costs, rng, 25)
     before, ok = costs.polyline(raw)
     assert ok
-    out = smooth_polyline(costs, raw, SmoothParams(time_limit_s=0.2))
+    out = smooth_polyline(costs, raw, SmoothParams(max_sweeps=100))
     after, ok = costs.polyline(out)
     assert ok and after <= before * (1 + 1e-9)
     np.testing.assert_array_equal(out[0], raw[0])

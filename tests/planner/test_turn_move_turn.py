@@ -28,7 +28,7 @@ from planner._ompl import solve_ompl
 from planner._ompl_core import _Problem
 from planner._reference import _turn_groups, grid_offsets
 
-FAST = SmoothParams(time_limit_s=0.1)
+FAST = SmoothParams(max_sweeps=60)
 
 
 def _gap_grid() -> CostGrid:
