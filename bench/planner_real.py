@@ -53,8 +53,16 @@ NARROW_RATIO = 1.03
 def _grid(folder: Path, robot: str):
     path = folder / robot / "grid.npz"
     if not path.is_file():  # the real-data demo makes it: trav analyse + trav costmap
-        cmd = [sys.executable, str(ROOT / "bench" / "real_demos.py"), "--out", str(folder),
-               "--figures", str(folder / "figures"), "--only", robot]  # fmt: skip
+        cmd = [
+            sys.executable,
+            str(ROOT / "bench" / "real_demos.py"),
+            "--out",
+            str(folder),
+            "--figures",
+            str(folder / "figures"),
+            "--only",
+            robot,
+        ]
         print("making the grid:", " ".join(cmd), flush=True)
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return load_grid(path)
@@ -65,8 +73,9 @@ def _queries(
 ):
     """(start, goal, narrow, ref8) tuples: see the module text."""
     masks = footprint_masks(obstacle_cells(grid), body, grid.resolution_m)
-    wide = footprint_masks(obstacle_cells(grid), Footprint(body.length_m, body.width_m, margin_m=GROWTH_M),
-                           grid.resolution_m)  # fmt: skip
+    wide = footprint_masks(
+        obstacle_cells(grid), Footprint(body.length_m, body.width_m, margin_m=GROWTH_M), grid.resolution_m
+    )
     sub = masks.subcells
     centre = masks.grid()[sub // 2 :: sub, sub // 2 :: sub]  # the sub-cell holding each cell's centre
     ok = np.isfinite(grid.cost) & (centre != masks.full)
@@ -115,9 +124,20 @@ def main() -> None:
         ):
             ref32 = grid_optimum(grid, s, g, connectivity=32, unknown_cost=args.unknown_cost, footprint=masks)
             tick = time.perf_counter()
-            p = plan(grid, s, g, vehicle="rover", time_limit_s=args.time, planner=args.planner, seed=1 + qi,
-                     unknown_cost=args.unknown_cost, with_profile=False, raise_on_invalid=False,
-                     stop_ratio=stop, smoothing=smoothing)  # fmt: skip
+            p = plan(
+                grid,
+                s,
+                g,
+                vehicle="rover",
+                time_limit_s=args.time,
+                planner=args.planner,
+                seed=1 + qi,
+                unknown_cost=args.unknown_cost,
+                with_profile=False,
+                raise_on_invalid=False,
+                stop_ratio=stop,
+                smoothing=smoothing,
+            )
             wall = time.perf_counter() - tick
             tag = f"{robot:10s} #{qi} {'narrow' if narrow else 'open  '}"
             if not p.ok:

@@ -22,7 +22,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirna
 
 import numpy as np  # noqa: E402
 
-from planner import PlanStatus, plan, random_cost_grid  # noqa: E402
+from planner import PlanStatus, SpeedParams, plan, random_cost_grid  # noqa: E402
 
 VEHICLES = {"rover": 1.0, "tall": 1.0, "tractor": 3.0, "forklift": 3.0}  # name -> planning time, s
 
@@ -43,7 +43,16 @@ def main() -> None:
                 if np.hypot(*(a - b)) <= 120:
                     continue
                 s, g = grid.index_to_world([a[0], b[0]], [a[1], b[1]])
-                p = plan(grid, s, g, vehicle=name, time_limit_s=budget, seed=gi + 1, raise_on_invalid=False)
+                p = plan(
+                    grid,
+                    s,
+                    g,
+                    vehicle=name,
+                    time_limit_s=budget,
+                    seed=gi + 1,
+                    raise_on_invalid=False,
+                    speed=SpeedParams(jerk_optimum=True),  # the yardstick: CasADi's jerk-limited optimum
+                )
                 if p.status not in (PlanStatus.INVALID_START, PlanStatus.INVALID_GOAL):
                     break
             if not p.ok:

@@ -18,7 +18,7 @@ from ._footprint import (
 )
 from ._movingai import PASSABLE, MovingAIQuery, read_movingai_map, read_movingai_scenarios
 from ._ompl import EXCLUDED_PLANNERS, PLANNERS, SPACES
-from ._plan import plan
+from ._plan import clear_caches, plan
 from ._plan_file import PLAN_FORMAT, load_plan, plan_to_dict, save_plan
 from ._png import save_plan_png
 from ._profile import SpeedProfile, speed_profile
@@ -54,6 +54,7 @@ __all__ = [
     "SpeedProfile",
     "Traversal",
     "brake_distance",
+    "clear_caches",
     "footprint_masks",
     "grid_optimum",
     "jerk_limited_optimum",

@@ -4,8 +4,10 @@ path, and OMPL's rival), and the box OMPL plans in (:func:`_ellipse_box`)."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -14,11 +16,92 @@ from scipy import ndimage
 from costmap import CostGrid
 
 from ._footprint import FootprintMasks
-from ._polyline import _dedupe
+from ._polyline import _dedupe, _headings
 from ._reference import grid_optimum
+from ._smooth import SmoothParams, smooth_polyline
 from ._traverse import CellCosts
 
-__all__: list[str] = []
+__all__ = ["clear_memo"]
+
+_MEMO: OrderedDict[tuple, tuple[float, np.ndarray | None, float, dict[str, Any]]] = OrderedDict()
+_MEMO_SIZE = 4
+
+
+def clear_memo() -> None:
+    """Forget the memoised grid references (:func:`_grid_reference`; benchmarks time cold plans)."""
+    _MEMO.clear()
+
+
+def _grid_reference(
+    grid: CostGrid,
+    costs: CellCosts,
+    cost: np.ndarray,
+    s_pose: np.ndarray,
+    g_pose: np.ndarray,
+    su: np.ndarray,
+    gu: np.ndarray,
+    *,
+    unknown_cost: float | None,
+    masks: FootprintMasks | None,
+    smoothing: SmoothParams | None,
+    stats: dict[str, Any],
+    t_begin: float,
+) -> tuple[float, np.ndarray | None, float]:
+    """The grid reference of a 2-D query: its cost bound (cost x cell units, :func:`_grid_bound`), its
+    post-processed polyline as poses (K, 3) in cell units and rad (None when it has no valid one) and
+    that path's cost (cell units; inf when None). Memoised on the query (the cost array's content,
+    the ends, the body, the post-processing): a runner plans one query several times with other
+    seeds. Records the statistics of :func:`_grid_bound`, ``first_path_time_s`` (from ``t_begin``,
+    a ``time.perf_counter()`` value, to the grid optimum's polyline checked valid: a valid path from
+    then on), ``reference_time_s`` (its post-processing) and ``reference_memoised``."""
+    key = (
+        cost.shape,
+        hashlib.blake2b(np.ascontiguousarray(cost).tobytes(), digest_size=16).digest(),
+        unknown_cost,
+        id(masks),
+        masks is not None and masks.footprint,
+        tuple(np.concatenate([s_pose[:2], g_pose[:2], su, gu]).tolist()),
+        smoothing,
+    )
+    hit = _MEMO.get(key)
+    if hit is not None:
+        _MEMO.move_to_end(key)
+        bound, poses, ref_cost, recorded = hit
+        stats.update(recorded, reference_memoised=True)
+        if poses is not None:
+            stats["first_path_time_s"] = time.perf_counter() - t_begin
+        return bound, None if poses is None else poses.copy(), ref_cost
+    before = set(stats)
+    bound, polyline = _grid_bound(
+        grid, costs, s_pose, g_pose, su, gu, unknown_cost=unknown_cost, masks=masks, stats=stats
+    )
+    poses, ref_cost = None, math.inf
+    if polyline is not None:
+        tick = time.perf_counter()
+        first = tick - t_begin  # the polyline passed the exact checks in _grid_bound
+        poses, ref_cost = _reference_path(costs, polyline, smoothing)
+        stats["reference_time_s"] = time.perf_counter() - tick
+    recorded = {k: v for k, v in stats.items() if k not in before}
+    if poses is not None:
+        stats["first_path_time_s"] = first
+    _MEMO[key] = (bound, None if poses is None else poses.copy(), ref_cost, recorded)
+    while len(_MEMO) > _MEMO_SIZE:
+        _MEMO.popitem(last=False)
+    stats["reference_memoised"] = False
+    return bound, poses, ref_cost
+
+
+def _reference_path(
+    costs: CellCosts, polyline: np.ndarray, smoothing: SmoothParams | None
+) -> tuple[np.ndarray | None, float]:
+    """The grid reference's polyline (cell units) post-processed like OMPL's (smoothed unless
+    ``smoothing`` is None): (poses (K, 3) in cell units and rad, or None when it is not valid, cost in
+    cell units)."""
+    uv = _dedupe(smooth_polyline(costs, polyline, smoothing)) if smoothing is not None else polyline
+    path_cost, ok = costs.polyline(uv)
+    if not ok:
+        return None, path_cost
+    return np.column_stack([uv, _headings(uv)]), path_cost
 
 
 def _components(

@@ -49,6 +49,7 @@ __all__ = [
     "MAX_SUBCELL_COUNT",
     "Footprint",
     "FootprintMasks",
+    "clear_memo",
     "footprint_masks",
     "obstacle_cells",
     "rectangle_cells",
@@ -296,16 +297,20 @@ class FootprintMasks:
         on both sides of it; on the grid's outer border only the inner side is a sub-cell (the
         padding holds no masks)."""
         p = np.asarray(uv, dtype=np.float64).reshape(-1, 2) * self.subcells
-        sides = []
-        for x, n in ((p[:, 0], self.subcells * self.shape[1]), (p[:, 1], self.subcells * self.shape[0])):
-            r = np.round(x)
-            on = np.abs(x - r) <= _TOL
-            f = np.floor(x)
-            lo, hi = np.where(on, r - 1, f), np.where(on, r, f)
-            edge = on & ((r == 0) | (r == n))
-            lo, hi = np.where(edge, np.clip(lo, 0, n - 1), lo), np.where(edge, np.clip(hi, 0, n - 1), hi)
-            sides.append((lo.astype(np.int64), hi.astype(np.int64)))
-        return np.stack([self.flat[self._index(col, row)] for col in sides[0] for row in sides[1]])
+        n = np.array([self.subcells * self.shape[1], self.subcells * self.shape[0]], dtype=np.float64)
+        r = np.round(p)
+        on = np.abs(p - r) <= _TOL
+        f = np.floor(p)
+        lo, hi = np.where(on, r - 1, f), np.where(on, r, f)
+        edge = on & ((r == 0) | (r == n))
+        lo = np.where(edge, np.clip(lo, 0, n - 1), lo)
+        hi = np.where(edge, np.clip(hi, 0, n - 1), hi)
+        # (N, 2) sub-cell columns and rows of the sides, clipped to the padding ring once
+        lo = np.clip(lo + 1, 0, n + 1).astype(np.int64)
+        hi = np.clip(hi + 1, 0, n + 1).astype(np.int64)
+        rows = np.stack([lo[:, 1], hi[:, 1]]) * self.stride  # (2, N)
+        cols = np.stack([lo[:, 0], hi[:, 0]])
+        return self.flat[(cols[:, None, :] + rows[None, :, :]).reshape(4, -1)]
 
     def points_free(self, uv: np.ndarray, masks: np.ndarray | np.uint64) -> np.ndarray:
         """(N,) bool: a sub-cell whose closed square holds point ``uv[i]`` (cell units) is free in
@@ -390,6 +395,11 @@ def obstacle_cells(grid: CostGrid) -> np.ndarray:
         why = np.asarray(grid.layers["lethal"]).astype(np.uint8)
         lethal &= (why & ~np.uint8(LethalReason.INFLATION)) != 0
     return lethal
+
+
+def clear_memo() -> None:
+    """Forget the memoised masks of :func:`footprint_masks`."""
+    _CACHE.clear()
 
 
 def footprint_masks(

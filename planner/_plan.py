@@ -25,19 +25,21 @@ import numpy as np
 from costmap import CostGrid
 from perception import InputError, Vehicle
 
-from ._bound import _ellipse_box, _grid_bound, _walled_off
+from ._bound import _ellipse_box, _grid_reference, _walled_off
+from ._bound import clear_memo as _clear_references
 from ._footprint import Footprint, FootprintMasks, footprint_masks, obstacle_cells
+from ._footprint import clear_memo as _clear_masks
 from ._ompl import CURVE_SAGITTA
 from ._profile import SpeedProfile, speed_profile
 from ._result import Plan, PlanStatus, _failed
 from ._smooth import SmoothParams
 from ._snap import _check_tolerance, _snap_endpoints
-from ._solve import _costs_in_metres, _reference_path, _solve_path, _space
+from ._solve import _costs_in_metres, _solve_path, _space
 from ._speed import SpeedParams, speed_limits
 from ._traverse import CellCosts
 from ._validate import _check_args, _check_endpoint, _check_endpoints, _cost_layer, _footprint, _pose
 
-__all__ = ["plan"]
+__all__ = ["clear_caches", "plan"]
 
 
 def plan(
@@ -147,9 +149,16 @@ def plan(
             for n, p, y in (("start", s_pose, s_yaw), ("goal", g_pose, g_yaw))
         )
         s_pose, g_pose, snapped = _snap_endpoints(
-            grid, cost, s_pose, g_pose, tolerance_m=tolerance_m, unknown_cost=unknown_cost, masks=masks,
-            yaws=(s_yaw, g_yaw) if car else None, invalid=bad,
-        )  # fmt: skip
+            grid,
+            cost,
+            s_pose,
+            g_pose,
+            tolerance_m=tolerance_m,
+            unknown_cost=unknown_cost,
+            masks=masks,
+            yaws=(s_yaw, g_yaw) if car else None,
+            invalid=bad,
+        )
         if snapped:
             stats["snapped"] = snapped
             su, gu, s_yaw, g_yaw = _endpoints_in_cells(grid, s_pose, g_pose, car)
@@ -165,6 +174,9 @@ def plan(
     )
     if invalid is not None:
         status, why = invalid
+        if tolerance_m > 0:
+            reach = " that the start reaches" if status is PlanStatus.INVALID_GOAL else ""
+            why += f" (and no cell within the tolerance of {tolerance_m:g} m where it can stand{reach})"
         if raise_on_invalid:
             raise InputError(why)
         return _failed(status, why, key, s_asked, g_asked, veh, grid, stats)
@@ -177,17 +189,23 @@ def plan(
     reference, ref_cost, bound = None, math.inf, math.inf
     smooth = smoothing if simplify else None
     if not car:  # the grid optimum's polyline, post-processed: the first valid path and OMPL's rival
-        bound, polyline = _grid_bound(
-            grid, costs, s_pose, g_pose, su, gu, unknown_cost=unknown_cost, masks=masks, stats=stats
+        bound, reference, ref_cost = _grid_reference(
+            grid,
+            costs,
+            cost,
+            s_pose,
+            g_pose,
+            su,
+            gu,
+            unknown_cost=unknown_cost,
+            masks=masks,
+            smoothing=smooth,
+            stats=stats,
+            t_begin=t_begin,
         )
-        if polyline is not None:
-            tick = time.perf_counter()
-            reference, ref_cost = _reference_path(costs, polyline, smooth)
-            stats["reference_time_s"] = time.perf_counter() - tick
-            if reference is not None:
-                stats["reference_cost"] = ref_cost * res
-                stats["first_path_time_s"] = time.perf_counter() - t_begin
-                bound = min(bound, ref_cost)  # every cheaper path lies in its ellipse too
+        if reference is not None:
+            stats["reference_cost"] = ref_cost * res
+            bound = min(bound, ref_cost)  # every cheaper path lies in its ellipse too
     poses, path_cost, ompl_stats = _solve_path(
         costs,
         (float(su[0]), float(su[1]), s_yaw),
@@ -232,6 +250,13 @@ def plan(
         vehicle=veh.name,
         frame_id=grid.frame_id,
     )
+
+
+def clear_caches() -> None:
+    """Forget what :func:`plan` memoises between calls: the footprint masks of the last grids and the
+    grid references of the last queries (benchmarks use it to time cold plans)."""
+    _clear_masks()
+    _clear_references()
 
 
 def _check_stop_ratio(stop_ratio: Any) -> float | None:

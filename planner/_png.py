@@ -129,7 +129,9 @@ def save_plan_png(
     if title is None:
         what = f"{plan.length_m:.1f} m, cost {plan.cost:.1f}" if plan.ok else plan.status.value
         body = f", body {veh.length:g} x {veh.width:g} m" if veh is not None and len(plan.poses) else ""
-        title = f"{plan.planner} plan for the {plan.vehicle or 'vehicle'}: {what}{body}"
+        source = {"ompl": f"OMPL ({plan.planner})", "grid_reference": "the grid optimum, post-processed"}
+        src = source.get(plan.statistics.get("source", ""), plan.planner)
+        title = f"plan for the {plan.vehicle or 'vehicle'}: {what}{body}; path from {src}"
     ax.set_title(title, fontsize=9)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")

@@ -109,7 +109,7 @@ def speed_profile(limits: SpeedLimits, vehicle: Vehicle, params: SpeedParams | N
     parts = []
     t_offset = 0.0
     optimum = 0.0
-    cycles = 0
+    cycles = cruised = 0
     cycle_us: list[float] = []
     moves: dict[str, int] = {}
     lp_s = nlp_s = lp_bound = 0.0
@@ -135,6 +135,7 @@ def speed_profile(limits: SpeedLimits, vehicle: Vehicle, params: SpeedParams | N
                 unconverged += 1
         optimum += opt.time_s
         cycles += prof.statistics["cycles"]
+        cruised += prof.statistics["cruise_cycles"]
         cycle_us.append(prof.statistics["median_cycle_us"])
         for k, n in prof.statistics["moves"].items():
             moves[k] = moves.get(k, 0) + n
@@ -166,6 +167,7 @@ def speed_profile(limits: SpeedLimits, vehicle: Vehicle, params: SpeedParams | N
         max_overspeed_mps=over,
         statistics={
             "cycles": cycles,
+            "cruise_cycles": cruised,
             "median_cycle_us": float(np.median(cycle_us)),
             "moves": moves,
             "pieces": len(cuts) - 1,

@@ -118,13 +118,13 @@ def _shortcut(costs: CellCosts, p: np.ndarray) -> np.ndarray:
         better[0] = True  # the next vertex is always reachable along the path itself
         if costs.footprint is not None:
             k = np.flatnonzero(better[1:]) + 1
-            ok_k = costs.body_free(src[k], p[js[k]])
+            rows = np.arange(len(k))
             # the turn at i (from the kept path) and at j (onto the rest of the path) must stay valid
-            if len(keep) >= 2:
-                ok_k &= costs.turns(np.repeat(p[keep[-2] : keep[-2] + 1], len(k), axis=0), src[k], p[js[k]])
             inner = js[k] < n - 1
-            ok_k[inner] &= costs.turns(src[k][inner], p[js[k][inner]], p[js[k][inner] + 1])
-            better[k] = ok_k
+            turns = [(src[k][inner], p[js[k][inner]], p[js[k][inner] + 1], rows[inner])]
+            if len(keep) >= 2:
+                turns.append((np.repeat(p[keep[-2] : keep[-2] + 1], len(k), axis=0), src[k], p[js[k]], rows))
+            better[k] = costs.body_free(src[k], p[js[k]]) & _turns_ok(costs, len(k), turns)
         i = int(js[np.flatnonzero(better)[-1]])
         keep.append(i)
     return p[keep]
@@ -150,18 +150,30 @@ def _stride(costs: CellCosts) -> int:
     return 2 if costs.footprint is None else 3
 
 
-def _turns_around(
-    costs: CellCosts, p: np.ndarray, idx: np.ndarray, first: np.ndarray, last: np.ndarray
-) -> np.ndarray:
-    """Turns at the vertices before and after ``idx`` when the path between them runs
-    ``p[idx - 1] -> first -> ... -> last -> p[idx + 1]`` ((N, 2) each); True without a footprint."""
-    ok = np.ones(len(idx), bool)
-    if costs.footprint is None:
-        return ok
+_Turns = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (prev, vertex, next, owner) of turns
+
+
+def _around(p: np.ndarray, idx: np.ndarray, first: np.ndarray, last: np.ndarray) -> list[_Turns]:
+    """The turns at the vertices before and after ``idx`` when the path between them runs
+    ``p[idx - 1] -> first -> ... -> last -> p[idx + 1]`` ((N, 2) each), owned by row ``i`` of ``idx``."""
+    rows = np.arange(len(idx))
     a = idx - 1 >= 1
-    ok[a] &= costs.turns(p[idx[a] - 2], p[idx[a] - 1], first[a])
     b = idx + 1 <= len(p) - 2
-    ok[b] &= costs.turns(last[b], p[idx[b] + 1], p[idx[b] + 2])
+    return [
+        (p[idx[a] - 2], p[idx[a] - 1], first[a], rows[a]),
+        (last[b], p[idx[b] + 1], p[idx[b] + 2], rows[b]),
+    ]
+
+
+def _turns_ok(costs: CellCosts, n: int, turns: list[_Turns]) -> np.ndarray:
+    """(n,) bool: every turn owned by each row is valid for the body (one batch for all of them);
+    True without a footprint."""
+    ok = np.ones(n, bool)
+    owner = np.concatenate([t[3] for t in turns]) if turns else np.zeros(0, np.int64)
+    if costs.footprint is None or len(owner) == 0:
+        return ok
+    free = costs.turns(*(np.vstack([t[j] for t in turns]) for j in range(3)))
+    ok[owner[~free]] = False
     return ok
 
 
@@ -186,12 +198,8 @@ def _relax_pass(
         k = np.flatnonzero(ok)
         both = costs.body_free(np.vstack([prev[k], cand[k]]), np.vstack([cand[k], nxt[k]]))
         rep = np.repeat(idx, len(_DIRS))[k]
-        ok[k] = (
-            both[: len(k)]
-            & both[len(k) :]
-            & costs.turns(prev[k], cand[k], nxt[k])
-            & _turns_around(costs, p, rep, cand[k], cand[k])
-        )
+        turns = [(prev[k], cand[k], nxt[k], np.arange(len(k))), *_around(p, rep, cand[k], cand[k])]
+        ok[k] = both[: len(k)] & both[len(k) :] & _turns_ok(costs, len(k), turns)
     total = np.where(ok, c1 + c2, np.inf).reshape(len(idx), len(_DIRS))
     best = np.argmin(total, axis=1)
     best_cost = total[np.arange(len(idx)), best]
@@ -245,7 +253,8 @@ def _round_corners(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
     new_c = new[:k] + new[k : 2 * k] + new[2 * k :]
     ok = ok_new[:k] & ok_new[k : 2 * k] & ok_new[2 * k :] & (new_c <= old_c * (1.0 + _EPS))
     if costs.footprint is not None:
-        ok &= costs.turns(a, q1, q2) & costs.turns(q1, q2, c) & _turns_around(costs, p, idx, q1, q2)
+        rows = np.arange(len(idx))
+        ok &= _turns_ok(costs, len(idx), [(a, q1, q2, rows), (q1, q2, c, rows), *_around(p, idx, q1, q2)])
     if not ok.any():
         return p
     counts = np.ones(len(p), np.int64)
@@ -265,7 +274,7 @@ def _drop_vertices(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
     direct, ok = costs.segments(p[idx - 1], p[idx + 1])
     drop = ok & (direct <= (seg[idx - 1] + seg[idx]) * (1.0 + _EPS))
     if costs.footprint is not None:  # the path now runs p[idx - 1] -> p[idx + 1]
-        drop &= _turns_around(costs, p, idx, p[idx + 1], p[idx - 1])
+        drop &= _turns_ok(costs, len(idx), _around(p, idx, p[idx + 1], p[idx - 1]))
     keep = np.ones(len(p), bool)
     keep[idx[drop]] = False
     return p[keep]

@@ -1,5 +1,5 @@
-"""OMPL, then post-processing, for :func:`planner.plan`: the state space of a vehicle, the solve with
-its statistics, and the grid reference's polyline post-processed (OMPL's rival)."""
+"""OMPL, then post-processing, for :func:`planner.plan`: the state space of a vehicle and the solve
+with its statistics."""
 
 from __future__ import annotations
 
@@ -82,16 +82,3 @@ def _costs_in_metres(stats: dict[str, Any], res: float) -> dict[str, Any]:
         if k in stats:
             stats[k[: -len("_cells")]] = stats.pop(k) * res
     return stats
-
-
-def _reference_path(
-    costs: CellCosts, polyline: np.ndarray, smoothing: SmoothParams | None
-) -> tuple[np.ndarray | None, float]:
-    """The grid reference's polyline (cell units) post-processed like :func:`_solve_path`'s (smoothed
-    unless ``smoothing`` is None): (poses (K, 3) in cell units and rad, or None when it is not valid,
-    cost in cell units)."""
-    uv = _dedupe(smooth_polyline(costs, polyline, smoothing)) if smoothing is not None else polyline
-    path_cost, ok = costs.polyline(uv)
-    if not ok:
-        return None, path_cost
-    return np.column_stack([uv, _headings(uv)]), path_cost

@@ -92,7 +92,8 @@ def _attempts(
 ) -> tuple[Plan | None, Plan]:
     """The cheapest of ``params.attempts`` plans on ``grid`` (None when none is OK), and the last plan;
     for 2-D vehicles also on the corridor round the grid optimum when that is cheaper (module text)."""
-    smoothing = SmoothParams(time_limit_s=params.smooth_time_s)
+    # post-processed until it converges (counted in sweeps, whatever the load); smooth_time_s caps it
+    smoothing = SmoothParams(max_sweeps=100_000, time_limit_s=params.smooth_time_s)
     body = params.margin == "footprint"
 
     def run(g: CostGrid, where: str) -> tuple[Plan | None, Plan]:

@@ -14,6 +14,7 @@ from perception import InputError, load_vehicle
 from planner import (
     EXCLUDED_PLANNERS,
     CellCosts,
+    Footprint,
     GridPath,
     MovingAIQuery,
     OptimalProfile,
@@ -24,7 +25,10 @@ from planner import (
     SpeedLimits,
     SpeedProfile,
     Traversal,
+    clear_caches,
+    footprint_masks,
     load_plan,
+    obstacle_cells,
     plan,
     plan_to_dict,
     save_plan,
@@ -267,3 +271,106 @@ def test_result_types_are_keyword_only():
         assert all(f.kw_only for f in dataclasses.fields(cls)), cls.__name__
     with pytest.raises(TypeError):
         Plan(PlanStatus.OK, np.zeros((0, 3)), 0.0, 0.0, None, 0.0, "bitstar")  # type: ignore[misc]
+
+
+def _wall_grid() -> CostGrid:
+    """A wall with a gap and costly ground beside the straight line (20 x 12 m, 0.25 m cells)."""
+    rng = np.random.default_rng(3)
+    cost = 1.0 + 2.0 * rng.random((48, 80))
+    cost[0:36, 40:42] = np.inf
+    return _grid(cost)
+
+
+def test_never_costlier_than_the_post_processed_grid_optimum():
+    grid = _wall_grid()
+    for seed in (1, 2):
+        p = plan(grid, (1.0, 1.0), (19.0, 1.0), vehicle="rover", seed=seed, with_profile=False)
+        st = p.statistics
+        assert p.ok and st["source"] in ("ompl", "grid_reference") and _valid(grid, p.poses)
+        assert p.cost <= st["reference_cost"] * (1 + 1e-12)
+        assert p.cost <= st["grid8_cost"] * (1 + 1e-12)  # never above the 8-connected optimum
+        assert 0 < st["first_path_time_s"] <= st["total_time_s"]
+
+
+def test_ompl_stops_at_its_first_path_unless_told_to_run_on():
+    grid = _wall_grid()
+    kw = {"vehicle": "rover", "seed": 1, "with_profile": False, "footprint": "point", "time_limit_s": 1.5}
+    first = plan(grid, (1.0, 1.0), (19.0, 1.0), **kw)  # default: stop_ratio = inf
+    assert first.statistics["solve_time_s"] < 1.0
+    full = plan(grid, (1.0, 1.0), (19.0, 1.0), stop_ratio=None, **kw)
+    assert full.statistics["solve_time_s"] >= 1.4 and full.cost <= first.statistics["reference_cost"] + 1e-9
+    for bad in (0.0, -1.0, float("nan"), "1", True):
+        with pytest.raises(InputError, match="stop_ratio"):
+            plan(grid, (1.0, 1.0), (19.0, 1.0), stop_ratio=bad, **kw)
+
+
+def test_a_seed_gives_the_same_plan_whatever_the_time_limit():
+    """Post-processing is counted in sweeps and BIT* stops at its first path: no clock in the result."""
+    grid = _wall_grid()
+    kw = {"vehicle": "rover", "seed": 7, "with_profile": False}
+    a = plan(grid, (1.0, 1.0), (19.0, 1.0), time_limit_s=1.0, **kw)
+    clear_caches()
+    b = plan(grid, (1.0, 1.0), (19.0, 1.0), time_limit_s=3.0, **kw)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    assert a.statistics["iterations"] == b.statistics["iterations"]
+
+
+def test_the_grid_reference_is_memoised_per_query():
+    grid = _wall_grid()
+    clear_caches()
+    kw = {"vehicle": "rover", "with_profile": False, "footprint": "point"}
+    a = plan(grid, (1.0, 1.0), (19.0, 1.0), seed=1, **kw)
+    b = plan(grid, (1.0, 1.0), (19.0, 1.0), seed=2, **kw)
+    assert not a.statistics["reference_memoised"] and b.statistics["reference_memoised"]
+    assert a.statistics["reference_cost"] == b.statistics["reference_cost"]
+    other = _grid(np.asarray(grid.cost) * 1.5)  # other content: computed anew
+    assert not plan(other, (1.0, 1.0), (19.0, 1.0), seed=1, **kw).statistics["reference_memoised"]
+
+
+def test_the_tolerance_moves_a_blocked_goal_to_the_nearest_valid_cell():
+    cost = np.ones((40, 40))
+    cost[20:26, 20:26] = np.inf  # a block round the requested goal
+    grid = _grid(cost)
+    kw = {"vehicle": "rover", "seed": 1, "with_profile": False, "footprint": "point"}
+    with pytest.raises(InputError, match="lethal"):
+        plan(grid, (1.0, 1.0), (5.6, 5.6), **kw)
+    p = plan(grid, (1.0, 1.0), (5.6, 5.6), tolerance_m=1.0, **kw)
+    snap = p.statistics["snapped"]["goal"]
+    assert p.ok and "start" not in p.statistics["snapped"]
+    assert snap["requested"] == [5.6, 5.6] and snap["distance_m"] <= 1.0
+    np.testing.assert_allclose(p.poses[-1, :2], snap["used"])
+    r, c, _ = grid.world_to_index(np.array(snap["used"]))
+    assert np.isfinite(cost[r[0], c[0]]) and p.goal[:2].tolist() == [5.6, 5.6]  # goal: as requested
+    # the nearest free centre: the block spans 5.0-6.5 m, the centres beside it are 4.875 and 6.625
+    assert snap["distance_m"] == pytest.approx(np.hypot(5.6 - 4.875, 0.0), abs=0.13)
+    with pytest.raises(InputError, match="lethal"):
+        plan(grid, (1.0, 1.0), (5.6, 5.6), tolerance_m=0.3, **kw)  # nothing valid within 0.3 m
+    for bad in (-0.1, float("inf"), "1"):
+        with pytest.raises(InputError, match="tolerance_m"):
+            plan(grid, (1.0, 1.0), (5.6, 5.6), tolerance_m=bad, **kw)
+
+
+def test_the_tolerance_moves_a_walled_off_goal_to_where_the_start_reaches():
+    cost = np.ones((40, 40))
+    cost[10:30, 10] = cost[10:30, 29] = cost[10, 10:30] = cost[29, 10:30] = np.inf  # a closed room
+    grid = _grid(cost)
+    kw = {"vehicle": "rover", "seed": 1, "with_profile": False, "footprint": "point"}
+    inside = (5.0, 5.0)  # the room spans 2.5-7.5 m
+    assert plan(grid, (1.0, 1.0), inside, **kw).status is PlanStatus.NO_PATH
+    p = plan(grid, (1.0, 1.0), (2.9, 5.0), tolerance_m=0.6, **kw)  # inside, 0.525 m from the centres outside
+    assert p.ok and p.poses[-1, 0] < 2.5 and p.statistics["snapped"]["goal"]["distance_m"] <= 0.6
+    start_only = plan(grid, (0.9, 0.9), (1.0, 9.0), tolerance_m=0.6, **kw)
+    assert start_only.ok and "snapped" not in start_only.statistics  # nothing to move
+
+
+def test_the_tolerance_checks_the_body_where_it_moves_to():
+    cost = np.ones((40, 40))
+    cost[0:40, 16] = np.inf  # a wall: the rover's body does not fit next to it
+    grid = _grid(cost)
+    kw = {"vehicle": "rover", "seed": 1, "with_profile": False}
+    with pytest.raises(InputError, match="footprint"):
+        plan(grid, (1.0, 5.0), (3.9, 5.0), **kw)
+    p = plan(grid, (1.0, 5.0), (3.9, 5.0), tolerance_m=0.8, **kw)
+    masks = footprint_masks(obstacle_cells(grid), Footprint.of(load_vehicle("rover")), grid.resolution_m)
+    uv = (p.poses[:, :2] - grid.origin_xy_m) / grid.resolution_m
+    assert p.ok and CellCosts(grid.cost, footprint=masks).polyline(uv)[1] and p.poses[-1, 0] < 3.9

@@ -66,3 +66,32 @@ def test_bad_vehicle_and_grid(grid_file, tmp_path, capsys):
     missing = str(tmp_path / "none.npz")
     assert main(["plan", missing, "--vehicle", "rover", "--start", "1,1", "--goal", "2,2", "-o", out]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_unknown_cost_tolerance_and_png(tmp_path, capsys):
+    from PIL import Image
+
+    cost = np.ones((30, 30), np.float32)
+    cost[0:30, 12:15] = np.nan  # a band of unknown cells across the grid
+    cost[24:28, 24:28] = np.inf  # a block round the goal
+    grid_file = save_grid(tmp_path / "g.npz", CostGrid([0.0, 0.0], 0.5, {"cost": cost}))
+    out, png = tmp_path / "PLAN.json", tmp_path / "PLAN.png"
+    argv = ["plan", str(grid_file), "--vehicle", "rover", "--start", "2,2", "--goal", "13,13", "-o", str(out)]
+    assert main(argv) == 2  # the goal is in a lethal cell, and the unknown band walls it off
+    assert "lethal" in capsys.readouterr().err
+    assert main([*argv, "--tolerance", "2.5"]) == 2  # free cells near it, but walled off by the unknown
+    assert "no cell within the tolerance of 2.5 m" in capsys.readouterr().err
+    assert main([*argv, "--tolerance", "2.5", "--unknown-cost", "3", "--png", str(png), "--seed", "2"]) == 0
+    text = capsys.readouterr().out
+    d = json.loads(out.read_text())
+    snap = d["statistics"]["snapped"]["goal"]
+    assert "goal moved" in text and snap["distance_m"] <= 2.5 and d["poses"][-1][:2] == snap["used"]
+    assert d["goal"][:2] == [13.0, 13.0]
+    with Image.open(png) as im:
+        assert im.format == "PNG" and im.size[0] > 400
+    assert main([*argv[:2], "--vehicle", "rover", "--start", "2,2", "--goal", "6.5,2", "-o", str(out)]) == 2
+    assert "--unknown-cost" in capsys.readouterr().err  # the error names the option that helps
+    assert main([*argv, "--tolerance", "-1"]) == 2
+    assert "--tolerance" in capsys.readouterr().err
+    assert main([*argv, "--png", str(tmp_path / "p.jpg")]) == 2
+    assert ".png" in capsys.readouterr().err

@@ -12,6 +12,7 @@ from costmap import CostGrid
 from perception import InputError, load_vehicle
 from planner import (
     ProfileCase,
+    SpeedLimits,
     SpeedParams,
     brake_distance,
     jerk_limited_optimum,
@@ -156,3 +157,44 @@ def test_jerk_limited_optimum_matches_the_analytic_time():
     assert nlp.converged and nlp.time_s == pytest.approx(4.0 + 7.0 / 1.5, rel=2e-3)
     assert ruckig_profile(case).time_s == pytest.approx(4.0 + 7.0 / 1.5, abs=0.02)
     assert time_optimal_profile(case).time_s < nlp.time_s
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_skipping_the_cruise_cycles_gives_the_loop_s_profile(seed):
+    """Cruise cycles are emitted in closed form: the same profile as asking Ruckig every cycle (up to
+    rounding, which can move a borderline decision by one cycle)."""
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(1, 25))
+    b = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 8.0, n))])
+    w = rng.choice([0.3, 0.8, 1.5, 2.0], n)  # long zones of a few limits: much cruising
+    case = ProfileCase(b, w, float(rng.uniform(0.5, 2.0)), float(rng.uniform(0.8, 4.0)), 0.02)
+    every, skip = ruckig_profile(case, skip_cruise=False), ruckig_profile(case)
+    assert skip.statistics["cruise_cycles"] > 0 and every.statistics["cruise_cycles"] == 0
+    assert skip.statistics["cycles"] == every.statistics["cycles"] == len(skip.t_s) - 1
+    assert skip.time_s == pytest.approx(every.time_s, rel=1e-6)
+    for field in ("s_m", "v_mps", "t_s"):
+        np.testing.assert_allclose(getattr(skip, field), getattr(every, field), atol=1e-3)
+    assert skip.max_overspeed_mps <= 1e-9 and np.all(skip.v_mps <= case.limit_at(skip.s_m) + 1e-9)
+    jerk = np.diff(skip.a_mps2) / np.diff(skip.t_s)
+    assert np.all(np.abs(jerk) <= case.j_max_mps3 * (1 + 1e-6) + 1e-9)
+
+
+def test_zones_of_equal_limit_are_merged_for_the_profile():
+    veh = load_vehicle("rover")
+    b = np.linspace(0.0, 30.0, 301)  # 300 zones of 0.1 m ...
+    w = np.full(300, 1.2)
+    w[150:160] = 0.5  # ... of two limits
+    none = np.full(300, np.inf)
+    limits = SpeedLimits(
+        boundaries_m=b,
+        limit_mps=w,
+        terrain_mps=w,
+        curvature_mps=none,
+        slope_mps=none,
+        traversability=np.ones(300),
+        stops_m=np.zeros(0),
+    )
+    prof = speed_profile(limits, veh, SpeedParams(jerk_optimum=False))
+    one = ruckig_profile(ProfileCase([0.0, 15.0, 16.0, 30.0], [1.2, 0.5, 1.2], veh.a_max, veh.j_max))
+    assert prof.traversal_time_s == pytest.approx(one.time_s, rel=1e-9)
+    assert prof.statistics["cruise_cycles"] > 0.5 * prof.statistics["cycles"]

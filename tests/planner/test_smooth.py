@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import CellCosts, SmoothParams, smooth_polyline
-from planner._smooth import shortcut_curved
+from costmap import CostGrid
+from planner import CellCosts, Footprint, SmoothParams, footprint_masks, grid_optimum, smooth_polyline
+from planner._smooth import _STALL, _densify, _relax, _relax_pass, _stride, shortcut_curved
 
 
 def _random_valid_polyline(costs: CellCosts, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -64,3 +65,54 @@ def test_curved_shortcut_only_takes_cheaper_connections():
 
     out = shortcut_curved(v, connect)
     assert out[:, 0].tolist() == [0.0, 2.0, 3.0]
+
+
+def _relax_every_vertex(costs: CellCosts, p: np.ndarray, params: SmoothParams) -> np.ndarray:
+    """The relaxation without the active set: every vertex examined in every sweep."""
+    p = _densify(p, params.spacing)
+    seg = costs.segments(p[:-1], p[1:])[0]
+    step, sweeps = params.step, 0
+    while step >= params.min_step and sweeps < params.max_sweeps:
+        before = float(seg.sum())
+        for parity in range(_stride(costs)):
+            _relax_pass(costs, p, seg, step, parity, np.ones(len(p), bool))
+        sweeps += 1
+        if before - float(seg.sum()) <= _STALL * before:
+            step *= 0.5
+    return p
+
+
+@pytest.mark.parametrize(("seed", "body"), [(0, False), (1, False), (2, True), (3, True)])
+def test_the_active_set_changes_nothing(seed, body):
+    rng = np.random.default_rng(seed)
+    cost = 1.0 + 4.0 * rng.random((40, 40))
+    cost[rng.random((40, 40)) < 0.05] = np.inf
+    cost[16:24, 16:24] = 1.0
+    masks = footprint_masks(np.isinf(cost), Footprint(0.6, 0.3), 0.25) if body else None
+    costs = CellCosts(cost, footprint=masks)
+    if body:  # the grid optimum's cell centres: valid for the body, turns included
+        grid = CostGrid(np.zeros(2), 0.25, {"cost": cost})
+        ref = grid_optimum(grid, np.array([4.1, 4.1]), np.array([5.9, 5.9]), connectivity=8, footprint=masks)
+        raw = ref.xy[1:-1] / 0.25
+    else:
+        raw = _random_valid_polyline(costs, rng, 12)
+    assert costs.polyline(raw)[1] and len(raw) >= 4
+    params = SmoothParams(max_sweeps=10_000)
+    expected = _relax_every_vertex(costs, raw.copy(), params)
+    np.testing.assert_array_equal(_relax(costs, raw.copy(), params, np.inf), expected)
+
+
+def test_the_budget_is_counted_not_timed():
+    rng = np.random.default_rng(7)
+    cost = 1.0 + 4.0 * rng.random((40, 40))
+    costs = CellCosts(cost)
+    raw = _random_valid_polyline(costs, rng, 25)
+    a = smooth_polyline(costs, raw, SmoothParams(max_sweeps=5))
+    b = smooth_polyline(costs, raw, SmoothParams(max_sweeps=5))
+    np.testing.assert_array_equal(a, b)
+    longer = smooth_polyline(costs, raw, SmoothParams(max_sweeps=200))
+    assert costs.polyline(longer)[0] <= costs.polyline(a)[0] * (1 + 1e-12)
+    for bad in ({"max_sweeps": -1}, {"max_sweeps": 2.5}, {"max_sweeps": True}, {"time_limit_s": 0.0}):
+        with pytest.raises(ValueError, match="SmoothParams"):
+            SmoothParams(**bad).validate()
+    SmoothParams(time_limit_s=None).validate()
