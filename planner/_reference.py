@@ -23,6 +23,7 @@ segment's).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,11 +84,11 @@ def grid_offsets(connectivity: int) -> np.ndarray:
 _TURN_WIDEN = 1e-9
 
 
-def _edge_costs(
+def _offset_costs(
     cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """All usable edges: (source flat cell, target flat cell, cost in cell units, offset index); with a
-    footprint, only edges clear for the body at their heading."""
+) -> Iterator[np.ndarray]:
+    """For each offset, the (H, W) cost, cell units, of the edge from every cell along it (inf where it
+    is not usable; with a footprint also where the body is not clear along it at its heading)."""
     h, w = cost.shape
     pad = 4
     cp = np.full((h + 2 * pad, w + 2 * pad), np.inf)
@@ -97,10 +98,8 @@ def _edge_costs(
         fpad = pad * sub
         masks = np.zeros((sub * h + 2 * fpad, sub * w + 2 * fpad), np.uint64)
         masks[fpad:-fpad, fpad:-fpad] = footprint.grid()
-    src_all = np.arange(h * w).reshape(h, w)
-    srcs, dsts, vals, dirs = [], [], [], []
     centre = np.array([[0.5, 0.5]])
-    for k, (di, dj) in enumerate(offsets):
+    for di, dj in offsets:
         tr = traverse(centre, centre + np.array([[dj, di]]))
         total = np.zeros((h, w))
         for r, c, length in zip(tr.row, tr.col, tr.length, strict=True):
@@ -114,12 +113,39 @@ def _edge_costs(
             for r, c in zip(ftr.row, ftr.col, strict=True):
                 r0, c0 = fpad + r, fpad + c
                 total[(masks[r0 : r0 + sub * h : sub, c0 : c0 + sub * w : sub] & bit) != 0] = np.inf
+        yield total
+
+
+def _edge_costs(
+    cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All usable edges: (source flat cell, target flat cell, cost in cell units, offset index); with a
+    footprint, only edges clear for the body at their heading."""
+    h, w = cost.shape
+    src_all = np.arange(h * w).reshape(h, w)
+    srcs, dsts, vals, dirs = [], [], [], []
+    for k, ((di, dj), total) in enumerate(zip(offsets, _offset_costs(cost, offsets, footprint), strict=True)):
         ok = np.isfinite(total)
         srcs.append(src_all[ok])
         dsts.append(src_all[ok] + di * w + dj)
         vals.append(total[ok])
         dirs.append(np.full(int(ok.sum()), k))
     return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(vals), np.concatenate(dirs)
+
+
+def _cell_graph(cost: np.ndarray, offsets: np.ndarray) -> csr_matrix:
+    """The graph of cell centres without a body, built row by row: every cell has one entry per
+    offset, inf where the edge is not usable (pointing at the cell itself), so that no conversion from
+    triplets is needed (Dijkstra never takes an inf edge)."""
+    h, w = cost.shape
+    n, d = h * w, len(offsets)
+    data = np.empty((n, d))
+    nbr = np.empty((n, d), np.int64)
+    flat = np.arange(n)
+    for k, ((di, dj), total) in enumerate(zip(offsets, _offset_costs(cost, offsets), strict=True)):
+        data[:, k] = total.ravel()
+        nbr[:, k] = np.where(np.isfinite(data[:, k]), flat + (di * w + dj), flat)
+    return csr_matrix((data.ravel(), nbr.ravel(), np.arange(0, n * d + 1, d)), shape=(n, n))
 
 
 def _turn_groups(
@@ -213,13 +239,12 @@ def grid_optimum(
             raise InputError(
                 f"{name} {tuple(p * res + grid.origin_xy_m)} is outside the grid or not traversable"
             )
-    src, dst, val, k = _edge_costs(cost, offsets, fp)
     s_cell = int(cells[0, 1] * w + cells[0, 0])
     g_cell = int(cells[1, 1] * w + cells[1, 0])
     if fp is None:
-        n_nodes, src_node, dst_node, node_cell = h * w, src, dst, None
-        s, g = s_cell, g_cell
+        graph, node_cell, s, g = _cell_graph(cost, offsets), None, s_cell, g_cell
     else:
+        src, dst, val, k = _edge_costs(cost, offsets, fp)
         usable = np.isfinite(np.where(np.isnan(cost), np.inf, cost))
         usable.ravel()[[s_cell, g_cell]] = False  # one node each: no turn at the ends
         group, count = _turn_groups(fp, offsets, usable)
@@ -230,7 +255,7 @@ def grid_optimum(
         dst_node = first[dst] + group[k, dst]
         node_cell = np.repeat(np.arange(h * w), count)
         s, g = int(first[s_cell]), int(first[g_cell])
-    graph = csr_matrix((val, (src_node, dst_node)), shape=(n_nodes, n_nodes))
+        graph = csr_matrix((val, (src_node, dst_node)), shape=(n_nodes, n_nodes))
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return GridPath(cost=math.inf, length_m=math.inf, xy=np.zeros((0, 2)), connectivity=connectivity)

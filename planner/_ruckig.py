@@ -173,23 +173,28 @@ def brake_distance(v: float, a: float, v_target: float, a_max: float, j_max: flo
     -------
     float, m
     """
+    # (conditional expressions instead of max(): this runs a few times per control cycle)
     j = j_max
     rel = v - v_target
-    if a < 0 and rel < a * a / (2 * j):
-        tau = (-a - math.sqrt(max(a * a - 2 * j * rel, 0.0))) / j
-        return v * tau + a * tau**2 / 2 + j * tau**3 / 6
-    ap = -math.sqrt(max((a * a + 2 * j * rel) / 2, 0.0))
+    aa = a * a
+    if a < 0 and rel < aa / (2 * j):
+        q = aa - 2 * j * rel
+        tau = (-a - math.sqrt(q if q > 0.0 else 0.0)) / j
+        return tau * (v + tau * (a / 2 + j * tau / 6))
+    q = (aa + 2 * j * rel) / 2
+    ap = -math.sqrt(q if q > 0.0 else 0.0)
     t2 = 0.0
     if ap < -a_max:
-        t2 = max(((a * a - 2 * a_max * a_max) / (2 * j) + rel) / a_max, 0.0)
+        t2 = ((aa - 2 * a_max * a_max) / (2 * j) + rel) / a_max
+        t2 = t2 if t2 > 0.0 else 0.0
         ap = -a_max
-    t1 = max((a - ap) / j, 0.0)
+    t1 = (a - ap) / j
+    t1 = t1 if t1 > 0.0 else 0.0
     t3 = -ap / j
-    d1 = v * t1 + a * t1**2 / 2 - j * t1**3 / 6
-    v1 = v + a * t1 - j * t1**2 / 2
-    d2 = v1 * t2 + ap * t2**2 / 2
+    d1 = t1 * (v + t1 * (a / 2 - j * t1 / 6))
+    v1 = v + t1 * (a - j * t1 / 2)
     v2 = v1 + ap * t2
-    return d1 + d2 + v2 * t3 + ap * t3**2 / 2 + j * t3**3 / 6
+    return d1 + t2 * (v1 + ap * t2 / 2) + t3 * (v2 + t3 * (ap / 2 + j * t3 / 6))
 
 
 def _next_lower(w: list[float]) -> list[int]:
@@ -210,6 +215,7 @@ class _Loop:
         self.b = case.boundaries_m.tolist()
         self.w = case.limit_mps.tolist()
         self.nxt = _next_lower(self.w)
+        self.last_zone = len(self.w) - 1
         self.length = self.b[-1]
         self.a_max = case.a_max_mps2
         self.j_max = case.j_max_mps3
@@ -223,7 +229,8 @@ class _Loop:
         self.inp.max_jerk = [self.j_max]
 
     def zone(self, s: float) -> int:
-        return min(bisect.bisect_right(self.b, s) - 1, len(self.w) - 1)
+        k = bisect.bisect_right(self.b, s) - 1
+        return k if k < self.last_zone else self.last_zone
 
     def _horizon(self, v: float, a: float) -> tuple[float, float]:
         """(peak speed, distance beyond which no zone can bind) from (v, a)."""
@@ -277,8 +284,25 @@ class _Loop:
         return max(0, math.ceil((end - s) / (w * self.dt)) - 1)
 
     def safe(self, s: float, v: float, a: float) -> bool:
-        now, slacks, _ = self.slack(s, v, a)
-        return now >= -_TOL and min(slacks, default=0.0) >= -_TOL
+        """Every slack of :meth:`slack` is >= -tolerance (the same test, stopping at the first one
+        that fails: the loop's hottest call)."""
+        c = self.zone(s)
+        j, a_max, w = self.j_max, self.a_max, self.w
+        peak = v + a * a / (2 * j) if a > 0 else v
+        if w[c] - peak < -_TOL:
+            return False
+        d_stop = brake_distance(v, a, 0.0, a_max, j) if peak > 0 else 0.0
+        horizon = d_stop + max(v, 0.0) * a_max / j + _TOL
+        if peak > 0 and self.length - s <= horizon and self.length - s - d_stop < -_TOL:
+            return False
+        b, nxt, n = self.b, self.nxt, len(w)
+        s_max = s + horizon
+        k = nxt[c]
+        while k < n and b[k] <= s_max:
+            if w[k] < peak and b[k] - s - brake_distance(v, a, w[k], a_max, j) < -_TOL:
+                return False
+            k = nxt[k]
+        return True
 
     def _calc(
         self, s: float, v: float, a: float, target: tuple[float, float] | None, v_top: float
@@ -304,9 +328,9 @@ class _Loop:
             return None
         return traj
 
-    def in_step_ok(self, traj: Trajectory, s: float, tau: float) -> bool:
-        """The move respects the limits of the zones it enters within ``tau`` (entries, sub-samples)."""
-        s_end = traj.at_time(tau)[0][0]
+    def in_step_ok(self, traj: Trajectory, s: float, tau: float, s_end: float) -> bool:
+        """The move respects the limits of the zones it enters within ``tau`` (entries, sub-samples);
+        ``s_end`` is its position at ``tau``."""
         for k in range(self.zone(s) + 1, self.zone(s_end) + 1):
             t_in = traj.get_first_time_at_position(0, self.b[k])
             if t_in is not None and traj.at_time(t_in)[1][0] - self.w[k] > _TOL:
@@ -349,10 +373,16 @@ class _Loop:
             if traj is None:
                 continue
             last = (kind, traj, tau)
-            p, vv, aa = (x[0] for x in traj.at_time(tau))
+            pos, vel, acc = traj.at_time(tau)
+            p = reached = pos[0]
+            vv, aa = vel[0], acc[0]
             if land is not None and tau >= traj.duration:
                 p = land  # landed on the zone border: snap to it exactly
-            if p > self.length + _TOL or not self.safe(p, vv, aa) or not self.in_step_ok(traj, s, tau):
+            if (
+                p > self.length + _TOL
+                or not self.safe(p, vv, aa)
+                or not self.in_step_ok(traj, s, tau, reached)
+            ):
                 continue
             if kind == "go":
                 return kind, tau, p, vv, aa  # the fastest move: take it when it is safe
