@@ -37,7 +37,7 @@ from ._snap import _check_tolerance, _snap_endpoints
 from ._solve import _costs_in_metres, _solve_path, _space
 from ._speed import SpeedParams, speed_limits
 from ._traverse import CellCosts
-from ._validate import _check_args, _check_endpoint, _check_endpoints, _cost_layer, _footprint, _pose
+from ._validate import _check_args, _check_endpoints, _cost_layer, _footprint, _pose
 
 __all__ = ["clear_caches", "plan"]
 
@@ -144,10 +144,6 @@ def plan(
     masks = _body_masks(grid, _footprint(footprint, veh), car, stats)
     su, gu, s_yaw, g_yaw = _endpoints_in_cells(grid, s_pose, g_pose, car)
     if tolerance_m > 0:
-        bad = tuple(
-            bool(_check_endpoint(n, p, grid, cost, unknown_cost is not None, masks, y if car else None))
-            for n, p, y in (("start", s_pose, s_yaw), ("goal", g_pose, g_yaw))
-        )
         s_pose, g_pose, snapped = _snap_endpoints(
             grid,
             cost,
@@ -157,7 +153,6 @@ def plan(
             unknown_cost=unknown_cost,
             masks=masks,
             yaws=(s_yaw, g_yaw) if car else None,
-            invalid=bad,
         )
         if snapped:
             stats["snapped"] = snapped
@@ -216,7 +211,7 @@ def plan(
         time_limit_s=float(time_limit_s),
         seed=seed,
         bounds=_ellipse_box(su, gu, bound, costs.shape) if math.isfinite(bound) else None,
-        cost_threshold=stop_ratio * ref_cost if reference is not None and stop_ratio is not None else None,
+        cost_threshold=_threshold(stop_ratio, ref_cost if reference is not None else None),
         smoothing=smooth,
     )
     stats.update(_costs_in_metres(ompl_stats, res))  # report costs in cost x m, like Plan.cost
@@ -257,6 +252,13 @@ def clear_caches() -> None:
     grid references of the last queries (benchmarks use it to time cold plans)."""
     _clear_masks()
     _clear_references()
+
+
+def _threshold(stop_ratio: float | None, rival: float | None) -> float | None:
+    """OMPL's cost threshold (cell units): ``stop_ratio`` x the rival's cost; None without either."""
+    if stop_ratio is None or rival is None:
+        return None
+    return math.inf if math.isinf(stop_ratio) else stop_ratio * rival
 
 
 def _check_stop_ratio(stop_ratio: Any) -> float | None:

@@ -21,6 +21,7 @@ from perception import InputError
 
 from ._bound import _components
 from ._footprint import FootprintMasks
+from ._validate import _check_endpoint
 
 __all__: list[str] = []
 
@@ -79,15 +80,21 @@ def _snap_endpoints(
     unknown_cost: float | None,
     masks: FootprintMasks | None,
     yaws: tuple[float, float] | None,
-    invalid: tuple[bool, bool],
 ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Start and goal (3,) moved within ``tolerance_m`` where needed (module text), and what moved:
     ``{"start" | "goal": {"requested": [x, y], "used": [x, y], "distance_m": d}}``.
 
-    ``invalid``: whether the start and the goal fail the endpoint checks. The start moves when it
-    fails; the goal when it fails or the (moved) start cannot reach it. An endpoint with no valid cell
-    within the tolerance stays (the endpoint checks or the reachability test then report it).
+    The start moves when it fails the endpoint checks of :func:`planner.plan` (at its yaw in
+    ``yaws`` for a car, None: at some heading); the goal when it fails them or the (moved) start
+    cannot reach it. An endpoint with no valid cell within the tolerance stays (the endpoint checks
+    or the reachability test then report it).
     """
+    yaw = (None, None) if yaws is None else yaws
+    unknown_ok = unknown_cost is not None
+    invalid = [
+        bool(_check_endpoint(name, pose, grid, cost, unknown_ok, masks, y))
+        for name, pose, y in (("start", s_pose, yaw[0]), ("goal", g_pose, yaw[1]))
+    ]
     out = [s_pose.copy(), g_pose.copy()]
     snapped: dict[str, Any] = {}
     if tolerance_m <= 0:

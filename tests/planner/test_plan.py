@@ -308,9 +308,10 @@ def test_a_seed_gives_the_same_plan_whatever_the_time_limit():
     """Post-processing is counted in sweeps and BIT* stops at its first path: no clock in the result."""
     grid = _wall_grid()
     kw = {"vehicle": "rover", "seed": 7, "with_profile": False}
-    a = plan(grid, (1.0, 1.0), (19.0, 1.0), time_limit_s=1.0, **kw)
+    a = plan(grid, (1.0, 1.0), (19.0, 1.0), time_limit_s=3.0, **kw)  # BIT*'s first path: ~0.2-0.8 s
     clear_caches()
-    b = plan(grid, (1.0, 1.0), (19.0, 1.0), time_limit_s=3.0, **kw)
+    b = plan(grid, (1.0, 1.0), (19.0, 1.0), time_limit_s=6.0, **kw)
+    assert a.statistics["solve_time_s"] < 3.0  # stopped at its first path, not by the clock
     np.testing.assert_array_equal(a.poses, b.poses)
     assert a.statistics["iterations"] == b.statistics["iterations"]
 
