@@ -57,7 +57,10 @@ def main() -> None:
     ax.plot(*ref.xy.T, "k--", lw=1, label=f"32-connected optimum ({ref.cost:.1f})")
     if rover.ok:
         ax.plot(
-            *rover.poses[:, :2].T, "b-", lw=2, label=f"rover, BIT* 2 s + post-processing ({rover.cost:.1f})"
+            *rover.poses[:, :2].T,
+            "b-",
+            lw=2,
+            label=f"rover, post-processed, from {rover.statistics['source'].replace('_', ' ')} ({rover.cost:.1f})",
         )
     if tractor.ok:
         ax.plot(

@@ -30,7 +30,15 @@ import numpy as np  # noqa: E402
 from scipy import ndimage  # noqa: E402
 
 from perception import load_vehicle  # noqa: E402
-from planner import Footprint, FootprintMasks, footprint_masks, obstacle_cells, plan, random_cost_grid  # noqa: E402
+from planner import (  # noqa: E402
+    Footprint,
+    FootprintMasks,
+    clear_caches,
+    footprint_masks,
+    obstacle_cells,
+    plan,
+    random_cost_grid,
+)
 from planner._ompl import CURVE_SAGITTA  # noqa: E402
 
 PRESETS = ("rover", "tall", "tractor", "forklift")
@@ -96,6 +104,7 @@ def bench_plans(grids: int, seeds: int, budget: float) -> None:
             s, g = q
             for seed in range(1, seeds + 1):
                 for fp in ("point", "vehicle"):
+                    clear_caches(masks=False)  # the masks stay built; the grid optimum is planned anew
                     p = plan(
                         grid, s, g, vehicle=veh, time_limit_s=budget * scale, seed=seed, footprint=fp,
                         with_profile=False,

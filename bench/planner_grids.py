@@ -21,7 +21,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirna
 
 import numpy as np  # noqa: E402
 
-from planner import CellCosts, grid_optimum, plan, random_cost_grid  # noqa: E402
+from planner import CellCosts, clear_caches, grid_optimum, plan, random_cost_grid  # noqa: E402
 
 
 def _query(grid, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -53,6 +53,7 @@ def main() -> None:
         ref_s = time.perf_counter() - tick
         costs = CellCosts(grid.cost)
         for seed in range(1, args.seeds + 1):
+            clear_caches()  # each seed plans cold (the grid optimum is memoised per query)
             p = plan(
                 grid,
                 s,

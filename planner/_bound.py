@@ -58,8 +58,7 @@ def _grid_reference(
         cost.shape,
         hashlib.blake2b(np.ascontiguousarray(cost).tobytes(), digest_size=16).digest(),
         unknown_cost,
-        id(masks),
-        masks is not None and masks.footprint,
+        None if masks is None else masks.key,
         tuple(np.concatenate([s_pose[:2], g_pose[:2], su, gu]).tolist()),
         smoothing,
     )

@@ -163,6 +163,9 @@ class FootprintMasks:
     bits : (K,) uint64 ndarray
         The mask of each bin.
     build_time_s : float
+    key : tuple
+        What the masks are made of (the obstacles' content, the footprint, the cell size, the extra
+        growth): equal keys, equal masks.
     """
 
     def __init__(
@@ -176,6 +179,7 @@ class FootprintMasks:
         if not (math.isfinite(resolution_m) and resolution_m > 0):
             raise InputError(f"resolution_m must be a finite number > 0, got {resolution_m!r}")
         res = float(resolution_m)
+        self.key = _masks_key(obs, footprint, res, float(extra_cells))
         h, w = obs.shape
         hl = (0.5 * footprint.length_m + footprint.margin_m) / res
         hw = (0.5 * footprint.width_m + footprint.margin_m) / res
@@ -397,6 +401,12 @@ def obstacle_cells(grid: CostGrid) -> np.ndarray:
     return lethal
 
 
+def _masks_key(obs: np.ndarray, footprint: Footprint, resolution_m: float, extra_cells: float) -> tuple:
+    """The memo key of masks: the obstacles' content (hashed), the footprint, the cell size, the growth."""
+    digest = hashlib.blake2b(np.packbits(np.ascontiguousarray(obs, dtype=bool)).tobytes(), digest_size=16)
+    return (obs.shape, digest.digest(), footprint, float(resolution_m), float(extra_cells))
+
+
 def clear_memo() -> None:
     """Forget the memoised masks of :func:`footprint_masks`."""
     _CACHE.clear()
@@ -408,13 +418,7 @@ def footprint_masks(
     """:class:`FootprintMasks`, memoised on the obstacle array's content (the last few are kept: a
     runner plans several times on one grid)."""
     obs = np.ascontiguousarray(obstacles, dtype=bool)
-    key = (
-        obs.shape,
-        hashlib.blake2b(np.packbits(obs).tobytes(), digest_size=16).digest(),
-        footprint,
-        float(resolution_m),
-        float(extra_cells),
-    )
+    key = _masks_key(obs, footprint, resolution_m, extra_cells)
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)

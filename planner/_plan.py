@@ -247,11 +247,14 @@ def plan(
     )
 
 
-def clear_caches() -> None:
-    """Forget what :func:`plan` memoises between calls: the footprint masks of the last grids and the
-    grid references of the last queries (benchmarks use it to time cold plans)."""
-    _clear_masks()
-    _clear_references()
+def clear_caches(*, masks: bool = True, references: bool = True) -> None:
+    """Forget what :func:`plan` memoises between calls: the footprint masks of the last grids
+    (``masks``) and the grid optima of the last queries (``references``); benchmarks use it to time
+    cold plans."""
+    if masks:
+        _clear_masks()
+    if references:
+        _clear_references()
 
 
 def _threshold(stop_ratio: float | None, rival: float | None) -> float | None:
