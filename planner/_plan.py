@@ -244,6 +244,7 @@ def plan(
         goal=g_asked,
         vehicle=veh.name,
         frame_id=grid.frame_id,
+        local_origin_m=grid.local_origin_m.copy(),
     )
 
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from perception import InputError
-
 NAME = "plan"
 HELP = "plan a path over a cost grid (OMPL) with a terrain-aware speed profile (Ruckig) -> PLAN.json"
+EXAMPLES = """
+trav plan grid.npz --vehicle rover --start 1,5 --goal 11,5 -o plan.json
+trav plan grid.npz --vehicle tractor --start=-3,1,0 --goal 20,4,1.57 -o plan.json --time 5 --seed 7
+trav plan grid.npz --vehicle rover --start 1,5 --goal 11,5 -o plan.json --unknown-cost 3 --tolerance 0.5 --png plan.png
+"""
 
 #: plan()'s argument names in its messages -> this verb's options.
 _FLAGS = {"unknown_cost": "--unknown-cost", "tolerance_m": "--tolerance", "time_limit_s": "--time"}
@@ -61,14 +64,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from costmap import load_grid
-    from perception import load_vehicle
+    from perception import InputError, check_outputs, load_vehicle
     from planner import plan, save_plan, save_plan_png
+
+    from .._console import say
 
     if not args.output.lower().endswith(".json"):
         raise InputError(f"plan output {args.output}: use the .json suffix")
     if args.png is not None and not args.png.lower().endswith(".png"):
         raise InputError(f"--png {args.png}: use the .png suffix")
+    check_outputs(
+        [args.output, args.png], [args.grid, args.vehicle if Path(args.vehicle).is_file() else None]
+    )
     grid = load_grid(args.grid)
     vehicle = load_vehicle(args.vehicle)
     try:
@@ -93,14 +103,15 @@ def run(args: argparse.Namespace) -> int:
         save_plan_png(args.png, grid, result, vehicle=vehicle)
     for name, snap in result.statistics.get("snapped", {}).items():
         x, y = snap["used"]
-        print(f"trav plan: {name} moved {snap['distance_m']:.2f} m to ({x:g}, {y:g}) (--tolerance)")
+        say(args, f"trav plan: {name} moved {snap['distance_m']:.2f} m to ({x:g}, {y:g}) (--tolerance)")
     if not result.ok:
-        print(f"trav plan: {result.status.value}: {result.reason} (written to {args.output})")
+        say(args, f"trav plan: {result.status.value}: {result.reason} (written to {args.output})")
         return 1
     prof = result.profile
     yardstick = "optimum" if prof.statistics.get("optimum", "").startswith("jerk") else "LP bound"
-    print(
+    say(
+        args,
         f"trav plan: {result.length_m:.2f} m, cost {result.cost:.2f}, {result.traversal_time_s:.1f} s "
-        f"({prof.time_ratio:.3f} x the {yardstick}) -> {args.output}"
+        f"({prof.time_ratio:.3f} x the {yardstick}) -> {args.output}",
     )
     return 0
