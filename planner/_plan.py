@@ -213,6 +213,7 @@ def plan(
         bounds=_ellipse_box(su, gu, bound, costs.shape) if math.isfinite(bound) else None,
         cost_threshold=_threshold(stop_ratio, ref_cost if reference is not None else None),
         smoothing=smooth,
+        rival_cost=ref_cost if reference is not None else None,
     )
     stats.update(_costs_in_metres(ompl_stats, res))  # report costs in cost x m, like Plan.cost
     stats["source"] = "ompl"

@@ -22,6 +22,10 @@ instead of every other one, which keeps simultaneous changes independent.
 
 Curved paths (car-like vehicles) are only shortcut, through the planner's own connections.
 
+**A rival.** :func:`planner.plan` post-processes OMPL's path and the grid optimum's and keeps the
+cheaper. OMPL's path is only shortcut when that leaves it more than :data:`RIVAL_MARGIN` above the
+post-processed grid optimum: the relaxation (the bulk of the work) could not make it the cheaper.
+
 **Budget.** The work is bounded by counts, not by the clock, so that a path and a seed always give the
 same result, whatever the machine's load: at most ``max_sweeps`` relaxation sweeps (a sweep moves
 each parity once) and, for curved paths, at most ``max_connections`` connections tried.
@@ -42,7 +46,12 @@ import numpy as np
 
 from ._traverse import CellCosts
 
-__all__ = ["SmoothParams", "shortcut_curved", "smooth_polyline"]
+__all__ = ["RIVAL_MARGIN", "SmoothParams", "shortcut_curved", "smooth_polyline"]
+
+#: A path that still costs more than this fraction above its rival after the shortcut is not relaxed:
+#: relaxing gained at most 10 % on 18 OMPL paths (BIT* and RRT-Connect, synthetic grids, point and
+#: body), and every one that ended cheaper than its rival was within 2.4 % of it after its shortcut.
+RIVAL_MARGIN = 0.15
 
 _EPS = 1e-9  # relative cost tolerance: a change must not raise the cost by more than this
 _STALL = 1e-5  # relative gain of a relaxation sweep below which the step is halved
@@ -280,7 +289,9 @@ def _drop_vertices(costs: CellCosts, p: np.ndarray, parity: int) -> np.ndarray:
     return p[keep]
 
 
-def smooth_polyline(costs: CellCosts, uv: np.ndarray, params: SmoothParams | None = None) -> np.ndarray:
+def smooth_polyline(
+    costs: CellCosts, uv: np.ndarray, params: SmoothParams | None = None, *, rival_cost: float | None = None
+) -> np.ndarray:
     """Shortcut, relax and round a valid polyline without raising its cost.
 
     Parameters
@@ -289,6 +300,9 @@ def smooth_polyline(costs: CellCosts, uv: np.ndarray, params: SmoothParams | Non
     uv : (K, 2) float ndarray, cell units
         A valid path (first and last points are kept exactly).
     params : SmoothParams, optional
+    rival_cost : float, optional
+        The cost (cell units) of a path this one competes with: when the shortcut leaves it more
+        than :data:`RIVAL_MARGIN` above, the rest is skipped (it could not win; module text).
 
     Returns
     -------
@@ -303,6 +317,8 @@ def smooth_polyline(costs: CellCosts, uv: np.ndarray, params: SmoothParams | Non
         return p0.copy()
     deadline = params.deadline()
     p = _shortcut(costs, p0)
+    if rival_cost is not None and costs.polyline(p)[0] > (1.0 + RIVAL_MARGIN) * rival_cost:
+        return p  # relaxing it could not make it the cheaper one (module text)
     p = _relax(costs, p, params, deadline)
     for _ in range(params.corner_passes):
         if time.perf_counter() >= deadline:

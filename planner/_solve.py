@@ -35,9 +35,11 @@ def _solve_path(
     goal: tuple[float, float, float],
     *,
     smoothing: SmoothParams | None,
+    rival_cost: float | None = None,
     **ompl_args: Any,
 ) -> tuple[np.ndarray | None, float, dict[str, Any]]:
-    """OMPL, then post-processing: (poses (K, 3) in cell units and rad or None, cost in cell units, stats)."""
+    """OMPL, then post-processing: (poses (K, 3) in cell units and rad or None, cost in cell units, stats).
+    ``rival_cost`` (cell units): the post-processed grid optimum's (:func:`smooth_polyline`)."""
     result, problem = solve_ompl(costs, start, goal, **ompl_args)
     stats = dict(result.statistics)
     stats["status"] = result.status
@@ -51,7 +53,7 @@ def _solve_path(
             # positions alone are a valid polyline (with the yaw along each segment its heading)
             uv = _dedupe(result.vertices[:, :2])
             if smoothing is not None:
-                uv = _dedupe(smooth_polyline(costs, uv, smoothing))
+                uv = _dedupe(smooth_polyline(costs, uv, smoothing, rival_cost=rival_cost))
             cost, ok = costs.polyline(uv)
             poses = np.column_stack([uv, _headings(uv)])
         else:

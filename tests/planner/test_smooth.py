@@ -7,7 +7,16 @@ import pytest
 
 from costmap import CostGrid
 from planner import CellCosts, Footprint, SmoothParams, footprint_masks, grid_optimum, smooth_polyline
-from planner._smooth import _STALL, _densify, _relax, _relax_pass, _stride, shortcut_curved
+from planner._smooth import (
+    _STALL,
+    RIVAL_MARGIN,
+    _densify,
+    _relax,
+    _relax_pass,
+    _shortcut,
+    _stride,
+    shortcut_curved,
+)
 
 
 def _random_valid_polyline(costs: CellCosts, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -116,3 +125,15 @@ def test_the_budget_is_counted_not_timed():
         with pytest.raises(ValueError, match="SmoothParams"):
             SmoothParams(**bad).validate()
     SmoothParams(time_limit_s=None).validate()
+
+
+def test_a_path_far_above_its_rival_is_only_shortcut():
+    rng = np.random.default_rng(8)
+    costs = CellCosts(1.0 + 4.0 * rng.random((40, 40)))
+    raw = _random_valid_polyline(costs, rng, 25)
+    full = smooth_polyline(costs, raw)
+    cut = _shortcut(costs, raw)
+    far = smooth_polyline(costs, raw, rival_cost=costs.polyline(cut)[0] / 2.0)
+    np.testing.assert_array_equal(far, cut)  # more than RIVAL_MARGIN above: not relaxed
+    near = smooth_polyline(costs, raw, rival_cost=costs.polyline(cut)[0] / (1.0 + RIVAL_MARGIN / 2))
+    np.testing.assert_array_equal(near, full)
