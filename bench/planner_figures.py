@@ -41,7 +41,15 @@ def main() -> None:
     grid = random_cost_grid((200, 200), seed=7, obstacle_fraction=0.1, obstacle_size_cells=6.0)
     start, goal = np.array([2.0, 3.0]), np.array([37.0, 36.0])
     rover = plan(grid, start, goal, vehicle="rover", time_limit_s=2.0, seed=1)
-    tractor = plan(grid, (*start, 0.0), (*goal, np.pi / 2), vehicle="tractor", time_limit_s=5.0, seed=1)
+    tractor = plan(  # the centre line: the 4.2 x 2.2 m body does not fit at this goal's yaw
+        grid,
+        (*start, 0.0),
+        (*goal, np.pi / 2),
+        vehicle="tractor",
+        time_limit_s=5.0,
+        seed=1,
+        footprint="point",
+    )
     ref = grid_optimum(grid, start, goal, connectivity=32)
 
     fig, ax = plt.subplots(figsize=(7, 6.2))
@@ -64,7 +72,10 @@ def main() -> None:
         )
     if tractor.ok:
         ax.plot(
-            *tractor.poses[:, :2].T, "m-", lw=1.5, label=f"tractor, Reeds-Shepp R 4.5 m ({tractor.cost:.1f})"
+            *tractor.poses[:, :2].T,
+            "m-",
+            lw=1.5,
+            label=f"tractor's centre line, Reeds-Shepp R 4.5 m ({tractor.cost:.1f})",
         )
     ax.plot(*start, "go")
     ax.plot(*goal, "r*", ms=12)
