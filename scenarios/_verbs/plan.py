@@ -13,7 +13,7 @@ trav plan grid.npz --vehicle rover --start 1,5 --goal 11,5 -o plan.json --unknow
 """
 
 #: plan()'s argument names in its messages -> this verb's options.
-_FLAGS = {"unknown_cost": "--unknown-cost", "tolerance_m": "--tolerance", "time_limit_s": "--time"}
+_FLAGS = {"unknown_cost": "--unknown-cost", "tolerance_m": "--tolerance"}
 
 
 def _pose(text: str) -> tuple[float, ...]:

@@ -46,7 +46,7 @@ def test_no_path_exits_1(grid_file, tmp_path, capsys):
         (["--start", "1,1", "--goal", "4.8,7.5"], "footprint touches an obstacle at every heading"),
         (["--start=-3,1", "--goal", "7.5,2"], "outside the grid"),
         (["--start", "1,1", "--goal", "2,2", "--planner", "prm"], "deadlocks"),
-        (["--start", "1,1", "--goal", "2,2", "--time", "-1"], "--time must be"),
+        (["--start", "1,1", "--goal", "2,2", "--time", "-1"], "time_limit_s"),
     ],
 )
 def test_user_errors_exit_2(grid_file, tmp_path, capsys, args, message):
