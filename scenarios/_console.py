@@ -54,9 +54,10 @@ def print_run_summary(results: Sequence[Any], console: Any = None) -> None:
             "path": pm["status"],
             "length m": _f(pm["length_m"], ".1f"),
             "time s": _f(pm["traversal_time_s"], ".1f"),
-            "x optimum": _f(pm["time_ratio"], ".3f"),
+            "profile / optimum": _f(pm["time_ratio"], ".3f"),
             "min T": _f(pm["min_traversability"], ".2f"),
             "violations": str(r.safety.violations) if r.safety is not None else "-",
+            "over true limit m/s": _f(pm.get("max_over_true_limit_mps"), ".2f"),
             "recall": _f(r.scores.lethal_recall, ".3f"),
             "false lethal": _f(r.scores.false_lethal_rate, ".3f"),
             "checks": f"{passed}/{len(r.checks)}" if r.ok else f"[red]{passed}/{len(r.checks)}[/red]",
@@ -76,7 +77,10 @@ def print_run_summary(results: Sequence[Any], console: Any = None) -> None:
         for row in rows:
             table.add_row(*row.values())
     table.caption = (
-        "time: Ruckig profile, x the CasADi optimum; violations: truly lethal cells under the footprint"
+        "time: the Ruckig speed profile's; profile / optimum: that time over the CasADi minimum time on "
+        "the same path and limits (1 = the profile is optimal; it says nothing of the path); "
+        "violations: truly lethal cells under the footprint; over true limit: speed above what the true "
+        "terrain allows"
     )
     con.print(table)
     for r in results:

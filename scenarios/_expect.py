@@ -1,12 +1,17 @@
 """A scenario's expectations (``[expect]``, with the vehicle's overrides) checked against one run.
 
-Each check is a :class:`Check`: its name (the ``[expect]`` key, ``speed_limit`` or
-``avoid:<region>``), whether it holds, the value, the bound and a one-line message. Checks that
+Each check is a :class:`Check`: its name (the ``[expect]`` key, ``speed_limit``, ``body_in_world``
+or ``avoid:<region>``), whether it holds, the value, the bound and a one-line message. Checks that
 need a path (traversal time, T, safety, speed, regions) are only made when a path was found; a
 missing path is the ``path_exists`` check's failure. ``path_exists = false`` holds when the planner
 found the goal unreachable (``no_path``), or refused a start or goal that is truly blocked (a
 clearly lethal truth cell within the vehicle's half-width); refusing a truly free endpoint is a
 failure, not the expected "no path".
+
+Beside the limit the profile was planned under (``speed_limit``), the speed is checked against the
+limit the *true* terrain gives (``max_over_true_limit_mps``, default 0.1 m/s: what a perception
+error costs; the message gives the metres driven above it), and the swept body must stay inside the
+known world (``body_in_world``: how far a corner reaches beyond the truth grid, m).
 """
 
 from __future__ import annotations
@@ -24,10 +29,49 @@ from ._safety import PathSafety
 from ._score import Scores
 from .sim._scenario import Expectations
 
-__all__ = ["OVERSPEED_TOLERANCE_MPS", "Check", "check_expectations", "endpoint_blocked"]
+__all__ = [
+    "OVERSPEED_TOLERANCE_MPS",
+    "OVER_TRUE_SLACK_MPS",
+    "Check",
+    "check_expectations",
+    "endpoint_blocked",
+    "over_true_limit",
+]
 
 #: Largest speed above the planned limit that still counts as "never above", m/s (float rounding).
 OVERSPEED_TOLERANCE_MPS = 1e-6
+
+#: Speed above the true terrain's limit that ``over_true_limit_m`` of metrics.json still ignores, m/s.
+OVER_TRUE_SLACK_MPS = 0.01
+
+
+def over_true_limit(
+    s: np.ndarray, v: np.ndarray, true_limit_mps: np.ndarray, *, slack_mps: float = OVER_TRUE_SLACK_MPS
+) -> tuple[float, float]:
+    """How far and how long a profile drives above the limit the true terrain gives.
+
+    Parameters
+    ----------
+    s, v : (N,) float ndarray
+        The profile's arc length (m) and speed (m/s).
+    true_limit_mps : (N,) float ndarray
+        The true terrain's limit at each sample, m/s.
+    slack_mps : float
+        Excess that does not count for the distance, m/s.
+
+    Returns
+    -------
+    max_excess_mps : float
+        Largest ``v - true_limit`` (0 when never above), m/s.
+    metres : float
+        Arc length of the intervals with an end more than ``slack_mps`` above the true limit, m.
+    """
+    excess = np.asarray(v, dtype=np.float64) - np.asarray(true_limit_mps, dtype=np.float64)
+    if len(excess) == 0:
+        return 0.0, 0.0
+    over = excess > slack_mps
+    ds = np.diff(np.asarray(s, dtype=np.float64))
+    return float(max(0.0, np.nanmax(excess))), float(ds[over[:-1] | over[1:]].sum())
 
 
 @dataclass(frozen=True)
@@ -97,6 +141,7 @@ def check_expectations(
     min_traversability: float,
     truth: CostGrid,
     half_width_m: float,
+    true_limit_mps: np.ndarray | None = None,
 ) -> tuple[Check, ...]:
     """Check ``ex`` against a run's outcome.
 
@@ -117,6 +162,9 @@ def check_expectations(
         Truth layers (for refused endpoints).
     half_width_m : float, m
         Radius within which a refused endpoint must be truly blocked.
+    true_limit_mps : (N,) float ndarray, optional
+        The limit the true terrain gives at each profile sample, m/s (the
+        ``max_over_true_limit_mps`` check needs it).
 
     Returns
     -------
@@ -182,6 +230,23 @@ def check_expectations(
             over,
             f"<= {OVERSPEED_TOLERANCE_MPS:g} m/s",
             "speed above the limit, m/s:",
+        )
+        if ex.max_over_true_limit_mps is not None and true_limit_mps is not None and plan.profile is not None:
+            bound = ex.max_over_true_limit_mps
+            top, metres = over_true_limit(plan.profile.s, plan.profile.v, true_limit_mps, slack_mps=bound)
+            add(
+                "max_over_true_limit_mps",
+                top <= bound,
+                top,
+                f"<= {bound:g} m/s",
+                f"speed above the true terrain's limit ({metres:.2f} m of the path above the bound), m/s:",
+            )
+        add(
+            "body_in_world",
+            safety.outside_reach_m <= 0.0,
+            safety.outside_reach_m,
+            "<= 0 m",
+            f"body beyond the known world ({safety.outside_m:.2f} m of the path), m:",
         )
         for region in ex.avoid:
             name = region.name or "region"

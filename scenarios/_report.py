@@ -18,6 +18,7 @@ import numpy as np
 from costmap import CostGrid
 from perception import atomic_path, write_text_atomic
 
+from ._expect import OVER_TRUE_SLACK_MPS
 from ._safety import resample_path
 
 __all__ = ["cost_rgba", "plot_cost", "plot_speed", "plot_traversability", "t_colors", "write_report"]
@@ -141,8 +142,8 @@ def plot_speed(result: Any, path: str | Path) -> Path:
         ax.plot(prof.s, prof.v, color="#1f77b4", lw=1.6, label="speed (Ruckig)")
         ax.set_ylim(0, max(float(np.nanmax(prof.v_limit)), float(prof.v.max())) * 1.1 + 1e-3)
         ax.set_title(
-            f"{result.scenario} / {result.vehicle}: {pl.traversal_time_s:.1f} s, "
-            f"{prof.time_ratio:.3f} x the CasADi optimum ({prof.optimum_time_s:.1f} s)",
+            f"{result.scenario} / {result.vehicle}: {pl.traversal_time_s:.1f} s "
+            f"(profile time {prof.time_ratio:.3f} x the CasADi minimum time, {prof.optimum_time_s:.1f} s)",
             fontsize=9,
         )
         ax.legend(fontsize=7, loc="lower center")
@@ -186,6 +187,34 @@ def _num(v: Any, fmt: str = ".3f") -> str:
     return format(v, fmt) if isinstance(v, float) else str(v)
 
 
+def _terrain_table(rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines of the speed per true terrain class (``metrics.json`` ``terrain``)."""
+    if not rows:
+        return []
+    out = [
+        "Speed per true terrain class (straight: where the curvature limit does not bind; terrain "
+        "limit: min(v_max phi(T), slope limit), distance-weighted, on the cost grid and on the truth):",
+        "",
+        "| terrain | m | s | mean m/s | max m/s | straight m | straight m/s | terrain limit m/s | true limit m/s | T | true T |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    keys = (
+        ("distance_m", ".2f"),
+        ("time_s", ".1f"),
+        ("v_mean_mps", ".2f"),
+        ("v_max_mps", ".2f"),
+        ("straight_m", ".2f"),
+        ("v_straight_mps", ".2f"),
+        ("v_terrain_mps", ".2f"),
+        ("v_terrain_true_mps", ".2f"),
+        ("t_mean", ".2f"),
+        ("t_true_mean", ".2f"),
+    )
+    for r in rows:
+        out.append(f"| {r['terrain']} | " + " | ".join(_num(r[k], f) for k, f in keys) + " |")
+    return [*out, ""]
+
+
 def write_report(result: Any, out_dir: str | Path) -> Path:
     """Write ``report.md`` and its three PNGs into ``out_dir``; returns the report's path."""
     out = Path(out_dir)
@@ -219,8 +248,8 @@ def write_report(result: Any, out_dir: str | Path) -> Path:
         "",
         f"Status `{pm['status']}`" + (f": {pm['reason']}" if pm["reason"] else "") + ".",
         "",
-        "| length m | cost | time s | optimum s | ratio | mean m/s | min T | min true T | overspeed m/s | over true limit m/s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| length m | cost | time s | optimum s | profile / optimum | mean m/s | min T | min true T | overspeed m/s | over true limit m/s | m above true limit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
         "| "
         + " | ".join(
             _num(pm[k], f)
@@ -235,10 +264,17 @@ def write_report(result: Any, out_dir: str | Path) -> Path:
                 ("min_traversability_true", ".3f"),
                 ("max_overspeed_mps", ".2g"),
                 ("max_over_true_limit_mps", ".2f"),
+                ("over_true_limit_m", ".2f"),
             )
         )
         + " |",
         "",
+        "Time: the Ruckig speed profile's; *profile / optimum*: that time over the CasADi minimum time "
+        "on the same path and limits (1 = the profile is optimal; it says nothing of the path). "
+        "*Over true limit*: the largest speed above the limit the true terrain gives, and the metres "
+        f"driven more than {OVER_TRUE_SLACK_MPS:g} m/s above it.",
+        "",
+        *_terrain_table(m.get("terrain") or []),
         "![cost grid and path](cost.png)",
         "",
         "![speed and limit](speed.png)",
@@ -255,7 +291,13 @@ def write_report(result: Any, out_dir: str | Path) -> Path:
             f"**{sm['violations']}** clearly lethal true cells under it "
             f"({', '.join(f'{k} {v}' for k, v in sm['causes'].items() if v) or 'none'}), "
             f"{sm['marginal']} marginal ones (lethal only within the margins of the vehicle's limits), "
-            f"{sm['centre_violations']} on the centre line.",
+            f"{sm['centre_violations']} on the centre line. "
+            + (
+                f"**The body reaches {sm['outside_reach_m']:.2f} m beyond the known world** (the truth "
+                f"grid) over {sm['outside_m']:.2f} m of the path."
+                if sm.get("outside_reach_m", 0.0) > 0
+                else "The body stays inside the known world."
+            ),
         ]
     else:
         lines.append("No path, nothing to check.")

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from costmap import CostGrid, CostmapBuilder, CostmapParams, build_costmap, save_grid
+from costmap import CostGrid, CostmapBuilder, CostmapParams, save_grid
 from perception import (
     AnalysedCloud,
     AnalysisParams,
@@ -37,24 +37,37 @@ from perception import (
     apply_camera_labels,
     write_json_atomic,
 )
-from planner import Plan, SpeedLimits, save_plan, speed_limits
+from planner import Plan, SpeedLimits, save_plan
 
-from ._expect import Check, check_expectations
+from ._expect import Check
 from ._planning import MARGINS, footprint_radius, plan_with_margins
-from ._safety import PathSafety, path_safety, resample_path, truth_reachable
-from ._score import Scores, observed_mask, predicted_lethal, score_maps, surface_seen
+from ._run_score import METRICS_FORMAT, run_metrics, score_run, world_geometry
+from ._safety import PathSafety
+from ._score import Scores
 from .sim._scenario import Region, Scenario, load_scenario
 from .sim._simulate import Frame, iter_frames
 from .sim._trajectory import pose_count
-from .sim._truth import compute_truth
 
-__all__ = ["LABEL_SOURCES", "METRICS_FORMAT", "RunParams", "RunResult", "run_scenario", "simulate_frames"]
+__all__ = [
+    "LABEL_MEANING",
+    "LABEL_SOURCES",
+    "METRICS_FORMAT",
+    "RunParams",
+    "RunResult",
+    "run_defaults_line",
+    "run_scenario",
+    "simulate_frames",
+]
 
 #: Where the camera classes come from (``--labels``).
 LABEL_SOURCES = ("model", "truth", "none")
 
-#: ``format`` tag of metrics.json.
-METRICS_FORMAT = "trav-stack/run"
+#: What each label source is, as the verbs print it.
+LABEL_MEANING = {
+    "model": "the shipped UNet on the camera images",
+    "truth": "the simulator's classes, a perfect segmentation",
+    "none": "geometry only",
+}
 
 #: ``progress(stage, done, total)``: stages "scans", "plan", "score".
 Progress = Callable[[str, int, int], None]
@@ -117,7 +130,7 @@ class RunParams:
         return self
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunResult:
     """One scenario run for one vehicle.
 
@@ -178,6 +191,12 @@ class RunResult:
         return all(c.ok for c in self.checks)
 
 
+def run_defaults_line(sc: Scenario, vehicle: Vehicle, *, chosen: bool, labels: str) -> str:
+    """``trav run: <scenario> / <vehicle> (...), labels <labels> (...)``: what a run uses, defaults named."""
+    who = "" if chosen else " (the scenario's first vehicle; --vehicle to choose)"
+    return f"trav run: {sc.name} / {vehicle.name}{who}, labels {labels} ({LABEL_MEANING[labels]})"
+
+
 @lru_cache(maxsize=1)
 def _segmenter() -> Any:
     from perception import Segmenter
@@ -202,41 +221,10 @@ def simulate_frames(scenario: Scenario | str | Path, *, images: bool) -> list[Fr
     return list(iter_frames(scenario, images=images))
 
 
-def _world_geometry(sc: Scenario, res: float) -> tuple[np.ndarray, tuple[int, int]]:
-    origin = np.asarray(sc.world.origin_m, dtype=np.float64)
-    shape = (int(np.ceil(sc.world.size_m[1] / res - 1e-9)), int(np.ceil(sc.world.size_m[0] / res - 1e-9)))
-    return origin, shape
-
-
-def _perception_scores(
-    sc: Scenario, veh: Vehicle, cloud: AnalysedCloud, points: np.ndarray, truth: CostGrid
-) -> Scores:
-    """Scores of the final cloud as ``trav eval`` computes them (its grid at the truth's resolution)."""
-    res = truth.resolution_m
-    fine = build_costmap(
-        cloud, veh, CostmapParams(resolution_m=res), origin_xy_m=truth.origin_xy_m, shape=truth.shape
-    )
-    seen = surface_seen(
-        points, truth.layers["height"], truth.origin_xy_m, res, tolerance_m=sc.eval.surface_tolerance_m
-    )
-    scores, _, _ = score_maps(
-        dict(truth.layers),
-        pred_lethal=predicted_lethal(fine),
-        observed=observed_mask(fine),
-        pred_t=fine.layers.get("traversability"),
-        pred_slope=fine.layers.get("slope_deg"),
-        pred_gap=fine.layers.get("gap_m"),
-        resolution_m=res,
-        tolerance_m=sc.eval.tolerance_m,
-        surface_seen=seen,
-    )
-    return scores
-
-
 def run_scenario(
     scenario: Scenario | str | Path | None = None,
     *,
-    vehicle: str | None = None,
+    vehicle: str | Vehicle | None = None,
     out_dir: str | Path | None = None,
     params: RunParams | None = None,
     view: bool = False,
@@ -249,8 +237,10 @@ def run_scenario(
     ----------
     scenario : Scenario, built-in name or TOML path, optional
         Default: the built-in ``small``.
-    vehicle : str, optional
-        A vehicle of the scenario (default its first), or a preset / TOML path.
+    vehicle : str or Vehicle, optional
+        A vehicle of the scenario by name (default its first), a preset, a TOML path, or a
+        :class:`perception.Vehicle` (used as it is). The expectations are the scenario's for the
+        vehicle's name (``[expect.by_vehicle.<name>]``).
     out_dir : path, optional
         Write ``run.rrd``, ``report.md`` (+ PNGs), ``metrics.json``, ``plan.json`` and ``grid.npz``
         there; nothing is written when None.
@@ -282,7 +272,7 @@ def run_scenario(
         raise ConfigError(f"scenario {sc.name}: has no [plan] table (start and goal); trav run needs one")
     if view and out_dir is None:
         raise InputError("run_scenario: view=True needs out_dir (the recording is saved there)")
-    veh = sc.vehicle(vehicle)
+    veh = vehicle if isinstance(vehicle, Vehicle) else sc.vehicle(vehicle)
     timings: dict[str, float] = {}
     out = Path(out_dir) if out_dir is not None else None
     tick = time.perf_counter()
@@ -329,7 +319,7 @@ def _run(
 ) -> RunResult:
     tick = time.perf_counter()
     analyser = TraversabilityAnalyser(veh, AnalysisParams(voxel_m=sc.eval.voxel_m))
-    origin, shape = _world_geometry(sc, p.resolution_m)
+    origin, shape = world_geometry(sc, p.resolution_m)
     builder = CostmapBuilder(veh, CostmapParams(resolution_m=p.resolution_m), origin_xy_m=origin, shape=shape)
     segmenter = _KeepingSegmenter(_segmenter()) if p.labels == "model" else None
     total = len(frames) if frames is not None else sum(pose_count(ps.trajectory) for ps in sc.passes)
@@ -377,122 +367,57 @@ def _run(
     timings["plan_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    world = sc.build_world(-1)
-    t_origin, t_shape = _world_geometry(sc, sc.truth.resolution_m)
-    truth_kw = {
-        "origin_xy_m": t_origin,
-        "resolution_m": sc.truth.resolution_m,
-        "shape": t_shape,
-        "params": sc.truth,
-    }
-    truth = compute_truth(world, veh, use_classes=True, **truth_kw)
-    # the perception is scored against what it could know: without classes, g is unknown (as trav eval)
-    score_truth = truth if p.labels != "none" else compute_truth(world, veh, use_classes=False, **truth_kw)
     all_points = np.concatenate(points) if points else np.zeros((0, 3))
-    scores = _perception_scores(sc, veh, cloud, all_points, score_truth)
-    ex = sc.expectations_for(veh.name)
-    safety = limits = true_limit = None
-    min_t = min_t_true = over_true = math.nan
-    if result_plan.ok:
-        safety = path_safety(result_plan.poses, veh, truth, avoid=ex.avoid)
-        limits = speed_limits(grid, result_plan.poses, veh)
-        min_t = (
-            float(np.nanmin(limits.traversability)) if np.isfinite(limits.traversability).any() else math.nan
-        )
-        true_limits = speed_limits(truth, result_plan.poses, veh)
-        true_limit = true_limits.at(result_plan.profile.s)
-        over_true = float(max(0.0, np.max(result_plan.profile.v - true_limit)))
-        samples, _ = resample_path(result_plan.poses, spacing_m=0.5 * truth.resolution_m)
-        t_true = truth.sample("traversability", samples[:, :2])
-        care = truth.sample("dont_care", samples[:, :2], outside=1.0) == 0
-        sel = care & np.isfinite(t_true)
-        min_t_true = float(t_true[sel].min()) if sel.any() else math.nan
-    checks = check_expectations(
-        ex, label=f"{sc.name}/{veh.name}", plan=result_plan, scores=scores, safety=safety,
-        min_traversability=min_t, truth=truth, half_width_m=veh.half_width,
-    )  # fmt: skip
+    score = score_run(
+        sc,
+        veh,
+        labels=p.labels,
+        plan=result_plan,
+        grid=grid,
+        cloud=cloud,
+        points=all_points,
+        start=start,
+        goal=goal,
+    )
     timings["score_s"] = time.perf_counter() - t
     if progress:
         progress("score", 1, 1)
     timings["pipeline_s"] = time.perf_counter() - tick
-    metrics = _metrics(
-        sc, veh, p, result_plan, scores, safety, checks, grid,
-        counts={"scans": len(points), "points": len(all_points), "images": n_images, "cloud_points": len(cloud.xyz)},
+    metrics = run_metrics(
+        sc,
+        veh,
+        p,
+        result_plan,
+        score,
+        grid,
+        counts={
+            "scans": len(points),
+            "points": len(all_points),
+            "images": n_images,
+            "cloud_points": len(cloud.xyz),
+        },
         path={
-            "margin": p.margin, "inflation_radius_m": veh.half_width, "footprint_radius_m": footprint_radius(veh),
+            "margin": p.margin,
+            "inflation_radius_m": veh.half_width,
+            "footprint_radius_m": footprint_radius(veh),
             "body_conflicts": conflicts,
-            "min_traversability": min_t, "min_traversability_true": min_t_true, "max_over_true_limit_mps": over_true,
-            "truth_reachable": truth_reachable(truth, start, goal, veh.half_width),
         },
-    )  # fmt: skip
+    )
     return RunResult(
-        sc.name, veh.name, p.labels, result_plan, grid, truth, scores, safety, limits, true_limit,
-        checks, metrics, cloud, np.asarray(poses).reshape(-1, 4, 4), ex.avoid, out,
-    )  # fmt: skip
-
-
-def _metrics(
-    sc: Scenario,
-    veh: Vehicle,
-    p: RunParams,
-    pl: Plan,
-    scores: Scores,
-    safety: PathSafety | None,
-    checks: tuple[Check, ...],
-    grid: CostGrid,
-    *,
-    counts: dict[str, int],
-    path: dict[str, float],
-) -> dict[str, Any]:
-    """metrics.json without the timings (those are added by the caller)."""
-    prof = pl.profile
-    stats = pl.statistics
-    return {
-        "format": METRICS_FORMAT,
-        "version": 1,
-        "scenario": sc.name,
-        "vehicle": veh.name,
-        "labels": p.labels,
-        "scenario_seed": sc.seed,
-        "params": {
-            "resolution_m": p.resolution_m,
-            "planner": p.planner,
-            "attempts": p.attempts,
-            "plan_time_s": p.plan_time_s,
-            "smooth_time_s": p.smooth_time_s,
-            "seed": p.seed,
-        },
-        "ok": all(c.ok for c in checks),
-        "failures": [c.message for c in checks if not c.ok],
-        "checks": [c.to_dict() for c in checks],
-        "counts": counts,
-        "grid": {
-            "shape": list(grid.shape),
-            "resolution_m": grid.resolution_m,
-            "origin_xy_m": grid.origin_xy_m.tolist(),
-            "known_share": float(np.isfinite(grid.cost).mean()),
-            "lethal_share": float(np.isposinf(grid.cost).mean()),
-        },
-        "perception": scores.to_dict(),
-        "plan": {
-            "status": pl.status.value,
-            "reason": pl.reason,
-            "planner": pl.planner,
-            "seed": stats.get("seed"),
-            "attempts": [{k: v for k, v in a.items()} for a in stats.get("attempts", [])],
-            "length_m": pl.length_m,
-            "cost": pl.cost,
-            "traversal_time_s": pl.traversal_time_s,
-            "optimum_time_s": prof.optimum_time_s if prof else math.nan,
-            "lp_bound_time_s": prof.lp_bound_time_s if prof else math.nan,
-            "time_ratio": prof.time_ratio if prof else math.nan,
-            "mean_speed_mps": pl.length_m / pl.traversal_time_s
-            if prof and pl.traversal_time_s > 0
-            else math.nan,
-            "max_speed_mps": float(prof.v.max()) if prof else math.nan,
-            "max_overspeed_mps": prof.max_overspeed_mps if prof else math.nan,
-            "optimum": prof.statistics.get("optimum") if prof else None,
-            **path,
-        },
-        "safety": safety.to_dict() if safety is not None else None,
-    }
+        scenario=sc.name,
+        vehicle=veh.name,
+        labels=p.labels,
+        plan=result_plan,
+        grid=grid,
+        truth=score.truth,
+        scores=score.scores,
+        safety=score.safety,
+        limits=score.limits,
+        true_limit_mps=score.true_limit_mps,
+        checks=score.checks,
+        metrics=metrics,
+        cloud=cloud,
+        trajectory=np.asarray(poses).reshape(-1, 4, 4),
+        avoid=score.avoid,
+        out_dir=out,
+    )

@@ -16,6 +16,11 @@ the vehicle's limits); swept cells lethal only within the margins of the vehicle
 counted apart (``marginal``). The centre line alone (the cells the path itself crosses) is reported
 too: a violation there is a wheel track through an obstacle, not only a corner of the body.
 
+**The known world.** The truth grid covers the scenario's world; beyond it nothing is known (the
+planner's body check treats cells outside its grid as free). The rectangle's corners at every sample
+give how far the body reaches out of the world (``outside_reach_m``) and the arc length over which
+it does (``outside_m``): a body corner at y = -0.14 m on a world starting at y = 0 reaches 0.14 m out.
+
 **Speed.** The profile must never exceed the limit it was planned under (``max_overspeed_mps``);
 the limit the *true* terrain gives (the same rule on the truth's T and slope) is reported beside it.
 """
@@ -34,10 +39,11 @@ from planner import rectangle_cells
 from .sim._scenario import Region
 from .sim._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
 
-__all__ = ["PathSafety", "path_safety", "resample_path", "swept_cells", "turn_step_deg"]
+__all__ = ["PathSafety", "body_outside", "path_safety", "resample_path", "swept_cells", "turn_step_deg"]
 
 _CAUSES = {"slope": CAUSE_SLOPE, "step": CAUSE_STEP, "gap": CAUSE_GAP, "ground": CAUSE_GROUND}
 _MAX_TURN_DEG = 5.0
+_OUTSIDE_TOL_M = 1e-6  # a corner this close to the world's edge is inside (float rounding)
 
 
 @dataclass(frozen=True)
@@ -64,6 +70,10 @@ class PathSafety:
         Violated cells per true lethal cause (a cell may have several).
     outside_share : float
         Share of the covered cells (per sample, summed) that lie outside the truth grid.
+    outside_reach_m : float
+        Farthest a corner of the body reaches beyond the truth grid (the known world), m; 0 inside.
+    outside_m : float
+        Arc length over which some part of the body is outside the known world, m.
     avoid_m : dict of str to float
         Metres of the centre line inside each region to avoid.
     """
@@ -77,6 +87,8 @@ class PathSafety:
     violation_xy_m: np.ndarray = field(repr=False)
     causes: dict[str, int] = field(default_factory=dict)
     outside_share: float = 0.0
+    outside_reach_m: float = 0.0
+    outside_m: float = 0.0
     avoid_m: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, object]:
@@ -90,6 +102,8 @@ class PathSafety:
             "first_violation_s_m": self.first_violation_s_m,
             "causes": dict(self.causes),
             "outside_share": self.outside_share,
+            "outside_reach_m": self.outside_reach_m,
+            "outside_m": self.outside_m,
             "avoid_m": dict(self.avoid_m),
         }
 
@@ -195,14 +209,57 @@ def swept_cells(
     """
     h, w = grid.shape
     pose, flat, _ = rectangle_cells(
-        samples, length_m=length_m, width_m=width_m, origin_xy_m=grid.origin_xy_m,
-        resolution_m=grid.resolution_m, shape=grid.shape,
-    )  # fmt: skip
+        samples,
+        length_m=length_m,
+        width_m=width_m,
+        origin_xy_m=grid.origin_xy_m,
+        resolution_m=grid.resolution_m,
+        shape=grid.shape,
+    )
     inside = flat >= 0
     best = np.full(h * w, np.inf)
     np.minimum.at(best, flat[inside], np.asarray(s, dtype=np.float64)[pose[inside]])
     cells = np.flatnonzero(np.isfinite(best))
     return cells, best[cells], float(np.count_nonzero(~inside)) / max(len(flat), 1)
+
+
+def body_outside(
+    samples: np.ndarray, s: np.ndarray, *, length_m: float, width_m: float, extent_m: tuple[float, ...]
+) -> tuple[float, float]:
+    """How far a rectangle placed at every sample reaches out of an axis-aligned extent.
+
+    Parameters
+    ----------
+    samples : (M, 3) float ndarray
+        x, y (m), yaw (rad) of the rectangle's centre and long axis.
+    s : (M,) float ndarray
+        Arc length of each sample, m.
+    length_m, width_m : float, m
+    extent_m : (x_min, x_max, y_min, y_max), m
+        The known world (``CostGrid.extent_m``).
+
+    Returns
+    -------
+    reach_m : float
+        Largest distance of a corner beyond the extent, m (0 when the body stays inside).
+    outside_m : float
+        Arc length between samples of which at least one has a corner outside, m.
+    """
+    p = np.asarray(samples, dtype=np.float64)
+    if len(p) == 0:
+        return 0.0, 0.0
+    c, sn = np.cos(p[:, 2]), np.sin(p[:, 2])
+    hx, hy = 0.5 * length_m, 0.5 * width_m
+    ex = np.abs(c) * hx + np.abs(sn) * hy  # half extent of the rotated rectangle along x
+    ey = np.abs(sn) * hx + np.abs(c) * hy
+    x0, x1, y0, y1 = extent_m
+    reach = np.maximum.reduce(
+        [x0 - (p[:, 0] - ex), (p[:, 0] + ex) - x1, y0 - (p[:, 1] - ey), (p[:, 1] + ey) - y1, np.zeros(len(p))]
+    )
+    out = reach > _OUTSIDE_TOL_M
+    reach = np.where(out, reach, 0.0)
+    ds = np.diff(np.asarray(s, dtype=np.float64))
+    return float(reach.max()), float(ds[out[:-1] | out[1:]].sum()) if len(ds) else 0.0
 
 
 def path_safety(
@@ -242,6 +299,9 @@ def path_safety(
     cells, first_s, outside = swept_cells(
         samples, s, length_m=vehicle.length, width_m=vehicle.width, grid=truth
     )
+    reach, outside_m = body_outside(
+        samples, s, length_m=vehicle.length, width_m=vehicle.width, extent_m=truth.extent_m
+    )
     lethal = np.asarray(truth.layers["lethal"], dtype=bool).ravel()
     ldc = np.asarray(truth.layers["lethal_dont_care"], dtype=bool).ravel()
     cause = np.asarray(truth.layers["cause"]).astype(np.uint8).ravel()
@@ -266,6 +326,8 @@ def path_safety(
         violation_xy_m=truth.index_to_world(rows, cols),
         causes={k: int(np.count_nonzero(cause[bad] & bit)) for k, bit in _CAUSES.items()},
         outside_share=float(outside),
+        outside_reach_m=reach,
+        outside_m=outside_m,
         avoid_m=avoid_m,
     )
 

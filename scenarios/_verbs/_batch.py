@@ -1,8 +1,11 @@
-"""The options ``trav study`` and ``trav regress`` share: where the runs go and how each is run."""
+"""What ``trav study`` and ``trav regress`` share: how each run is made, and stopping cleanly."""
 
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
+from pathlib import Path
 
 
 def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str) -> None:
@@ -22,3 +25,22 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str)
     parser.add_argument(
         "--attempts", type=int, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
     )
+
+
+def terminate_on_sigterm(signum: int, frame: object) -> None:
+    """SIGTERM handler: unwind like Ctrl-C (a batch scheduler, ``kill``), exit code 128 + signum."""
+    raise SystemExit(128 + signum)
+
+
+def interrupted(verb: str, exc: BaseException, done: list[int], where: Path, resume: str) -> int:
+    """Say what an interrupted run kept and how to continue it; returns the exit code (130 Ctrl-C,
+    128 + signal number for SIGTERM)."""
+    code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 128 + signal.SIGINT
+    finished, total = done
+    of = f" of {total}" if total else ""
+    print(
+        f"trav {verb}: interrupted; {finished}{of} finished run(s) kept in {where}/ "
+        f"(continue with the same arguments and {resume})",
+        file=sys.stderr,
+    )
+    return code

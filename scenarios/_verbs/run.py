@@ -36,12 +36,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from scenarios import RunParams, load_scenario, print_run_summary, run_scenario
+    from scenarios._run import run_defaults_line
 
     from .._console import stage_progress
 
     sc = load_scenario(args.scenario)
-    vehicle = sc.vehicle(args.vehicle).name
-    out = args.output or f"build/run/{sc.name}_{vehicle}"
+    # the Vehicle itself, not its name: a vehicle TOML need not be a preset or one of the scenario's
+    vehicle = sc.vehicle(args.vehicle)
+    out = args.output or f"build/run/{sc.name}_{vehicle.name}"
     params = RunParams(
         labels=args.labels,
         planner=args.planner,
@@ -49,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         plan_time_s=args.plan_time,
     )
+    print(run_defaults_line(sc, vehicle, chosen=args.vehicle is not None, labels=args.labels))
     with stage_progress() as progress:
         result = run_scenario(
             sc, vehicle=vehicle, out_dir=out, params=params, view=args.view, progress=progress

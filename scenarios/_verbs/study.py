@@ -1,15 +1,15 @@
-"""``trav study``: speed adaptation over (scenario, vehicle) pairs -> results.csv, results.json, plots."""
+"""``trav study``: scenarios x seeds x vehicles x vehicle settings -> one tidy table (CSV, Parquet), plots."""
 
 from __future__ import annotations
 
 import argparse
 import signal
 
-from ._batch import add_batch_arguments
+from ._batch import add_batch_arguments, interrupted, terminate_on_sigterm
 
 NAME = "study"
 DEFAULT_LABELS = "model"
-HELP = "speed-adaptation study over scenarios x vehicles (local process pool or Ray) -> CSV + plots"
+HELP = "speed-adaptation study over scenarios x seeds x vehicles x vehicle settings -> tidy table + plots"
 
 
 def _names(text: str) -> list[str]:
@@ -21,42 +21,86 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scenarios", nargs="+", required=True, metavar="S", help="scenario names or TOML files"
     )
     parser.add_argument(
-        "--vehicles", nargs="+", metavar="V", help="vehicles paired with every scenario (its own)"
+        "--vehicles",
+        nargs="+",
+        metavar="V",
+        help="vehicles (names, presets or TOML files) for every scenario",
     )
-    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="study folder")
-    parser.add_argument("--workers", type=int, metavar="N", help="parallel tasks (min(pairs, CPUs))")
+    parser.add_argument("-o", "--output", metavar="DIR", help="study folder (required unless --resume)")
+    parser.add_argument(
+        "--resume", metavar="DIR", help="continue the study in DIR: runs already finished there are kept"
+    )
+    seeds = parser.add_mutually_exclusive_group()
+    seeds.add_argument(
+        "--seeds", nargs="+", type=int, metavar="N", help="scenario seeds (the scenario's own)"
+    )
+    seeds.add_argument(
+        "--repeats", type=int, metavar="K", help="K seeds per scenario: its own and the K-1 following ones"
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="sweep a vehicle key (repeatable; the runs cross every value), e.g. --set v_max=1,1.5,2",
+    )
+    parser.add_argument("--workers", type=int, metavar="N", help="parallel runs (min(runs, CPUs))")
     add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
     parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
-
-
-def _terminate(signum: int, frame: object) -> None:
-    raise SystemExit(128 + signum)
 
 
 def run(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
+    from perception import InputError
     from scenarios import RunParams, run_study
+    from scenarios._study import pairs_dir
+    from scenarios._sweep import parse_setting
 
+    out = args.resume or args.output
+    if out is None:
+        raise InputError("give -o DIR (a new study) or --resume DIR (continue one)")
+    if args.resume and args.output and args.output != args.resume:
+        raise InputError(f"--resume {args.resume} writes to that folder; -o {args.output} differs")
     scenarios = [n for s in args.scenarios for n in _names(s)]
     vehicles = [n for v in args.vehicles for n in _names(v)] if args.vehicles else None
-    # SIGTERM (a batch scheduler, `kill`) unwinds like Ctrl-C: the pool's workers are stopped, not
-    # left to finish their tasks, and no results file is written
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    settings = dict(parse_setting(s) for s in args.set)
+    if len(settings) != len(args.set):
+        raise InputError("--set: a key is given twice (put every value in one --set KEY=V1,V2)")
+    done = [0, 0]
+    previous = signal.signal(signal.SIGTERM, terminate_on_sigterm)
     try:
         with Progress() as bar:
-            task = bar.add_task("study pairs", total=None)
+            task = bar.add_task("study runs", total=None)
+
+            def progress(finished: int, total: int) -> None:
+                done[:] = [finished, total]
+                bar.update(task, completed=finished, total=total)
+
             result = run_study(
-                scenarios, vehicles, out_dir=args.output, workers=args.workers,
+                scenarios,
+                vehicles,
+                out_dir=out,
+                workers=args.workers,
                 params=RunParams(labels=args.labels, attempts=args.attempts),
-                backend=args.backend, ray_address=args.ray_address, keep_runs=args.runs,
-                progress=lambda done, total: bar.update(task, completed=done, total=total),
-            )  # fmt: skip
+                seeds=args.seeds,
+                repeats=args.repeats,
+                settings=settings,
+                backend=args.backend,
+                ray_address=args.ray_address,
+                keep_runs=args.runs,
+                resume=args.resume is not None,
+                progress=progress,
+            )
+    except (KeyboardInterrupt, SystemExit) as exc:
+        return interrupted("study", exc, done, pairs_dir(out), f"--resume {out}")
     finally:
         signal.signal(signal.SIGTERM, previous)
-    found = sum(r["path_found"] for r in result.rows)
+    runs = result.run_rows
+    found = sum(bool(r["path_found"]) for r in runs)
+    resumed = f", {result.resumed} resumed" if result.resumed else ""
     print(
-        f"trav study: {len(result.rows)} pairs ({found} with a path) in {result.wall_s:.1f} s on "
-        f"{result.workers} {result.backend} worker(s) -> {args.output}/results.csv"
+        f"trav study: {result.runs} runs ({found} with a path{resumed}) in {result.wall_s:.1f} s on "
+        f"{result.workers} {result.backend} worker(s), labels {args.labels} -> {out}/results.csv"
     )
     return 0

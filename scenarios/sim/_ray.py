@@ -35,6 +35,7 @@ def run_on_ray(
     address: str | None = None,
     num_cpus: int = 2,
     progress: Callable[[int, int], None] | None = None,
+    on_result: Callable[[int, dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``fn(task)`` for every task as Ray tasks; results in task order.
 
@@ -49,6 +50,8 @@ def run_on_ray(
     num_cpus : int
         CPUs of the local instance (ignored with an address).
     progress : callable(done, total), optional
+    on_result : callable(index, result), optional
+        Called in this process as each task finishes.
 
     Raises
     ------
@@ -78,6 +81,8 @@ def run_on_ray(
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
                 results[index[ref]] = ray.get(ref)
+                if on_result:
+                    on_result(index[ref], results[index[ref]])
             if progress:
                 progress(len(refs) - len(pending), len(refs))
         return results  # type: ignore[return-value]
