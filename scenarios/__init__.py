@@ -13,7 +13,7 @@
 from ._console import print_run_summary
 from ._eval import EvalReport, VehicleEval, evaluate, print_report
 from ._expect import Check, check_expectations
-from ._regress import TOLERANCES, RegressionReport, Tolerance, compare_reports, regress
+from ._regress import TOLERANCES, Comparison, RegressionReport, Tolerance, compare_reports, regress
 from ._run import LABEL_SOURCES, RunParams, RunResult, run_scenario, simulate_frames
 from ._safety import PathSafety, path_safety
 from ._score import Scores, observed_mask, predicted_lethal, score_grids, score_maps, surface_seen
@@ -49,6 +49,7 @@ __all__ = [
     "TOLERANCES",
     "TRUTH_LAYERS",
     "Check",
+    "Comparison",
     "EvalReport",
     "Frame",
     "LidarSpec",

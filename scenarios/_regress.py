@@ -1,12 +1,24 @@
 """``trav regress``: every built-in scenario's expectations, a JSON report, and a comparison with a baseline.
 
-Each (scenario, vehicle) pair of the chosen scenarios (default: all built-in ones, each with its own
-vehicles) is run as a study task (:func:`run_tasks`: local pool or Ray). The report holds per case
-the expectation checks and the metrics of :data:`TOLERANCES`. Compared with a baseline (an earlier
-report), a case **regresses** when a metric got worse by more than its tolerance, a path that was
-found is no longer found, or a check that held fails; improvements are listed too. The exit code
-of the verb is 1 when anything regressed or, without a baseline, when any expectation fails;
-with a baseline, expectations that already failed there are listed as ``known_failures`` only.
+Each (scenario, vehicle) case of the chosen scenarios (default: all built-in ones, each with its own
+vehicles) is run as a study task (:func:`run_pairs`: local pool or Ray, every finished case saved at
+once in the cases folder, so an interrupted run resumes). The report holds per case the expectation
+checks (each with its message: what was measured and the bound), the metrics of :data:`TOLERANCES`,
+the labels, and the SHA-256 of the scenario's text and of the vehicle's TOML.
+
+Compared with a baseline (an earlier report, :func:`compare_reports`):
+
+* a case whose scenario text, vehicle or labels differ from the baseline's is **changed**: it is not
+  compared (an edited bound is not a regression of the code), and is listed so the baseline gets
+  rewritten;
+* otherwise a case **regresses** when a metric got worse by more than its tolerance, a path that was
+  found is no longer found, or a check that held fails; improvements are listed too; checks that
+  failed in the baseline too are ``known_failures``;
+* only what ran is compared: baseline cases of scenarios that did not run (a subset, ``--fast``) are
+  left out silently; a missing vehicle of a scenario that ran, or a case of a scenario that no longer
+  exists (on a full run), is a note.
+
+The verb exits 1 when anything regressed or an expectation fails that is not a known failure.
 """
 
 from __future__ import annotations
@@ -20,11 +32,21 @@ from typing import Any
 
 from perception import InputError, write_json_atomic
 
+from ._pairs import PairStore, run_pairs
 from ._run import RunParams
-from ._study import run_tasks, study_tasks
+from ._study_tasks import StudyTask, study_tasks, task_config
 from .sim._scenario import scenario_names
 
-__all__ = ["REGRESS_FORMAT", "TOLERANCES", "RegressionReport", "Tolerance", "compare_reports", "regress"]
+__all__ = [
+    "REGRESS_FORMAT",
+    "TOLERANCES",
+    "Comparison",
+    "RegressionReport",
+    "Tolerance",
+    "cases_dir_for",
+    "compare_reports",
+    "regress",
+]
 
 #: ``format`` tag of the report.
 REGRESS_FORMAT = "trav-stack/regress"
@@ -73,23 +95,63 @@ def _get(metrics: Mapping[str, Any], dotted: str) -> float:
 
 
 @dataclass(frozen=True)
+class Comparison:
+    """Cases compared with a baseline (:func:`compare_reports`).
+
+    Attributes
+    ----------
+    regressions, improvements : tuple of dict
+        ``{case, metric, baseline, value, tolerance, message}``.
+    known_failures : tuple of str
+        ``"<case>: <check>"`` failing here and in the baseline.
+    changed : tuple of dict
+        ``{case, what, message}``: cases whose scenario, vehicle or labels differ (not compared).
+    notes : tuple of str
+    compared : int
+        Cases compared with the baseline.
+    """
+
+    regressions: tuple[dict[str, Any], ...] = ()
+    improvements: tuple[dict[str, Any], ...] = ()
+    known_failures: tuple[str, ...] = ()
+    changed: tuple[dict[str, Any], ...] = ()
+    notes: tuple[str, ...] = ()
+    compared: int = 0
+
+
+@dataclass(frozen=True)
 class RegressionReport:
     """The regression run: per case its checks and metrics, and the comparison with the baseline."""
 
     cases: dict[str, dict[str, Any]]
     failures: tuple[str, ...]
-    regressions: tuple[dict[str, Any], ...] = ()
-    improvements: tuple[dict[str, Any], ...] = ()
-    known_failures: tuple[str, ...] = ()
+    comparison: Comparison = field(default_factory=Comparison)
     baseline: str | None = None
-    notes: tuple[str, ...] = field(default=())
+    labels: str = "truth"
+    scenarios: tuple[str, ...] = ()
+
+    @property
+    def regressions(self) -> tuple[dict[str, Any], ...]:
+        return self.comparison.regressions
+
+    @property
+    def known_failures(self) -> tuple[str, ...]:
+        return self.comparison.known_failures
+
+    @property
+    def failing(self) -> tuple[tuple[str, str, str], ...]:
+        """``(case, check, message)`` of every failing expectation (the message has value and bound)."""
+        return tuple(
+            (name, k, c.get("messages", {}).get(k, f"{name}: {k}"))
+            for name, c in self.cases.items()
+            for k, ok in c["checks"].items()
+            if not ok
+        )
 
     @property
     def failing_checks(self) -> tuple[str, ...]:
         """``"<case>: <check>"`` of every failing expectation."""
-        return tuple(
-            f"{name}: {k}" for name, c in self.cases.items() for k, ok in c["checks"].items() if not ok
-        )
+        return tuple(f"{name}: {k}" for name, k, _ in self.failing)
 
     @property
     def ok(self) -> bool:
@@ -98,61 +160,101 @@ class RegressionReport:
         return not self.regressions and all(f in known for f in self.failing_checks)
 
     def to_dict(self) -> dict[str, Any]:
+        c = self.comparison
         return {
             "format": REGRESS_FORMAT,
-            "version": 1,
+            "version": 2,
             "ok": self.ok,
             "baseline": self.baseline,
+            "labels": self.labels,
+            "scenarios": list(self.scenarios),
             "failures": list(self.failures),
-            "known_failures": list(self.known_failures),
-            "regressions": list(self.regressions),
-            "improvements": list(self.improvements),
-            "notes": list(self.notes),
+            "known_failures": list(c.known_failures),
+            "regressions": list(c.regressions),
+            "improvements": list(c.improvements),
+            "changed": list(c.changed),
+            "notes": list(c.notes),
+            "compared": c.compared,
             "cases": self.cases,
         }
 
 
-def _case(metrics: Mapping[str, Any]) -> dict[str, Any]:
+def _case(task: StudyTask, metrics: Mapping[str, Any]) -> dict[str, Any]:
+    config = task_config(task)
     return {
         "ok": bool(metrics["ok"]),
         "status": metrics["plan"]["status"],
         "checks": {c["name"]: c["ok"] for c in metrics["checks"]},
+        "messages": {c["name"]: c["message"] for c in metrics["checks"]},
         "failures": list(metrics["failures"]),
         "metrics": {k: _get(metrics, k) for k in TOLERANCES},
         "labels": metrics["labels"],
+        "scenario_sha256": config["scenario_sha256"],
+        "vehicle_sha256": config["vehicle_sha256"],
+        "time_s": (metrics.get("timings_s") or {}).get("total_s"),
     }
+
+
+def _changes(case: Mapping[str, Any], base: Mapping[str, Any]) -> list[str]:
+    """What differs between a case's inputs and the baseline's (empty: comparable)."""
+    out = []
+    for key, what in (("scenario_sha256", "scenario file"), ("vehicle_sha256", "vehicle")):
+        if base.get(key) is not None and case.get(key) is not None and base[key] != case[key]:
+            out.append(f"{what} changed (sha256 {base[key][:12]} -> {case[key][:12]})")
+    if base.get("labels") != case.get("labels"):
+        out.append(f"labels {case.get('labels')!r}, baseline {base.get('labels')!r}")
+    return out
 
 
 def compare_reports(
     cases: Mapping[str, Mapping[str, Any]],
     baseline: Mapping[str, Any],
     tolerances: Mapping[str, Tolerance] = TOLERANCES,
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[str], list[str]]:
-    """Compare cases with a baseline report's cases.
+    *,
+    full_run: bool = False,
+) -> Comparison:
+    """Compare cases with a baseline report's cases (see the module text).
 
-    Returns
-    -------
-    regressions, improvements : list of dict
-        ``{case, metric, baseline, value, tolerance, message}``.
-    known_failures : list of str
-        Failing checks that also failed in the baseline.
-    notes : list of str
-        Cases missing from either side, label sources that differ.
+    Parameters
+    ----------
+    cases : mapping of "<scenario>/<vehicle>" to case
+    baseline : mapping
+        An earlier report (``to_dict``).
+    tolerances : mapping of metric to Tolerance
+    full_run : bool
+        The run was the full default set: a baseline case of a scenario that no longer ran is a note.
     """
     base_cases = baseline.get("cases", {})
+    ran = {name.split("/")[0] for name in cases}
     regressions: list[dict[str, Any]] = []
     improvements: list[dict[str, Any]] = []
     known: list[str] = []
+    changed: list[dict[str, Any]] = []
     notes: list[str] = []
     for name in sorted(set(base_cases) - set(cases)):
-        notes.append(f"{name}: in the baseline, not run now")
+        if name.split("/")[0] in ran:
+            notes.append(f"{name}: in the baseline, not run now (the scenario's vehicles changed)")
+        elif full_run:
+            notes.append(f"{name}: in the baseline, its scenario is no longer a built-in one")
+    if any("scenario_sha256" not in b for b in base_cases.values()):
+        notes.append("the baseline records no scenario hashes (an older report): edits cannot be told apart")
+    compared = 0
     for name, case in cases.items():
         base = base_cases.get(name)
         if base is None:
             notes.append(f"{name}: new (not in the baseline)")
             continue
-        if base.get("labels") != case["labels"]:
-            notes.append(f"{name}: labels {case['labels']!r}, baseline {base.get('labels')!r}")
+        diff = _changes(case, base)
+        if diff:
+            changed.append(
+                {
+                    "case": name,
+                    "what": diff,
+                    "message": f"{name}: {'; '.join(diff)}: not compared (rewrite the baseline)",
+                }
+            )
+            continue
+        compared += 1
 
         def flag(metric: str, b: Any, v: Any, tol: str, msg: str, worse: bool, case: str = name) -> None:
             (regressions if worse else improvements).append(
@@ -172,8 +274,16 @@ def compare_reports(
             flag("plan.status", base.get("status"), "ok", "-", "path found now", False)
         for check, ok in case["checks"].items():
             was = base.get("checks", {}).get(check)
+            detail = case.get("messages", {}).get(check, "")
             if was and not ok:
-                flag(f"check.{check}", True, False, "-", f"expectation '{check}' held, now fails", True)
+                flag(
+                    f"check.{check}",
+                    True,
+                    False,
+                    "-",
+                    f"expectation '{check}' held, now fails: {detail}",
+                    True,
+                )
             elif was is False and ok:
                 flag(f"check.{check}", False, True, "-", f"expectation '{check}' holds now", False)
             elif was is False and not ok:
@@ -187,15 +297,40 @@ def compare_reports(
             allowed = tol.allowed(b)
             if abs(d) > allowed:
                 word = "worse" if d > 0 else "better"
-                flag(
-                    metric,
-                    b,
-                    v,
-                    f"{allowed:.4g}",
-                    f"{metric} {b:.4g} -> {v:.4g} ({word} by {abs(d):.4g} > {allowed:.4g})",
-                    d > 0,
-                )
-    return regressions, improvements, known, notes
+                msg = f"{metric} {b:.4g} -> {v:.4g} ({word} by {abs(d):.4g} > {allowed:.4g})"
+                flag(metric, b, v, f"{allowed:.4g}", msg, d > 0)
+    return Comparison(
+        regressions=tuple(regressions),
+        improvements=tuple(improvements),
+        known_failures=tuple(known),
+        changed=tuple(changed),
+        notes=tuple(notes),
+        compared=compared,
+    )
+
+
+def _read_baseline(baseline: str | Path) -> dict[str, Any]:
+    try:
+        base = json.loads(Path(baseline).read_text())
+    except OSError as exc:
+        raise InputError(f"baseline {baseline}: cannot read ({exc.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"baseline {baseline}: not JSON ({exc})") from None
+    if (
+        not isinstance(base, dict)
+        or base.get("format") != REGRESS_FORMAT
+        or not isinstance(base.get("cases"), dict)
+    ):
+        raise InputError(
+            f"baseline {baseline}: not a {REGRESS_FORMAT} report (write one with trav regress -o)"
+        )
+    return base
+
+
+def cases_dir_for(out: str | Path) -> Path:
+    """Where a report's finished cases are kept: ``regress.json`` -> ``regress.cases/``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.cases")
 
 
 def regress(
@@ -208,6 +343,9 @@ def regress(
     backend: str = "local",
     ray_address: str | None = None,
     include_slow: bool = True,
+    cases_dir: str | Path | None = None,
+    resume: bool = False,
+    junit: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> RegressionReport:
     """Run the scenarios' expectations, write a JSON report and compare it with a baseline.
@@ -226,39 +364,58 @@ def regress(
         ``labels="model"`` checks the shipped model end to end.
     workers, backend, ray_address, progress
         See :func:`run_tasks`.
+    cases_dir : path, optional
+        Where each finished case is saved as it ends (default :func:`cases_dir_for` ``out``; none
+        without ``out``).
+    resume : bool
+        Take the cases already finished in ``cases_dir`` (same configuration) instead of running them.
+    junit : path, optional
+        Also write the result as JUnit XML (:func:`write_junit`).
 
     Returns
     -------
     RegressionReport
     """
+    from ._junit import write_junit
     from .sim._scenario import load_scenario
 
-    base = None
-    if baseline is not None:
-        try:
-            base = json.loads(Path(baseline).read_text())
-        except OSError as exc:
-            raise InputError(f"baseline {baseline}: cannot read ({exc.strerror})") from None
-        except json.JSONDecodeError as exc:
-            raise InputError(f"baseline {baseline}: not JSON ({exc})") from None
-        if not isinstance(base, dict) or base.get("format") != REGRESS_FORMAT:
-            raise InputError(
-                f"baseline {baseline}: not a {REGRESS_FORMAT} report (write one with trav regress -o)"
-            )
+    base = _read_baseline(baseline) if baseline is not None else None
+    full = not scenarios
     names = list(scenarios) if scenarios else scenario_names()
     if not include_slow:
         names = [n for n in names if not load_scenario(n).slow]
-    tasks = study_tasks(names, None, params=params or RunParams(labels="truth"))
-    results = run_tasks(tasks, workers=workers, backend=backend, ray_address=ray_address, progress=progress)
-    cases = {f"{r['row']['scenario']}/{r['row']['vehicle']}": _case(r["metrics"]) for r in results}
+    params = params or RunParams(labels="truth")
+    tasks = study_tasks(names, None, params=params)
+    folder = Path(cases_dir) if cases_dir is not None else cases_dir_for(out) if out is not None else None
+    if resume and folder is None:
+        raise InputError("regress: resume needs a cases folder (cases_dir or out)")
+    done = run_pairs(
+        tasks,
+        store=PairStore(folder) if folder is not None else None,
+        resume=resume,
+        progress=progress,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+    )
+    cases = {
+        f"{r['metrics']['scenario']}/{r['metrics']['vehicle']}": _case(t, r["metrics"])
+        for t, r in zip(tasks, done.results, strict=True)
+    }
     failures = tuple(f for c in cases.values() for f in c["failures"])
-    regressions, improvements, known, notes = [], [], [], []
-    if base is not None:
-        regressions, improvements, known, notes = compare_reports(cases, base)
+    comparison = (
+        compare_reports(cases, base, full_run=full and include_slow) if base is not None else Comparison()
+    )
     report = RegressionReport(
-        cases, failures, tuple(regressions), tuple(improvements), tuple(known),
-        str(baseline) if baseline is not None else None, tuple(notes),
-    )  # fmt: skip
+        cases=cases,
+        failures=failures,
+        comparison=comparison,
+        baseline=str(baseline) if baseline is not None else None,
+        labels=params.labels,
+        scenarios=tuple(names),
+    )
     if out is not None:
         write_json_atomic(out, report.to_dict())
+    if junit is not None:
+        write_junit(junit, report)
     return report

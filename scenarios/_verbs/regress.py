@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import signal
 
-from ._batch import add_batch_arguments
+from ._batch import add_batch_arguments, interrupted, terminate_on_sigterm
 
 NAME = "regress"
 DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the UNet in use
@@ -16,6 +17,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-o", "--output", default="regress.json", metavar="REPORT.json", help="report (regress.json)"
     )
+    parser.add_argument("--junit", metavar="FILE.xml", help="also write the result as JUnit XML (for CI)")
+    parser.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="keep the cases already finished in DIR (default folder of each case: REPORT.cases/)",
+    )
     parser.add_argument("--scenarios", nargs="+", metavar="S", help="scenarios (default: all built-in ones)")
     parser.add_argument("--fast", action="store_true", help="leave out the scenarios marked slow")
     parser.add_argument("--workers", type=int, metavar="N", help="parallel cases (min(cases, CPUs))")
@@ -24,30 +31,69 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import Progress
 
     from scenarios import RunParams, regress
+    from scenarios._regress import cases_dir_for
+    from scenarios._run import LABEL_MEANING
 
-    with Progress() as bar:
-        task = bar.add_task("regression cases", total=None)
-        report = regress(
-            args.scenarios, baseline=args.baseline, out=args.output, params=RunParams(labels=args.labels, attempts=args.attempts),
-            workers=args.workers, backend=args.backend, ray_address=args.ray_address, include_slow=not args.fast,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )  # fmt: skip
-    con = Console()
+    cases_dir = args.resume or cases_dir_for(args.output)
+    which = " ".join(args.scenarios) if args.scenarios else "every built-in scenario"
+    print(
+        f"trav regress: {which}{' (no slow ones)' if args.fast else ''}, each with its own vehicles; "
+        f"labels {args.labels} ({LABEL_MEANING[args.labels]}; trav run's default is model)"
+    )
+    done = [0, 0]
+    previous = signal.signal(signal.SIGTERM, terminate_on_sigterm)
+    try:
+        with Progress() as bar:
+            task = bar.add_task("regression cases", total=None)
+
+            def progress(finished: int, total: int) -> None:
+                done[:] = [finished, total]
+                bar.update(task, completed=finished, total=total)
+
+            report = regress(
+                args.scenarios,
+                baseline=args.baseline,
+                out=args.output,
+                params=RunParams(labels=args.labels, attempts=args.attempts),
+                workers=args.workers,
+                backend=args.backend,
+                ray_address=args.ray_address,
+                include_slow=not args.fast,
+                cases_dir=cases_dir,
+                resume=args.resume is not None,
+                junit=args.junit,
+                progress=progress,
+            )
+    except (KeyboardInterrupt, SystemExit) as exc:
+        return interrupted("regress", exc, done, cases_dir, f"--resume {cases_dir}")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    con = Console(highlight=False, soft_wrap=True)
     known = set(report.known_failures)
-    for f in report.failing_checks:
-        con.print(f"[yellow]known[/yellow] {f}" if f in known else f"[red]FAIL[/red] {f}")
+    for name, check, message in report.failing:
+        key = f"{name}: {check}"
+        con.print(
+            f"[yellow]known[/yellow] {escape(message)}"
+            if key in known
+            else f"[red]FAIL[/red] {escape(message)}"
+        )
     for r in report.regressions:
-        con.print(f"[red]REGRESSION[/red] {r['message']}")
+        con.print(f"[red]REGRESSION[/red] {escape(r['message'])}")
     for r in report.improvements:
-        con.print(f"[green]better[/green] {r['message']}")
-    for n in report.notes:
-        con.print(f"note: {n}")
+        con.print(f"[green]better[/green] {escape(r['message'])}")
+    for c in report.comparison.changed:
+        con.print(f"[cyan]changed[/cyan] {escape(c['message'])}")
+    for n in report.comparison.notes:
+        con.print(f"note: {escape(n)}")
     held = sum(all(c["checks"].values()) for c in report.cases.values())
+    compared = f", {report.comparison.compared} compared with the baseline" if report.baseline else ""
+    junit = f" and {args.junit}" if args.junit else ""
     print(
         f"trav regress: {held}/{len(report.cases)} cases meet their expectations, "
-        f"{len(report.regressions)} regression(s) -> {args.output}"
+        f"{len(report.regressions)} regression(s){compared} -> {args.output}{junit}"
     )
     return 0 if report.ok else 1

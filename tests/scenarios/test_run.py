@@ -14,6 +14,8 @@ from costmap import CostGrid
 from perception import ConfigError, load_vehicle
 from planner import Plan, PlanStatus
 from scenarios import Check, RunParams, check_expectations, load_scenario, path_safety, run_scenario
+from scenarios._by_terrain import terrain_speeds
+from scenarios._expect import over_true_limit
 from scenarios._safety import resample_path, swept_cells, truth_reachable
 from scenarios._score import Scores
 from scenarios.cli import main
@@ -53,20 +55,39 @@ def test_demo_run_writes_every_output_and_meets_the_expectations(demo):
         "path_exists",
         "max_safety_violations",
         "speed_limit",
+        "max_over_true_limit_mps",
+        "body_in_world",
         "lethal_recall_min",
     }
+    # speed per true terrain class: the demo drives the gravel track
+    terrain = {t["terrain"]: t for t in m["terrain"]}
+    assert terrain["all"]["distance_m"] == pytest.approx(m["plan"]["length_m"], rel=1e-6)
+    assert terrain["gravel"]["distance_m"] > 0.5 * m["plan"]["length_m"]
     assert set(m["timings_s"]) >= {"simulate_s", "perceive_s", "plan_s", "score_s", "total_s"}
     report = (out / "report.md").read_text()
     assert "## Expectations" in report and "![cost grid and path](cost.png)" in report
+    assert "| gravel |" in report and "profile / optimum" in report and "inside the known world" in report
 
 
 def test_recording_holds_the_documented_entities(demo):
     raw = (demo.out_dir / "run.rrd").read_bytes()
     assert raw[:4] == b"RRF2"
     # entity paths and archetype names sit in the (uncompressed) chunk schemas
-    for name in (b"world/scan", b"world/terrain/traversability", b"world/terrain/class", b"world/cost_grid",
-                 b"world/path", b"world/vehicle", b"speed/v", b"speed/v_limit", b"camera/", b"GridMap",
-                 b"LineStrips3D", b"Scalars", b"drive"):  # fmt: skip
+    for name in (
+        b"world/scan",
+        b"world/terrain/traversability",
+        b"world/terrain/class",
+        b"world/cost_grid",
+        b"world/path",
+        b"world/vehicle",
+        b"speed/v",
+        b"speed/v_limit",
+        b"camera/",
+        b"GridMap",
+        b"LineStrips3D",
+        b"Scalars",
+        b"drive",
+    ):
         assert name in raw, name
 
 
@@ -134,9 +155,39 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert "error" in capsys.readouterr().err
 
 
+def test_cli_runs_a_vehicle_file_and_names_what_it_used(tmp_path, capsys):
+    """A vehicle TOML that is neither a preset nor one of the scenario's (it used to be looked up by name)."""
+    mule = load_vehicle("rover").to_toml().replace('name = "rover"', 'name = "mule"')
+    (tmp_path / "mule.toml").write_text(mule.replace("v_max = 1.5", "v_max = 1.1"))
+    code = main(
+        [
+            "run",
+            "small",
+            "--vehicle",
+            str(tmp_path / "mule.toml"),
+            "--labels",
+            "truth",
+            "--attempts",
+            "1",
+            "-o",
+            str(tmp_path / "m"),
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0 and "trav run: small / mule, labels truth (the simulator's classes" in out
+    m = json.loads((tmp_path / "m" / "metrics.json").read_text())
+    assert m["vehicle"] == "mule" and m["plan"]["max_speed_mps"] <= 1.1 + 1e-6
+    assert main(["run", "small", "--labels", "truth", "--attempts", "1", "-o", str(tmp_path / "d")]) == 0
+    assert "small / rover (the scenario's first vehicle; --vehicle to choose)" in capsys.readouterr().out
+
+
 def test_run_params_name_the_bad_field():
-    for bad, field in ((RunParams(labels="perfect"), "labels"), (RunParams(attempts=0), "attempts"),
-                       (RunParams(margin="wide"), "margin"), (RunParams(plan_time_s=0), "plan_time_s")):  # fmt: skip
+    for bad, field in (
+        (RunParams(labels="perfect"), "labels"),
+        (RunParams(attempts=0), "attempts"),
+        (RunParams(margin="wide"), "margin"),
+        (RunParams(plan_time_s=0), "plan_time_s"),
+    ):
         with pytest.raises(ConfigError, match=field):
             bad.validate()
 
@@ -209,6 +260,60 @@ def test_a_bigger_body_never_covers_fewer_cells(length, width, yaw, grow):
     assert set(small.tolist()) <= set(big.tolist())
 
 
+def test_the_body_beyond_the_known_world_is_measured():
+    truth = _truth(np.zeros((50, 100), bool))  # x 0..10, y 0..5
+    rover = load_vehicle("rover")
+    inside = path_safety(np.array([[1.0, 2.5, 0.0], [9.0, 2.5, 0.0]]), rover, truth)
+    assert inside.outside_reach_m == 0.0 and inside.outside_m == 0.0
+    edge = path_safety(np.array([[1.0, 0.2, 0.0], [9.0, 0.2, 0.0]]), rover, truth)
+    assert edge.outside_reach_m == pytest.approx(rover.width / 2 - 0.2, abs=1e-9)  # a corner at y = -0.135
+    assert edge.outside_m == pytest.approx(8.0, abs=0.06) and edge.violations == 0
+    # turning on the spot at x = 9.7, the body's diagonal sweeps past x = 10 (5 degree steps)
+    turn = path_safety(np.array([[1.0, 2.5, 0.0], [9.7, 2.5, 0.0], [9.7, 3.0, math.pi / 2]]), rover, truth)
+    assert turn.outside_reach_m == pytest.approx(
+        9.7 + math.hypot(rover.length, rover.width) / 2 - 10.0, abs=1e-3
+    )
+
+
+def test_speed_above_the_true_limit_and_how_far():
+    s = np.linspace(0.0, 10.0, 101)
+    v = np.full(101, 1.0)
+    limit = np.where(s < 4.0, 1.5, 0.7)  # 0.3 m/s too fast from 4 m on
+    top, metres = over_true_limit(s, v, limit)
+    assert top == pytest.approx(0.3) and metres == pytest.approx(6.1, abs=1e-9)
+    assert over_true_limit(s, v, limit, slack_mps=0.31)[1] == 0.0
+    assert over_true_limit(s, v, np.full(101, 2.0)) == (0.0, 0.0)
+
+
+def test_speed_per_true_terrain_class_on_a_straight_path():
+    from planner import speed_limits, speed_profile
+
+    h, w = 50, 100
+    cls = np.full((h, w), 11, np.int16)  # gravel
+    cls[:, 50:] = 3  # grass from x = 5 m
+    t = np.where(cls == 11, 1.0, 0.5).astype(np.float32)
+    grid = CostGrid(np.zeros(2), 0.1, {"traversability": t, "class_id": cls})
+    rover = load_vehicle("rover")
+    poses = np.array([[1.0, 2.5, 0.0], [9.0, 2.5, 0.0]])
+    limits = speed_limits(grid, poses, rover)
+    prof = speed_profile(limits, rover)
+    rows = {r["terrain"]: r for r in terrain_speeds(poses, prof, limits, limits, grid)}
+    assert list(rows) == ["all", "gravel", "grass"] or list(rows) == ["all", "grass", "gravel"]
+    assert rows["gravel"]["distance_m"] == pytest.approx(4.0, abs=0.01)
+    assert rows["grass"]["distance_m"] == pytest.approx(4.0, abs=0.01)
+    assert rows["gravel"]["time_s"] + rows["grass"]["time_s"] == pytest.approx(
+        prof.traversal_time_s, abs=1e-6
+    )
+    floor = rover.v_creep / rover.v_max
+    assert rows["gravel"]["v_terrain_mps"] == pytest.approx(rover.v_max)
+    assert rows["grass"]["v_terrain_mps"] == pytest.approx(rover.v_max * (floor + (1 - floor) * 0.5))
+    assert rows["grass"]["t_mean"] == pytest.approx(0.5) and rows["gravel"]["t_true_mean"] == pytest.approx(
+        1.0
+    )
+    assert rows["all"]["straight_m"] == pytest.approx(8.0)  # a straight path: the curvature never binds
+    assert rows["gravel"]["v_max_mps"] <= rover.v_max + 1e-6
+
+
 def test_truth_reachable_follows_the_inflated_walls():
     lethal = np.zeros((50, 100), bool)
     lethal[:, 50] = True
@@ -219,8 +324,18 @@ def test_truth_reachable_follows_the_inflated_walls():
 
 
 def _plan(status: PlanStatus, goal=(9.0, 2.5)) -> Plan:
-    return Plan(status, np.zeros((0, 3)), math.inf, math.inf, None, math.inf, "rrtconnect",
-                start=np.array([1.0, 2.5, 0.0]), goal=np.array([*goal, 0.0]), reason="why")  # fmt: skip
+    return Plan(
+        status,
+        np.zeros((0, 3)),
+        math.inf,
+        math.inf,
+        None,
+        math.inf,
+        "rrtconnect",
+        start=np.array([1.0, 2.5, 0.0]),
+        goal=np.array([*goal, 0.0]),
+        reason="why",
+    )
 
 
 def test_no_path_expectation_needs_a_truly_blocked_refusal():
@@ -231,8 +346,16 @@ def test_no_path_expectation_needs_a_truly_blocked_refusal():
     ex = Expectations(path_exists=False, lethal_recall_min=None, false_lethal_max=None)
 
     def check(pl: Plan) -> Check:
-        (c,) = check_expectations(ex, label="t/v", plan=pl, scores=scores, safety=None, min_traversability=math.nan,
-                                  truth=truth, half_width_m=0.3)  # fmt: skip
+        (c,) = check_expectations(
+            ex,
+            label="t/v",
+            plan=pl,
+            scores=scores,
+            safety=None,
+            min_traversability=math.nan,
+            truth=truth,
+            half_width_m=0.3,
+        )
         return c
 
     assert check(_plan(PlanStatus.NO_PATH)).ok
