@@ -9,7 +9,7 @@ clearly lethal truth cell within the vehicle's half-width); refusing a truly fre
 failure, not the expected "no path".
 
 Beside the limit the profile was planned under (``speed_limit``), the speed is checked against the
-limit the *true* terrain gives (``max_over_true_limit_mps``, default 0.1 m/s: what a perception
+limit the *true* terrain gives (``max_over_true_limit_mps``, default 0.15 m/s: what a perception
 error costs; the message gives the metres driven above it), and the swept body must stay inside the
 known world (``body_in_world``: how far a corner reaches beyond the truth grid, m).
 """

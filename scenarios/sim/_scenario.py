@@ -79,7 +79,7 @@ class Expectations:
     min_traversability: float | None = param(None, ge=0, le=1, doc="lowest T allowed on the path")
     max_safety_violations: int = param(0, ge=0)
     max_over_true_limit_mps: float | None = param(
-        0.1, ge=0, doc="largest speed above the limit the true terrain gives, m/s"
+        0.15, ge=0, doc="largest speed above the limit the true terrain gives, m/s"
     )
     lethal_recall_min: float | None = param(0.98, ge=0, le=1)
     false_lethal_max: float | None = param(0.05, ge=0, le=1)

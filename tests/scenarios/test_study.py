@@ -287,7 +287,11 @@ def test_sigterm_stops_the_study_and_its_workers(tmp_path):
         "-o",
         str(tmp_path / "study"),
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as proc:
+        _sigterm_at_once(proc, tmp_path)
+
+
+def _sigterm_at_once(proc: subprocess.Popen, tmp_path) -> None:
     try:
         deadline = time.monotonic() + 60
         below: list[int] = []
@@ -334,20 +338,20 @@ def test_an_interrupted_study_keeps_what_finished_and_resumes(tmp_path, sig):
         "--workers",
         "1",
     ]
-    proc = subprocess.Popen(
+    with subprocess.Popen(
         [*_TRAV, *args, "-o", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not list(pairs_dir(out).glob("*.json")):
-            assert proc.poll() is None, proc.stderr.read()
-            time.sleep(0.1)
-        proc.send_signal(sig)
-        code = proc.wait(timeout=30)
-        err = proc.stderr.read()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    ) as proc:
+        try:
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not list(pairs_dir(out).glob("*.json")):
+                assert proc.poll() is None, proc.stderr.read()
+                time.sleep(0.1)
+            proc.send_signal(sig)
+            code = proc.wait(timeout=30)
+            err = proc.stderr.read()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
     assert code == (130 if sig == signal.SIGINT else 128 + signal.SIGTERM), err
     kept = list(pairs_dir(out).glob("*.json"))
     assert 1 <= len(kept) < 3 and f"finished run(s) kept in {pairs_dir(out)}/" in err and "--resume" in err
