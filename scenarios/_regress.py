@@ -135,6 +135,10 @@ class RegressionReport:
         return self.comparison.regressions
 
     @property
+    def improvements(self) -> tuple[dict[str, Any], ...]:
+        return self.comparison.improvements
+
+    @property
     def known_failures(self) -> tuple[str, ...]:
         return self.comparison.known_failures
 

@@ -100,12 +100,16 @@ def test_regress_report_and_baseline_round_trip(small):
     data = json.loads((root / "r.json").read_text())
     assert data["format"] == "trav-stack/regress" and set(data["cases"]) == {"small/rover", "small/tall"}
     assert data["labels"] == "truth" and data["scenarios"] == ["small"]
-    assert rep.ok and data["ok"] and rep.failing_checks == ()
+    # small/tall's start puts its body beyond the world (KNOWN in test_regression_suite.py)
+    assert rep.failing_checks == ("small/tall: body_in_world",) and not rep.ok and not data["ok"]
+    message = rep.failing[0][2]
+    assert "body beyond the known world" in message and "(expected <= 0 m)" in message
     sha = data["cases"]["small/rover"]["scenario_sha256"]
     assert len(sha) == 64 and sha == data["cases"]["small/tall"]["scenario_sha256"]
     assert len(list(cases_dir_for(root / "r.json").glob("*.json"))) == 2  # each case saved as it ended
     c = compare_reports(rep.cases, data)
-    assert c.regressions == c.improvements == c.known_failures == c.notes == () and c.compared == 2
+    assert c.regressions == c.improvements == c.notes == () and c.compared == 2
+    assert c.known_failures == ("small/tall: body_in_world",)  # failed in the baseline too
 
 
 def test_cli_flags_a_regression_in_junit_xml(small, capsys):
@@ -142,7 +146,8 @@ def test_cli_flags_a_regression_in_junit_xml(small, capsys):
     assert len(suites) == 1 and suites[0].tests == 2 and suites[0].failures == 1
     by_name = {c.name: c for c in suites[0]}
     assert set(by_name) == {"rover (truth)", "tall (truth)"}
-    assert by_name["tall (truth)"].is_passed
+    assert by_name["tall (truth)"].is_skipped  # its failure is known: it failed in the baseline too
+    assert "body beyond the known world" in by_name["tall (truth)"].result[0].message
     (fail,) = by_name["rover (truth)"].result
     assert isinstance(fail, junitparser.Failure) and fail.type == "regression"
     assert "plan.traversal_time_s" in fail.message
@@ -177,7 +182,8 @@ def test_an_edited_scenario_reads_changed_and_fails_with_value_and_bound(small, 
     assert "REGRESSION" not in out  # ... but it is no regression of the code
     assert "changed small/rover: scenario file changed" in out and "changed small/tall" in out
     fail = [line for line in out.splitlines() if line.startswith("FAIL")]
-    assert len(fail) == 1 and "small/rover: traversal time" in fail[0] and "(expected <= 1 s)" in fail[0]
+    rover = [line for line in fail if "small/rover" in line]
+    assert len(rover) == 1 and "small/rover: traversal time" in rover[0] and "(expected <= 1 s)" in rover[0]
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["regressions"] == [] and len(report["changed"]) == 2 and report["compared"] == 0
 
