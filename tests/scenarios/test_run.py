@@ -119,7 +119,7 @@ def test_cli_exit_codes(tmp_path, capsys):
                 "run",
                 "small",
                 "--vehicle",
-                "tall",
+                "rover",
                 "--labels",
                 "truth",
                 "--attempts",
