@@ -98,7 +98,8 @@ def plot_times(runs: Sequence[dict[str, Any]], setting_keys: Sequence[str], path
 
     scen = list(dict.fromkeys(r["scenario"] for r in runs))
     variants = list(dict.fromkeys(variant_label(r, setting_keys) for r in runs))
-    seeds = len({r["seed"] for r in runs})
+    per_slot = Counter((r["scenario"], variant_label(r, setting_keys)) for r in runs)
+    seeds = max(per_slot.values(), default=0)
     fig, axes = _figure((min(16.0, max(7.0, 3.5 + 0.45 * len(scen) * len(variants))), 4.6))
     ax = axes[0, 0]
     width = 0.8 / max(len(variants), 1)
@@ -118,7 +119,7 @@ def plot_times(runs: Sequence[dict[str, Any]], setting_keys: Sequence[str], path
     ax.set_ylabel("traversal time [s] (Ruckig profile)")
     ax.set_ylim(bottom=-0.04 * max(ax.get_ylim()[1], 1.0))
     ax.set_title(
-        f"traversal time: bar = median over {seeds} seed(s), dots = runs, whisker = min-max;\n"
+        f"traversal time: bar = median over the seeds (up to {seeds} per bar), dots = runs, whisker = min-max;\n"
         "markers at 0: runs without a path, one marker per failure kind",
         fontsize=8,
     )
