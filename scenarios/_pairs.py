@@ -88,10 +88,6 @@ class PairStore:
         )
         return path
 
-    def count(self) -> int:
-        """Pair files in the folder (of any study)."""
-        return len(list(self.folder.glob("*.json"))) if self.folder.is_dir() else 0
-
 
 @dataclass(frozen=True)
 class PairRun:

@@ -391,8 +391,10 @@ def regress(
     params = params or RunParams(labels="truth")
     tasks = study_tasks(names, None, params=params)
     folder = Path(cases_dir) if cases_dir is not None else cases_dir_for(out) if out is not None else None
-    if resume and folder is None:
-        raise InputError("regress: resume needs a cases folder (cases_dir or out)")
+    if resume and (folder is None or not folder.is_dir()):
+        raise InputError(f"regress: nothing to resume (no cases folder {folder})")
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
     done = run_pairs(
         tasks,
         store=PairStore(folder) if folder is not None else None,

@@ -140,6 +140,12 @@ def run_study(
         raise InputError("study: keep_runs and resume need out_dir")
     tasks = study_tasks(scenarios, vehicles, params=params, seeds=seeds, repeats=repeats, settings=settings)
     store = PairStore(pairs_dir(out_dir)) if out_dir is not None else None
+    if store is not None:
+        if resume and not store.folder.is_dir():
+            raise InputError(
+                f"study: nothing to resume in {out_dir} (no {store.folder}/); start with -o {out_dir}"
+            )
+        store.folder.mkdir(parents=True, exist_ok=True)  # there from the start, also for an early Ctrl-C
     if keep_runs and store is not None:
         tasks = [replace(t, out_dir=str(Path(out_dir) / "runs" / store.path(t).stem)) for t in tasks]
     tick = time.perf_counter()

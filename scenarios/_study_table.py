@@ -67,19 +67,15 @@ def write_parquet(path: str | Path, rows: Sequence[dict[str, Any]], columns: Seq
             t = pa.string()
         fields.append(pa.field(c, t))
     schema = pa.schema(fields)
-    data = {
-        f.name: [
-            None
-            if r.get(f.name) is None
-            else str(r[f.name])
-            if f.type == pa.string()
-            else float(r[f.name])
-            if f.type == pa.float64()
-            else r[f.name]
-            for r in rows
-        ]
-        for f in schema
-    }
+
+    def cell(value: Any, kind: Any) -> Any:
+        if value is None:
+            return None
+        if kind == pa.string():
+            return str(value)
+        return float(value) if kind == pa.float64() else value
+
+    data = {f.name: [cell(r.get(f.name), f.type) for r in rows] for f in schema}
     table = pa.table(data, schema=schema)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)

@@ -233,3 +233,38 @@ def test_bad_baseline_files(tmp_path):
     with pytest.raises(InputError, match="trav-stack/regress"):
         regress(["small"], baseline=tmp_path / "y.json")
     assert main(["regress", "--scenarios", "small", "--baseline", str(tmp_path / "missing.json")]) == 2
+
+
+def test_an_interrupted_regression_keeps_its_finished_cases_and_resumes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "r.json"
+    cases = cases_dir_for(out)
+    args = ["regress", "--scenarios", "small", *ARGS, "-o", str(out)]
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from scenarios.cli import main; sys.exit(main(sys.argv[1:]))",
+        *args,
+    ]
+    with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as proc:
+        try:
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not list(cases.glob("*.json")):
+                assert proc.poll() is None, proc.stderr.read()
+                time.sleep(0.1)
+            proc.send_signal(signal.SIGTERM)
+            code = proc.wait(timeout=30)
+            err = proc.stderr.read()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert code == 128 + signal.SIGTERM, err
+    assert f"1 of 2 finished run(s) kept in {cases}/" in err and f"--resume {cases}" in err
+    assert not out.exists() and len(list(cases.glob("*.json"))) == 1
+    assert main([*args, "--resume", str(cases)]) == 1  # small/tall's known body failure, no baseline
+    assert set(json.loads(out.read_text())["cases"]) == {"small/rover", "small/tall"}
+    assert main(["regress", "--scenarios", "small", "--resume", str(tmp_path / "nothing")]) == 2

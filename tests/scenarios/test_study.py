@@ -187,6 +187,7 @@ def test_study_input_errors(tmp_path):
         == 2
     )
     assert main(["study", "--scenarios", "small"]) == 2  # neither -o nor --resume
+    assert main(["study", "--scenarios", "small", "--resume", str(tmp_path / "nothing")]) == 2
 
 
 def test_study_tasks_pair_scenarios_with_their_own_vehicles():
