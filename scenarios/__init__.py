@@ -6,8 +6,10 @@
   ``trav simulate`` (:func:`simulate`). See ``docs/simulation.md``.
 * Scoring against the truth (:func:`score_grids`) and ``trav eval`` (:func:`evaluate`).
 * End to end: ``trav run`` (:func:`run_scenario`: perception, cost grid, plan, speed profile, scored
-  against truth; run.rrd, report.md, metrics.json), ``trav study`` (:func:`run_study`, local pool or
-  Ray) and ``trav regress`` (:func:`regress`). See ``docs/running.md``.
+  against truth; run.rrd, report.md, metrics.json), ``trav study`` (:func:`run_study`: scenarios x
+  seeds x vehicles x vehicle settings into one tidy table with speed per terrain class, local pool
+  or Ray, resumable) and ``trav regress`` (:func:`regress`: expectations against a baseline, JUnit
+  XML). See ``docs/running.md``.
 """
 
 from ._console import print_run_summary

@@ -34,7 +34,6 @@ from ._sweep import vehicle_variants
 from .sim._scenario import Scenario, load_scenario
 
 __all__ = [
-    "KEY_COLUMNS",
     "RUN_COLUMNS",
     "StudyTask",
     "run_task",
@@ -44,9 +43,6 @@ __all__ = [
     "task_config",
     "task_key",
 ]
-
-#: Columns that say which run a row belongs to (the swept keys follow ``vehicle``).
-KEY_COLUMNS = ("scenario", "scenario_sha256", "vehicle", "seed", "labels", "terrain")
 
 #: The run's own figures, repeated on each of its rows.
 RUN_COLUMNS = (

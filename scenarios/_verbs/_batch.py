@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -30,6 +32,27 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str)
 def terminate_on_sigterm(signum: int, frame: object) -> None:
     """SIGTERM handler: unwind like Ctrl-C (a batch scheduler, ``kill``), exit code 128 + signum."""
     raise SystemExit(128 + signum)
+
+
+@contextlib.contextmanager
+def batch_progress(description: str) -> Iterator[tuple[Callable[[int, int], None], list[int]]]:
+    """A progress bar and SIGTERM turned into ``SystemExit`` (unwinding like Ctrl-C) while the runs go;
+    yields ``progress(done, total)`` and the list ``[done, total]`` it keeps up to date."""
+    from rich.progress import Progress
+
+    done = [0, 0]
+    previous = signal.signal(signal.SIGTERM, terminate_on_sigterm)
+    try:
+        with Progress() as bar:
+            task = bar.add_task(description, total=None)
+
+            def progress(finished: int, total: int) -> None:
+                done[:] = [finished, total]
+                bar.update(task, completed=finished, total=total)
+
+            yield progress, done
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def interrupted(verb: str, exc: BaseException, done: list[int], where: Path, resume: str) -> int:

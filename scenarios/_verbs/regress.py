@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import signal
 
-from ._batch import add_batch_arguments, interrupted, terminate_on_sigterm
+from ._batch import add_batch_arguments, batch_progress, interrupted
 
 NAME = "regress"
 DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the UNet in use
@@ -32,7 +31,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.markup import escape
-    from rich.progress import Progress
 
     from scenarios import RunParams, regress
     from scenarios._regress import cases_dir_for
@@ -42,18 +40,12 @@ def run(args: argparse.Namespace) -> int:
     which = " ".join(args.scenarios) if args.scenarios else "every built-in scenario"
     print(
         f"trav regress: {which}{' (no slow ones)' if args.fast else ''}, each with its own vehicles; "
-        f"labels {args.labels} ({LABEL_MEANING[args.labels]}; trav run's default is model)"
+        f"labels {args.labels} ({LABEL_MEANING[args.labels]}"
+        + ("; trav run's default is model)" if args.labels != "model" else ")")
     )
     done = [0, 0]
-    previous = signal.signal(signal.SIGTERM, terminate_on_sigterm)
     try:
-        with Progress() as bar:
-            task = bar.add_task("regression cases", total=None)
-
-            def progress(finished: int, total: int) -> None:
-                done[:] = [finished, total]
-                bar.update(task, completed=finished, total=total)
-
+        with batch_progress("regression cases") as (progress, done):
             report = regress(
                 args.scenarios,
                 baseline=args.baseline,
@@ -68,10 +60,8 @@ def run(args: argparse.Namespace) -> int:
                 junit=args.junit,
                 progress=progress,
             )
-    except (KeyboardInterrupt, SystemExit) as exc:
+    except (KeyboardInterrupt, SystemExit) as exc:  # SystemExit: SIGTERM (batch_progress)
         return interrupted("regress", exc, done, cases_dir, f"--resume {cases_dir}")
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     con = Console(highlight=False, soft_wrap=True)
     known = set(report.known_failures)
     for name, check, message in report.failing:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import signal
 
-from ._batch import add_batch_arguments, interrupted, terminate_on_sigterm
+from ._batch import add_batch_arguments, batch_progress, interrupted
 
 NAME = "study"
 DEFAULT_LABELS = "model"
@@ -50,7 +49,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.progress import Progress
 
     from perception import InputError
     from scenarios import RunParams, run_study
@@ -68,15 +66,8 @@ def run(args: argparse.Namespace) -> int:
     if len(settings) != len(args.set):
         raise InputError("--set: a key is given twice (put every value in one --set KEY=V1,V2)")
     done = [0, 0]
-    previous = signal.signal(signal.SIGTERM, terminate_on_sigterm)
     try:
-        with Progress() as bar:
-            task = bar.add_task("study runs", total=None)
-
-            def progress(finished: int, total: int) -> None:
-                done[:] = [finished, total]
-                bar.update(task, completed=finished, total=total)
-
+        with batch_progress("study runs") as (progress, done):
             result = run_study(
                 scenarios,
                 vehicles,
@@ -92,10 +83,8 @@ def run(args: argparse.Namespace) -> int:
                 resume=args.resume is not None,
                 progress=progress,
             )
-    except (KeyboardInterrupt, SystemExit) as exc:
+    except (KeyboardInterrupt, SystemExit) as exc:  # SystemExit: SIGTERM (batch_progress)
         return interrupted("study", exc, done, pairs_dir(out), f"--resume {out}")
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     runs = result.run_rows
     found = sum(bool(r["path_found"]) for r in runs)
     resumed = f", {result.resumed} resumed" if result.resumed else ""
