@@ -119,8 +119,12 @@ def plot_times(runs: Sequence[dict[str, Any]], setting_keys: Sequence[str], path
     ax.set_ylabel("traversal time [s] (Ruckig profile)")
     ax.set_ylim(bottom=-0.04 * max(ax.get_ylim()[1], 1.0))
     ax.set_title(
-        f"traversal time: bar = median over the seeds (up to {seeds} per bar), dots = runs, whisker = min-max;\n"
-        "markers at 0: runs without a path, one marker per failure kind",
+        (
+            f"traversal time: bar = median over the seeds (up to {seeds} per bar), dots = runs, whisker = min-max;\n"
+            if seeds > 1
+            else "traversal time (one run per bar);\n"
+        )
+        + "markers at 0: runs without a path, one marker per failure kind",
         fontsize=8,
     )
     handles = [Patch(color=f"C{j % 10}", alpha=0.55, label=v) for j, v in enumerate(variants)]
