@@ -57,12 +57,13 @@ def batch_progress(description: str) -> Iterator[tuple[Callable[[int, int], None
 
 def interrupted(verb: str, exc: BaseException, done: list[int], where: Path, resume: str) -> int:
     """Say what an interrupted run kept and how to continue it; returns the exit code (130 Ctrl-C,
-    128 + signal number for SIGTERM)."""
+    128 + signal number for SIGTERM). The runs kept are the files in ``where`` (saved as each
+    finished); ``done`` gives the total of this run."""
     code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 128 + signal.SIGINT
-    finished, total = done
-    of = f" of {total}" if total else ""
+    kept = len(list(where.glob("*.json"))) if where.is_dir() else 0
+    of = f" (of {done[1]})" if done[1] else ""
     print(
-        f"trav {verb}: interrupted; {finished}{of} finished run(s) kept in {where}/ "
+        f"trav {verb}: interrupted; {kept} finished run(s){of} kept in {where}/ "
         f"(continue with the same arguments and {resume})",
         file=sys.stderr,
     )

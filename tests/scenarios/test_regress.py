@@ -263,7 +263,7 @@ def test_an_interrupted_regression_keeps_its_finished_cases_and_resumes(tmp_path
             if proc.poll() is None:
                 proc.kill()
     assert code == 128 + signal.SIGTERM, err
-    assert f"1 of 2 finished run(s) kept in {cases}/" in err and f"--resume {cases}" in err
+    assert f"1 finished run(s) (of 2) kept in {cases}/" in err and f"--resume {cases}" in err
     assert not out.exists() and len(list(cases.glob("*.json"))) == 1
     assert main([*args, "--resume", str(cases)]) == 1  # small/tall's known body failure, no baseline
     assert set(json.loads(out.read_text())["cases"]) == {"small/rover", "small/tall"}

@@ -306,7 +306,7 @@ def _sigterm_at_once(proc: subprocess.Popen, tmp_path) -> None:
         proc.send_signal(signal.SIGTERM)
         # at once, not after the running tasks (each takes > 10 s; measured 0.1 s to exit)
         assert proc.wait(timeout=5) == 128 + signal.SIGTERM
-        assert "interrupted; 0 of 2 finished run(s) kept in" in proc.stderr.read()
+        assert "interrupted; 0 finished run(s) (of 2) kept in" in proc.stderr.read()
         deadline = time.monotonic() + 5
         alive = below
         while alive and time.monotonic() < deadline:
@@ -355,7 +355,8 @@ def test_an_interrupted_study_keeps_what_finished_and_resumes(tmp_path, sig):
                 proc.kill()
     assert code == (130 if sig == signal.SIGINT else 128 + signal.SIGTERM), err
     kept = list(pairs_dir(out).glob("*.json"))
-    assert 1 <= len(kept) < 3 and f"finished run(s) kept in {pairs_dir(out)}/" in err and "--resume" in err
+    assert 1 <= len(kept) < 3 and f"{len(kept)} finished run(s) (of 3) kept in {pairs_dir(out)}/" in err
+    assert f"--resume {out}" in err
     assert not (out / "results.csv").exists()
     assert main([*args, "--resume", str(out)]) == 0
     rows = [r for r in _rows(out / "results.csv") if r["terrain"] == "all"]
