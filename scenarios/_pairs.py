@@ -89,7 +89,7 @@ class PairStore:
         return path
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PairRun:
     """The results of :func:`run_pairs` in task order, and how many were read back."""
 
@@ -141,4 +141,4 @@ def run_pairs(
     )
     for j, i in enumerate(todo):
         results[i] = plain(fresh[j])
-    return PairRun(tuple(results), resumed)  # type: ignore[arg-type]
+    return PairRun(results=tuple(results), resumed=resumed)  # type: ignore[arg-type]

@@ -94,7 +94,7 @@ def _get(metrics: Mapping[str, Any], dotted: str) -> float:
     return float(v) if isinstance(v, (int, float)) and v is not None else math.nan
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Comparison:
     """Cases compared with a baseline (:func:`compare_reports`).
 
@@ -119,7 +119,7 @@ class Comparison:
     compared: int = 0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RegressionReport:
     """The regression run: per case its checks and metrics, and the comparison with the baseline."""
 

@@ -77,7 +77,7 @@ def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StudyTask:
     """One run of a study (picklable plain values; build it with :func:`study_task`).
 
@@ -223,7 +223,16 @@ def study_tasks(
         run_seeds = list(seeds) if seeds is not None else [sc.seed + k for k in range(repeats or 1)]
         for seed in run_seeds:
             for veh, values in variants:
-                tasks.append(StudyTask(str(name), digest, seed, veh.to_toml(), values, params))
+                tasks.append(
+                    StudyTask(
+                        scenario=str(name),
+                        scenario_sha256=digest,
+                        seed=seed,
+                        vehicle_toml=veh.to_toml(),
+                        settings=values,
+                        params=params,
+                    )
+                )
     return tasks
 
 
