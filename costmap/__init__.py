@@ -9,7 +9,17 @@ grid_map_msgs/GridMap (:func:`save_grid_map_bag`), PNG (:func:`save_png`). See `
 
 from ._api import costmap_from_file
 from ._builder import FULL_REBUILD_FRACTION, MAX_CELLS, CostmapBuilder, build_costmap
-from ._grid import LAYERS, LETHAL, UNKNOWN, CostGrid, LethalReason, load_grid, save_grid, world_to_cell
+from ._grid import (
+    LAYERS,
+    LETHAL,
+    RESOLUTION_RANGE_M,
+    UNKNOWN,
+    CostGrid,
+    LethalReason,
+    load_grid,
+    save_grid,
+    world_to_cell,
+)
 from ._gridmap import GRID_MAP_MSGTYPE, GRID_MAP_TOPIC, grid_map_layers, load_grid_map_bag, save_grid_map_bag
 from ._nav2 import (
     NAV2_INSCRIBED,
@@ -53,6 +63,7 @@ __all__ = [
     "NAV2_OCCUPANCY_INSCRIBED",
     "NAV2_PARAMETERS",
     "NAV2_UNKNOWN",
+    "RESOLUTION_RANGE_M",
     "ROS_MODES",
     "RULES",
     "STAT_LAYERS",

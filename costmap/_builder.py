@@ -125,6 +125,7 @@ class CostmapBuilder:
             self.params.describe(self.vehicle),
             self._frame_id,
             self._local_origin.copy(),
+            self.vehicle.to_toml(),
         )
 
     # -- update -----------------------------------------------------------------------------------

@@ -9,6 +9,9 @@ from enum import StrEnum
 from typing import Any
 
 from perception import ConfigError, Vehicle
+from perception._errors import value_text
+
+from ._grid import RESOLUTION_RANGE_M
 
 __all__ = ["Combine", "CostmapParams", "UnknownPolicy"]
 
@@ -92,7 +95,7 @@ class CostmapParams:
 
         def need(ok: bool, key: str, what: str) -> None:
             if not ok:
-                raise ConfigError(f"costmap parameter '{key}' {what}, got {getattr(self, key)!r}")
+                raise ConfigError(f"costmap parameter '{key}' {what}, got {value_text(getattr(self, key))}")
 
         for f in fields(self):
             v = getattr(self, f.name)
@@ -103,7 +106,8 @@ class CostmapParams:
                 f.name,
                 "must be a finite number",
             )
-        need(self.resolution_m > 0, "resolution_m", "must be > 0 m")
+        lo, hi = RESOLUTION_RANGE_M
+        need(lo <= self.resolution_m <= hi, "resolution_m", f"must be in [{lo:g}, {hi:g}] m")
         need(self.margin_m >= 0, "margin_m", "must be >= 0 m")
         need(
             isinstance(self.grow_step_cells, int) and not isinstance(self.grow_step_cells, bool),

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -29,30 +28,14 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str)
     )
 
 
-def terminate_on_sigterm(signum: int, frame: object) -> None:
-    """SIGTERM handler: unwind like Ctrl-C (a batch scheduler, ``kill``), exit code 128 + signum."""
-    raise SystemExit(128 + signum)
+def tracking(progress: Callable[[int, int], None], done: list[int]) -> Callable[[int, int], None]:
+    """``progress`` that also keeps ``done`` = [finished, total] up to date (for :func:`interrupted`)."""
 
+    def update(finished: int, total: int) -> None:
+        done[:] = [finished, total]
+        progress(finished, total)
 
-@contextlib.contextmanager
-def batch_progress(description: str) -> Iterator[tuple[Callable[[int, int], None], list[int]]]:
-    """A progress bar and SIGTERM turned into ``SystemExit`` (unwinding like Ctrl-C) while the runs go;
-    yields ``progress(done, total)`` and the list ``[done, total]`` it keeps up to date."""
-    from rich.progress import Progress
-
-    done = [0, 0]
-    previous = signal.signal(signal.SIGTERM, terminate_on_sigterm)
-    try:
-        with Progress() as bar:
-            task = bar.add_task(description, total=None)
-
-            def progress(finished: int, total: int) -> None:
-                done[:] = [finished, total]
-                bar.update(task, completed=finished, total=total)
-
-            yield progress, done
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    return update
 
 
 def interrupted(verb: str, exc: BaseException, done: list[int], where: Path, resume: str) -> int:

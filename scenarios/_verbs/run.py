@@ -6,6 +6,11 @@ import argparse
 
 NAME = "run"
 HELP = "run a scenario end to end: scans + camera -> cost grid -> path + speed profile, scored against truth"
+EXAMPLES = """
+trav run                                         (the built-in 'small' with its first vehicle)
+trav run water_crossing --vehicle tall -o build/water_tall --labels truth
+trav run my_world.toml --vehicle my_vehicle.toml --view
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from scenarios import RunParams, load_scenario, print_run_summary, run_scenario
     from scenarios._run import run_defaults_line
 
-    from .._console import stage_progress
+    from .._console import err_console, say, stage_progress
 
     sc = load_scenario(args.scenario)
     # the Vehicle itself, not its name: a vehicle TOML need not be a preset or one of the scenario's
@@ -51,11 +56,12 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         plan_time_s=args.plan_time,
     )
-    print(run_defaults_line(sc, vehicle, chosen=args.vehicle is not None, labels=args.labels))
-    with stage_progress() as progress:
+    say(args, run_defaults_line(sc, vehicle, chosen=args.vehicle is not None, labels=args.labels))
+    con = err_console(args)
+    with stage_progress(con) as progress:
         result = run_scenario(
             sc, vehicle=vehicle, out_dir=out, params=params, view=args.view, progress=progress
         )
-    print_run_summary([result])
-    print(f"trav run: wrote {out}/run.rrd, report.md, metrics.json (open with: rerun {out}/run.rrd)")
+    print_run_summary([result], console=con)
+    say(args, f"trav run: wrote {out}/run.rrd, report.md, metrics.json (open with: rerun {out}/run.rrd)")
     return 0 if result.ok else 1

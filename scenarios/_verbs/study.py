@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import argparse
 
-from ._batch import add_batch_arguments, batch_progress, interrupted
+from ._batch import add_batch_arguments, interrupted, tracking
 
 NAME = "study"
 DEFAULT_LABELS = "model"
 HELP = "speed-adaptation study over scenarios x seeds x vehicles x vehicle settings -> tidy table + plots"
+EXAMPLES = """
+trav study --scenarios small rubble_field --vehicles rover tall -o build/study
+trav study --scenarios small ditch_crossing --vehicles tractor --repeats 3 --labels truth -o build/tractor
+trav study --scenarios small --vehicles rover --set v_max=1,1.5,2 --set h_max=0.1,0.2 -o build/sweep
+trav study --scenarios small --vehicles my_vehicle.toml --seeds 1 2 3 -o build/mine
+trav study --scenarios small --vehicles rover --set v_max=1,1.5,2 --resume build/sweep    (after Ctrl-C)
+trav study --scenarios small --backend ray --ray-address HEAD:6379 -o build/study
+"""
 
 
 def _names(text: str) -> list[str]:
@@ -55,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     from scenarios._study import pairs_dir
     from scenarios._sweep import parse_setting
 
+    from .._console import progress_bar, say
+
     out = args.resume or args.output
     if out is None:
         raise InputError("give -o DIR (a new study) or --resume DIR (continue one)")
@@ -65,9 +75,11 @@ def run(args: argparse.Namespace) -> int:
     settings = dict(parse_setting(s) for s in args.set)
     if len(settings) != len(args.set):
         raise InputError("--set: a key is given twice (put every value in one --set KEY=V1,V2)")
+    if args.resume and not pairs_dir(out).is_dir():
+        say(args, f"trav study: nothing finished in {out} yet: every run is made")
     done = [0, 0]
     try:
-        with batch_progress("study runs") as (progress, done):
+        with progress_bar(args, "study runs") as bar:
             result = run_study(
                 scenarios,
                 vehicles,
@@ -81,15 +93,16 @@ def run(args: argparse.Namespace) -> int:
                 ray_address=args.ray_address,
                 keep_runs=args.runs,
                 resume=args.resume is not None,
-                progress=progress,
+                progress=tracking(bar, done),
             )
-    except (KeyboardInterrupt, SystemExit) as exc:  # SystemExit: SIGTERM (batch_progress)
+    except (KeyboardInterrupt, SystemExit) as exc:  # SystemExit: SIGTERM (scenarios.cli)
         return interrupted("study", exc, done, pairs_dir(out), f"--resume {out}")
     runs = result.run_rows
     found = sum(bool(r["path_found"]) for r in runs)
     resumed = f", {result.resumed} resumed" if result.resumed else ""
-    print(
+    say(
+        args,
         f"trav study: {result.runs} runs ({found} with a path{resumed}) in {result.wall_s:.1f} s on "
-        f"{result.workers} {result.backend} worker(s), labels {args.labels} -> {out}/results.csv"
+        f"{result.workers} {result.backend} worker(s), labels {args.labels} -> {out}/results.csv",
     )
     return 0

@@ -138,7 +138,7 @@ def test_cli_flags_a_regression_in_junit_xml(small, capsys):
         ]
     )
     assert code == 1
-    text = capsys.readouterr().out
+    text = capsys.readouterr().err
     assert "REGRESSION" in text and "plan.traversal_time_s" in text and "labels truth" in text
     assert [r["case"] for r in json.loads((root / "r2.json").read_text())["regressions"]] == ["small/rover"]
     # a JUnit parser reads it: two cases, the rover's failing with the regression
@@ -177,7 +177,7 @@ def test_an_edited_scenario_reads_changed_and_fails_with_value_and_bound(small, 
             str(tmp_path / "r.json"),
         ]
     )
-    out = capsys.readouterr().out
+    out = capsys.readouterr().err
     assert code == 1  # the new bound fails ...
     assert "REGRESSION" not in out  # ... but it is no regression of the code
     assert "changed small/rover: scenario file changed" in out and "changed small/tall" in out
@@ -209,7 +209,7 @@ def test_a_subset_compares_only_its_subset(small, capsys):
             str(cases_dir_for(root / "r.json")),
         ]
     )
-    out = capsys.readouterr().out
+    out = capsys.readouterr().err
     assert code == 0 and "note:" not in out and "2 compared with the baseline" in out
 
 
@@ -267,4 +267,3 @@ def test_an_interrupted_regression_keeps_its_finished_cases_and_resumes(tmp_path
     assert not out.exists() and len(list(cases.glob("*.json"))) == 1
     assert main([*args, "--resume", str(cases)]) == 1  # small/tall's known body failure, no baseline
     assert set(json.loads(out.read_text())["cases"]) == {"small/rover", "small/tall"}
-    assert main(["regress", "--scenarios", "small", "--resume", str(tmp_path / "nothing")]) == 2

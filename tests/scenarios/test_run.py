@@ -161,7 +161,7 @@ def test_cli_exit_codes(tmp_path, capsys):
         )
         == 1
     )
-    out = capsys.readouterr().out
+    out = capsys.readouterr().err
     assert "FAIL" in out and "traversal time" in out and "expected <= 1 s" in out
     assert main(["run", "no_such_scenario", "-o", str(tmp_path / "x")]) == 2
     assert main(["run", "small", "--vehicle", "no_such_vehicle", "-o", str(tmp_path / "x")]) == 2
@@ -186,12 +186,12 @@ def test_cli_runs_a_vehicle_file_and_names_what_it_used(tmp_path, capsys):
             str(tmp_path / "m"),
         ]
     )
-    out = capsys.readouterr().out
+    out = capsys.readouterr().err
     assert code == 0 and "trav run: small / mule, labels truth (the simulator's classes" in out
     m = json.loads((tmp_path / "m" / "metrics.json").read_text())
     assert m["vehicle"] == "mule" and m["plan"]["max_speed_mps"] <= 1.1 + 1e-6
     assert main(["run", "small", "--labels", "truth", "--attempts", "1", "-o", str(tmp_path / "d")]) == 0
-    assert "small / rover (the scenario's first vehicle; --vehicle to choose)" in capsys.readouterr().out
+    assert "small / rover (the scenario's first vehicle; --vehicle to choose)" in capsys.readouterr().err
 
 
 def test_run_params_name_the_bad_field():

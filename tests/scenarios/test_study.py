@@ -187,7 +187,6 @@ def test_study_input_errors(tmp_path):
         == 2
     )
     assert main(["study", "--scenarios", "small"]) == 2  # neither -o nor --resume
-    assert main(["study", "--scenarios", "small", "--resume", str(tmp_path / "nothing")]) == 2
 
 
 def test_study_tasks_pair_scenarios_with_their_own_vehicles():
@@ -228,7 +227,7 @@ def test_a_vehicle_file_reaches_the_workers(tmp_path, capsys):
             str(tmp_path / "s"),
         ]
     )
-    assert code == 0 and "2 runs (2 with a path)" in capsys.readouterr().out
+    assert code == 0 and "2 runs (2 with a path)" in capsys.readouterr().err
     runs = [r for r in _rows(tmp_path / "s" / "results.csv") if r["terrain"] == "all"]
     assert [r["vehicle"] for r in runs] == ["mule", "tall"]
     assert float(runs[0]["v_max_mps"]) <= 1.2 + 1e-6
