@@ -36,8 +36,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from rich.markup import escape
 
     from perception import check_outputs
@@ -51,15 +49,6 @@ def run(args: argparse.Namespace) -> int:
     if args.baseline is not None:
         check_baseline(args.baseline)
     cases_dir = args.resume or cases_dir_for(args.output)
-    which = " ".join(args.scenarios) if args.scenarios else "every built-in scenario"
-    say(
-        args,
-        f"trav regress: {which}{' (no slow ones)' if args.fast else ''}, each with its own vehicles; "
-        f"labels {args.labels} ({LABEL_MEANING[args.labels]}"
-        + ("; trav run's default is model)" if args.labels != "model" else ")"),
-    )
-    if args.resume and not Path(cases_dir).is_dir():
-        say(args, f"trav regress: nothing finished in {cases_dir} yet: every case is run")
     done = [0, 0]
     try:
         with progress_bar(args, "regression cases") as bar:
@@ -79,6 +68,13 @@ def run(args: argparse.Namespace) -> int:
             )
     except (KeyboardInterrupt, SystemExit) as exc:  # SystemExit: SIGTERM (scenarios.cli)
         return interrupted("regress", exc, done, cases_dir, f"--resume {cases_dir}")
+    which = " ".join(args.scenarios) if args.scenarios else "every built-in scenario"
+    say(  # what it used (after the run: a bad input gives one error line only)
+        args,
+        f"trav regress: {which}{' (no slow ones)' if args.fast else ''}, each with its own vehicles; "
+        f"labels {args.labels} ({LABEL_MEANING[args.labels]}"
+        + ("; trav run's default is model)" if args.labels != "model" else ")"),
+    )
     con = err_console(args)
     known = set(report.known_failures)
     for name, check, message in report.failing:

@@ -57,7 +57,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-
     from perception import InputError
     from scenarios import RunParams, run_study
     from scenarios._study import pairs_dir
@@ -75,8 +74,6 @@ def run(args: argparse.Namespace) -> int:
     settings = dict(parse_setting(s) for s in args.set)
     if len(settings) != len(args.set):
         raise InputError("--set: a key is given twice (put every value in one --set KEY=V1,V2)")
-    if args.resume and not pairs_dir(out).is_dir():
-        say(args, f"trav study: nothing finished in {out} yet: every run is made")
     done = [0, 0]
     try:
         with progress_bar(args, "study runs") as bar:
@@ -99,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         return interrupted("study", exc, done, pairs_dir(out), f"--resume {out}")
     runs = result.run_rows
     found = sum(bool(r["path_found"]) for r in runs)
-    resumed = f", {result.resumed} resumed" if result.resumed else ""
+    resumed = f", {result.resumed} resumed" if result.resumed or args.resume else ""
     say(
         args,
         f"trav study: {result.runs} runs ({found} with a path{resumed}) in {result.wall_s:.1f} s on "
