@@ -1,6 +1,5 @@
-"""OMPL, then post-processing, for :func:`planner.plan`: the state space of a vehicle, the solve with
-its statistics, and the grid reference's polyline post-processed in its place should OMPL find
-nothing."""
+"""OMPL, then post-processing, for :func:`planner.plan`: the state space of a vehicle and the solve
+with its statistics."""
 
 from __future__ import annotations
 
@@ -36,9 +35,11 @@ def _solve_path(
     goal: tuple[float, float, float],
     *,
     smoothing: SmoothParams | None,
+    rival_cost: float | None = None,
     **ompl_args: Any,
 ) -> tuple[np.ndarray | None, float, dict[str, Any]]:
-    """OMPL, then post-processing: (poses (K, 3) in cell units and rad or None, cost in cell units, stats)."""
+    """OMPL, then post-processing: (poses (K, 3) in cell units and rad or None, cost in cell units, stats).
+    ``rival_cost`` (cell units): the post-processed grid optimum's (:func:`smooth_polyline`)."""
     result, problem = solve_ompl(costs, start, goal, **ompl_args)
     stats = dict(result.statistics)
     stats["status"] = result.status
@@ -52,13 +53,18 @@ def _solve_path(
             # positions alone are a valid polyline (with the yaw along each segment its heading)
             uv = _dedupe(result.vertices[:, :2])
             if smoothing is not None:
-                uv = _dedupe(smooth_polyline(costs, uv, smoothing))
+                uv = _dedupe(smooth_polyline(costs, uv, smoothing, rival_cost=rival_cost))
             cost, ok = costs.polyline(uv)
             poses = np.column_stack([uv, _headings(uv)])
         else:
             verts = result.vertices
             if smoothing is not None:
-                verts = shortcut_curved(verts, problem.pose_cost, time_limit_s=smoothing.time_limit_s)
+                verts = shortcut_curved(
+                    verts,
+                    problem.pose_cost,
+                    max_connections=smoothing.max_connections,
+                    deadline=smoothing.deadline(),
+                )
             poses = problem.dense_poses(verts)
             cost = sum(problem.pose_cost(a, b) for a, b in itertools.pairwise(verts))
             ok = math.isfinite(cost)
@@ -74,20 +80,7 @@ def _solve_path(
 def _costs_in_metres(stats: dict[str, Any], res: float) -> dict[str, Any]:
     """``stats`` of :func:`_solve_path` with its path costs (cell units) in cost x m, like
     ``Plan.cost``: ``raw_cost_cells`` and ``cost_cells`` become ``raw_cost`` and ``cost`` (in place)."""
-    for k in ("raw_cost_cells", "cost_cells"):
+    for k in ("raw_cost_cells", "cost_cells", "cost_threshold_cells"):
         if k in stats:
             stats[k[: -len("_cells")]] = stats.pop(k) * res
     return stats
-
-
-def _fallback_path(
-    costs: CellCosts, fallback: np.ndarray, smoothing: SmoothParams | None
-) -> tuple[np.ndarray | None, float]:
-    """The grid reference's polyline ``fallback`` (cell units) post-processed like :func:`_solve_path`'s
-    (smoothed unless ``smoothing`` is None): (poses (K, 3) in cell units and rad, or None when it is
-    not valid, cost in cell units)."""
-    uv = _dedupe(smooth_polyline(costs, fallback, smoothing)) if smoothing is not None else fallback
-    path_cost, ok = costs.polyline(uv)
-    if not ok:
-        return None, path_cost
-    return np.column_stack([uv, _headings(uv)]), path_cost

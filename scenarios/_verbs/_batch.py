@@ -1,8 +1,12 @@
-"""The options ``trav study`` and ``trav regress`` share: where the runs go and how each is run."""
+"""What ``trav study`` and ``trav regress`` share: how each run is made, and stopping cleanly."""
 
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
 
 
 def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str) -> None:
@@ -22,3 +26,28 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str)
     parser.add_argument(
         "--attempts", type=int, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
     )
+
+
+def tracking(progress: Callable[[int, int], None], done: list[int]) -> Callable[[int, int], None]:
+    """``progress`` that also keeps ``done`` = [finished, total] up to date (for :func:`interrupted`)."""
+
+    def update(finished: int, total: int) -> None:
+        done[:] = [finished, total]
+        progress(finished, total)
+
+    return update
+
+
+def interrupted(verb: str, exc: BaseException, done: list[int], where: Path, resume: str) -> int:
+    """Say what an interrupted run kept and how to continue it; returns the exit code (130 Ctrl-C,
+    128 + signal number for SIGTERM). The runs kept are the files in ``where`` (saved as each
+    finished); ``done`` gives the total of this run."""
+    code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 128 + signal.SIGINT
+    kept = len(list(where.glob("*.json"))) if where.is_dir() else 0
+    of = f" (of {done[1]})" if done[1] else ""
+    print(
+        f"trav {verb}: interrupted; {kept} finished run(s){of} kept in {where}/ "
+        f"(continue with the same arguments and {resume})",
+        file=sys.stderr,
+    )
+    return code

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._batch import add_batch_arguments
+from ._batch import add_batch_arguments, interrupted, tracking
 
 NAME = "regress"
 DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the UNet in use
@@ -13,6 +13,8 @@ EXAMPLES = """
 trav regress --fast -o baselines/regress.json    (a baseline on a known-good state)
 trav regress --baseline baselines/regress.json -o regress.json
 trav regress --scenarios small low_gate --labels model
+trav regress --fast --baseline baselines/regress.json --junit regress.xml    (for CI)
+trav regress --resume regress.cases    (continue an interrupted run)
 """
 
 
@@ -21,6 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-o", "--output", default="regress.json", metavar="REPORT.json", help="report (regress.json)"
     )
+    parser.add_argument("--junit", metavar="FILE.xml", help="also write the result as JUnit XML (for CI)")
+    parser.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="keep the cases already finished in DIR (default folder of each case: REPORT.cases/)",
+    )
     parser.add_argument("--scenarios", nargs="+", metavar="S", help="scenarios (default: all built-in ones)")
     parser.add_argument("--fast", action="store_true", help="leave out the scenarios marked slow")
     parser.add_argument("--workers", type=int, metavar="N", help="parallel cases (min(cases, CPUs))")
@@ -28,35 +36,69 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rich.markup import escape
+
     from perception import check_outputs
     from scenarios import RunParams, regress
+    from scenarios._regress import cases_dir_for
+    from scenarios._run import LABEL_MEANING
 
     from .._console import err_console, progress_bar, say
 
-    check_outputs([args.output], [args.baseline])
+    check_outputs([args.output, *([args.junit] if args.junit else [])], [args.baseline])
     if args.baseline is not None:
         check_baseline(args.baseline)
-    with progress_bar(args, "regression cases") as progress:
-        report = regress(
-            args.scenarios, baseline=args.baseline, out=args.output, params=RunParams(labels=args.labels, attempts=args.attempts),
-            workers=args.workers, backend=args.backend, ray_address=args.ray_address, include_slow=not args.fast,
-            progress=progress,
-        )  # fmt: skip
+    cases_dir = args.resume or cases_dir_for(args.output)
+    done = [0, 0]
+    try:
+        with progress_bar(args, "regression cases") as bar:
+            report = regress(
+                args.scenarios,
+                baseline=args.baseline,
+                out=args.output,
+                params=RunParams(labels=args.labels, attempts=args.attempts),
+                workers=args.workers,
+                backend=args.backend,
+                ray_address=args.ray_address,
+                include_slow=not args.fast,
+                cases_dir=cases_dir,
+                resume=args.resume is not None,
+                junit=args.junit,
+                progress=tracking(bar, done),
+            )
+    except (KeyboardInterrupt, SystemExit) as exc:  # SystemExit: SIGTERM (scenarios.cli)
+        return interrupted("regress", exc, done, cases_dir, f"--resume {cases_dir}")
+    which = " ".join(args.scenarios) if args.scenarios else "every built-in scenario"
+    say(  # what it used (after the run: a bad input gives one error line only)
+        args,
+        f"trav regress: {which}{' (no slow ones)' if args.fast else ''}, each with its own vehicles; "
+        f"labels {args.labels} ({LABEL_MEANING[args.labels]}"
+        + ("; trav run's default is model)" if args.labels != "model" else ")"),
+    )
     con = err_console(args)
     known = set(report.known_failures)
-    for f in report.failing_checks:
-        con.print(f"[yellow]known[/yellow] {f}" if f in known else f"[red]FAIL[/red] {f}")
+    for name, check, message in report.failing:
+        key = f"{name}: {check}"
+        con.print(
+            f"[yellow]known[/yellow] {escape(message)}"
+            if key in known
+            else f"[red]FAIL[/red] {escape(message)}"
+        )
     for r in report.regressions:
-        con.print(f"[red]REGRESSION[/red] {r['message']}")
+        con.print(f"[red]REGRESSION[/red] {escape(r['message'])}")
     for r in report.improvements:
-        con.print(f"[green]better[/green] {r['message']}")
-    for n in report.notes:
-        con.print(f"note: {n}")
+        con.print(f"[green]better[/green] {escape(r['message'])}")
+    for c in report.comparison.changed:
+        con.print(f"[cyan]changed[/cyan] {escape(c['message'])}")
+    for n in report.comparison.notes:
+        con.print(f"note: {escape(n)}")
     held = sum(all(c["checks"].values()) for c in report.cases.values())
+    compared = f", {report.comparison.compared} compared with the baseline" if report.baseline else ""
+    junit = f" and {args.junit}" if args.junit else ""
     say(
         args,
         f"trav regress: {held}/{len(report.cases)} cases meet their expectations, "
-        f"{len(report.regressions)} regression(s) -> {args.output}",
+        f"{len(report.regressions)} regression(s){compared} -> {args.output}{junit}",
     )
     return 0 if report.ok else 1
 

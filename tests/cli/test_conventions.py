@@ -162,14 +162,6 @@ def test_vehicle_file_in_eval(tmp_path, mule):
     assert set(json.loads(out.read_text())["vehicles"]) == {"mule"}
 
 
-_RUN_XFAIL = pytest.mark.xfail(
-    strict=True,
-    reason="issue 17: trav run / trav study reduce the vehicle to its name and look the name up again "
-    "(scenarios/_run.py, _study.py: the study helper's fix)",
-)
-
-
-@_RUN_XFAIL
 def test_vehicle_file_in_run(tmp_path, mule):
     argv = [
         "run",
@@ -187,7 +179,6 @@ def test_vehicle_file_in_run(tmp_path, mule):
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["vehicle"] == "mule"
 
 
-@_RUN_XFAIL
 def test_vehicle_file_in_study(tmp_path, mule):
     argv = [
         "study",
@@ -202,7 +193,7 @@ def test_vehicle_file_in_study(tmp_path, mule):
     ]
     assert main([*argv, "--labels", "none", "--attempts", "1", "-q"]) == 0
     rows = json.loads((tmp_path / "s" / "results.json").read_text())["rows"]
-    assert [r["vehicle"] for r in rows] == ["mule"]
+    assert {r["vehicle"] for r in rows if r["terrain"] == "all"} == {"mule"}  # one run, its terrain rows
 
 
 def test_a_grid_without_its_vehicle_record_still_plans(tmp_path):

@@ -162,7 +162,9 @@ def test_incremental_updates_equal_one_analysis_of_the_final_database(boxes, sta
     rng = np.random.default_rng(seed)
     # without ray evidence (its transparent and cleared voxels depend on every scan's rays, not on
     # the final database alone: test_incremental_updates_equal_a_full_reanalysis_with_their_evidence)
-    ana = TraversabilityAnalyser("tall", AnalysisParams(support_min_points=3 if stage else 0, ray_reach_m=0.0))
+    ana = TraversabilityAnalyser(
+        "tall", AnalysisParams(support_min_points=3 if stage else 0, ray_reach_m=0.0)
+    )
     around = np.array([[0, 0, 0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
     lone = np.zeros((0, 3))
     for k, (x0, y0, h) in enumerate(boxes):
