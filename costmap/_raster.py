@@ -7,6 +7,9 @@ traversability     min T over surface points (conservative: one T = 0 point make
 slope_deg          max over surface points
 step_m             max over surface points
 roughness          max over surface points
+slope_radius_m     max over surface points (the widest PCA disc a slope needed: sparse data)
+vegetation_m       max over surface points (the tallest permeable vegetation on the ground)
+ground_m           max over surface points (the height of the supporting ground)
 gap_m              min over all points with a free height (the lowest overhang governs)
 class_id           most frequent class of the surface points with a known class; ties go to the
                    smaller id; -1 when none
@@ -31,6 +34,9 @@ STAT_LAYERS: dict[str, tuple[np.dtype, float | int]] = {
     "slope_deg": (np.dtype(np.float32), np.nan),
     "step_m": (np.dtype(np.float32), np.nan),
     "roughness": (np.dtype(np.float32), np.nan),
+    "slope_radius_m": (np.dtype(np.float32), np.nan),
+    "vegetation_m": (np.dtype(np.float32), np.nan),
+    "ground_m": (np.dtype(np.float32), np.nan),
     "gap_m": (np.dtype(np.float32), np.nan),
     "class_id": (np.dtype(np.int16), -1),
     "count": (np.dtype(np.int32), 0),
@@ -38,7 +44,7 @@ STAT_LAYERS: dict[str, tuple[np.dtype, float | int]] = {
 }
 
 _SURFACE_MIN = ("traversability",)
-_SURFACE_MAX = ("slope_deg", "step_m", "roughness")
+_SURFACE_MAX = ("slope_deg", "step_m", "roughness", "slope_radius_m", "vegetation_m", "ground_m")
 _SLOT_BITS = 5  # class slot = class id + 1 in the sort key of the class vote
 _INF = np.float32(np.inf)
 assert NUM_CLASSES + 1 <= 1 << _SLOT_BITS

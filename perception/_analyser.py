@@ -27,7 +27,7 @@ from ._rays import ray_ceiling
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
-from ._support import UNCONFIRMED_LAYER, near_columns, scan_confirmed, support_radius_px
+from ._support import UNCONFIRMED_LAYER, density_radius_px, near_columns, scan_confirmed, support_radius_px
 from ._vehicle import Vehicle, load_vehicle
 from .io._tf import as_rigid
 
@@ -448,6 +448,7 @@ class TraversabilityAnalyser:
             voxel_m=v,
             real_ij=np.stack([ri[first], rj[first]], axis=1),
             real_z=s.xyz[rows[first], 2],
+            slope_deg=self.vehicle.theta_max_deg,
         )
         if len(ij) == 0:
             return _EMPTY
@@ -540,14 +541,26 @@ class TraversabilityAnalyser:
         if len(query) == 0:
             return _EMPTY
         d = vox.means[query] - origin
+        rng = np.sqrt(np.einsum("ij,ij->i", d, d))
         radius = support_radius_px(
-            np.sqrt(np.einsum("ij,ij->i", d, d)),
+            rng,
             voxel_m=p.voxel_m,
             radius_m=p.support_radius_m,
             radius_per_m=p.support_radius_per_m,
             radius_max_m=p.support_radius_max_m,
             near_m=p.support_near_m,
         )
+        if p.support_density_max_m > 0:  # sparse data: the ball its own density needs (not near the sensor)
+            dense = density_radius_px(
+                vox.keys,
+                vox.counts,
+                query,
+                voxel_m=p.voxel_m,
+                min_points=p.support_min_points,
+                cell_m=p.support_density_cell_m,
+                radius_max_m=p.support_density_max_m,
+            )
+            radius = np.where(rng >= p.support_near_m, np.maximum(radius, dense), radius)
         ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
         qrows = rows[query]
         s.confirmed[qrows[ok]] = True

@@ -107,6 +107,7 @@ def ground_fill(
     voxel_m: float,
     real_ij: np.ndarray,
     real_z: np.ndarray,
+    slope_deg: float = 30.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The columns to fill under and around the vehicle, and the ground height of each.
 
@@ -123,6 +124,10 @@ def ground_fill(
         boundary).
     real_z : (R,) float ndarray, m
         The lowest real surface point of each.
+    slope_deg : float, degrees
+        Only real columns whose lowest point lies within 0.05 m plus this slope's rise over their
+        distance from the footprint of the contact plane hold the membrane: ground, not the leaves of
+        a plant beside the vehicle (those stay where they are, out of the fill).
 
     Returns
     -------
@@ -146,11 +151,19 @@ def ground_fill(
     a, b = (hi - lo + 1).tolist()
     img = np.zeros((a, b), dtype=np.float32)
     known = np.zeros((a, b), dtype=bool)
+    taken = np.zeros((a, b), dtype=bool)
     if len(real_ij):
-        img[real_ij[:, 0] - lo[0], real_ij[:, 1] - lo[1]] = real_z
-        known[real_ij[:, 0] - lo[0], real_ij[:, 1] - lo[1]] = True
+        rq = _in_base(np.c_[(real_ij + 0.5) * voxel_m, real_z], base_pose)
+        d = np.hypot(
+            np.maximum(np.abs(rq[:, 0]) - 0.5 * length_m, 0), np.maximum(np.abs(rq[:, 1]) - 0.5 * width_m, 0)
+        )
+        ground = np.abs(rq[:, 2]) <= 0.05 + d * np.tan(np.radians(slope_deg))
+        ri, rj = real_ij[:, 0] - lo[0], real_ij[:, 1] - lo[1]
+        taken[ri, rj] = True
+        img[ri[ground], rj[ground]] = real_z[ground]
+        known[ri[ground], rj[ground]] = True
     fi, fj = ij[:, 0] - lo[0], ij[:, 1] - lo[1]
-    empty = ~known[fi, fj]
+    empty = ~taken[fi, fj]
     foot = empty & under
     img[fi[foot], fj[foot]] = plane[foot]
     known[fi[foot], fj[foot]] = True

@@ -165,3 +165,4 @@ def support_surface(
             np.float32
         )
     return support, vegetation
+

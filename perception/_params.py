@@ -117,6 +117,13 @@ class AnalysisParams:
     support_radius_max_m : float
         Largest support radius, m (at most 32 voxels); also how far (in columns) new evidence in a
         scan makes it test a held-back voxel again.
+    support_density_max_m : float
+        Sparse data (``_support.density_radius_px``): the support ball grows to what a surface as
+        dense as the scan's own points around the voxel needs (its points per m^2 over 3 x 3 cells
+        of ``support_density_cell_m``), up to this radius, m (at most 32 voxels); 0: the range rule
+        alone.
+    support_density_cell_m : float
+        Edge of the cells that density is counted in, m.
     support_near_m : float
         Within this range of the sensor origin only a voxel's own points count (its support ball
         is the voxel alone): spurious returns crowd around the sensor, real surfaces there are
@@ -198,6 +205,8 @@ class AnalysisParams:
     support_radius_per_m: float = 0.05
     support_radius_max_m: float = 0.8
     support_near_m: float = 1.0
+    support_density_max_m: float = 3.0
+    support_density_cell_m: float = 1.0
     drop_range_m: float = 20.0
     drop_slope_deg: float = 10.0
     drop_min_m: float = 0.05
@@ -303,6 +312,16 @@ class AnalysisParams:
             raise ConfigError(
                 f"analysis parameter 'overhead_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
                 f"got {self.overhead_radius_m!r}"
+            )
+        if not 0 <= self.support_density_max_m <= 32 * self.voxel_m:
+            raise ConfigError(
+                "analysis parameter 'support_density_max_m' must be in [0, 32 voxels] "
+                f"([0, {32 * self.voxel_m:g}] m), got {self.support_density_max_m!r}"
+            )
+        if self.support_density_cell_m < self.voxel_m:
+            raise ConfigError(
+                "analysis parameter 'support_density_cell_m' must be at least one voxel "
+                f"({self.voxel_m:g} m), got {self.support_density_cell_m!r}"
             )
         if self.support_radius_max_m > 32 * self.voxel_m:
             raise ConfigError(

@@ -38,7 +38,14 @@ import numpy as np
 from ._errors import InputError
 from ._fusion import unpack_keys
 
-__all__ = ["UNCONFIRMED_LAYER", "ball_columns", "near_columns", "scan_confirmed", "support_radius_px"]
+__all__ = [
+    "UNCONFIRMED_LAYER",
+    "ball_columns",
+    "density_radius_px",
+    "near_columns",
+    "scan_confirmed",
+    "support_radius_px",
+]
 
 #: ``layer`` of a database point no scan has confirmed yet: kept, but held back from the analysis
 #: (``surface`` False; T, slope, roughness, step and free height NaN).
@@ -81,6 +88,60 @@ def support_radius_px(
     px = np.clip(np.floor(r / voxel_m + 1e-9), 1, r_max).astype(np.int64)
     px[rng < near_m] = 0
     return px
+
+
+def density_radius_px(
+    keys: np.ndarray,
+    counts: np.ndarray,
+    query: np.ndarray,
+    *,
+    voxel_m: float,
+    min_points: int,
+    cell_m: float,
+    radius_max_m: float,
+) -> np.ndarray:
+    """The support radius a sparse surface of the scan's own density needs (voxels), per query.
+
+    The range rule above assumes a vehicle LiDAR's spread of beams. Sparser data (an airborne tile
+    at ~1 point per m^2, the far rings of a low LiDAR) leave a real surface point fewer than
+    ``min_points`` neighbours in that ball, and would hold nearly everything back. The scan's own
+    density says how far its surface points are apart: its points per m^2 over the 3 x 3 coarse
+    cells of ``cell_m`` around each query, rho; a ball of radius ``sqrt(2 (min_points + 1) / (pi
+    rho))`` holds twice the points a confirmation needs on a surface that dense. A lone return in
+    free space gains nothing from it unless the ball reaches down to that surface.
+
+    Parameters
+    ----------
+    keys, counts : (M,) int64 ndarray
+        The scan's voxels and their point counts (:class:`perception._fusion.VoxelScan`).
+    query : (Q,) int64 ndarray
+        Indices into ``keys``.
+    voxel_m, min_points
+        As :func:`support_radius_px` and :func:`scan_confirmed`.
+    cell_m : float, m
+        Edge of the coarse cells the density is counted in.
+    radius_max_m : float, m
+        Largest radius returned (at most 32 voxels).
+
+    Returns
+    -------
+    (Q,) int64 ndarray
+        Radius in voxels (0 where the density alone needs none).
+    """
+    if len(query) == 0:
+        return np.zeros(0, dtype=np.int64)
+    i, j, _ = unpack_keys(keys)
+    c = max(1, round(cell_m / voxel_m))
+    ci, cj = np.floor_divide(i, c), np.floor_divide(j, c)
+    i0, j0 = int(ci.min()) - 1, int(cj.min()) - 1
+    a, b = int(ci.max()) - i0 + 2, int(cj.max()) - j0 + 2
+    img = np.zeros(a * b, dtype=np.float32)
+    np.add.at(img, (ci - i0) * b + (cj - j0), counts.astype(np.float32))
+    img = cv2.boxFilter(img.reshape(a, b), -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    rho = img[ci[query] - i0, cj[query] - j0] / np.float32(9 * (c * voxel_m) ** 2)  # points per m^2
+    r_m = np.sqrt(2.0 * (min_points + 1) / (np.pi * np.maximum(rho, 1e-6)))
+    r_max = max(1, int(np.floor(radius_max_m / voxel_m + 1e-9)))
+    return np.minimum(np.ceil(r_m / voxel_m), r_max).astype(np.int64)
 
 
 def scan_confirmed(

@@ -132,10 +132,33 @@ def test_a_sparse_far_surface_is_not_held_back():
     res = ana.update(np.concatenate([ground, wall]), origin=origin)
     assert res.stats.unconfirmed == 0 and res.stats.voxels > 1000
     # the radius that grows with range is what keeps them: a fixed one-voxel ball holds most back
-    fixed = TraversabilityAnalyser("tall", AnalysisParams(support_radius_per_m=0.0))
+    fixed = TraversabilityAnalyser("tall", AnalysisParams(support_radius_per_m=0.0, support_density_max_m=0.0))
     assert (
         fixed.update(np.concatenate([ground, wall]), origin=origin).stats.unconfirmed > 0.5 * res.stats.voxels
     )
+
+
+def test_a_sparse_airborne_tile_is_assessed_and_its_birds_are_not():
+    """An airborne tile (0.9 points per m^2 on gently rolling ground, the sensor 1 km up: every
+    range is the same) with returns from birds 3-20 m above it: the ball grows to what the tile's own
+    density needs, so the ground is confirmed, while the birds, alone in the air, stay held back."""
+    rng = np.random.default_rng(7)
+    n = int(0.9 * 60 * 60)
+    xy = rng.uniform(0, 60, (n, 2))
+    z = 0.4 * np.sin(xy[:, 0] / 9.0) + 0.3 * np.cos(xy[:, 1] / 7.0)
+    birds = np.c_[rng.uniform(5, 55, (20, 2)), rng.uniform(3, 20, 20)]
+    origin = np.array([30.0, 30.0, 1000.0])
+    ana = TraversabilityAnalyser("tall")
+    ana.update(np.concatenate([np.c_[xy, z], birds]), origin=origin)
+    c = ana.cloud
+    held = c.layer == UNCONFIRMED_LAYER
+    air = c.xyz[:, 2] > 2.0
+    assert held[~air].mean() < 0.05 and held[air].all()
+    assert np.mean(np.isfinite(c.traversability[~air])) > 0.8  # the ground gets a T
+    # without the density rule the range rule's 0.8 m ball holds the ground back
+    fixed = TraversabilityAnalyser("tall", AnalysisParams(support_density_max_m=0.0))
+    fixed.update(np.concatenate([np.c_[xy, z], birds]), origin=origin)
+    assert np.mean(fixed.cloud.layer[~air] == UNCONFIRMED_LAYER) > 0.5
 
 
 def test_near_the_sensor_only_a_voxels_own_points_count():
