@@ -250,17 +250,23 @@ class TraversabilityAnalyser:
         base = None if base_pose is None else as_rigid(base_pose, "base_pose")
         fp = self._check_footprint(footprint_m)
         finite = _finite_rows(pts)
+        n_own = 0
         if base is not None:  # the vehicle's own body (and what is mounted above its sensor) is no obstacle
             mast = float((org - base[:3, 3]) @ base[:3, 2]) + _ABOVE_SENSOR_M if origin is not None else 0.0
-            finite &= ~body_returns(
-                pts,
-                base,
-                length_m=fp[0],
-                width_m=fp[1],
-                height_m=max(self.vehicle.height_max, mast),
-                margin_m=self.params.body_margin_m,
-            )
-        n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite))
+            ok = np.flatnonzero(finite)
+            own = ok[
+                body_returns(
+                    pts[ok],
+                    base,
+                    length_m=fp[0],
+                    width_m=fp[1],
+                    height_m=max(self.vehicle.height_max, mast),
+                    margin_m=self.params.body_margin_m,
+                )
+            ]
+            finite[own] = False
+            n_own = len(own)
+        n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite)) - n_own
         if n_drop:
             pts = np.compress(finite, pts, axis=0)
             ids = None if ids is None else ids[finite]
@@ -333,6 +339,7 @@ class TraversabilityAnalyser:
             scan_index=scan_index,
             points_in=n_in,
             points_dropped=n_drop,
+            points_own=n_own,
             voxels=len(vox),
             new=len(fu.new),
             old=fu.old,
@@ -550,18 +557,26 @@ class TraversabilityAnalyser:
             radius_max_m=p.support_radius_max_m,
             near_m=p.support_near_m,
         )
-        if p.support_density_max_m > 0:  # sparse data: the ball its own density needs (not near the sensor)
+        ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
+        if p.support_density_max_m > 0 and not ok.all():
+            # sparse data: what the range's ball did not confirm gets the ball the scan's own density
+            # needs there (never near the sensor)
+            left = np.flatnonzero(~ok & (rng >= p.support_near_m))
             dense = density_radius_px(
                 vox.keys,
                 vox.counts,
-                query,
+                query[left],
                 voxel_m=p.voxel_m,
                 min_points=p.support_min_points,
                 cell_m=p.support_density_cell_m,
                 radius_max_m=p.support_density_max_m,
             )
-            radius = np.where(rng >= p.support_near_m, np.maximum(radius, dense), radius)
-        ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
+            wider = dense > radius[left]
+            if wider.any():
+                more = left[wider]
+                ok[more] = scan_confirmed(
+                    vox.keys, vox.counts, query[more], dense[wider], min_points=p.support_min_points
+                )
         qrows = rows[query]
         s.confirmed[qrows[ok]] = True
         held_new = qrows[~ok & (qrows >= first_new)]

@@ -165,4 +165,3 @@ def support_surface(
             np.float32
         )
     return support, vegetation
-

@@ -123,7 +123,7 @@ class AnalysisParams:
         of ``support_density_cell_m``), up to this radius, m (at most 32 voxels); 0: the range rule
         alone.
     support_density_cell_m : float
-        Edge of the cells that density is counted in, m.
+        Edge of the cells that density is counted in (at least one voxel), m.
     support_near_m : float
         Within this range of the sensor origin only a voxel's own points count (its support ball
         is the voxel alone): spurious returns crowd around the sensor, real surfaces there are
@@ -318,10 +318,9 @@ class AnalysisParams:
                 "analysis parameter 'support_density_max_m' must be in [0, 32 voxels] "
                 f"([0, {32 * self.voxel_m:g}] m), got {self.support_density_max_m!r}"
             )
-        if self.support_density_cell_m < self.voxel_m:
+        if self.support_density_cell_m <= 0:
             raise ConfigError(
-                "analysis parameter 'support_density_cell_m' must be at least one voxel "
-                f"({self.voxel_m:g} m), got {self.support_density_cell_m!r}"
+                f"analysis parameter 'support_density_cell_m' must be > 0, got {self.support_density_cell_m!r}"
             )
         if self.support_radius_max_m > 32 * self.voxel_m:
             raise ConfigError(
@@ -447,11 +446,11 @@ class AnalysisParams:
     @property
     def analysis_reach_px(self) -> int:
         """Pixels around a changed support whose step, slope or T can change: the edge stencil and a
-        step handed to its top sample, or the edge stencil and the widest slope disc (edge columns are
-        no slope neighbours), or the coarse step rule's square."""
+        step handed to its top sample, or those and the widest slope disc (columns on a lethal step
+        are no slope neighbours), or the coarse step rule's square."""
         return max(
             self.edge_reach_px + self.step_sample_px,
-            self.edge_reach_px + self.slope_reach_px,
+            self.edge_reach_px + self.step_sample_px + self.slope_reach_px,
             self.rise_radius_px,
         )
 

@@ -243,7 +243,7 @@ def analyse_region(
     old_level = _per_pixel_last(s.slope_radius_m[rows], pix, s.surface[rows], n_pix)
     redo = _dilate(changed_img, p.edge_reach_px + p.step_sample_px).ravel()  # a step may have gone
     for k, r in enumerate(levels):
-        near_k = _dilate(changed_img, p.edge_reach_px + r).ravel()
+        near_k = _dilate(changed_img, p.edge_reach_px + p.step_sample_px + r).ravel()
         # level k's disc reads this far: a query decided at a smaller disc keeps it (that disc saw
         # nothing change); undecided ones (NaN) may now decide at any level
         if k == 0:
@@ -259,7 +259,7 @@ def analyse_region(
         q_ij = np.stack([pi + i0, pj + j0], axis=1)
         q_iz = np.floor(sup[query] / v).astype(np.int64)
         e_ij, e_iz, e_xyz = _support_points(
-            s, rows, pix, z, solid, sup, solid_top.ravel(), edges.edge.ravel(), (i0, j0, b), v
+            s, rows, pix, z, solid, sup, solid_top.ravel(), step > vehicle.h_max, (i0, j0, b), v
         )
         if len(e_iz):
             res = adaptive_pca(
@@ -329,7 +329,8 @@ def _support_points(s, rows, pix, z, solid, sup, solid_top, on_edge, window, v):
     """The slope neighbours (sorted by column, then layer): the measured support points, with the
     solid voxel under each (a slope puts two voxels of ground in a column; one point per column
     would tilt with the voxel grid), and the filled or opened supports at their columns' centres;
-    no edge column. Returns (E, 2) columns, (E,) layers and (E, 3) points."""
+    no column on a lethal step (``on_edge``: the paper leaves the points its edges made untraversable
+    out; a crossable step is terrain). Returns (E, 2) columns, (E,) layers and (E, 3) points."""
     i0, j0, b = window
     known = np.isfinite(sup)
     with np.errstate(invalid="ignore"):

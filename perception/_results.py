@@ -38,6 +38,8 @@ class ScanStats:
         Rows passed in.
     points_dropped : int
         Rows dropped because a coordinate was NaN or infinite.
+    points_own : int
+        Rows dropped as the scanning vehicle's own body (``update(..., base_pose=...)``).
     voxels : int
         Voxels of this scan after voxelisation.
     new, old, same, changed : int
@@ -73,6 +75,7 @@ class ScanStats:
     total_ms: float = 0.0
     confirmed: int = 0
     unconfirmed: int = 0
+    points_own: int = 0
 
     def to_dict(self) -> dict[str, object]:
         """A JSON-ready dict (the ``--stats`` entry of one scan)."""

@@ -87,11 +87,11 @@ def test_moving_one_box_reanalyses_only_voxels_near_it():
     before = ana.cloud
     res = ana.update(_scene_with_box(1.0, 3.5))  # the box moved 2.5 m along y
     after = ana.cloud
-    assert 0 < res.stats.analysed < 0.25 * len(ana)
+    assert 0 < res.stats.analysed < 0.3 * len(ana)
     np.testing.assert_array_equal(np.flatnonzero(after.updated), res.analysed)
     # every analysed point lies within the dependency reach of a new or changed voxel
     sources = np.concatenate([res.new, res.changed])
-    reach = (params.edge_reach_px + 2 * params.slope_radius_px + 2) * params.voxel_m
+    reach = params.zone_px * params.voxel_m
     src_xy = after.xyz[sources, :2]
     d = np.abs(after.xyz[res.analysed, None, :2] - src_xy[None]).max(axis=2).min(axis=1)
     assert d.max() <= reach

@@ -132,7 +132,9 @@ def test_a_sparse_far_surface_is_not_held_back():
     res = ana.update(np.concatenate([ground, wall]), origin=origin)
     assert res.stats.unconfirmed == 0 and res.stats.voxels > 1000
     # the radius that grows with range is what keeps them: a fixed one-voxel ball holds most back
-    fixed = TraversabilityAnalyser("tall", AnalysisParams(support_radius_per_m=0.0, support_density_max_m=0.0))
+    fixed = TraversabilityAnalyser(
+        "tall", AnalysisParams(support_radius_per_m=0.0, support_density_max_m=0.0)
+    )
     assert (
         fixed.update(np.concatenate([ground, wall]), origin=origin).stats.unconfirmed > 0.5 * res.stats.voxels
     )
