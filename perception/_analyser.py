@@ -267,7 +267,7 @@ class TraversabilityAnalyser:
             finite[own] = False
             n_own = len(own)
         n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite)) - n_own
-        if n_drop:
+        if n_drop or n_own:
             pts = np.compress(finite, pts, axis=0)
             ids = None if ids is None else ids[finite]
         clock.lap("validate")
