@@ -1,7 +1,7 @@
 """Real terrain (issue 12): the analysis on real outdoor scans, scored where there is truth.
 
 Run: ``python bench/real_terrain.py [--vehicles rover tall] [--out build/real_terrain]
-[--figures docs/figures --tag after] [--json FILE] [--only kitti|monoforce]``.
+[--figures docs/figures --tag after] [--json FILE] [--only kitti|monoforce] [--density]``.
 
 1. **SemanticKITTI** (``../shared/data/semantickitti``: per-point labels): ``spvnas_000000`` and the
    three ``seq00`` frames, each alone in its lidar frame, and the three ``seq00`` frames fused with
@@ -12,9 +12,14 @@ Run: ``python bench/real_terrain.py [--vehicles rover tall] [--out build/real_te
    labelled ground) lethal after inflation.
 2. **monoforce** (``../shared/data/monoforce``): every scan in its robot's ``base_footprint`` (the
    lidar extrinsic of its calibration; geometry only), through the CLI as a user runs it:
-   ``trav analyse``, ``trav costmap`` and ``trav plan --start 0,0,0 --goal 6,0`` with the defaults.
+   ``trav analyse``, ``trav costmap`` and ``trav plan --start 0,0,0 --goal G`` with the defaults, G
+   "6 m ahead on the visible trail or slope" by one rule for every scan (:func:`goal_ahead`).
    Reported: whether the plan succeeds, the free area connected to the robot's cell (non-lethal
-   known cells, 4-connected, m^2), and the shares of the ground within 3 m / 3-6 m with T > 0.
+   known cells, 4-connected, m^2) and its part within 45 deg of straight ahead (the camera's view)
+   with how far it reaches, a sweep of 6 m goals across the view (:func:`sweep_plans`), and the
+   shares of the ground within 3 m / 3-6 m / 6-12 m with T > 0.
+3. ``--density``: the share of the voxels the robustness stage holds back with the density rule of
+   ``docs/method.md`` (Section 7) off and on.
 
 ``--figures DIR --tag TAG`` draws ``DIR/real_terrain_<scan>_<TAG>.png`` (T top-down and the cost grid
 with the plan), so a change can be shown before and after. The load average is printed.
@@ -41,14 +46,64 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 KITTI = DATA / "semantickitti"
 MONOFORCE = DATA / "monoforce"
 ROBOTS = ("marv", "tradr", "tradr_2022", "husky", "husky_oru")
-#: Goal 6 m ahead on ground each scan's lidar sees, base_footprint frame, m (docs/real-data.md says why).
-GOALS = {
-    "marv": (6.0, 2.0),
-    "tradr": (6.0, 0.0),
-    "tradr_2022": (6.0, 0.0),
-    "husky": (6.0, 0.0),
-    "husky_oru": (6.0, 0.0),
-}
+#: The goal: a known, non-lethal cell this far from the robot ...
+GOAL_DISTANCE_M = 6.0
+#: ... within this angle of straight ahead (the front camera's view), the one nearest straight ahead.
+GOAL_HALF_ANGLE_DEG = 30.0
+#: Headings of the goal sweep (every 15 deg across the view), deg.
+SWEEP_DEG = tuple(range(-45, 46, 15))
+
+
+def goal_ahead(grid, *, distance_m: float = GOAL_DISTANCE_M, half_angle_deg: float = GOAL_HALF_ANGLE_DEG):
+    """The goal "6 m ahead on the visible trail or slope": of the cells whose centre lies within half a
+    cell of ``distance_m`` from the robot (base_footprint origin) and within ``half_angle_deg`` of
+    straight ahead, the known non-lethal one nearest straight ahead; None when there is none. The
+    rule picks the goal from what the grid says is drivable there, the same for every scan."""
+    h, w = grid.shape
+    rows, cols = np.mgrid[0:h, 0:w]
+    xy = grid.index_to_world(rows.ravel(), cols.ravel())
+    d = np.hypot(xy[:, 0], xy[:, 1])
+    heading = np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))
+    cost = np.asarray(grid.cost, dtype=np.float64).ravel()
+    ok = (np.abs(d - distance_m) <= 0.5 * grid.resolution_m) & (np.abs(heading) <= half_angle_deg)
+    ok &= np.isfinite(cost)
+    if not ok.any():
+        return None
+    k = np.flatnonzero(ok)[np.argmin(np.abs(heading[ok]))]
+    return float(xy[k, 0]), float(xy[k, 1])
+
+
+def free_ahead(grid, *, half_angle_deg: float = 45.0) -> tuple[float, float]:
+    """The part of the free area connected to the robot (:func:`free_area_m2`) that lies within
+    ``half_angle_deg`` of straight ahead (the camera's view): its area, m^2, and how far it reaches, m."""
+    from scipy import ndimage
+
+    free = np.isfinite(grid.cost)
+    lab, _ = ndimage.label(free)
+    r, c, inside = grid.world_to_index(np.zeros((1, 2)))
+    if not inside[0] or lab[r[0], c[0]] == 0:
+        return 0.0, 0.0
+    rr, cc = np.nonzero(lab == lab[r[0], c[0]])
+    xy = grid.index_to_world(rr, cc)
+    ahead = np.abs(np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))) <= half_angle_deg
+    reach = float(np.hypot(xy[ahead, 0], xy[ahead, 1]).max()) if ahead.any() else 0.0
+    return float(np.count_nonzero(ahead) * grid.resolution_m**2), reach
+
+
+def sweep_plans(grid, vehicle: str) -> str:
+    """One letter per heading of :data:`SWEEP_DEG` for a goal ``GOAL_DISTANCE_M`` away: Y planned,
+    n no path, g goal lethal or unknown, s start invalid (``planner.plan``, the CLI's defaults)."""
+    from planner import plan
+
+    out = []
+    for deg in SWEEP_DEG:
+        a = np.radians(deg)
+        goal = (GOAL_DISTANCE_M * np.cos(a), GOAL_DISTANCE_M * np.sin(a))
+        p = plan(
+            grid, (0.0, 0.0, 0.0), goal, vehicle=vehicle, seed=1, with_profile=False, raise_on_invalid=False
+        )
+        out.append({"ok": "Y", "no_path": "n", "invalid_goal": "g", "invalid_start": "s"}[p.status.value])
+    return "".join(out)
 
 
 @dataclass(frozen=True)
@@ -148,8 +203,8 @@ def ground_shares(cloud) -> dict[str, float]:
     return out
 
 
-def run_monoforce(robot: str, vehicle: str, out: Path, goal: tuple[float, float] = (6.0, 0.0)) -> dict:
-    """The CLI on one monoforce scan in base_footprint: analyse, costmap, plan."""
+def run_monoforce(robot: str, vehicle: str, out: Path) -> dict:
+    """The CLI on one monoforce scan in base_footprint: analyse, costmap, plan to :func:`goal_ahead`."""
     from costmap import load_grid
     from perception import load_analysed
 
@@ -166,20 +221,58 @@ def run_monoforce(robot: str, vehicle: str, out: Path, goal: tuple[float, float]
     code, msg = _trav(["costmap", str(d / "analysed.npz"), "--vehicle", vehicle, "-o", str(d / "grid.npz")])
     if code:
         return {"robot": robot, "vehicle": vehicle, "error": msg}
-    t0 = time.perf_counter()
-    plan_code, plan_msg = _trav(["plan", str(d / "grid.npz"), "--vehicle", vehicle, "--start", "0,0,0",
-                                 "--goal", f"{goal[0]:g},{goal[1]:g}", "-o", str(d / "plan.json")])  # fmt: skip
-    plan_s = time.perf_counter() - t0
     grid = load_grid(d / "grid.npz")
     cloud = load_analysed(d / "analysed.npz")
-    row = {"robot": robot, "vehicle": vehicle, "plan_ok": plan_code == 0, "plan_message": plan_msg.splitlines()[-1:],
-           "free_area_m2": free_area_m2(grid), "analyse_s": analyse_s, "plan_s": plan_s, **ground_shares(cloud)}  # fmt: skip
+    goal = goal_ahead(grid)
+    plan_code, plan_msg, plan_s = 1, f"no known non-lethal cell {GOAL_DISTANCE_M:g} m ahead", 0.0
+    if goal is not None:
+        t0 = time.perf_counter()
+        plan_code, plan_msg = _trav(["plan", str(d / "grid.npz"), "--vehicle", vehicle, "--start", "0,0,0",
+                                     "--goal", f"{goal[0]:.2f},{goal[1]:.2f}", "-o", str(d / "plan.json")])  # fmt: skip
+        plan_s = time.perf_counter() - t0
+    ahead_m2, reach_m = free_ahead(grid)
+    row = {"robot": robot, "vehicle": vehicle, "goal": goal, "plan_ok": plan_code == 0,
+           "plan_message": plan_msg.splitlines()[-1:], "free_area_m2": free_area_m2(grid),
+           "free_ahead_m2": ahead_m2, "free_ahead_reach_m": reach_m, "sweep": sweep_plans(grid, vehicle),
+           "analyse_s": analyse_s, "plan_s": plan_s, **ground_shares(cloud)}  # fmt: skip
     if plan_code == 0:
         plan = json.loads((d / "plan.json").read_text())
         row["path_length_m"] = plan.get("length_m")
     row["_grid"], row["_cloud"] = grid, cloud
     row["_plan"] = json.loads((d / "plan.json").read_text()) if plan_code == 0 else None
     return row
+
+
+def density_inputs():
+    """(name, points, sensor origin, far range) for the held-back comparison: every monoforce scan
+    in base_footprint and two SemanticKITTI frames in their lidar frame."""
+    from perception.io import read_cloud, read_transforms
+    from scenarios import read_semantickitti
+
+    for robot in ROBOTS:
+        root = MONOFORCE / robot
+        pts = read_cloud(sorted((root / "clouds").glob("*.npz"))[0])
+        t = read_transforms(root / "calibration" / "transformations.yaml").lookup(
+            "base_footprint", "os_sensor"
+        )
+        pts = pts[np.isfinite(pts).all(axis=1)] @ t[:3, :3].T + t[:3, 3]
+        yield robot, pts, t[:3, 3], 20.0
+    for name, scan in (("spvnas_000000", KITTI / "spvnas_000000" / "000000.bin"),
+                       ("seq00_000000", KITTI / "seq00" / "velodyne" / "000000.bin")):  # fmt: skip
+        yield name, read_semantickitti(scan)[0], np.zeros(3), 25.0
+
+
+def held_back(pts, origin, far_m: float, density_max_m: float) -> tuple[float, float, int]:
+    """Share of the voxels held back by the robustness stage (all, and beyond ``far_m``), and how
+    many voxels lie beyond it."""
+    from perception import UNCONFIRMED_LAYER, AnalysisParams, TraversabilityAnalyser
+
+    ana = TraversabilityAnalyser("tall", AnalysisParams(support_density_max_m=density_max_m))
+    ana.update(pts, origin=origin)
+    c = ana.cloud
+    held = c.layer == UNCONFIRMED_LAYER
+    far = np.linalg.norm(c.xyz - origin, axis=1) > far_m
+    return float(held.mean()), float(held[far].mean()) if far.any() else 0.0, int(far.sum())
 
 
 def draw(row: dict, path: Path, title: str, view_m: float) -> None:
@@ -240,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figures", type=Path, help="draw figures into this folder")
     ap.add_argument("--tag", default="after", help="figure name suffix (before / after)")
     ap.add_argument("--json", type=Path, help="write every row as JSON")
+    ap.add_argument(
+        "--density", action="store_true", help="also: held-back voxels with the density rule off/on"
+    )
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an AnalysisParams field for the SemanticKITTI runs (repeatable)")  # fmt: skip
     a = ap.parse_args(argv)
@@ -267,23 +363,34 @@ def main(argv: list[str] | None = None) -> int:
                 if a.figures and v == a.vehicles[0] and case.name in ("spvnas_000000", "seq00_fused"):
                     draw(r, a.figures / f"real_terrain_{case.name}_{a.tag}.png", f"{case.name} / {v}", 25.0)
     if a.only != "kitti":
-        print(
-            "\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal 6,0"
-        )
-        print(
-            f"{'robot':11s} {'vehicle':8s} {'plan':5s} {'free m2':>8s} {'T>0 0-3':>8s} {'3-6':>5s} {'6-12':>5s}  message"
-        )
+        print(f"\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal "
+              f"(the known non-lethal cell {GOAL_DISTANCE_M:g} m away nearest straight ahead within "
+              f"+-{GOAL_HALF_ANGLE_DEG:g} deg); sweep: {GOAL_DISTANCE_M:g} m goals at {SWEEP_DEG[0]}..{SWEEP_DEG[-1]} deg")  # fmt: skip
+        print(f"{'robot':11s} {'vehicle':8s} {'goal':>12s} {'plan':5s} {'free m2':>8s} {'ahead m2':>9s} {'reach':>6s} "
+              f"{'sweep':>8s} {'T>0 0-3':>8s} {'3-6':>5s} {'6-12':>5s}  message")  # fmt: skip
         for robot in ROBOTS:
-            r = run_monoforce(robot, a.vehicles[0], a.out, GOALS[robot])
+            r = run_monoforce(robot, a.vehicles[0], a.out)
             rows.append(r)
             if "error" in r:
                 print(f"{robot:11s} error: {r['error']}")
                 continue
-            print(f"{robot:11s} {r['vehicle']:8s} {'ok' if r['plan_ok'] else 'FAIL':5s} {r['free_area_m2']:8.1f} "
+            goal = "none" if r["goal"] is None else f"({r['goal'][0]:.1f}, {r['goal'][1]:.1f})"
+            print(f"{robot:11s} {r['vehicle']:8s} {goal:>12s} {'ok' if r['plan_ok'] else 'FAIL':5s} "
+                  f"{r['free_area_m2']:8.1f} {r['free_ahead_m2']:9.1f} {r['free_ahead_reach_m']:6.1f} {r['sweep']:>8s} "
                   f"{r['ground_0_3_traversable']:8.0%} {r['ground_3_6_traversable']:5.0%} {r['ground_6_12_traversable']:5.0%}  "
-                  f"{' '.join(r['plan_message'])[:90]}")  # fmt: skip
+                  f"{'' if r['plan_ok'] else ' '.join(r['plan_message'])[:80]}")  # fmt: skip
             if a.figures:
                 draw(r, a.figures / f"real_terrain_{robot}_{a.tag}.png", f"{robot} / {r['vehicle']}", 10.0)
+    if a.density:
+        print(
+            "\nsparse data (Section 7 of docs/method.md): voxels held back, density rule off -> on (vehicle tall)"
+        )
+        for name, pts, origin, far_m in density_inputs():
+            held = [held_back(pts, origin, far_m, dm) for dm in (0.0, params.support_density_max_m)]
+            (h0, f0, nf), (h1, f1, _) = held
+            print(
+                f"  {name:15s} {h0:5.1%} -> {h1:5.1%}   beyond {far_m:g} m ({nf} voxels): {f0:4.0%} -> {f1:4.0%}"
+            )
     print(f"\nload average {os.getloadavg()[0]:.1f}")
     if a.json:
         clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]

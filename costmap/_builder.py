@@ -117,10 +117,17 @@ class CostmapBuilder:
         if not self._ready:
             self._layers.update(compose(self._layers, self.vehicle, self.params))
             self._ready = True
+        layers = {name: self._layers[name].copy() if copy else self._layers[name] for name in LAYERS}
+        # the measured T stays a stat of its own (the rules read it); the grid's T has the gaps filled
+        filled = self._layers["filled"].view(bool)
+        if filled.any():
+            layers["traversability"] = np.where(
+                filled, self._layers["filled_traversability"], self._layers["traversability"]
+            )
         return CostGrid(
             self._origin.copy(),
             self.params.resolution_m,
-            {name: self._layers[name].copy() if copy else self._layers[name] for name in LAYERS},
+            layers,
             self.vehicle.name,
             self.params.describe(self.vehicle),
             self._frame_id,

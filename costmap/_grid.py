@@ -71,6 +71,10 @@ LAYERS: dict[str, tuple[np.dtype, str]] = {
     "count": (np.dtype(np.int32), "number of analysed points in the cell"),
     "last_seen": (np.dtype(np.int32), "latest scan index of the cell's points, -1 never"),
     "lethal": (np.dtype(np.uint8), "why the cell is lethal: bit mask of LethalReason, 0 not lethal"),
+    "filled": (
+        np.dtype(np.uint8),
+        "1: no point fell here; T is the lowest of the known cells around (a gap)",
+    ),
 }
 
 

@@ -55,6 +55,10 @@ class CostmapParams:
         ``T <= lethal_traversability``.
     Unknown cells
         ``unknown_policy`` and, for ``FIXED``, ``unknown_cost_per_m`` (>= 1).
+    Unseen gaps (see :func:`fill_unseen`)
+        ``fill_unseen_m``: an unseen cell (no point) in a stretch no wider than this between known
+        traversable cells takes the lowest T around it (layer ``filled``: the gaps between a LiDAR's
+        rings at range); 0 turns it off.
     Inflation (see :func:`inflation_lethal`, :func:`inflation_decay`)
         ``inflation_radius_m``: cells whose centre is within this distance of an obstacle cell's
         centre are lethal; None = the vehicle's half-width. ``inflate_unknown``: with the ``LETHAL``
@@ -71,6 +75,7 @@ class CostmapParams:
     cost_exponent: float = 1.0
     unknown_policy: UnknownPolicy = UnknownPolicy.KEEP
     unknown_cost_per_m: float = 3.0
+    fill_unseen_m: float = 0.8
     inflation_radius_m: float | None = None
     inflate_unknown: bool = False
     decay_radius_m: float = 1.0
@@ -124,6 +129,7 @@ class CostmapParams:
             f"must be one of {', '.join(p.value for p in UnknownPolicy)}",
         )
         need(self.unknown_cost_per_m >= 1, "unknown_cost_per_m", "must be >= 1 (the cheapest cell costs 1)")
+        need(0 <= self.fill_unseen_m <= 10, "fill_unseen_m", "must be in [0, 10] m")
         r = self.inflation_radius_m
         need(
             r is None
@@ -155,6 +161,11 @@ class CostmapParams:
         except ConfigError as exc:
             raise ConfigError(f"{source}: {exc}") from None
 
+    @property
+    def fill_unseen_cells(self) -> int:
+        """Half-width k of the fill's square window, cells: gaps up to 2k cells wide are filled."""
+        return math.floor(self.fill_unseen_m / (2 * self.resolution_m) + 1e-9)
+
     def inflation_radius_for(self, vehicle: Vehicle) -> float:
         """The lethal inflation radius for ``vehicle``, m."""
         return vehicle.half_width if self.inflation_radius_m is None else float(self.inflation_radius_m)
@@ -178,4 +189,9 @@ class CostmapParams:
             f"cost/m = 1 + {self.cost_weight:g}*(T^-{self.cost_exponent:g} - 1), T = min over surface points; "
             f"lethal: T <= {self.lethal_traversability:g}, gap < {vehicle.height_min:g} m, "
             f"d <= r = {r:g} m; {decay}; unknown: {unknown}"
+            + (
+                f"; unseen gaps <= {self.fill_unseen_m:g} m: lowest T around"
+                if self.fill_unseen_cells
+                else ""
+            )
         )

@@ -2,6 +2,8 @@
 
 :func:`compose` applies them in the order of :data:`RULES` (a regression test pins it):
 
+0. ``fill_unseen``     unseen cells in narrow gaps between known traversable ones get the lowest
+                       T around them (the ``filled`` layer);
 1. ``traversability``  the base cost from T (NaN unknown, +inf at T <= the lethal threshold);
 2. ``unknown``         MAX: the unknown policy's value on unknown cells;
 3. ``height_gap``      MAX: +inf where the free height is below the vehicle's height_min;
@@ -25,6 +27,7 @@ __all__ = [
     "RULES",
     "combine",
     "compose",
+    "fill_unseen",
     "footprint_disk",
     "height_gap_lethal",
     "inflation_decay",
@@ -37,6 +40,7 @@ __all__ = [
 
 #: The rules in the order :func:`compose` merges them, with how each merges.
 RULES: tuple[tuple[str, Combine | None], ...] = (
+    ("fill_unseen", None),
     ("traversability", None),
     ("unknown", Combine.MAX),
     ("height_gap", Combine.MAX),
@@ -74,6 +78,73 @@ def traversability_cost(
             c *= np.float32(weight)
         c += np.float32(1)
     return np.where(t <= lethal_at, np.float32(np.inf), c)  # (np.where: 5x faster than a masked store)
+
+
+def fill_unseen(
+    t: np.ndarray,
+    count: np.ndarray,
+    ground_m: np.ndarray,
+    *,
+    reach_cells: int,
+    max_rise_m: float,
+    lethal_at: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unseen cells in narrow gaps between known traversable cells, and the T they get.
+
+    A LiDAR's rings lie farther apart the farther out they land (0.5-0.9 m at 6 m for an Ouster
+    0.5 m above the ground), so beyond a few metres the cells between two rings hold no point. The
+    rays to the far ring passed low over them (a few centimetres at the far ring, about the
+    sensor's height times the gap over the range at the near one), so nothing much taller than that
+    stands there unseen; the ground between is the rings' ground. Such a cell is filled when:
+
+    - no point fell in it (``count`` 0: a cell with points whose T is unknown, e.g. no plane, stays
+      unknown);
+    - it lies inside the closing of the known cells with a ``(2k + 1)`` square (a gap at most 2k
+      cells wide with known cells across it, not beyond the edge of what was seen);
+    - every known cell within k is traversable (T above ``lethal_at``: the shadow behind an
+      obstacle stays unknown) and their supporting ground rises by at most ``max_rise_m`` across
+      the square (no step hidden in the gap).
+
+    It gets the lowest T of those cells (the worst ground around it).
+
+    Parameters
+    ----------
+    t : (H, W) float ndarray, [0, 1], NaN unknown
+    count : (H, W) int ndarray, points per cell
+    ground_m : (H, W) float ndarray, m, NaN unknown
+    reach_cells : int
+        k; 0 fills nothing.
+    max_rise_m : float, m
+
+    Returns
+    -------
+    filled : (H, W) bool ndarray
+    t_filled : (H, W) float32 ndarray, the T given to filled cells, NaN elsewhere
+    """
+    t = np.asarray(t, dtype=np.float32)
+    none = np.zeros(t.shape, dtype=bool), np.full(t.shape, np.nan, dtype=np.float32)
+    k = int(reach_cells)
+    if k <= 0 or t.size == 0:
+        return none
+    known = np.isfinite(t)
+    unseen = ~known & (np.asarray(count) == 0)
+    if not (known.any() and unseen.any()):
+        return none
+    square = np.ones((2 * k + 1, 2 * k + 1), np.uint8)
+    kn = known.view(np.uint8)
+    closed = cv2.erode(cv2.dilate(kn, square, borderValue=0), square, borderValue=0).view(bool)
+    cand = unseen & closed
+    if not cand.any():
+        return none
+    low_t = cv2.erode(np.where(known, t, np.float32(np.inf)), square, borderValue=np.inf)
+    g = np.asarray(ground_m, dtype=np.float32)
+    has_g = known & np.isfinite(g)
+    g_hi = cv2.dilate(np.where(has_g, g, np.float32(-np.inf)), square, borderValue=-np.inf)
+    g_lo = cv2.erode(np.where(has_g, g, np.float32(np.inf)), square, borderValue=np.inf)
+    with np.errstate(invalid="ignore"):
+        flat = ~(g_hi - g_lo > max_rise_m)  # no ground known around (both inf) passes: T decides
+        filled = cand & (low_t > lethal_at) & np.isfinite(low_t) & flat
+    return filled, np.where(filled, low_t, np.float32(np.nan)).astype(np.float32)
 
 
 def unknown_cost(t: np.ndarray, *, policy: UnknownPolicy, fixed_cost: float = 3.0) -> np.ndarray:
@@ -202,16 +273,29 @@ def compose(stats: dict[str, np.ndarray], vehicle: Vehicle, params: CostmapParam
 
     Parameters
     ----------
-    stats : dict with ``traversability`` and ``gap_m``, (H, W) float32, NaN unknown / none
+    stats : dict with ``traversability``, ``gap_m``, ``ground_m`` (H, W) float32 (NaN unknown /
+        none) and ``count`` (H, W) int
 
     Returns
     -------
     dict with ``cost`` (H, W) float32 per metre, ``lethal`` (H, W) uint8 (:class:`LethalReason`
-    bits) and ``max_height`` (H, W) float32 m.
+    bits), ``max_height`` (H, W) float32 m, ``filled`` (H, W) uint8 (1: an unseen cell filled by
+    :func:`fill_unseen`) and ``filled_traversability`` (H, W) float32 (its T, NaN elsewhere; the
+    grid's ``traversability`` layer is the measured T with these filled in).
     """
-    t, gap = stats["traversability"], stats["gap_m"]
+    gap = stats["gap_m"]
     res = params.resolution_m
     radius = params.inflation_radius_for(vehicle)
+    k = params.fill_unseen_cells
+    filled, t_filled = fill_unseen(
+        stats["traversability"],
+        stats["count"],
+        stats["ground_m"],
+        reach_cells=k,
+        max_rise_m=vehicle.h_max + 2 * np.sqrt(2) * k * res * np.tan(np.radians(vehicle.theta_max_deg)),
+        lethal_at=params.lethal_traversability,
+    )
+    t = np.where(filled, t_filled, stats["traversability"]).astype(np.float32)
     unknown = np.isnan(t)
 
     cost = traversability_cost(
@@ -248,10 +332,14 @@ def compose(stats: dict[str, np.ndarray], vehicle: Vehicle, params: CostmapParam
         "cost": cost,
         "lethal": lethal,
         "max_height": max_height_limit(gap, vehicle, radius_m=radius, resolution_m=res),
+        "filled": filled.view(np.uint8),
+        "filled_traversability": t_filled,
     }
 
 
 def halo_cells(vehicle: Vehicle, params: CostmapParams) -> int:
     """Cells beyond which a change cannot reach through inflation, decay or the footprint."""
     reach = params.inflation_radius_for(vehicle) + params.decay_radius_m
-    return int(np.ceil(reach / params.resolution_m + 1e-9)) + 1
+    # a filled cell reads the known cells within 2k (the closing); it is never an obstacle, so the
+    # two reaches do not add up
+    return max(int(np.ceil(reach / params.resolution_m + 1e-9)) + 1, 2 * params.fill_unseen_cells + 1)

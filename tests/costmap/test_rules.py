@@ -16,6 +16,7 @@ from costmap import (
     UnknownPolicy,
     build_costmap,
     combine,
+    fill_unseen,
     footprint_disk,
     inflation_lethal,
     obstacle_distance,
@@ -91,8 +92,15 @@ def test_inflate_unknown_only_when_asked():
 
 
 def test_rule_order_is_pinned():
-    assert [name for name, _ in RULES] == ["traversability", "unknown", "height_gap", "inflation", "decay"]
-    assert [how for _, how in RULES] == [None, Combine.MAX, Combine.MAX, Combine.MAX, Combine.ADD]
+    assert [name for name, _ in RULES] == [
+        "fill_unseen",
+        "traversability",
+        "unknown",
+        "height_gap",
+        "inflation",
+        "decay",
+    ]
+    assert [how for _, how in RULES] == [None, None, Combine.MAX, Combine.MAX, Combine.MAX, Combine.ADD]
 
 
 def test_rule_order_regression():
@@ -162,3 +170,58 @@ def test_params_from_mapping():
         CostmapParams.from_mapping({"decay_cost_per_m": -2}, source="scenario.toml")
     assert CostmapParams().inflation_radius_for(load_vehicle("tall")) == pytest.approx(0.8)
     assert CostmapParams(inflation_radius_m=1.2).inflation_radius_for(load_vehicle("tall")) == 1.2
+
+
+def _rings(gap_cells: int, *, rings: int = 6, t: float = 0.8, margin: int = 3):
+    """Known rows (rings, 20 cells long) of T ``t`` with ``gap_cells`` unseen rows between them,
+    ``margin`` unseen cells all round (the builder's margin: the fill never reaches the grid's edge)."""
+    rows = (rings - 1) * (gap_cells + 1) + 1
+    tt = np.full((rows + 2 * margin, 20 + 2 * margin), np.nan, dtype=np.float32)
+    tt[margin : margin + rows : gap_cells + 1, margin:-margin] = t
+    count = np.isfinite(tt).astype(np.int32)
+    return tt, count, np.where(np.isfinite(tt), 0.0, np.nan).astype(np.float32)
+
+
+@pytest.mark.parametrize("gap", [1, 2, 3, 4])
+def test_gaps_between_rings_up_to_2k_cells_take_the_lowest_t_around(gap):
+    t, count, ground = _rings(gap)
+    t[3, 8] = 0.3  # a worse cell on the first ring
+    filled, t_filled = fill_unseen(t, count, ground, reach_cells=2, max_rise_m=0.2)
+    inside = np.zeros_like(filled)
+    inside[3:-3, 3:-3] = np.isnan(t[3:-3, 3:-3])
+    assert np.array_equal(filled, inside)  # every gap between rings, nothing beyond them
+    assert np.all(t_filled[filled] <= 0.8) and np.isnan(t_filled[~filled]).all()
+    assert t_filled[4, 8] == pytest.approx(0.3)  # the worse neighbour wins
+
+
+def test_wider_gaps_cells_with_points_the_shadow_of_an_obstacle_and_steps_stay_unknown():
+    t, count, ground = _rings(5)
+    filled, _ = fill_unseen(t, count, ground, reach_cells=2, max_rise_m=0.2)
+    assert not filled.any()  # 5 cells: wider than 2k
+    t, count, ground = _rings(2)  # rings on rows 3, 6, 9, ...; columns 3-22
+    count[4:6, 3:7] = 1  # points whose T is unknown (no plane): not unseen
+    t[3, 13] = 0.0  # a lethal cell: the gap beside it is a shadow
+    ground[9, 17:23] = 0.5  # a ring 0.5 m higher there: a step may hide in the gaps beside it
+    filled, _ = fill_unseen(t, count, ground, reach_cells=2, max_rise_m=0.2)
+    assert not filled[4:6, 3:7].any()
+    assert not filled[4:6, 11:16].any()
+    assert not filled[7:9, 19:23].any() and not filled[10:12, 19:23].any()
+    assert filled[4:6, 7:11].all() and filled[7:9, 3:14].all()
+
+
+def test_filled_cells_are_a_layer_and_plannable_but_never_lethal():
+    floor = plane(0.0, 6.0, 0.0, 6.0)
+    rings = floor[(np.floor(floor[:, 1] / 0.2).astype(int) % 3) == 0]  # 2 empty cells of 3
+    grid = build_costmap(make_cloud(rings, traversability=0.7), "rover", origin_xy_m=(0, 0), shape=(30, 30))
+    filled = grid.layers["filled"].astype(bool)
+    assert filled.sum() > 400
+    assert np.all(grid.layers["traversability"][filled] == pytest.approx(0.7))
+    assert np.all(np.isfinite(grid.layers["cost"][filled])) and not grid.layers["lethal"][filled].any()
+    off = build_costmap(
+        make_cloud(rings, traversability=0.7),
+        "rover",
+        CostmapParams(fill_unseen_m=0.0),
+        origin_xy_m=(0, 0),
+        shape=(30, 30),
+    )
+    assert not off.layers["filled"].any() and np.isnan(off.layers["traversability"][filled]).all()
