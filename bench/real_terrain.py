@@ -54,11 +54,16 @@ GOAL_HALF_ANGLE_DEG = 30.0
 SWEEP_DEG = tuple(range(-45, 46, 15))
 
 
-def goal_ahead(grid, *, distance_m: float = GOAL_DISTANCE_M, half_angle_deg: float = GOAL_HALF_ANGLE_DEG):
-    """The goal "6 m ahead on the visible trail or slope": of the cells whose centre lies within half a
-    cell of ``distance_m`` from the robot (base_footprint origin) and within ``half_angle_deg`` of
-    straight ahead, the known non-lethal one nearest straight ahead; None when there is none. The
-    rule picks the goal from what the grid says is drivable there, the same for every scan."""
+def goal_ahead(
+    grid, vehicle: str, *, distance_m: float = GOAL_DISTANCE_M, half_angle_deg: float = GOAL_HALF_ANGLE_DEG
+):
+    """The goal "6 m ahead on the visible trail or slope", by one rule for every scan: of the cells
+    whose centre lies within half a cell of ``distance_m`` from the robot (base_footprint origin)
+    and within ``half_angle_deg`` of straight ahead, the one nearest straight ahead that the
+    planner takes as a goal (known, not lethal, the vehicle's body fits there at some heading);
+    None when there is none. Whether a path reaches it is the plan's question, not the rule's."""
+    from planner import plan
+
     h, w = grid.shape
     rows, cols = np.mgrid[0:h, 0:w]
     xy = grid.index_to_world(rows.ravel(), cols.ravel())
@@ -67,10 +72,14 @@ def goal_ahead(grid, *, distance_m: float = GOAL_DISTANCE_M, half_angle_deg: flo
     cost = np.asarray(grid.cost, dtype=np.float64).ravel()
     ok = (np.abs(d - distance_m) <= 0.5 * grid.resolution_m) & (np.abs(heading) <= half_angle_deg)
     ok &= np.isfinite(cost)
-    if not ok.any():
-        return None
-    k = np.flatnonzero(ok)[np.argmin(np.abs(heading[ok]))]
-    return float(xy[k, 0]), float(xy[k, 1])
+    for k in np.flatnonzero(ok)[np.argsort(np.abs(heading[ok]), kind="stable")]:
+        goal = (round(float(xy[k, 0]), 2), round(float(xy[k, 1]), 2))
+        p = plan(
+            grid, (0.0, 0.0, 0.0), goal, vehicle=vehicle, seed=1, with_profile=False, raise_on_invalid=False
+        )
+        if p.status.value != "invalid_goal":
+            return goal
+    return None
 
 
 def free_ahead(grid, *, half_angle_deg: float = 45.0) -> tuple[float, float]:
@@ -223,8 +232,8 @@ def run_monoforce(robot: str, vehicle: str, out: Path) -> dict:
         return {"robot": robot, "vehicle": vehicle, "error": msg}
     grid = load_grid(d / "grid.npz")
     cloud = load_analysed(d / "analysed.npz")
-    goal = goal_ahead(grid)
-    plan_code, plan_msg, plan_s = 1, f"no known non-lethal cell {GOAL_DISTANCE_M:g} m ahead", 0.0
+    goal = goal_ahead(grid, vehicle)
+    plan_code, plan_msg, plan_s = 1, f"no cell {GOAL_DISTANCE_M:g} m ahead the planner takes as a goal", 0.0
     if goal is not None:
         t0 = time.perf_counter()
         plan_code, plan_msg = _trav(["plan", str(d / "grid.npz"), "--vehicle", vehicle, "--start", "0,0,0",
@@ -364,8 +373,8 @@ def main(argv: list[str] | None = None) -> int:
                     draw(r, a.figures / f"real_terrain_{case.name}_{a.tag}.png", f"{case.name} / {v}", 25.0)
     if a.only != "kitti":
         print(f"\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal "
-              f"(the known non-lethal cell {GOAL_DISTANCE_M:g} m away nearest straight ahead within "
-              f"+-{GOAL_HALF_ANGLE_DEG:g} deg); sweep: {GOAL_DISTANCE_M:g} m goals at {SWEEP_DEG[0]}..{SWEEP_DEG[-1]} deg")  # fmt: skip
+              f"(the cell {GOAL_DISTANCE_M:g} m away nearest straight ahead within "
+              f"+-{GOAL_HALF_ANGLE_DEG:g} deg that the planner takes as a goal); sweep: {GOAL_DISTANCE_M:g} m goals at {SWEEP_DEG[0]}..{SWEEP_DEG[-1]} deg")  # fmt: skip
         print(f"{'robot':11s} {'vehicle':8s} {'goal':>12s} {'plan':5s} {'free m2':>8s} {'ahead m2':>9s} {'reach':>6s} "
               f"{'sweep':>8s} {'T>0 0-3':>8s} {'3-6':>5s} {'6-12':>5s}  message")  # fmt: skip
         for robot in ROBOTS:
