@@ -1,5 +1,7 @@
 """A camera by ray casting: an RGB image (textured, Lambert-shaded with sun shadows, sky, haze, sensor
-noise) and the RUGD class of every pixel.
+noise) and the RUGD class of every pixel. Vegetation is seen as the LiDAR sees it (a pixel shows the
+leaf or blade where its ray's drawn optical depth runs out, or the ground through a gap), with its
+class in the mask; sunlight passes through it the same way.
 
 Pixel rays come from :meth:`perception.CameraModel.pixel_rays` (the same distortion model as
 ``project``), so a world point rendered at pixel (u, v) projects back onto (u, v).
@@ -134,7 +136,10 @@ def render_view(
     dirs = rays[:, :1] * R[0] + rays[:, 1:2] * R[1] + rays[:, 2:] * R[2]  # rays @ R, without BLAS threads
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     origin = camera.position
-    hits = world.cast(origin, dirs)
+    # vegetation is permeable as for the LiDAR: each pixel's ray draws its optical depth (only where
+    # there is vegetation, so other worlds keep their images bit for bit)
+    veg = world.has_vegetation
+    hits = world.cast(origin, dirs, depth=rng.standard_exponential(len(dirs)) if veg else None)
     hit = hits.hit
     mask = np.where(hit, hits.labels, SKY_CLASS).astype(np.int16)
 
@@ -158,7 +163,8 @@ def render_view(
         albedo, gloss = shade_texture(p, n, materials, palette, object_tint=object_tint)
         lambert = np.clip(n @ sun, 0.0, 1.0)
         if style.shadows:
-            lit = np.isinf(world.cast(p + 0.03 * n, np.broadcast_to(sun, p.shape)).t)
+            depth = rng.standard_exponential(len(p)) if veg else None
+            lit = np.isinf(world.cast(p + 0.03 * n, np.broadcast_to(sun, p.shape), depth=depth).t)
             lambert = lambert * lit
         light = style.ambient * (0.6 + 0.4 * np.clip(n[:, 2], 0.0, 1.0)) + (1 - style.ambient) * lambert
         col = albedo * light[:, None]

@@ -6,6 +6,11 @@ range = true range + N(0, ``range_noise_m``); with probability ``dropout_rate`` 
 probability ``outlier_rate`` the range is replaced by a uniform draw in [range_min_m, true range] (dust,
 rain, insects: a point in free space in front of the surface). Returns outside [range_min_m,
 range_max_m] are dropped. Motion during the sweep is not modelled (the scan is taken at one pose).
+
+Vegetation (grass, litter, undergrowth, hedges; ``_vegetation.py``) is permeable: each ray draws an
+optical depth from the unit exponential law and returns inside a vegetation volume where its path
+has used it up (the return probability per metre of path is the volume's density), else passes on
+to the ground or a solid behind; such returns get the vegetation's class and the same range noise.
 """
 
 from __future__ import annotations
@@ -168,10 +173,13 @@ def simulate_scan(
     dirs_t = _directions_t_cached(spec.beams, spec.vfov_min_deg, spec.vfov_max_deg, spec.horizontal_samples)
     dirs = _rotate(dirs_t, pose[:3, :3])
     origin = pose[:3, 3].copy()
-    hits = world.cast(origin, dirs, max_range_m=spec.range_max_m, normals=False)
     n = len(dirs)
     noise = rng.standard_normal(n, dtype=np.float32)
     u = rng.random((3, n), dtype=np.float32)  # dropout, outlier, outlier range: drawn for every ray
+    # optical depth of each ray in vegetation (drawn only where there is some: other worlds keep
+    # their scans bit for bit)
+    depth = rng.standard_exponential(n, dtype=np.float32) if world.has_vegetation else None
+    hits = world.cast(origin, dirs, max_range_m=spec.range_max_m, normals=False, depth=depth)
     idx = np.flatnonzero(hits.t < np.inf)
     t = hits.t[idx]
     r = t + noise[idx] * spec.range_noise_m

@@ -1,6 +1,8 @@
 """Objects placed on the terrain: boxes, walls, fences, rocks, trees with branches, logs, gates, doors,
-canopies, parked vehicles, bushes and poles. Each becomes a few solid primitives (:mod:`._shapes`)
-resting on the terrain (the lowest ground under its footprint, plus ``z_m`` where it has one).
+canopies, parked vehicles, bushes and poles. Each becomes a few primitives (:mod:`._shapes`) resting
+on the terrain (the lowest ground under its footprint, plus ``z_m`` where it has one): solid, except
+those of a vegetation class (``bush``, ``grass``: a bush, a wall labelled ``bush`` is a hedge), which
+are permeable volumes (``_vegetation.py``).
 
 Clearances (``clearance_m`` of gates, doors and canopies, ``height_m`` of branches) are measured from
 the ground at the object's centre (at a tree's trunk for its branches) to the underside, m.
@@ -314,12 +316,14 @@ class Vehicle:
 
 @dataclass(frozen=True)
 class Bush:
-    """A bush: an ellipsoid ``height_m`` tall resting on the ground."""
+    """A bush: an ellipsoid ``height_m`` tall resting on the ground; permeable (a vegetation volume of
+    ``density_per_m``) while its class is a vegetation class (``_vegetation.py``)."""
 
     TYPE: ClassVar[str] = "bush"
     center_m: tuple[float, ...] = param(length=2)
     radius_m: float = param(gt=0)
     height_m: float = param(gt=0)
+    density_per_m: float = param(6.0, gt=0, le=1000, doc="returns per metre of ray path, 1/m")
     label: str = _label("bush")
     id: str = param("")
 

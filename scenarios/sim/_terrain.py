@@ -11,16 +11,17 @@ class of the cells it covers (``label``, a RUGD class name). Sizes are metres, a
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
-from scipy import ndimage
 
 from perception import CLASS_NAMES, class_id
 
+from ._regions import local_frame, polyline_distance, region_check, region_mask, smooth_noise
 from ._schema import param
+from ._vegetation import Vegetation, node_heights
 
 __all__ = [
     "TERRAIN_TYPES",
@@ -43,68 +44,6 @@ def _label(default: str | None = None) -> object:
     return param(default, choices=lambda: CLASS_NAMES, doc="RUGD class of the covered cells")
 
 
-def _region_check(piece: object) -> list[tuple[str, str]]:
-    """Exactly one of size_m / radius_m / polygon_m (or none: the whole world) for region pieces."""
-    given = [k for k in ("size_m", "radius_m", "polygon_m") if getattr(piece, k) is not None]
-    if len(given) > 1:
-        return [(given[1], f"cannot be given together with '{given[0]}'")]
-    if given and given[0] != "polygon_m" and piece.center_m is None:  # type: ignore[attr-defined]
-        return [("center_m", f"is required with '{given[0]}'")]
-    return []
-
-
-def _local(x: np.ndarray, y: np.ndarray, center: tuple[float, ...], yaw_deg: float):
-    """Coordinates in a frame at ``center`` turned by ``yaw_deg``: u along the yaw, v to its left."""
-    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
-    dx, dy = x - center[0], y - center[1]
-    return c * dx + s * dy, -s * dx + c * dy
-
-
-def region_mask(x: np.ndarray, y: np.ndarray, piece: object) -> np.ndarray:
-    """Points (x, y) inside a piece's region (box, disc, polygon; everything when none is given)."""
-    size, radius, poly = piece.size_m, piece.radius_m, piece.polygon_m  # type: ignore[attr-defined]
-    if poly is not None:
-        from matplotlib.path import Path
-
-        pts = np.stack([x.ravel(), y.ravel()], axis=1)
-        return Path(np.asarray(poly)).contains_points(pts).reshape(x.shape)
-    if radius is not None:
-        cx, cy = piece.center_m  # type: ignore[attr-defined]
-        return np.hypot(x - cx, y - cy) <= radius
-    if size is not None:
-        u, v = _local(x, y, piece.center_m, piece.yaw_deg)  # type: ignore[attr-defined]
-        return (np.abs(u) <= size[0] / 2) & (np.abs(v) <= size[1] / 2)
-    return np.ones(x.shape, dtype=bool)
-
-
-def _polyline_distance(x: np.ndarray, y: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance of points to a polyline, and the arc length (m) of the nearest point on it."""
-    best = np.full(x.shape, np.inf)
-    arc = np.zeros(x.shape)
-    s0 = 0.0
-    for a, b in itertools.pairwise(pts):
-        d = b - a
-        seg = float(np.hypot(*d))
-        t = np.clip(((x - a[0]) * d[0] + (y - a[1]) * d[1]) / max(seg * seg, 1e-12), 0.0, 1.0)
-        dist = np.hypot(x - a[0] - t * d[0], y - a[1] - t * d[1])
-        closer = dist < best
-        best = np.where(closer, dist, best)
-        arc = np.where(closer, s0 + t * seg, arc)
-        s0 += seg
-    return best, arc
-
-
-def _smooth_noise(shape: tuple[int, int], spacing_nodes: float, rng: np.random.Generator) -> np.ndarray:
-    """Uniform [-1, 1] values on a coarse lattice (``spacing_nodes`` apart), cubic-interpolated."""
-    ny, nx = shape
-    cy, cx = int(np.ceil(ny / spacing_nodes)) + 4, int(np.ceil(nx / spacing_nodes)) + 4
-    coarse = rng.uniform(-1.0, 1.0, size=(cy, cx))
-    iy, ix = np.meshgrid(
-        np.arange(ny) / spacing_nodes + 1.5, np.arange(nx) / spacing_nodes + 1.5, indexing="ij"
-    )
-    return ndimage.map_coordinates(coarse, [iy, ix], order=3, mode="nearest")
-
-
 @dataclass(frozen=True)
 class Hills:
     """Smooth random hills over the whole world: cubic noise of peak ``amplitude_m``."""
@@ -116,7 +55,7 @@ class Hills:
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
         spacing = max(self.wavelength_m / 2 / hf.res, 1.0)
-        hf.z += self.amplitude_m * _smooth_noise(hf.z.shape, spacing, rng)
+        hf.z += self.amplitude_m * smooth_noise(hf.z.shape, spacing, rng)
 
 
 @dataclass(frozen=True)
@@ -162,7 +101,7 @@ class Ramp:
     id: str = param("")
 
     def _rise(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u, v = _local(x, y, self.center_m, self.yaw_deg)
+        u, v = local_frame(x, y, self.center_m, self.yaw_deg)
         half = self.length_m / 2
         inside = (u >= -half) & (u <= half + self.plateau_m) & (np.abs(v) <= self.width_m / 2)
         rise = np.tan(np.radians(self.angle_deg)) * (np.clip(u, -half, half) + half)
@@ -190,7 +129,7 @@ class Step:
         return [("height_m", "must not be 0")] if self.height_m == 0 else []
 
     def _inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        u, v = _local(x, y, self.center_m, self.yaw_deg)
+        u, v = local_frame(x, y, self.center_m, self.yaw_deg)
         return (np.abs(u) <= self.size_m[0] / 2) & (np.abs(v) <= self.size_m[1] / 2)
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
@@ -211,9 +150,9 @@ class Ditch:
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
         pts = np.asarray(self.points_m)
-        d, _ = _polyline_distance(hf.x, hf.y, pts)
+        d, _ = polyline_distance(hf.x, hf.y, pts)
         hf.z -= np.where(d <= self.width_m / 2, self.depth_m, 0.0)
-        hf.set_label(_polyline_distance(hf.xc, hf.yc, pts)[0] <= self.width_m / 2, self.label)
+        hf.set_label(polyline_distance(hf.xc, hf.yc, pts)[0] <= self.width_m / 2, self.label)
 
 
 @dataclass(frozen=True)
@@ -249,10 +188,10 @@ class Rubble:
     id: str = param("")
 
     def _check(self) -> list[tuple[str, str]]:
-        return _region_check(self)
+        return region_check(self)
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
-        lumps = 0.5 * self.amplitude_m * (1 + _smooth_noise(hf.z.shape, max(self.grain_m / hf.res, 1.0), rng))
+        lumps = 0.5 * self.amplitude_m * (1 + smooth_noise(hf.z.shape, max(self.grain_m / hf.res, 1.0), rng))
         hf.z += np.where(region_mask(hf.x, hf.y, self), np.clip(lumps, 0.0, None), 0.0)
         hf.set_label(region_mask(hf.xc, hf.yc, self), self.label)
 
@@ -281,10 +220,10 @@ class Road:
         else:
             zv = np.asarray(self.heights_m)
         arc_v = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        d, arc = _polyline_distance(hf.x, hf.y, pts)
+        d, arc = polyline_distance(hf.x, hf.y, pts)
         on = d <= self.width_m / 2
         hf.z = np.where(on, np.interp(arc, arc_v, zv), hf.z)
-        hf.set_label(_polyline_distance(hf.xc, hf.yc, pts)[0] <= self.width_m / 2, self.label)
+        hf.set_label(polyline_distance(hf.xc, hf.yc, pts)[0] <= self.width_m / 2, self.label)
 
 
 @dataclass(frozen=True)
@@ -302,14 +241,14 @@ class Patch:
     id: str = param("")
 
     def _check(self) -> list[tuple[str, str]]:
-        return _region_check(self)
+        return region_check(self)
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
         x, y = hf.xc, hf.yc
         if self.irregular_m > 0:
             spacing = max(2 * self.irregular_m / hf.res, 1.0)
-            x = x + self.irregular_m * _smooth_noise(x.shape, spacing, rng)
-            y = y + self.irregular_m * _smooth_noise(y.shape, spacing, rng)
+            x = x + self.irregular_m * smooth_noise(x.shape, spacing, rng)
+            y = y + self.irregular_m * smooth_noise(y.shape, spacing, rng)
         hf.set_label(region_mask(x, y, self), self.label)
 
 
@@ -328,7 +267,7 @@ class Water:
     id: str = param("")
 
     def _check(self) -> list[tuple[str, str]]:
-        return _region_check(self)
+        return region_check(self)
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
         wet = region_mask(hf.x, hf.y, self) & (hf.z < self.level_m)
@@ -339,13 +278,13 @@ class Water:
 
 
 TERRAIN_TYPES: dict[str, type] = {
-    c.TYPE: c for c in (Hills, Mound, Ramp, Step, Ditch, Pothole, Rubble, Road, Patch, Water)
+    c.TYPE: c for c in (Hills, Mound, Ramp, Step, Ditch, Pothole, Rubble, Road, Patch, Water, Vegetation)
 }
 
 
 @dataclass(frozen=True)
 class Heightfield:
-    """The terrain surface.
+    """The terrain surface and the vegetation layer on it.
 
     Attributes
     ----------
@@ -356,13 +295,23 @@ class Heightfield:
     z : (Ny + 1, Nx + 1) float64 ndarray
         Height of each node, m (row = y, column = x).
     labels : (Ny, Nx) int16 ndarray
-        RUGD class id of each cell.
+        RUGD class id of each cell (the ground).
+    vegetation_m : (Ny + 1, Nx + 1) float64 ndarray
+        Height of the vegetation layer's top above the ground at each node, m (0: none); the layer's
+        top is ``z + vegetation_m``, interpolated on the same triangles as the ground.
+    vegetation_label : (Ny, Nx) int16 ndarray
+        RUGD class of the vegetation growing in each cell (grass or bush), -1 where none.
+    vegetation_density : (Ny, Nx) float32 ndarray
+        Returns per metre of ray path inside the cell's vegetation, 1/m (0 where none).
     """
 
     origin_xy_m: np.ndarray
     resolution_m: float
     z: np.ndarray
     labels: np.ndarray
+    vegetation_m: np.ndarray
+    vegetation_label: np.ndarray
+    vegetation_density: np.ndarray
 
     def _cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         p = (np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self.origin_xy_m) / self.resolution_m
@@ -371,13 +320,21 @@ class Heightfield:
         i = np.clip(np.floor(p[:, 1]).astype(np.int64), 0, ny - 1)
         return i, j, np.clip(p[:, 0] - j, 0, 1), np.clip(p[:, 1] - i, 0, 1)
 
-    def height_at(self, xy: np.ndarray) -> np.ndarray:
-        """Height of the mesh surface at points (N, 2) m -> (N,) m (clamped to the world's edge)."""
+    def cell_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column (N,) int64 of the cell under each point (N, 2) m (clamped to the world)."""
+        i, j, _, _ = self._cell(xy)
+        return i, j
+
+    def _interpolate(self, nodes: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Node values interpolated on the mesh triangles at points (N, 2) m -> (N,)."""
         i, j, fx, fy = self._cell(xy)
-        z = self.z
-        za, zb, zc, zd = z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+        za, zb, zc, zd = nodes[i, j], nodes[i, j + 1], nodes[i + 1, j], nodes[i + 1, j + 1]
         lower = fx >= fy  # triangle (a, b, d), else (a, d, c)
         return np.where(lower, za + fx * (zb - za) + fy * (zd - zb), za + fy * (zc - za) + fx * (zd - zc))
+
+    def height_at(self, xy: np.ndarray) -> np.ndarray:
+        """Height of the mesh surface at points (N, 2) m -> (N,) m (clamped to the world's edge)."""
+        return self._interpolate(self.z, xy)
 
     def gradient_at(self, xy: np.ndarray) -> np.ndarray:
         """Gradient (dz/dx, dz/dy) of the mesh triangle under each point, (N, 2)."""
@@ -393,6 +350,36 @@ class Heightfield:
         """RUGD class id of the cell under each point, (N,) int16."""
         i, j, _, _ = self._cell(xy)
         return self.labels[i, j]
+
+    @cached_property
+    def has_vegetation(self) -> bool:
+        """Some cell carries vegetation."""
+        return bool(np.any(self.vegetation_label >= 0))
+
+    def vegetation_at(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The vegetation layer at points (N, 2) m.
+
+        Returns
+        -------
+        height : (N,) float64, m
+            Top of the layer above the ground (0 where none), on the mesh triangles.
+        label : (N,) int16
+            Its RUGD class, -1 where none.
+        density : (N,) float32, 1/m
+        """
+        return self.layer_at(xy)[1:]
+
+    def layer_at(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Ground height (N,) m and the vegetation layer's height (N,) m, class and density there."""
+        i, j, fx, fy = self._cell(xy)
+        lower = fx >= fy  # triangle (a, b, d), else (a, d, c)
+        out = []
+        for nodes in (self.z, self.vegetation_m):
+            za, zb, zc, zd = nodes[i, j], nodes[i, j + 1], nodes[i + 1, j], nodes[i + 1, j + 1]
+            out.append(
+                np.where(lower, za + fx * (zb - za) + fy * (zd - zb), za + fy * (zc - za) + fx * (zd - zc))
+            )
+        return out[0], out[1], self.vegetation_label[i, j], self.vegetation_density[i, j]
 
     def triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The mesh: vertices (V, 3) float64 m, triangles (2 Ny Nx, 3) int64, class per triangle.
@@ -410,6 +397,31 @@ class Heightfield:
         tris = np.stack([np.stack([a, b, d], 1), np.stack([a, d, c], 1)], axis=1).reshape(-1, 3)
         return verts, tris, np.repeat(self.labels.ravel(), 2)
 
+    def vegetation_triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The top of the vegetation layer as a mesh over the cells that carry vegetation.
+
+        Returns
+        -------
+        vertices : (V, 3) float64 ndarray, m
+            Ground plus vegetation height at the nodes used.
+        triangles : (F, 3) int64 ndarray
+            On the ground's diagonals; triangles whose three nodes have no height are left out.
+        labels : (F,) int16 ndarray
+        density : (F,) float32 ndarray, 1/m
+        """
+        verts, tris, _ = self.triangles()
+        verts[:, 2] += self.vegetation_m.ravel()
+        cell_lab = np.repeat(self.vegetation_label.ravel(), 2)
+        raised = (self.vegetation_m.ravel() > 0)[tris].any(axis=1)
+        keep = np.flatnonzero((cell_lab >= 0) & raised)
+        used, inverse = np.unique(tris[keep], return_inverse=True)
+        return (
+            verts[used],
+            inverse.reshape(-1, 3),
+            cell_lab[keep].astype(np.int16),
+            np.repeat(self.vegetation_density.ravel(), 2)[keep].astype(np.float32),
+        )
+
 
 class _Builder:
     """Mutable node/cell arrays while the pieces are applied (private to :func:`build_heightfield`)."""
@@ -423,13 +435,25 @@ class _Builder:
         self.xc, self.yc = np.meshgrid(xs[:-1] + res / 2, ys[:-1] + res / 2)
         self.z = np.full((ny + 1, nx + 1), z0, dtype=np.float64)
         self.labels = np.full((ny, nx), label, dtype=np.int16)
+        # vegetation per cell: height of its top above the ground (m), class (-1 none), density (1/m)
+        self.veg_h = np.zeros((ny, nx), dtype=np.float64)
+        self.veg_label = np.full((ny, nx), -1, dtype=np.int16)
+        self.veg_density = np.zeros((ny, nx), dtype=np.float32)
 
     def set_label(self, cells: np.ndarray, label: str | None) -> None:
         if label is not None:
             self.labels[cells] = class_id(label)
 
     def snapshot(self) -> Heightfield:
-        return Heightfield(self.origin, self.res, self.z.copy(), self.labels.copy())
+        return Heightfield(
+            self.origin,
+            self.res,
+            self.z.copy(),
+            self.labels.copy(),
+            node_heights(self.veg_h),
+            self.veg_label.copy(),
+            self.veg_density.copy(),
+        )
 
 
 def build_heightfield(
@@ -468,6 +492,15 @@ def build_heightfield(
     hf = _Builder(origin, resolution_m, shape, base_height_m, class_id(label))
     for key, piece in pieces:
         piece.apply(hf, np.random.default_rng([seed, 101, key]))  # type: ignore[attr-defined]
-    hf.z.setflags(write=False)
-    hf.labels.setflags(write=False)
-    return Heightfield(origin, float(resolution_m), hf.z, hf.labels)
+    out = hf.snapshot()
+    for a in (out.z, out.labels, out.vegetation_m, out.vegetation_label, out.vegetation_density):
+        a.setflags(write=False)
+    return Heightfield(
+        origin,
+        float(resolution_m),
+        out.z,
+        out.labels,
+        out.vegetation_m,
+        out.vegetation_label,
+        out.vegetation_density,
+    )

@@ -4,7 +4,10 @@ Every cell is sampled ``oversample`` x ``oversample`` times. At each sample:
 
 * the **support** is the surface a wheel would stand on: the terrain, raised to the top of every
   object solid that rests on it (bottom within ``attach_m`` of the current support), so the top of a
-  box, log or rock, or of a trunk with its canopy;
+  box, log or rock, or of a trunk with its canopy. Vegetation (``_vegetation.py``: the terrain's
+  vegetation layer, bushes, hedges) is never a support: it stands on it;
+* the **vegetation height** is the top of the vegetation standing on the support (the layer where
+  the support is the terrain, every vegetation volume resting on the support) above the support, m;
 * **slope** is the inclination of the plane fitted (PCA, as the analysis does) to the support within
   ``slope_radius_m``, from the samples away from edges: the slope a vehicle feels, not that of a
   centimetre bump, degrees;
@@ -15,19 +18,24 @@ Every cell is sampled ``oversample`` x ``oversample`` times. At each sample:
   range within ``step_reach_m`` of an edge (0 elsewhere). Within that reach the step governs and the
   slope does not count (the analysis, too, leaves edge points out of its slope);
 * **lethal** where slope > theta_max_deg (away from edges), on an edge whose step > h_max, where the
-  free height < height_min (Eq. 1, 2), and,
-  when classes are used, on ground whose g is 1 (T = 0 by Eq. 2 whatever the geometry: the cost
-  grid's rule ``T <= 0`` is lethal too).
+  free height < height_min (Eq. 1, 2), where the vegetation is taller than ``vegetation_max_m``
+  (the vehicle cannot push through it; lower vegetation is driven through, on the slope and step
+  of the ground beneath), and, when classes are used, on ground whose g is 1 (T = 0 by Eq. 2
+  whatever the geometry: the cost grid's rule ``T <= 0`` is lethal too). Under vegetation, g is the
+  larger of the ground's and the vegetation's (both are driven on), and T has the perception's
+  vegetation factor ``1 - w_vegetation min(v / vegetation_max_m, 1)``.
 
 Cells aggregate their samples as the cost grid aggregates points (``costmap._raster``): the
 largest slope and step, the smallest free height and T (Eq. 2 corrected, g from the class when
 ``use_classes``), the mean height and the most frequent class; a cell is lethal when any sample is.
 Two masks say where the truth is ambiguous:
 
-* ``dont_care``: cells within ``band_m`` of an edge, a crease (slope jump > ``crease_deg``) or a
-  change of the free height -- excluded from the continuous scores (T, slope, free height);
+* ``dont_care``: cells within ``band_m`` of an edge, a crease (slope jump > ``crease_deg``), a
+  change of the free height or of the vegetation height (by more than ``2 attach_m``) -- excluded
+  from the continuous scores (T, slope, free height);
 * ``lethal_dont_care``: cells whose lethal causes all lie within a margin of the vehicle's limits
-  (``slope_margin_deg``, ``step_margin_m``, ``gap_margin_m``) -- excluded from the lethal scores.
+  (``slope_margin_deg``, ``step_margin_m``, ``gap_margin_m``, ``vegetation_margin_m``) -- excluded
+  from the lethal scores.
 """
 
 from __future__ import annotations
@@ -44,28 +52,40 @@ from ._schema import param
 from ._world import World
 
 __all__ = [
+    "CAUSES",
     "CAUSE_GAP",
     "CAUSE_GROUND",
     "CAUSE_SLOPE",
     "CAUSE_STEP",
+    "CAUSE_VEGETATION",
     "TRUTH_LAYERS",
     "TruthParams",
     "compute_truth",
 ]
 
-CAUSE_SLOPE, CAUSE_STEP, CAUSE_GAP, CAUSE_GROUND = 1, 2, 4, 8
+CAUSE_SLOPE, CAUSE_STEP, CAUSE_GAP, CAUSE_GROUND, CAUSE_VEGETATION = 1, 2, 4, 8, 16
+#: Lethal cause name -> bit of the ``cause`` layer.
+CAUSES = {
+    "slope": CAUSE_SLOPE,
+    "step": CAUSE_STEP,
+    "gap": CAUSE_GAP,
+    "ground": CAUSE_GROUND,
+    "vegetation": CAUSE_VEGETATION,
+}
 
 #: Layer name -> meaning, as written in ``truth/<vehicle>.npz``.
 TRUTH_LAYERS = {
-    "height": "mean support height, m",
+    "height": "mean support height (the ground beneath any vegetation), m",
     "slope_deg": "largest inclination of the support in the cell, degrees",
     "step_m": "largest step height in the cell (0 away from edges), m",
     "gap_m": "smallest free height above the support, m; NaN where nothing is above",
-    "class_id": "most frequent RUGD class of the support, int16",
+    "vegetation_m": "largest height of the vegetation standing on the support, m (0 where none)",
+    "class_id": "most frequent RUGD class of the support, or of the vegetation on it, int16",
     "traversability": "smallest true T in the cell (corrected Eq. 2), 0 where lethal",
     "cost": "reference cost: +inf lethal, else 1 + 4 (1 - T); NaN outside the world",
     "lethal": "bool, any sample lethal",
-    "cause": "uint8 bit mask of the lethal causes: 1 slope, 2 step, 4 free height, 8 ground (g = 1)",
+    "cause": "uint8 bit mask of the lethal causes: 1 slope, 2 step, 4 free height, 8 ground (g = 1), "
+    "16 vegetation taller than vegetation_max_m",
     "edge": "bool, an edge of the support runs through the cell",
     "dont_care": "bool, within band_m of an edge, crease or free-height change",
     "lethal_dont_care": "bool, lethal only within the margins of the vehicle's limits",
@@ -89,6 +109,7 @@ class TruthParams:
     slope_margin_deg: float = param(3.0, ge=0)
     step_margin_m: float = param(0.03, ge=0)
     gap_margin_m: float = param(0.1, ge=0)
+    vegetation_margin_m: float = param(0.1, ge=0)
 
 
 def _cells(a: np.ndarray, k: int) -> np.ndarray:
@@ -207,7 +228,7 @@ def compute_truth(
     slope = np.degrees(np.arctan(np.hypot(*hf.gradient_at(xy).T)))
     label = hf.label_at(xy).astype(np.int16)
     on_terrain = np.ones(len(x), dtype=bool)
-    solids = world.column(x, y)
+    solids = world.column(x, y, vegetation=False)
     for _ in range(len(solids) + 1):  # raise the support through solids resting on it
         changed = False
         for idx, lo, hi, top_slope, lab in solids:
@@ -224,9 +245,18 @@ def compute_truth(
         above = lo > support[idx] + p.attach_m
         np.minimum.at(overhead, idx[above], lo[above])
     gap = np.where(np.isfinite(overhead), overhead - support, np.nan)
+    # vegetation standing on the support: the layer where the support is the terrain, and every
+    # vegetation volume resting on the support (its class where it is the tallest)
+    veg, veg_label, _ = hf.vegetation_at(xy)
+    veg = np.where(on_terrain, veg, 0.0)
+    veg_label = np.where(on_terrain & (veg > 0), veg_label, -1).astype(np.int16)
+    for idx, lo, hi, _, lab in world.column(x, y, vegetation=True):
+        rest = (lo <= support[idx] + p.attach_m) & (hi - support[idx] > veg[idx])
+        veg[idx[rest]] = hi[rest] - support[idx[rest]]
+        veg_label[idx[rest]] = lab
 
     grid = lambda a: a.reshape(h * k, w * k)  # noqa: E731
-    sup2, slope2, gap2 = grid(support), grid(slope), grid(gap)
+    sup2, slope2, gap2, veg2 = grid(support), grid(slope), grid(gap), grid(veg)
     # edges: terrain faces steeper than edge_slope_deg, and support jumps steeper than that between
     # 4-neighbouring samples (object outlines)
     edge = grid(on_terrain) & (slope2 > p.edge_slope_deg)
@@ -255,37 +285,48 @@ def compute_truth(
     for axis in (0, 1):
         ds = np.abs(np.diff(slope2, axis=axis)) > p.crease_deg
         dg = np.abs(np.diff(g0, axis=axis)) > 2 * p.attach_m
+        dv = np.abs(np.diff(veg2, axis=axis)) > 2 * p.attach_m
         sl = [slice(None)] * 2
         sl[axis] = slice(None, -1)
-        amb[tuple(sl)] |= ds | dg
+        amb[tuple(sl)] |= ds | dg | dv
         sl[axis] = slice(1, None)
-        amb[tuple(sl)] |= ds | dg
+        amb[tuple(sl)] |= ds | dg | dv
     band = ndimage.distance_transform_edt(~amb, sampling=s) <= p.band_m if np.any(amb) else np.zeros_like(amb)
 
     v = vehicle
     gap_c = np.where(has_gap, gap2, np.inf)
     step_on_edge = np.where(edge, step, 0.0)  # a step is lethal on its edge line, not beside it
+    vmax = v.vegetation_max_m
     cause = (
         (slope_eff > v.theta_max_deg) * CAUSE_SLOPE
         + (step_on_edge > v.h_max) * CAUSE_STEP
         + (gap_c < v.height_min) * CAUSE_GAP
+        + (veg2 > vmax) * CAUSE_VEGETATION
     ).astype(np.uint8)
     strict = (
         (slope_eff > v.theta_max_deg + p.slope_margin_deg)
         | (step_on_edge > v.h_max + p.step_margin_m)
         | (gap_c < v.height_min - p.gap_margin_m)
+        | (veg2 > vmax + p.vegetation_margin_m)
     )
     loose = (
         (slope_eff > v.theta_max_deg - p.slope_margin_deg)
         | (step_on_edge > v.h_max - p.step_margin_m)
         | (gap_c < v.height_min + p.gap_margin_m)
+        | (veg2 > vmax - p.vegetation_margin_m)
     )
-    g = v.ground_factor(label) if use_classes else np.full(len(label), v.ground.get("unknown", 0.0))
+    if use_classes:  # under vegetation both the ground and the vegetation are driven on
+        g = np.maximum(v.ground_factor(label), np.where(veg_label >= 0, v.ground_factor(veg_label), 0.0))
+        label = np.where(veg_label >= 0, veg_label, label).astype(np.int16)
+    else:
+        g = np.full(len(label), v.ground.get("unknown", 0.0))
     g = g.reshape(sup2.shape)
     cause |= ((g >= 1.0) * CAUSE_GROUND).astype(np.uint8)
     strict |= g >= 1.0
     loose |= g >= 1.0
     t_s = (1.0 - g) * (1.0 - v.w_theta * slope_eff / v.theta_max_deg - v.w_h * step / v.h_max)
+    if vmax > 0:  # the perception's vegetation factor (perception/_assess.py)
+        t_s = t_s * (1.0 - v.w_vegetation * np.minimum(veg2 / vmax, 1.0))
     t_s = np.where(cause > 0, 0.0, np.clip(t_s, 0.0, 1.0))
 
     inside = _cells(grid(valid), k).all(axis=2)
@@ -299,6 +340,7 @@ def compute_truth(
         "slope_deg": _nanmax_cells(plane, k),
         "step_m": _cells(step, k).max(axis=2),
         "gap_m": cell_gap,
+        "vegetation_m": _cells(veg2, k).max(axis=2),
         "class_id": _mode(_cells(grid(label), k)).astype(np.int16),
         "traversability": np.where(lethal, 0.0, trav),
         "lethal": lethal,
@@ -308,7 +350,7 @@ def compute_truth(
         "lethal_dont_care": _cells(loose, k).any(axis=2) & ~_cells(strict, k).any(axis=2),
     }
     layers["cost"] = np.where(lethal, LETHAL, 1.0 + 4.0 * (1.0 - layers["traversability"]))
-    for name in ("height", "slope_deg", "step_m", "gap_m", "traversability", "cost"):
+    for name in ("height", "slope_deg", "step_m", "gap_m", "vegetation_m", "traversability", "cost"):
         layers[name] = np.where(inside, layers[name], np.nan).astype(np.float32)
     for name in ("lethal", "edge"):
         layers[name] = layers[name] & inside

@@ -1,6 +1,11 @@
 """A simulated world: terrain heightfield plus objects, as one triangle mesh with a RUGD class per
 triangle, and a ray-casting scene (open3d) built once for the sensors.
 
+Vegetation (the heightfield's vegetation layer, objects of a vegetation class: ``_vegetation.py``)
+is in the mesh too, as the closed hulls of permeable volumes: their triangles carry a density
+(returns per metre of ray path) instead of being solid. :meth:`World.cast` with optical depths
+follows each ray through them (see there).
+
 ``World.column(x, y)`` gives the exact solids above any ground point (from the terrain and the
 objects' primitives, never from a scan): what the ground truth is computed from.
 """
@@ -19,6 +24,12 @@ from ._objects import OBJECT_TYPES
 from ._schema import param
 from ._shapes import Primitive
 from ._terrain import TERRAIN_TYPES, Heightfield, build_heightfield
+from ._vegetation import DEFAULT_DENSITY, vegetation_ids
+
+#: A ray crosses at most this many vegetation surfaces; then it returns on the last one.
+MAX_CROSSINGS = 8
+#: A ray continues this far beyond a vegetation surface it crossed, m.
+_STEP_M = 1e-3
 
 __all__ = ["RayHits", "World", "WorldSpec", "build_world"]
 
@@ -58,13 +69,18 @@ class RayHits:
     normals : (N, 3) float64 ndarray
         Unit normal of the hit triangle (world frame).
     parts : (N,) int32 ndarray
-        0 for the terrain, k >= 1 for the k-th object primitive; -1 where nothing is hit.
+        0 for the terrain (and its vegetation layer), k >= 1 for the k-th object primitive; -1 where
+        nothing is hit.
+    in_vegetation : (N,) bool ndarray
+        The return lies inside a vegetation volume (its normal is that of the surface the ray entered
+        it by).
     """
 
     t: np.ndarray
     labels: np.ndarray
     normals: np.ndarray
     parts: np.ndarray
+    in_vegetation: np.ndarray
 
     @property
     def hit(self) -> np.ndarray:
@@ -86,7 +102,11 @@ class World:
     triangle_labels : (F,) int16 ndarray
         RUGD class id of each triangle.
     triangle_parts : (F,) int32 ndarray
-        0 terrain, k >= 1 object primitive k - 1.
+        0 terrain and its vegetation layer, k >= 1 object primitive k - 1.
+    triangle_density : (F,) float32 ndarray, 1/m
+        Density of the vegetation volume a triangle bounds; 0 for solid surfaces.
+    primitive_density : (P,) float32 ndarray, 1/m
+        Density of each primitive (0: solid; > 0: a vegetation volume).
     seed : int
     """
 
@@ -96,6 +116,8 @@ class World:
     triangles: np.ndarray
     triangle_labels: np.ndarray
     triangle_parts: np.ndarray
+    triangle_density: np.ndarray
+    primitive_density: np.ndarray
     seed: int = 0
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
@@ -116,6 +138,32 @@ class World:
         scene.add_triangles(o3d.core.Tensor(self.vertices), o3d.core.Tensor(self.triangles))
         return scene
 
+    @cached_property
+    def has_vegetation(self) -> bool:
+        """The world holds vegetation volumes (a layer or permeable objects)."""
+        return bool(np.any(self.triangle_density > 0))
+
+    def _first(self, origins: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First hits on any triangle: t (N,) float64 (inf: none), triangle (N,) int64, normals (N, 3)."""
+        import open3d as o3d
+
+        rays = np.empty((len(d), 6), dtype=np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = d
+        res = self.scene.cast_rays(o3d.core.Tensor(rays))
+        t = res["t_hit"].numpy().astype(np.float64)
+        hit = np.isfinite(t)
+        t[~hit] = np.inf
+        return t, np.where(hit, res["primitive_ids"].numpy(), 0).astype(np.int64), res["primitive_normals"]
+
+    def _bounds(self) -> np.ndarray:
+        """(P, 4) footprints (x_min, y_min, x_max, y_max) of the primitives, m (cached)."""
+        b = self._cache.get("bounds")
+        if b is None:
+            b = np.array([p.bounds_xy() for p in self.primitives], dtype=np.float64).reshape(-1, 4)
+            self._cache["bounds"] = b
+        return b
+
     def cast(
         self,
         origins: np.ndarray,
@@ -123,8 +171,19 @@ class World:
         *,
         max_range_m: float = np.inf,
         normals: bool = True,
+        depth: np.ndarray | None = None,
     ) -> RayHits:
-        """Cast rays and return their first hits.
+        """Cast rays and return where they end.
+
+        Without ``depth`` every surface stops a ray (vegetation hulls too): its first hit. With
+        ``depth``, vegetation is permeable: a ray inside a vegetation volume of density lambda (1/m)
+        spends ``lambda * path`` of its optical depth; it returns where the depth is used up (a point
+        inside the volume, of the volume's class), else crosses the volume's hull and goes on to what
+        lies behind. ``depth`` drawn from the unit exponential law gives returns whose probability
+        per metre of path is lambda (Beer-Lambert). The medium of a ray is the volume whose hull it
+        last entered (leaving one, whatever volume is around it). Vectorised over the rays: one
+        cast of the rays still going per hull crossed, at most :data:`MAX_CROSSINGS` (then the ray
+        returns on the last hull).
 
         Parameters
         ----------
@@ -132,34 +191,189 @@ class World:
         directions : (N, 3) float ndarray
             Unit directions, world frame.
         max_range_m : float
-            Hits farther than this count as no hit.
+            Returns farther than this count as no hit.
         normals : bool
             Return the hit triangles' normals (else an empty (0, 3) array).
-        """
-        import open3d as o3d
+        depth : (N,) float ndarray, optional
+            Optical depth of each ray (dimensionless, >= 0; inf: vegetation is transparent).
 
+        Returns
+        -------
+        RayHits
+        """
         d = np.asarray(directions, dtype=np.float32).reshape(-1, 3)
-        rays = np.empty((len(d), 6), dtype=np.float32)
-        rays[:, :3] = np.asarray(origins, dtype=np.float32).reshape(-1, 3)
-        rays[:, 3:] = d
-        res = self.scene.cast_rays(o3d.core.Tensor(rays))
-        t = res["t_hit"].numpy().astype(np.float64)
+        n = len(d)
+        o_in = np.asarray(origins, dtype=np.float64)
+        o = np.broadcast_to(o_in.astype(np.float32).reshape(-1, 3), (n, 3))
+        t, tri, nrm_t = self._first(o, d)
+        nrm = nrm_t.numpy() if normals or depth is not None else None
+        inside = m_lab = m_part = None
+        if depth is not None and self.has_vegetation:
+            t, tri, nrm, inside, m_lab, m_part = self._traverse(o_in, o, d, t, tri, nrm, depth)
         hit = np.isfinite(t) & (t <= max_range_m)
-        t[~hit] = np.inf
-        prim = np.where(hit, res["primitive_ids"].numpy(), 0)
-        labels = np.where(hit, self.triangle_labels[prim], -1).astype(np.int16)
-        parts = np.where(hit, self.triangle_parts[prim], -1).astype(np.int32)
-        nrm = res["primitive_normals"].numpy().astype(np.float64) if normals else np.zeros((0, 3))
-        return RayHits(t, labels, nrm, parts)
+        t = np.where(hit, t, np.inf)
+        labels = np.where(hit, self.triangle_labels[tri], -1).astype(np.int16)
+        parts = np.where(hit, self.triangle_parts[tri], -1).astype(np.int32)
+        in_veg = np.zeros(n, dtype=bool)
+        if inside is not None:
+            in_veg = hit & inside
+            labels[in_veg] = m_lab[in_veg]
+            parts[in_veg] = m_part[in_veg]
+        out_nrm = nrm.astype(np.float64) if normals else np.zeros((0, 3))
+        return RayHits(t, labels, out_nrm, parts, in_veg)
+
+    def _traverse(
+        self,
+        o_in: np.ndarray,
+        o: np.ndarray,
+        d: np.ndarray,
+        t: np.ndarray,
+        tri: np.ndarray,
+        nrm: np.ndarray,
+        depth: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """Follow the rays through the vegetation volumes (see :meth:`cast`) from their first hits
+        (t, triangle, normal). Returns the end distance, triangle and normal of every ray, whether it
+        ended inside a volume, and that volume's class and part."""
+        n = len(d)
+        t, tri, nrm = t.copy(), tri.copy(), nrm.copy()
+        inside = np.zeros(n, dtype=bool)
+        out_lab = np.full(n, -1, dtype=np.int16)
+        out_part = np.full(n, -1, dtype=np.int32)
+        budget = np.broadcast_to(np.asarray(depth, dtype=np.float64).reshape(-1), (n,))
+        tdens = self.triangle_density
+        start = o_in.reshape(-1, 3) if o_in.size == 3 else o.astype(np.float64) + d * _STEP_M
+        d0, l0, p0 = self.medium_at(start)
+        if o_in.size == 3:  # one origin for all rays
+            d0, l0, p0 = (np.broadcast_to(a, (n,)) for a in (d0, l0, p0))
+        # rays that start in a volume, or whose first hit is a hull, go on; the others end there
+        idx = np.flatnonzero((d0 > 0) | (np.isfinite(t) & (tdens[tri] > 0)))
+        seg_t, seg_tri, seg_nrm = t[idx], tri[idx], nrm[idx]
+        t0 = np.zeros(len(idx))
+        dens, lab, part = d0[idx].astype(np.float64), l0[idx].astype(np.int16), p0[idx].astype(np.int32)
+        left = budget[idx].copy()
+        entry = np.zeros((len(idx), 3), dtype=np.float32)
+        entry[:, 2] = 1.0
+        for crossing in range(MAX_CROSSINGS + 1):
+            with np.errstate(divide="ignore"):
+                travel = np.where(dens > 0, left / np.where(dens > 0, dens, 1.0), np.inf)
+            ret = travel < seg_t  # the depth runs out before the next surface: a return in the volume
+            r = idx[ret]
+            t[r], inside[r], nrm[r] = t0[ret] + travel[ret], True, entry[ret]
+            out_lab[r], out_part[r] = lab[ret], part[ret]
+            go = ~ret
+            crossing_veg = go & np.isfinite(seg_t)
+            crossing_veg[crossing_veg] = tdens[seg_tri[crossing_veg]] > 0
+            stop = go & ~crossing_veg  # a solid, or nothing: ends there
+            if crossing == MAX_CROSSINGS:
+                stop = go  # out of crossings: ends on the hull it reached
+            s = idx[stop]
+            t[s], tri[s], nrm[s] = t0[stop] + seg_t[stop], seg_tri[stop], seg_nrm[stop]
+            k = np.flatnonzero(go & ~stop)
+            if len(k) == 0:
+                break
+            idx, cross_t, cross_tri, cross_nrm = idx[k], seg_t[k], seg_tri[k], seg_nrm[k]
+            left = left[k] - dens[k] * cross_t
+            t0 = t0[k] + cross_t + _STEP_M
+            p = o[idx].astype(np.float64) + d[idx] * t0[:, None]
+            # a hull within the step of the ground (the rim of a clump): the ray ends on the ground
+            under = p[:, 2] < self.heightfield.height_at(p[:, :2])
+            if under.any():
+                u = idx[under]
+                t[u], tri[u], nrm[u] = (
+                    t0[under] - _STEP_M,
+                    self._terrain_triangle(p[under, :2]),
+                    cross_nrm[under],
+                )
+                keep = ~under
+                idx, cross_tri, cross_nrm, left, t0, p = (
+                    idx[keep],
+                    cross_tri[keep],
+                    cross_nrm[keep],
+                    left[keep],
+                    t0[keep],
+                    p[keep],
+                )
+                k = k[keep]
+                if len(idx) == 0:
+                    break
+            # entering a hull (against its outward normal): its volume; leaving it: what is around
+            enter = np.einsum("ij,ij->i", d[idx], cross_nrm) < 0
+            dens, lab, part = (
+                tdens[cross_tri].astype(np.float64),
+                self.triangle_labels[cross_tri],
+                self.triangle_parts[cross_tri],
+            )
+            leave = np.flatnonzero(~enter)
+            if len(leave):
+                dl, ll, pl = self.medium_at(p[leave], exclude=part[leave])
+                dens[leave], lab[leave], part[leave] = dl, ll, pl
+            entry = np.where(enter[:, None], cross_nrm, entry[k])
+            seg_t, seg_tri, nrm_t = self._first(p.astype(np.float32), d[idx])
+            seg_nrm = nrm_t.numpy()
+        return t, tri, nrm, inside, out_lab, out_part
+
+    def _terrain_triangle(self, xy: np.ndarray) -> np.ndarray:
+        """Index of a terrain triangle of the cell under each point (N, 2) m (its class is the cell's)."""
+        i, j = self.heightfield.cell_of(xy)
+        return 2 * (i * self.heightfield.labels.shape[1] + j)
+
+    def medium_at(
+        self, points: np.ndarray, *, exclude: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The vegetation volume each point lies in (the densest where several overlap).
+
+        Parameters
+        ----------
+        points : (N, 3) float ndarray, m, world frame
+        exclude : (N,) int ndarray, optional
+            Per point, a volume to leave out: 0 the vegetation layer, k >= 1 primitive k - 1 (the
+            hull a ray has just left); any other value none.
+
+        Returns
+        -------
+        density : (N,) float64, 1/m (0 outside vegetation)
+        label : (N,) int16, -1 outside
+        part : (N,) int32, 0 the layer, k >= 1 primitive k - 1, -1 outside
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        n = len(p)
+        ex = np.full(n, -1) if exclude is None else np.asarray(exclude).reshape(n)
+        dens = np.zeros(n)
+        lab = np.full(n, -1, dtype=np.int16)
+        part = np.full(n, -1, dtype=np.int32)
+        hf = self.heightfield
+        q = np.flatnonzero(ex != 0)
+        if hf.has_vegetation and len(q):
+            ground, h, vl, vd = hf.layer_at(p[q, :2])
+            j = q[(h > 0) & (p[q, 2] < ground + h)]
+            sel = np.isin(q, j, assume_unique=True)
+            dens[j], lab[j], part[j] = vd[sel], vl[sel], 0
+        boxes = self._bounds()
+        for k in np.flatnonzero(self.primitive_density > 0):
+            x0, y0, x1, y1 = boxes[k]
+            idx = np.flatnonzero(
+                (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1) & (ex != k + 1)
+            )
+            if len(idx) == 0:
+                continue
+            inside, lo, hi, _ = self.primitives[k].column(p[idx, 0], p[idx, 1])
+            z = p[idx, 2]
+            denser = inside & (z >= lo) & (z <= hi) & (self.primitive_density[k] > dens[idx])
+            j = idx[denser]
+            dens[j], lab[j], part[j] = self.primitive_density[k], self.primitives[k].label, k + 1
+        return dens, lab, part
 
     def column(
-        self, x: np.ndarray, y: np.ndarray
+        self, x: np.ndarray, y: np.ndarray, *, vegetation: bool | None = None
     ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]]:
-        """The object solids over ground points (exact, from the primitives).
+        """The object primitives over ground points (exact, from the primitives).
 
         Parameters
         ----------
         x, y : (N,) float64 ndarray, m
+        vegetation : bool, optional
+            False: the solid primitives only; True: the vegetation volumes only; None: all.
 
         Returns
         -------
@@ -170,8 +384,10 @@ class World:
         x = np.asarray(x, dtype=np.float64).ravel()
         y = np.asarray(y, dtype=np.float64).ravel()
         out = []
-        boxes = self._cache.setdefault("bounds", [p.bounds_xy() for p in self.primitives])
-        for prim, (x0, y0, x1, y1) in zip(self.primitives, boxes, strict=True):
+        boxes = self._bounds()
+        for prim, (x0, y0, x1, y1), dens in zip(self.primitives, boxes, self.primitive_density, strict=True):
+            if vegetation is not None and (dens > 0) != vegetation:
+                continue
             idx = np.flatnonzero((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
             if len(idx) == 0:
                 continue
@@ -228,22 +444,41 @@ def build_world(
     )
     verts, tris, labels = hf.triangles()
     v_list, t_list, l_list, p_list = [verts], [tris], [labels], [np.zeros(len(tris), dtype=np.int32)]
-    prims: list[Primitive] = []
+    d_list = [np.zeros(len(tris), dtype=np.float32)]
     n_v = len(verts)
+    if hf.has_vegetation:
+        v, f, lab, dens = hf.vegetation_triangles()
+        v_list.append(v)
+        t_list.append(f + n_v)
+        l_list.append(lab)
+        p_list.append(np.zeros(len(f), dtype=np.int32))
+        d_list.append(dens)
+        n_v += len(v)
+    prims: list[Primitive] = []
+    prim_density: list[float] = []
+    veg = vegetation_ids()
     for key, obj in objects:
+        own = getattr(obj, "density_per_m", None)
         for prim in obj.parts(hf, np.random.default_rng([seed, 202, key])):
             v, f = prim.mesh()
             prims.append(prim)
+            dens = 0.0
+            if prim.label in veg:  # a vegetation class: a permeable volume
+                dens = float(own) if own is not None else DEFAULT_DENSITY[CLASS_NAMES[prim.label]]
+            prim_density.append(dens)
             v_list.append(v)
             t_list.append(f + n_v)
             l_list.append(np.full(len(f), prim.label, dtype=np.int16))
             p_list.append(np.full(len(f), len(prims), dtype=np.int32))
+            d_list.append(np.full(len(f), dens, dtype=np.float32))
             n_v += len(v)
     arrays = (
         np.concatenate(v_list).astype(np.float32),
         np.concatenate(t_list).astype(np.uint32),
         np.concatenate(l_list).astype(np.int16),
         np.concatenate(p_list),
+        np.concatenate(d_list),
+        np.asarray(prim_density, dtype=np.float32).reshape(-1),
     )
     for a in arrays:
         a.setflags(write=False)
