@@ -7,6 +7,9 @@ repeats, in ms, and the load (``os.getloadavg``).
 2. One scan of each preset from the middle of the trajectory: the full ``simulate_scan`` (cast, noise,
    world-frame points) and the bare ``RaycastingScene.cast_rays``; target: 64 x 1024 in <= 20 ms.
 3. One 480 x 300 camera image (RGB + class mask, sun shadows) and the truth of the first vehicle.
+4. The cost of vegetation (``--vegetation`` scenarios): one OS1-64 / OS1-128 scan of the world with
+   and without its vegetation (the same world with the vegetation pieces and the vegetation-class
+   objects left out), timed in alternation; the ratio is the price of tracing the rays through it.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import os
 import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would hide the package.
@@ -23,7 +27,15 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from scenarios import LIDAR_PRESETS, compute_truth, load_scenario, render_view, simulate_scan  # noqa: E402
+from perception import class_id  # noqa: E402
+from scenarios import (  # noqa: E402
+    LIDAR_PRESETS,
+    build_world,
+    compute_truth,
+    load_scenario,
+    render_view,
+    simulate_scan,
+)
 from scenarios.sim._lidar import lidar_directions  # noqa: E402
 from scenarios.sim._rig import camera_in_world  # noqa: E402
 from scenarios.sim._trajectory import trajectory_poses  # noqa: E402
@@ -42,6 +54,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--scenario", default="forest_trail")
+    ap.add_argument("--vegetation", nargs="*", default=["forest_trail", "forest_litter", "grass_slope"])
     args = ap.parse_args()
     import open3d as o3d
 
@@ -83,7 +96,45 @@ def main() -> None:
     v = sc.vehicles[0]
     ms = _median_ms(lambda: compute_truth(world, v, params=sc.truth), 3)
     print(f"truth for {v.name} at {sc.truth.resolution_m} m: {ms:.0f} ms")
+    for name in args.vegetation:
+        _vegetation_cost(name, args.repeats)
     print(f"load average at end: {os.getloadavg()[0]:.2f} (1 min)")
+
+
+def _vegetation_cost(name: str, repeats: int) -> None:
+    """Scan time with and without the scenario's vegetation, alternating the two worlds."""
+    from scenarios.sim._vegetation import VEGETATION_CLASSES, Vegetation
+
+    sc = load_scenario(name)
+    world = sc.build_world(0)
+    spec = replace(
+        sc.world,
+        terrain=tuple(t for t in sc.world.terrain if not isinstance(t, Vegetation)),
+        objects=tuple(o for o in sc.world.objects if getattr(o, "label", "") not in VEGETATION_CLASSES),
+    )
+    bare = build_world(spec, seed=sc.seed)
+    _, poses = trajectory_poses(sc.passes[0].trajectory, world.heightfield)
+    pose = poses[len(poses) // 2] @ sc.rig.T_base_lidar
+    print(
+        f"vegetation, {name} ({len(world.triangles):,} / {len(bare.triangles):,} triangles), load {os.getloadavg()[0]:.2f}:"
+    )
+    for lidar in ("OS1-64", "OS1-128"):
+        lid = LIDAR_PRESETS[lidar]
+        rng = np.random.default_rng(0)
+        scan = simulate_scan(world, lid, pose, rng)
+        simulate_scan(bare, lid, pose, rng)
+        times: dict[str, list[float]] = {"veg": [], "bare": []}
+        for _ in range(repeats):
+            for key, w in (("veg", world), ("bare", bare)):
+                t0 = time.perf_counter()
+                simulate_scan(w, lid, pose, rng)
+                times[key].append((time.perf_counter() - t0) * 1e3)
+        a, b = statistics.median(times["veg"]), statistics.median(times["bare"])
+        share = np.isin(scan.labels, [class_id(c) for c in VEGETATION_CLASSES]).mean()
+        print(
+            f"  {lidar}: {a:.1f} ms with vegetation ({share:.0%} of the points in it), {b:.1f} ms without:"
+            f" x{a / b:.2f}"
+        )
 
 
 if __name__ == "__main__":

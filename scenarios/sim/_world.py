@@ -30,6 +30,9 @@ from ._vegetation import DEFAULT_DENSITY, vegetation_ids
 MAX_CROSSINGS = 8
 #: A ray continues this far beyond a vegetation surface it crossed, m.
 _STEP_M = 1e-3
+#: A ray entering the terrain's vegetation layer away from objects, whose depth runs out within this
+#: path inside the layer, returns there without a cast (the cast would find the ground beyond), m.
+_SHORT_M = 0.1
 
 __all__ = ["RayHits", "World", "WorldSpec", "build_world"]
 
@@ -309,9 +312,57 @@ class World:
                 dl, ll, pl = self.medium_at(p[leave], exclude=part[leave])
                 dens[leave], lab[leave], part[leave] = dl, ll, pl
             entry = np.where(enter[:, None], cross_nrm, entry[k])
+            # short paths into the terrain's layer away from objects end without a cast (see _SHORT_M)
+            short = self._short_returns(p, d[idx], left / np.maximum(dens, 1e-12), enter & (part == 0))
+            if short.any():
+                j = idx[short]
+                t[j], inside[j], nrm[j] = t0[short] + left[short] / dens[short], True, entry[short]
+                out_lab[j], out_part[j] = lab[short], 0
+                keep = ~short
+                idx, p, t0, left, entry = idx[keep], p[keep], t0[keep], left[keep], entry[keep]
+                dens, lab, part = dens[keep], lab[keep], part[keep]
+                if len(idx) == 0:
+                    break
             seg_t, seg_tri, nrm_t = self._first(p.astype(np.float32), d[idx])
             seg_nrm = nrm_t.numpy()
         return t, tri, nrm, inside, out_lab, out_part
+
+    def _short_returns(self, p: np.ndarray, d: np.ndarray, s: np.ndarray, layer: np.ndarray) -> np.ndarray:
+        """Rays just inside the terrain's vegetation layer at ``p`` whose depth runs out after a path
+        ``s`` of at most :data:`_SHORT_M`, ending inside the layer, with no object within that reach
+        of ``p``: nothing but the layer and the ground lies on that path (up to a dip of the layer's
+        top or of the ground shorter than it), so they return there without a cast; (M,) bool."""
+        out = layer & (s <= _SHORT_M)
+        if not out.any():
+            return out
+        i, j = self.heightfield.cell_of(p[out, :2])
+        out[out] = ~self._near_objects()[i, j]
+        q = np.flatnonzero(out)
+        end = p[q] + d[q] * s[q, None]
+        ground, h, _, _ = self.heightfield.layer_at(end[:, :2])
+        out[q] = (end[:, 2] > ground) & (end[:, 2] < ground + h)
+        return out
+
+    def _near_objects(self) -> np.ndarray:
+        """(Ny, Nx) bool: heightfield cells within :data:`_SHORT_M` of the footprint of a primitive
+        that comes down to the vegetation layer (not a crown far overhead); cached."""
+        near = self._cache.get("near")
+        if near is None:
+            hf = self.heightfield
+            ny, nx = hf.labels.shape
+            near = np.zeros((ny, nx), dtype=bool)
+            top = hf.z[:-1, :-1] + hf.vegetation_m[:-1, :-1]  # a node per cell (coarse, with the reach)
+            lo = (self._bounds()[:, :2] - _SHORT_M - hf.origin_xy_m) / hf.resolution_m
+            hi = (self._bounds()[:, 2:] + _SHORT_M - hf.origin_xy_m) / hf.resolution_m
+            bottoms = [float(prim.mesh()[0][:, 2].min()) for prim in self.primitives]
+            for (j0, i0), (j1, i1), z0 in zip(
+                np.floor(lo).astype(int), np.ceil(hi).astype(int), bottoms, strict=True
+            ):
+                box = (slice(max(i0, 0), max(i1, 0)), slice(max(j0, 0), max(j1, 0)))
+                if top[box].size and z0 <= top[box].max() + 2 * _SHORT_M:  # not high overhead
+                    near[box] = True
+            self._cache["near"] = near
+        return near
 
     def _terrain_triangle(self, xy: np.ndarray) -> np.ndarray:
         """Index of a terrain triangle of the cell under each point (N, 2) m (its class is the cell's)."""
