@@ -32,11 +32,10 @@ from perception import InputError, Vehicle
 from planner import rectangle_cells
 
 from .sim._scenario import Region
-from .sim._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
+from .sim._truth import CAUSES
 
 __all__ = ["PathSafety", "path_safety", "resample_path", "swept_cells", "turn_step_deg"]
 
-_CAUSES = {"slope": CAUSE_SLOPE, "step": CAUSE_STEP, "gap": CAUSE_GAP, "ground": CAUSE_GROUND}
 _MAX_TURN_DEG = 5.0
 
 
@@ -264,7 +263,7 @@ def path_safety(
         centre_violations=int(np.count_nonzero(hazard[centre])),
         first_violation_s_m=float(first_s[hazard[cells]].min()) if len(bad) else math.nan,
         violation_xy_m=truth.index_to_world(rows, cols),
-        causes={k: int(np.count_nonzero(cause[bad] & bit)) for k, bit in _CAUSES.items()},
+        causes={k: int(np.count_nonzero(cause[bad] & bit)) for k, bit in CAUSES.items()},
         outside_share=float(outside),
         avoid_m=avoid_m,
     )

@@ -28,7 +28,7 @@ from scipy import ndimage
 from costmap import CostGrid, LethalReason
 from perception import InputError
 
-from .sim._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
+from .sim._truth import CAUSES
 
 __all__ = [
     "CAUSES",
@@ -40,8 +40,6 @@ __all__ = [
     "surface_seen",
 ]
 
-#: Lethal cause name -> bit of the truth's ``cause`` layer.
-CAUSES = {"slope": CAUSE_SLOPE, "step": CAUSE_STEP, "gap": CAUSE_GAP, "ground": CAUSE_GROUND}
 
 
 @dataclass(frozen=True)

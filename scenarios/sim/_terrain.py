@@ -397,31 +397,6 @@ class Heightfield:
         tris = np.stack([np.stack([a, b, d], 1), np.stack([a, d, c], 1)], axis=1).reshape(-1, 3)
         return verts, tris, np.repeat(self.labels.ravel(), 2)
 
-    def vegetation_triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The top of the vegetation layer as a mesh over the cells that carry vegetation.
-
-        Returns
-        -------
-        vertices : (V, 3) float64 ndarray, m
-            Ground plus vegetation height at the nodes used.
-        triangles : (F, 3) int64 ndarray
-            On the ground's diagonals; triangles whose three nodes have no height are left out.
-        labels : (F,) int16 ndarray
-        density : (F,) float32 ndarray, 1/m
-        """
-        verts, tris, _ = self.triangles()
-        verts[:, 2] += self.vegetation_m.ravel()
-        cell_lab = np.repeat(self.vegetation_label.ravel(), 2)
-        raised = (self.vegetation_m.ravel() > 0)[tris].any(axis=1)
-        keep = np.flatnonzero((cell_lab >= 0) & raised)
-        used, inverse = np.unique(tris[keep], return_inverse=True)
-        return (
-            verts[used],
-            inverse.reshape(-1, 3),
-            cell_lab[keep].astype(np.int16),
-            np.repeat(self.vegetation_density.ravel(), 2)[keep].astype(np.float32),
-        )
-
 
 class _Builder:
     """Mutable node/cell arrays while the pieces are applied (private to :func:`build_heightfield`)."""

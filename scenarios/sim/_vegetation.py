@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -25,7 +25,17 @@ from perception import class_id
 from ._regions import region_check, region_mask, smooth_noise
 from ._schema import param
 
-__all__ = ["DEFAULT_DENSITY", "VEGETATION_CLASSES", "Vegetation", "node_heights", "vegetation_ids"]
+if TYPE_CHECKING:
+    from ._terrain import Heightfield
+
+__all__ = [
+    "DEFAULT_DENSITY",
+    "VEGETATION_CLASSES",
+    "Vegetation",
+    "node_heights",
+    "vegetation_ids",
+    "vegetation_mesh",
+]
 
 #: RUGD classes the simulator makes permeable (the perception's permeable classes).
 VEGETATION_CLASSES = ("grass", "bush")
@@ -103,3 +113,34 @@ class Vegetation:
         hf.veg_h[inside] = h[inside] if grows else 0.0
         hf.veg_label[inside] = class_id(self.label) if grows else -1
         hf.veg_density[inside] = self.density_per_m if grows else 0.0
+
+
+def vegetation_mesh(hf: Heightfield) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The top of a heightfield's vegetation layer as a mesh over the cells that carry vegetation.
+
+    Parameters
+    ----------
+    hf : Heightfield
+
+    Returns
+    -------
+    vertices : (V, 3) float64 ndarray, m
+        Ground plus vegetation height at the nodes used.
+    triangles : (F, 3) int64 ndarray
+        On the ground's diagonals, counter-clockwise seen from above (normals up: out of the
+        volume); triangles whose three nodes have no height are left out.
+    labels : (F,) int16 ndarray
+    density : (F,) float32 ndarray, 1/m
+    """
+    verts, tris, _ = hf.triangles()
+    verts[:, 2] += hf.vegetation_m.ravel()
+    cell_lab = np.repeat(hf.vegetation_label.ravel(), 2)
+    raised = (hf.vegetation_m.ravel() > 0)[tris].any(axis=1)
+    keep = np.flatnonzero((cell_lab >= 0) & raised)
+    used, inverse = np.unique(tris[keep], return_inverse=True)
+    return (
+        verts[used],
+        inverse.reshape(-1, 3),
+        cell_lab[keep].astype(np.int16),
+        np.repeat(hf.vegetation_density.ravel(), 2)[keep].astype(np.float32),
+    )

@@ -12,7 +12,7 @@ objects' primitives, never from a scan): what the ground truth is computed from.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -21,18 +21,11 @@ import numpy as np
 from perception import CLASS_NAMES
 
 from ._objects import OBJECT_TYPES
+from ._permeable import medium_at, near_objects, trace
 from ._schema import param
 from ._shapes import Primitive
 from ._terrain import TERRAIN_TYPES, Heightfield, build_heightfield
-from ._vegetation import DEFAULT_DENSITY, vegetation_ids
-
-#: A ray crosses at most this many vegetation surfaces; then it returns on the last one.
-MAX_CROSSINGS = 8
-#: A ray continues this far beyond a vegetation surface it crossed, m.
-_STEP_M = 1e-3
-#: A ray entering the terrain's vegetation layer away from objects, whose depth runs out within this
-#: path inside the layer, returns there without a cast (the cast would find the ground beyond), m.
-_SHORT_M = 0.1
+from ._vegetation import DEFAULT_DENSITY, vegetation_ids, vegetation_mesh
 
 __all__ = ["RayHits", "World", "WorldSpec", "build_world"]
 
@@ -122,7 +115,6 @@ class World:
     triangle_density: np.ndarray
     primitive_density: np.ndarray
     seed: int = 0
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def bounds_xy(self) -> tuple[float, float, float, float]:
@@ -146,8 +138,10 @@ class World:
         """The world holds vegetation volumes (a layer or permeable objects)."""
         return bool(np.any(self.triangle_density > 0))
 
-    def _first(self, origins: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """First hits on any triangle: t (N,) float64 (inf: none), triangle (N,) int64, normals (N, 3)."""
+    def first_hits(self, origins: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+        """First hits on any triangle (vegetation hulls too) of rays from origins (N, 3) or (3,) along
+        unit directions d (N, 3), m: t (N,) float64 (inf: none), triangle (N,) int64 (0: none) and the
+        triangles' normals (an open3d tensor (N, 3); ``.numpy()`` for the array)."""
         import open3d as o3d
 
         rays = np.empty((len(d), 6), dtype=np.float32)
@@ -159,13 +153,24 @@ class World:
         t[~hit] = np.inf
         return t, np.where(hit, res["primitive_ids"].numpy(), 0).astype(np.int64), res["primitive_normals"]
 
-    def _bounds(self) -> np.ndarray:
-        """(P, 4) footprints (x_min, y_min, x_max, y_max) of the primitives, m (cached)."""
-        b = self._cache.get("bounds")
-        if b is None:
-            b = np.array([p.bounds_xy() for p in self.primitives], dtype=np.float64).reshape(-1, 4)
-            self._cache["bounds"] = b
-        return b
+    @cached_property
+    def primitive_bounds(self) -> np.ndarray:
+        """(P, 4) footprints (x_min, y_min, x_max, y_max) of the primitives, m."""
+        return np.array([p.bounds_xy() for p in self.primitives], dtype=np.float64).reshape(-1, 4)
+
+    @cached_property
+    def near_objects(self) -> np.ndarray:
+        """(Ny, Nx) bool: heightfield cells near a primitive that comes down to the vegetation layer
+        (``_permeable.py``)."""
+        return near_objects(self)
+
+    def medium_at(
+        self, points: np.ndarray, *, exclude: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The vegetation volume each point (N, 3) m lies in: density (N,) 1/m (0 outside), class
+        (N,) int16 and part (N,) int32 (0 the terrain's layer, k >= 1 primitive k - 1; -1 outside);
+        see :func:`._permeable.medium_at` (``exclude``: a volume per point to leave out)."""
+        return medium_at(self, points, exclude=exclude)
 
     def cast(
         self,
@@ -185,7 +190,7 @@ class World:
         lies behind. ``depth`` drawn from the unit exponential law gives returns whose probability
         per metre of path is lambda (Beer-Lambert). The medium of a ray is the volume whose hull it
         last entered (leaving one, whatever volume is around it). Vectorised over the rays: one
-        cast of the rays still going per hull crossed, at most :data:`MAX_CROSSINGS` (then the ray
+        cast of the rays still going per hull crossed, at most :data:`._permeable.MAX_CROSSINGS` (then the ray
         returns on the last hull).
 
         Parameters
@@ -208,11 +213,11 @@ class World:
         n = len(d)
         o_in = np.asarray(origins, dtype=np.float64)
         o = np.broadcast_to(o_in.astype(np.float32).reshape(-1, 3), (n, 3))
-        t, tri, nrm_t = self._first(o, d)
+        t, tri, nrm_t = self.first_hits(o, d)
         nrm = nrm_t.numpy() if normals or depth is not None else None
         inside = m_lab = m_part = None
         if depth is not None and self.has_vegetation:
-            t, tri, nrm, inside, m_lab, m_part = self._traverse(o_in, o, d, t, tri, nrm, depth)
+            t, tri, nrm, inside, m_lab, m_part = trace(self, o_in, o, d, t, tri, nrm, depth)
         hit = np.isfinite(t) & (t <= max_range_m)
         t = np.where(hit, t, np.inf)
         labels = np.where(hit, self.triangle_labels[tri], -1).astype(np.int16)
@@ -224,196 +229,6 @@ class World:
             parts[in_veg] = m_part[in_veg]
         out_nrm = nrm.astype(np.float64) if normals else np.zeros((0, 3))
         return RayHits(t, labels, out_nrm, parts, in_veg)
-
-    def _traverse(
-        self,
-        o_in: np.ndarray,
-        o: np.ndarray,
-        d: np.ndarray,
-        t: np.ndarray,
-        tri: np.ndarray,
-        nrm: np.ndarray,
-        depth: np.ndarray,
-    ) -> tuple[np.ndarray, ...]:
-        """Follow the rays through the vegetation volumes (see :meth:`cast`) from their first hits
-        (t, triangle, normal). Returns the end distance, triangle and normal of every ray, whether it
-        ended inside a volume, and that volume's class and part."""
-        n = len(d)
-        t, tri, nrm = t.copy(), tri.copy(), nrm.copy()
-        inside = np.zeros(n, dtype=bool)
-        out_lab = np.full(n, -1, dtype=np.int16)
-        out_part = np.full(n, -1, dtype=np.int32)
-        budget = np.broadcast_to(np.asarray(depth, dtype=np.float64).reshape(-1), (n,))
-        tdens = self.triangle_density
-        start = o_in.reshape(-1, 3) if o_in.size == 3 else o.astype(np.float64) + d * _STEP_M
-        d0, l0, p0 = self.medium_at(start)
-        if o_in.size == 3:  # one origin for all rays
-            d0, l0, p0 = (np.broadcast_to(a, (n,)) for a in (d0, l0, p0))
-        # rays that start in a volume, or whose first hit is a hull, go on; the others end there
-        idx = np.flatnonzero((d0 > 0) | (np.isfinite(t) & (tdens[tri] > 0)))
-        seg_t, seg_tri, seg_nrm = t[idx], tri[idx], nrm[idx]
-        t0 = np.zeros(len(idx))
-        dens, lab, part = d0[idx].astype(np.float64), l0[idx].astype(np.int16), p0[idx].astype(np.int32)
-        left = budget[idx].copy()
-        entry = np.zeros((len(idx), 3), dtype=np.float32)
-        entry[:, 2] = 1.0
-        for crossing in range(MAX_CROSSINGS + 1):
-            with np.errstate(divide="ignore"):
-                travel = np.where(dens > 0, left / np.where(dens > 0, dens, 1.0), np.inf)
-            ret = travel < seg_t  # the depth runs out before the next surface: a return in the volume
-            r = idx[ret]
-            t[r], inside[r], nrm[r] = t0[ret] + travel[ret], True, entry[ret]
-            out_lab[r], out_part[r] = lab[ret], part[ret]
-            go = ~ret
-            crossing_veg = go & np.isfinite(seg_t)
-            crossing_veg[crossing_veg] = tdens[seg_tri[crossing_veg]] > 0
-            stop = go & ~crossing_veg  # a solid, or nothing: ends there
-            if crossing == MAX_CROSSINGS:
-                stop = go  # out of crossings: ends on the hull it reached
-            s = idx[stop]
-            t[s], tri[s], nrm[s] = t0[stop] + seg_t[stop], seg_tri[stop], seg_nrm[stop]
-            k = np.flatnonzero(go & ~stop)
-            if len(k) == 0:
-                break
-            idx, cross_t, cross_tri, cross_nrm = idx[k], seg_t[k], seg_tri[k], seg_nrm[k]
-            left = left[k] - dens[k] * cross_t
-            t0 = t0[k] + cross_t + _STEP_M
-            p = o[idx].astype(np.float64) + d[idx] * t0[:, None]
-            # a hull within the step of the ground (the rim of a clump): the ray ends on the ground
-            under = p[:, 2] < self.heightfield.height_at(p[:, :2])
-            if under.any():
-                u = idx[under]
-                t[u], tri[u], nrm[u] = (
-                    t0[under] - _STEP_M,
-                    self._terrain_triangle(p[under, :2]),
-                    cross_nrm[under],
-                )
-                keep = ~under
-                idx, cross_tri, cross_nrm, left, t0, p = (
-                    idx[keep],
-                    cross_tri[keep],
-                    cross_nrm[keep],
-                    left[keep],
-                    t0[keep],
-                    p[keep],
-                )
-                k = k[keep]
-                if len(idx) == 0:
-                    break
-            # entering a hull (against its outward normal): its volume; leaving it: what is around
-            enter = np.einsum("ij,ij->i", d[idx], cross_nrm) < 0
-            dens, lab, part = (
-                tdens[cross_tri].astype(np.float64),
-                self.triangle_labels[cross_tri],
-                self.triangle_parts[cross_tri],
-            )
-            leave = np.flatnonzero(~enter)
-            if len(leave):
-                dl, ll, pl = self.medium_at(p[leave], exclude=part[leave])
-                dens[leave], lab[leave], part[leave] = dl, ll, pl
-            entry = np.where(enter[:, None], cross_nrm, entry[k])
-            # short paths into the terrain's layer away from objects end without a cast (see _SHORT_M)
-            short = self._short_returns(p, d[idx], left / np.maximum(dens, 1e-12), enter & (part == 0))
-            if short.any():
-                j = idx[short]
-                t[j], inside[j], nrm[j] = t0[short] + left[short] / dens[short], True, entry[short]
-                out_lab[j], out_part[j] = lab[short], 0
-                keep = ~short
-                idx, p, t0, left, entry = idx[keep], p[keep], t0[keep], left[keep], entry[keep]
-                dens, lab, part = dens[keep], lab[keep], part[keep]
-                if len(idx) == 0:
-                    break
-            seg_t, seg_tri, nrm_t = self._first(p.astype(np.float32), d[idx])
-            seg_nrm = nrm_t.numpy()
-        return t, tri, nrm, inside, out_lab, out_part
-
-    def _short_returns(self, p: np.ndarray, d: np.ndarray, s: np.ndarray, layer: np.ndarray) -> np.ndarray:
-        """Rays just inside the terrain's vegetation layer at ``p`` whose depth runs out after a path
-        ``s`` of at most :data:`_SHORT_M`, ending inside the layer, with no object within that reach
-        of ``p``: nothing but the layer and the ground lies on that path (up to a dip of the layer's
-        top or of the ground shorter than it), so they return there without a cast; (M,) bool."""
-        out = layer & (s <= _SHORT_M)
-        if not out.any():
-            return out
-        i, j = self.heightfield.cell_of(p[out, :2])
-        out[out] = ~self._near_objects()[i, j]
-        q = np.flatnonzero(out)
-        end = p[q] + d[q] * s[q, None]
-        ground, h, _, _ = self.heightfield.layer_at(end[:, :2])
-        out[q] = (end[:, 2] > ground) & (end[:, 2] < ground + h)
-        return out
-
-    def _near_objects(self) -> np.ndarray:
-        """(Ny, Nx) bool: heightfield cells within :data:`_SHORT_M` of the footprint of a primitive
-        that comes down to the vegetation layer (not a crown far overhead); cached."""
-        near = self._cache.get("near")
-        if near is None:
-            hf = self.heightfield
-            ny, nx = hf.labels.shape
-            near = np.zeros((ny, nx), dtype=bool)
-            top = hf.z[:-1, :-1] + hf.vegetation_m[:-1, :-1]  # a node per cell (coarse, with the reach)
-            lo = (self._bounds()[:, :2] - _SHORT_M - hf.origin_xy_m) / hf.resolution_m
-            hi = (self._bounds()[:, 2:] + _SHORT_M - hf.origin_xy_m) / hf.resolution_m
-            bottoms = [float(prim.mesh()[0][:, 2].min()) for prim in self.primitives]
-            for (j0, i0), (j1, i1), z0 in zip(
-                np.floor(lo).astype(int), np.ceil(hi).astype(int), bottoms, strict=True
-            ):
-                box = (slice(max(i0, 0), max(i1, 0)), slice(max(j0, 0), max(j1, 0)))
-                if top[box].size and z0 <= top[box].max() + 2 * _SHORT_M:  # not high overhead
-                    near[box] = True
-            self._cache["near"] = near
-        return near
-
-    def _terrain_triangle(self, xy: np.ndarray) -> np.ndarray:
-        """Index of a terrain triangle of the cell under each point (N, 2) m (its class is the cell's)."""
-        i, j = self.heightfield.cell_of(xy)
-        return 2 * (i * self.heightfield.labels.shape[1] + j)
-
-    def medium_at(
-        self, points: np.ndarray, *, exclude: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The vegetation volume each point lies in (the densest where several overlap).
-
-        Parameters
-        ----------
-        points : (N, 3) float ndarray, m, world frame
-        exclude : (N,) int ndarray, optional
-            Per point, a volume to leave out: 0 the vegetation layer, k >= 1 primitive k - 1 (the
-            hull a ray has just left); any other value none.
-
-        Returns
-        -------
-        density : (N,) float64, 1/m (0 outside vegetation)
-        label : (N,) int16, -1 outside
-        part : (N,) int32, 0 the layer, k >= 1 primitive k - 1, -1 outside
-        """
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        n = len(p)
-        ex = np.full(n, -1) if exclude is None else np.asarray(exclude).reshape(n)
-        dens = np.zeros(n)
-        lab = np.full(n, -1, dtype=np.int16)
-        part = np.full(n, -1, dtype=np.int32)
-        hf = self.heightfield
-        q = np.flatnonzero(ex != 0)
-        if hf.has_vegetation and len(q):
-            ground, h, vl, vd = hf.layer_at(p[q, :2])
-            j = q[(h > 0) & (p[q, 2] < ground + h)]
-            sel = np.isin(q, j, assume_unique=True)
-            dens[j], lab[j], part[j] = vd[sel], vl[sel], 0
-        boxes = self._bounds()
-        for k in np.flatnonzero(self.primitive_density > 0):
-            x0, y0, x1, y1 = boxes[k]
-            idx = np.flatnonzero(
-                (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1) & (ex != k + 1)
-            )
-            if len(idx) == 0:
-                continue
-            inside, lo, hi, _ = self.primitives[k].column(p[idx, 0], p[idx, 1])
-            z = p[idx, 2]
-            denser = inside & (z >= lo) & (z <= hi) & (self.primitive_density[k] > dens[idx])
-            j = idx[denser]
-            dens[j], lab[j], part[j] = self.primitive_density[k], self.primitives[k].label, k + 1
-        return dens, lab, part
 
     def column(
         self, x: np.ndarray, y: np.ndarray, *, vegetation: bool | None = None
@@ -435,7 +250,7 @@ class World:
         x = np.asarray(x, dtype=np.float64).ravel()
         y = np.asarray(y, dtype=np.float64).ravel()
         out = []
-        boxes = self._bounds()
+        boxes = self.primitive_bounds
         for prim, (x0, y0, x1, y1), dens in zip(self.primitives, boxes, self.primitive_density, strict=True):
             if vegetation is not None and (dens > 0) != vegetation:
                 continue
@@ -498,7 +313,7 @@ def build_world(
     d_list = [np.zeros(len(tris), dtype=np.float32)]
     n_v = len(verts)
     if hf.has_vegetation:
-        v, f, lab, dens = hf.vegetation_triangles()
+        v, f, lab, dens = vegetation_mesh(hf)
         v_list.append(v)
         t_list.append(f + n_v)
         l_list.append(lab)

@@ -24,9 +24,53 @@ _MISLABEL = (
 )
 
 
+_DROP_ON_VEGETATION = (
+    "perception (drop rule, perception/_drops.py): where litter, low plants or grass hide the ground, "
+    "the lowest voxel of a column is a return in the vegetation, and behind it the rays 'prove' falls "
+    "of 0.05-0.10 m (above drop_min_m 0.05) that are lethal whatever h_max: {where}; with "
+    "drop_range_m = 0 the case plans"
+)
+_SPARSE_UNDERGROWTH = (
+    "perception (support, perception/_ground.py): 75 cells of undergrowth 0.6-0.9 m tall, 2.5-4 m "
+    "beside the trail, hold 1-3 points; the lowest is taken as the ground the plant grows from, so "
+    "the vegetation height reads below the rover's 0.5 m (T 0.08-0.16)"
+)
+_BOX_STAYS = (
+    "perception (ray-cast clearing, perception/_rays.py): after the six scans of the empty gap the box's "
+    "side faces keep their voxels (transparent points, cleared only by rays through their own voxel "
+    "ray_margin_m below them) and its ground-level face voxels keep the box's class votes; see "
+    "tests/scenarios/test_vegetation_scenarios.py"
+)
+
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
+    ("forest_litter", "rover", "truth"): {
+        "path_exists": _DROP_ON_VEGETATION.format(where="18 points on the trail, inflated, wall it off"),
+        "lethal_recall_min": _SPARSE_UNDERGROWTH,
+    },
+    ("forest_litter", "tall", "truth"): {
+        "path_exists": _DROP_ON_VEGETATION.format(where="points on the trail, inflated, wall it off"),
+        "lethal_recall_min": (
+            "perception: the 0.36 m log at (23, 2) lies in 0.7-0.9 m undergrowth; 3 of its 4 step cells "
+            "hold 2-3 points and read a step of 0-0.15 m (recall 0.927 of 55 cells)"
+        ),
+    },
+    ("grass_slope", "tall", "truth"): {
+        "path_exists": _DROP_ON_VEGETATION.format(
+            where="two grass points at (2.3, 5.2) and (3.0, 5.1) make the start (3, 4.5) lethal"
+        )
+    },
+    ("box_leaves", "rover", "truth"): {"path_exists": _BOX_STAYS},
+    ("box_leaves", "tall", "truth"): {"path_exists": _BOX_STAYS},
+    ("forest_trail", "tractor", "truth"): {
+        "lethal_recall_min": (
+            "perception: 10 of 413 cells missed (0.976): hedge cells 1.30-1.33 m tall, just above the "
+            "tractor's 1.2 m vegetation_max_m plus the 0.1 m margin, with 1-2 points, read T 0.33-0.37, "
+            "and hedge columns under the crown at (30, 4.2) are overhead-only (T unknown); 0.906 before "
+            "the hedges were permeable (73 missed hedge edges)"
+        )
+    },
 }
 
 
