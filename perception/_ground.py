@@ -78,6 +78,7 @@ def support_surface(
     low_px: int = 0,
     peak_px: int = 0,
     peak_min_m: float = 0.05,
+    peak_max_m: float = np.inf,
     rigid: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The support and the vegetation height of every column.
@@ -99,8 +100,9 @@ def support_surface(
         The lowest consistent returns: a support narrower than a ``2 peak_px + 1`` square (removed by
         a grey opening with it) that rises more than ``peak_min_m`` above the opened support is a
         tuft, not ground: its rise counts as vegetation (tall, it is lethal all the same); 0: none.
-    peak_min_m : float, m
-        Smallest rise of such a peak (noise, and the cut an opening makes on a crest).
+    peak_min_m, peak_max_m : float, m
+        The rises a tuft may have: less is noise (and the cut an opening makes on a crest); more is
+        a post, a pole, a stem, kept solid (a step).
     rigid : (A, B) bool ndarray, optional
         Columns whose support point is of a rigid class (a narrow rock, a post): never a tuft.
 
@@ -109,8 +111,9 @@ def support_surface(
     support : (A, B) float32 ndarray, m
         Height of the supporting surface; NaN where no surface point, or no support within reach.
     vegetation : (A, B) float32 ndarray, m
-        ``top - support`` (>= 0): the permeable vegetation standing on the support; NaN where the
-        support is unknown.
+        ``top - support`` (>= 0): the permeable vegetation standing on the support; where it is more
+        than ``peak_min_m``, the highest vegetated top of the 3 x 3 columns around less the
+        support (a thicket's face is no lower than its top); NaN where the support is unknown.
     """
     support = solid_top.astype(np.float32, copy=True)
     missing = np.isfinite(top) & ~np.isfinite(solid_top)
@@ -142,10 +145,24 @@ def support_surface(
     if peak_px > 0:
         opened = _opening(support, peak_px)
         with np.errstate(invalid="ignore"):
-            peak = support - opened > peak_min_m
+            rise = support - opened
+            peak = (rise > peak_min_m) & (rise <= peak_max_m)
         if rigid is not None:
             peak &= ~rigid
         support[peak] = opened[peak]
     with np.errstate(invalid="ignore"):
         vegetation = np.maximum(top - support, 0.0).astype(np.float32)
+        # a column of vegetation is as tall as the vegetation beside it: the face of a thicket is seen
+        # lower than its top (the top behind it, in the next column, occludes it)
+        vegetated = vegetation > peak_min_m
+        canopy = cv2.dilate(
+            np.where(vegetated, top, -np.inf).astype(np.float32),
+            np.ones((3, 3), np.uint8),
+            borderType=cv2.BORDER_CONSTANT,
+            borderValue=-np.inf,
+        )
+        vegetation = np.where(vegetated, np.maximum(vegetation, canopy - support), vegetation).astype(
+            np.float32
+        )
     return support, vegetation
+

@@ -29,7 +29,7 @@ class PlanStatus(enum.Enum):
     INVALID_GOAL = "invalid_goal"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Plan:
     """A planned, speed-limited path.
 
@@ -55,6 +55,8 @@ class Plan:
         As requested (yaw NaN when not given).
     vehicle : str
     frame_id : str
+    local_origin_m : (3,) float64 ndarray, m
+        The grid's: where the frame's zero lies in the input's coordinates (input = pose + origin).
     """
 
     status: PlanStatus
@@ -70,6 +72,7 @@ class Plan:
     goal: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     vehicle: str = ""
     frame_id: str = "world"
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def ok(self) -> bool:
@@ -89,17 +92,18 @@ def _failed(
 ) -> Plan:
     """The plan of a failure: ``status`` and ``reason``, no poses, inf length, cost and time."""
     return Plan(
-        status,
-        np.zeros((0, 3)),
-        math.inf,
-        math.inf,
-        None,
-        math.inf,
-        planner,
-        MappingProxyType(stats),
-        reason,
-        start,
-        goal,
-        vehicle.name,
-        grid.frame_id,
+        status=status,
+        poses=np.zeros((0, 3)),
+        length_m=math.inf,
+        cost=math.inf,
+        profile=None,
+        traversal_time_s=math.inf,
+        planner=planner,
+        statistics=MappingProxyType(stats),
+        reason=reason,
+        start=start,
+        goal=goal,
+        vehicle=vehicle.name,
+        frame_id=grid.frame_id,
+        local_origin_m=grid.local_origin_m.copy(),
     )
