@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from perception import CLASS_NAMES
+from perception import CLASS_NAMES, InputError
 
 from ._objects import OBJECT_TYPES
 from ._permeable import medium_at, near_objects, trace
@@ -212,6 +212,16 @@ class World:
         d = np.asarray(directions, dtype=np.float32).reshape(-1, 3)
         n = len(d)
         o_in = np.asarray(origins, dtype=np.float64)
+        if o_in.size != 3 and o_in.shape != (n, 3):
+            raise InputError(
+                f"World.cast: origins must be (3,) or ({n}, 3) like the directions, got {o_in.shape}"
+            )
+        if depth is not None:
+            depth = np.asarray(depth, dtype=np.float64)
+            if depth.shape != (n,) or np.isnan(depth).any() or (depth < 0).any():
+                raise InputError(
+                    f"World.cast: depth must be ({n},) optical depths >= 0, got shape {depth.shape}"
+                )
         o = np.broadcast_to(o_in.astype(np.float32).reshape(-1, 3), (n, 3))
         t, tri, nrm_t = self.first_hits(o, d)
         nrm = nrm_t.numpy() if normals or depth is not None else None

@@ -42,9 +42,9 @@ _DROP_ON_VEGETATION = (
     "drop_range_m = 0 the case plans"
 )
 _SPARSE_UNDERGROWTH = (
-    "perception (support, perception/_ground.py): 75 cells of undergrowth 0.6-0.9 m tall, 2.5-4 m "
-    "beside the trail, hold 1-3 points; the lowest is taken as the ground the plant grows from, so "
-    "the vegetation height reads below the rover's 0.5 m (T 0.08-0.16)"
+    "perception (support, perception/_ground.py): 116 of 3901 cells missed (recall 0.970): undergrowth "
+    "0.66-0.89 m tall, 2.5-4.5 m beside the trail, with 1-3 points per cell; the lowest is taken as the "
+    "ground the plant grows from, so the cost grid's vegetation height reads 0.05-0.26 m (T 0.08-0.15)"
 )
 _BOX_STAYS = (
     "perception (ray-cast clearing, perception/_rays.py): after the six scans of the empty gap the box's "
@@ -101,14 +101,14 @@ KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
         )
     },
     ("forest_litter", "rover", "truth"): {
-        "path_exists": _DROP_ON_VEGETATION.format(where="18 points on the trail, inflated, wall it off"),
+        "path_exists": _DROP_ON_VEGETATION.format(where="12 points on the trail, inflated, wall it off"),
         "lethal_recall_min": _SPARSE_UNDERGROWTH,
     },
     ("forest_litter", "tall", "truth"): {
         "path_exists": _DROP_ON_VEGETATION.format(where="points on the trail, inflated, wall it off"),
         "lethal_recall_min": (
-            "perception: the 0.36 m log at (23, 2) lies in 0.7-0.9 m undergrowth; 3 of its 4 step cells "
-            "hold 2-3 points and read a step of 0-0.15 m (recall 0.927 of 55 cells)"
+            "perception: 2 of 55 cells missed (recall 0.964): the 0.36 m log at (22-23, 1.6-2.2) lies in "
+            "0.65-0.75 m undergrowth; its cells hold 3 points and read step 0, vegetation 0.23-0.26 m"
         ),
     },
     ("grass_slope", "tall", "truth"): {
@@ -118,14 +118,6 @@ KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     },
     ("box_leaves", "rover", "truth"): {"path_exists": _BOX_STAYS},
     ("box_leaves", "tall", "truth"): {"path_exists": _BOX_STAYS},
-    ("forest_trail", "tractor", "truth"): {
-        "lethal_recall_min": (
-            "perception: 10 of 413 cells missed (0.976): hedge cells 1.30-1.33 m tall, just above the "
-            "tractor's 1.2 m vegetation_max_m plus the 0.1 m margin, with 1-2 points, read T 0.33-0.37, "
-            "and hedge columns under the crown at (30, 4.2) are overhead-only (T unknown); 0.906 before "
-            "the hedges were permeable (73 missed hedge edges)"
-        )
-    },
 }
 
 

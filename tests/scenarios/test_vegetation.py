@@ -223,3 +223,16 @@ waypoints_m = [[1.0, 1.0], [9.0, 1.0]]
     ):
         with pytest.raises(ConfigError, match=msg):
             scenario_from_text(base.format(key=key), source="scenario v.toml")
+
+
+def test_bad_cast_inputs_are_named():
+    from perception import InputError
+
+    w = build_world(WorldSpec(size_m=(4.0, 4.0), terrain=(Vegetation(0.1),)), seed=0)
+    d = np.tile([0.0, 0.0, -1.0], (3, 1))
+    with pytest.raises(InputError, match=r"depth must be \(3,\)"):
+        w.cast(np.array([2.0, 2.0, 3.0]), d, depth=np.ones(2))
+    with pytest.raises(InputError, match="depth must be"):
+        w.cast(np.array([2.0, 2.0, 3.0]), d, depth=np.array([1.0, -1.0, 1.0]))
+    with pytest.raises(InputError, match=r"origins must be \(3,\) or \(3, 3\)"):
+        w.cast(np.zeros((2, 3)), d)

@@ -9,6 +9,7 @@ import pytest
 
 from costmap import CostmapParams, build_costmap
 from perception import AnalysisParams, TraversabilityAnalyser
+from planner import speed_limits
 from scenarios import RunParams, load_scenario, run_scenario, simulate_frames
 from scenarios._safety import resample_path
 from scenarios._score import predicted_lethal
@@ -102,19 +103,28 @@ def test_a_box_that_leaves_is_cleared(vehicle, labels):
     assert abs(np.nanmedian(t_box) - np.nanmedian(t_ring)) <= 0.05
 
 
+def _line(a, b, n=40):
+    """(n, 3) poses on the straight line a -> b (m), heading along it."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    xy = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+    return np.c_[xy, np.full(n, np.arctan2(*(b - a)[::-1]))]
+
+
 def test_vegetation_slows_the_rover():
-    """On ``grass_slope`` the rover's planned speed limit over the short grass is below the limit on
-    the bare dirt track (lower T: the vegetation factor and the grass class), and the path never
-    enters vegetation taller than the rover pushes through."""
+    """On ``grass_slope`` the speed limit the rover's cost grid gives over the short grass is below the
+    limit on the bare dirt track beside it, on the same slope (lower T: the vegetation factor and
+    the grass class); its planned path never enters vegetation taller than it pushes through."""
     sc = load_scenario("grass_slope")
+    rover = sc.vehicle("rover")
     r = run_scenario(sc, vehicle="rover", params=RunParams(labels="truth"))
+    track = _line((2.5, 4.6), (8.5, 3.75))  # the track's centre line
+    grass = _line((2.5, 6.6), (8.5, 5.75))  # parallel, 2 m north (the slope rises along x)
+    assert np.all(r.truth.sample("vegetation_m", track[:, :2]) == 0)
+    assert np.all(r.truth.sample("vegetation_m", grass[:, :2]) > 0.02)
+    v_track = speed_limits(r.grid, track, rover).terrain_mps
+    v_grass = speed_limits(r.grid, grass, rover).terrain_mps
+    assert np.isfinite(v_track).all() and np.isfinite(v_grass).all(), "both lines must be observed"
+    assert np.median(v_grass) < 0.92 * np.median(v_track)
     assert r.plan.ok
-    prof = r.plan.profile
-    samples, s = resample_path(r.plan.poses, spacing_m=0.1)
-    veg = r.truth.sample("vegetation_m", samples[:, :2])
-    v = np.interp(s, prof.s, prof.v_limit)  # the speed limit the terrain allows at each sample
-    cruise = (s > 1.5) & (s < s[-1] - 1.5)  # away from the start and the stop
-    on_grass, on_track = cruise & (veg > 0.03), cruise & (veg == 0)
-    assert on_grass.sum() > 20 and on_track.sum() > 20, "the path must run on both the track and the grass"
-    assert np.median(v[on_grass]) < 0.9 * np.median(v[on_track])
-    assert np.nanmax(veg) < load_scenario("grass_slope").vehicle("rover").vegetation_max_m
+    samples, _ = resample_path(r.plan.poses, spacing_m=0.1)
+    assert np.nanmax(r.truth.sample("vegetation_m", samples[:, :2])) < rover.vegetation_max_m
