@@ -5,9 +5,10 @@ depth; where the depth runs out it returns inside the volume (the volume's class
 the volume's hull and goes on. Vectorised over the rays: after the first cast (done by the caller),
 only the rays that crossed a hull are cast again, from :data:`STEP_M` beyond it, up to
 :data:`MAX_CROSSINGS` crossings. Two shortcuts keep the cost down and are exact up to features
-smaller than them: a ray entering the terrain's layer away from objects whose depth runs out within
-:data:`SHORT_M` inside the layer returns there without a cast, and a hull crossed within the step of
-the ground (the rim of a clump, a bush's hull at the ground) ends the ray on the ground.
+smaller than them: a ray entering a volume away from other objects whose depth runs out within
+:data:`SHORT_M` inside it returns there without a cast (checked at both ends), and a hull
+crossed within the step of the ground (the rim of a clump, a bush's hull at the ground) ends the
+ray on the ground.
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ __all__ = ["MAX_CROSSINGS", "SHORT_M", "STEP_M", "medium_at", "near_objects", "t
 MAX_CROSSINGS = 8
 #: A ray goes on this far beyond a hull it crossed, m.
 STEP_M = 1e-3
-#: A ray entering the terrain's layer away from objects, whose depth runs out within this path
-#: inside the layer, returns there without a cast (the cast would find the ground beyond), m.
-SHORT_M = 0.1
+#: A ray entering a volume away from other objects, whose depth runs out within this path inside
+#: it, returns there without a cast (the cast would find the ground or the hull beyond), m.
+SHORT_M = 0.3
 
 
 def trace(
@@ -72,9 +73,10 @@ def trace(
     out_part = np.full(n, -1, dtype=np.int32)
     budget = np.broadcast_to(np.asarray(depth, dtype=np.float64).reshape(-1), (n,))
     tdens = world.triangle_density
-    start = o_in.reshape(-1, 3) if o_in.size == 3 else o.astype(np.float64) + d * STEP_M
+    single = o_in.size == 3  # one origin for all rays: its medium is looked up once
+    start = o_in.reshape(-1, 3) if single else o.astype(np.float64) + d * STEP_M
     d0, l0, p0 = medium_at(world, start)
-    if o_in.size == 3:  # one origin for all rays
+    if single:
         d0, l0, p0 = (np.broadcast_to(a, (n,)) for a in (d0, l0, p0))
     # rays that start in a volume, or whose first hit is a hull, go on; the others end there
     idx = np.flatnonzero((d0 > 0) | (np.isfinite(t) & (tdens[tri] > 0)))
@@ -105,9 +107,10 @@ def trace(
         idx, cross_t, cross_tri, cross_nrm = idx[k], seg_t[k], seg_tri[k], seg_nrm[k]
         left = left[k] - dens[k] * cross_t
         t0 = t0[k] + cross_t + STEP_M
-        p = o[idx].astype(np.float64) + d[idx] * t0[:, None]
+        p = (o_in.reshape(3) if single else o[idx]) + d[idx] * t0[:, None]
         # a hull within the step of the ground (the rim of a clump): the ray ends on the ground
-        under = p[:, 2] < world.heightfield.height_at(p[:, :2])
+        ground_p, ci, cj = world.heightfield.height_and_cell_at(p[:, :2])
+        under = p[:, 2] < ground_p
         if under.any():
             u = idx[under]
             t[u], tri[u], nrm[u] = (
@@ -124,6 +127,7 @@ def trace(
                 t0[keep],
                 p[keep],
             )
+            ground_p, ci, cj = ground_p[keep], ci[keep], cj[keep]
             k = k[keep]
             if len(idx) == 0:
                 break
@@ -139,12 +143,13 @@ def trace(
             dl, ll, pl = medium_at(world, p[leave], exclude=part[leave])
             dens[leave], lab[leave], part[leave] = dl, ll, pl
         entry = np.where(enter[:, None], cross_nrm, entry[k])
-        # short paths into the terrain's layer away from objects end without a cast (see SHORT_M)
-        short = _short_returns(world, p, d[idx], left / np.maximum(dens, 1e-12), enter & (part == 0))
+        # short paths into a volume away from other objects end without a cast (see SHORT_M)
+        path = left / np.maximum(dens, 1e-12)
+        short = _short_returns(world, p, d[idx], path, enter, part, ground_p, (ci, cj))
         if short.any():
             j = idx[short]
             t[j], inside[j], nrm[j] = t0[short] + left[short] / dens[short], True, entry[short]
-            out_lab[j], out_part[j] = lab[short], 0
+            out_lab[j], out_part[j] = lab[short], part[short]
             keep = ~short
             idx, p, t0, left, entry = idx[keep], p[keep], t0[keep], left[keep], entry[keep]
             dens, lab, part = dens[keep], lab[keep], part[keep]
@@ -156,41 +161,67 @@ def trace(
 
 
 def _short_returns(
-    world: World, p: np.ndarray, d: np.ndarray, s: np.ndarray, layer: np.ndarray
+    world: World,
+    p: np.ndarray,
+    d: np.ndarray,
+    s: np.ndarray,
+    enter: np.ndarray,
+    part: np.ndarray,
+    ground_p: np.ndarray,
+    cells: tuple[np.ndarray, np.ndarray],
 ) -> np.ndarray:
-    """Rays just inside the terrain's vegetation layer at ``p`` whose depth runs out after a path
-    ``s`` of at most :data:`SHORT_M`, ending inside the layer, with no object within that reach
-    of ``p``: nothing but the layer and the ground lies on that path (up to a dip of the layer's
-    top or of the ground shorter than it), so they return there without a cast; (M,) bool."""
-    out = layer & (s <= SHORT_M)
+    """Rays that have just entered a volume at ``p`` (part 0: the terrain's layer; k: primitive k - 1;
+    ``ground_p`` the ground under p, ``cells`` its cell) whose depth runs out after a path ``s`` of
+    at most :data:`SHORT_M` with its end still in that volume (in the layer; in the primitive, above
+    the ground and the layer's top) and above the ground, and with no other object (the layer: none;
+    a primitive: no solid) within that reach of ``p``: nothing else lies on that path (up to a bump
+    of the ground or a dip of a hull shorter than it), so they return there without a cast; (M,)
+    bool."""
+    out = enter & (s <= SHORT_M)
     if not out.any():
         return out
-    i, j = world.heightfield.cell_of(p[out, :2])
-    out[out] = ~world.near_objects[i, j]
+    near_any, near_solid = world.near_objects
+    i, j = cells[0][out], cells[1][out]
+    out[out] = ~np.where(part[out] == 0, near_any[i, j], near_solid[i, j])
     q = np.flatnonzero(out)
     end = p[q] + d[q] * s[q, None]
     ground, h, _, _ = world.heightfield.layer_at(end[:, :2])
-    out[q] = (end[:, 2] > ground) & (end[:, 2] < ground + h)
+    ok = end[:, 2] > ground
+    in_layer = end[:, 2] < ground + h
+    layer = part[q] == 0
+    ok &= np.where(layer, in_layer, ~in_layer)
+    prim = np.flatnonzero(~layer)
+    order = prim[np.argsort(part[q][prim], kind="stable")]
+    parts, starts = np.unique(part[q][order], return_index=True)
+    groups = np.split(order, starts[1:]) if len(order) else []
+    for k, sel in zip(parts, groups, strict=True):  # per primitive entered, not per ray
+        inside, lo, hi, _ = world.primitives[k - 1].column(end[sel, 0], end[sel, 1])
+        ok[sel] &= inside & (end[sel, 2] >= lo) & (end[sel, 2] <= hi)
+    out[q] = ok
     return out
 
 
-def near_objects(world: World) -> np.ndarray:
-    """(Ny, Nx) bool: heightfield cells within :data:`SHORT_M` of the footprint of a primitive
-    that comes down to the vegetation layer (not a crown far overhead)."""
+def near_objects(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """(Ny, Nx) bool masks of the heightfield cells within :data:`SHORT_M` of the footprint of any
+    primitive, and of any solid primitive, that comes down to the vegetation layer (not a crown far
+    overhead)."""
     hf = world.heightfield
     ny, nx = hf.labels.shape
-    near = np.zeros((ny, nx), dtype=bool)
+    near_any = np.zeros((ny, nx), dtype=bool)
+    near_solid = np.zeros((ny, nx), dtype=bool)
     top = hf.z[:-1, :-1] + hf.vegetation_m[:-1, :-1]  # a node per cell (coarse, with the reach)
     lo = (world.primitive_bounds[:, :2] - SHORT_M - hf.origin_xy_m) / hf.resolution_m
     hi = (world.primitive_bounds[:, 2:] + SHORT_M - hf.origin_xy_m) / hf.resolution_m
     bottoms = [float(prim.mesh()[0][:, 2].min()) for prim in world.primitives]
-    for (j0, i0), (j1, i1), z0 in zip(
-        np.floor(lo).astype(int), np.ceil(hi).astype(int), bottoms, strict=True
+    for (j0, i0), (j1, i1), z0, dens in zip(
+        np.floor(lo).astype(int), np.ceil(hi).astype(int), bottoms, world.primitive_density, strict=True
     ):
         box = (slice(max(i0, 0), max(i1, 0)), slice(max(j0, 0), max(j1, 0)))
         if top[box].size and z0 <= top[box].max() + 2 * SHORT_M:  # not a crown high overhead
-            near[box] = True
-    return near
+            near_any[box] = True
+            if dens == 0:
+                near_solid[box] = True
+    return near_any, near_solid
 
 
 def _terrain_triangle(world: World, xy: np.ndarray) -> np.ndarray:

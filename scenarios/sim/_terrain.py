@@ -336,6 +336,15 @@ class Heightfield:
         """Height of the mesh surface at points (N, 2) m -> (N,) m (clamped to the world's edge)."""
         return self._interpolate(self.z, xy)
 
+    def height_and_cell_at(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`height_at` and the row and column (N,) int64 of each point's cell."""
+        i, j, fx, fy = self._cell(xy)
+        z = self.z
+        za, zb, zc, zd = z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+        lower = fx >= fy
+        h = np.where(lower, za + fx * (zb - za) + fy * (zd - zb), za + fy * (zc - za) + fx * (zd - zc))
+        return h, i, j
+
     def gradient_at(self, xy: np.ndarray) -> np.ndarray:
         """Gradient (dz/dx, dz/dy) of the mesh triangle under each point, (N, 2)."""
         i, j, fx, fy = self._cell(xy)

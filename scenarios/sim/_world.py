@@ -159,9 +159,9 @@ class World:
         return np.array([p.bounds_xy() for p in self.primitives], dtype=np.float64).reshape(-1, 4)
 
     @cached_property
-    def near_objects(self) -> np.ndarray:
-        """(Ny, Nx) bool: heightfield cells near a primitive that comes down to the vegetation layer
-        (``_permeable.py``)."""
+    def near_objects(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Ny, Nx) bool masks: heightfield cells near any primitive, and near a solid one, that
+        comes down to the vegetation layer (``_permeable.py``)."""
         return near_objects(self)
 
     def medium_at(
