@@ -27,7 +27,6 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import class_id  # noqa: E402
 from scenarios import (  # noqa: E402
     LIDAR_PRESETS,
     build_world,
@@ -121,7 +120,7 @@ def _vegetation_cost(name: str, repeats: int) -> None:
     for lidar in ("OS1-64", "OS1-128"):
         lid = LIDAR_PRESETS[lidar]
         rng = np.random.default_rng(0)
-        scan = simulate_scan(world, lid, pose, rng)
+        simulate_scan(world, lid, pose, rng)
         simulate_scan(bare, lid, pose, rng)
         times: dict[str, list[float]] = {"veg": [], "bare": []}
         for _ in range(repeats):
@@ -130,9 +129,11 @@ def _vegetation_cost(name: str, repeats: int) -> None:
                 simulate_scan(w, lid, pose, rng)
                 times[key].append((time.perf_counter() - t0) * 1e3)
         a, b = statistics.median(times["veg"]), statistics.median(times["bare"])
-        share = np.isin(scan.labels, [class_id(c) for c in VEGETATION_CLASSES]).mean()
+        dirs = lidar_directions(lid) @ pose[:3, :3].T
+        hits = world.cast(pose[:3, 3], dirs, depth=rng.standard_exponential(len(dirs)))
+        share = hits.in_vegetation[hits.hit].mean()
         print(
-            f"  {lidar}: {a:.1f} ms with vegetation ({share:.0%} of the points in it), {b:.1f} ms without:"
+            f"  {lidar}: {a:.1f} ms with vegetation ({share:.0%} of the returns inside it), {b:.1f} ms without:"
             f" x{a / b:.2f}"
         )
 

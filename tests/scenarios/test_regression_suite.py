@@ -42,9 +42,9 @@ _DROP_ON_VEGETATION = (
     "drop_range_m = 0 the case plans"
 )
 _SPARSE_UNDERGROWTH = (
-    "perception (support, perception/_ground.py): 116 of 3901 cells missed (recall 0.970): undergrowth "
-    "0.66-0.89 m tall, 2.5-4.5 m beside the trail, with 1-3 points per cell; the lowest is taken as the "
-    "ground the plant grows from, so the cost grid's vegetation height reads 0.05-0.26 m (T 0.08-0.15)"
+    "perception (support, perception/_ground.py): 128 of 3895 cells missed (recall 0.967): undergrowth "
+    "0.67-0.89 m tall, 2.5-4.5 m beside the trail, with 1-4 points per cell; the lowest is taken as the "
+    "ground the plant grows from, so the cost grid's vegetation height reads 0.05-0.28 m (T 0.07-0.15)"
 )
 _BOX_STAYS = (
     "perception (ray-cast clearing, perception/_rays.py): after the six scans of the empty gap the box's "
@@ -107,7 +107,7 @@ KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("forest_litter", "tall", "truth"): {
         "path_exists": _DROP_ON_VEGETATION.format(where="points on the trail, inflated, wall it off"),
         "lethal_recall_min": (
-            "perception: 2 of 55 cells missed (recall 0.964): the 0.36 m log at (22-23, 1.6-2.2) lies in "
+            "perception: 2 of 53 cells missed (recall 0.962): the 0.36 m log at (22-23, 1.6-2.2) lies in "
             "0.65-0.75 m undergrowth; its cells hold 3 points and read step 0, vegetation 0.23-0.26 m"
         ),
     },
