@@ -41,7 +41,6 @@ __all__ = [
 ]
 
 
-
 @dataclass(frozen=True)
 class Scores:
     """Perception scores of one grid. Rates in [0, 1] (NaN when their set is empty); MAE in the
