@@ -11,7 +11,7 @@ import itertools
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["local_frame", "polyline_distance", "region_check", "region_mask", "smooth_noise"]
+__all__ = ["local_frame", "polyline_distance", "ragged_cells", "region_check", "region_mask", "smooth_noise"]
 
 
 def region_check(piece: object) -> list[tuple[str, str]]:
@@ -74,3 +74,15 @@ def smooth_noise(shape: tuple[int, int], spacing_nodes: float, rng: np.random.Ge
         np.arange(ny) / spacing_nodes + 1.5, np.arange(nx) / spacing_nodes + 1.5, indexing="ij"
     )
     return ndimage.map_coordinates(coarse, [iy, ix], order=3, mode="nearest")
+
+
+def ragged_cells(hf: object, piece: object, rng: np.random.Generator) -> np.ndarray:
+    """(Ny, Nx) bool: the heightfield cells whose centres lie in a piece's region, its boundary made
+    ragged by the piece's ``irregular_m`` (smooth noise of that amplitude, m; 0: exact)."""
+    x, y = hf.xc, hf.yc  # type: ignore[attr-defined]
+    amp = piece.irregular_m  # type: ignore[attr-defined]
+    if amp > 0:
+        spacing = max(2 * amp / hf.res, 1.0)  # type: ignore[attr-defined]
+        x = x + amp * smooth_noise(x.shape, spacing, rng)
+        y = y + amp * smooth_noise(y.shape, spacing, rng)
+    return region_mask(x, y, piece)

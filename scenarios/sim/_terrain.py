@@ -19,7 +19,7 @@ import numpy as np
 
 from perception import CLASS_NAMES, class_id
 
-from ._regions import local_frame, polyline_distance, region_check, region_mask, smooth_noise
+from ._regions import local_frame, polyline_distance, ragged_cells, region_check, region_mask, smooth_noise
 from ._schema import param
 from ._vegetation import Vegetation, node_heights
 
@@ -244,12 +244,7 @@ class Patch:
         return region_check(self)
 
     def apply(self, hf: _Builder, rng: np.random.Generator) -> None:
-        x, y = hf.xc, hf.yc
-        if self.irregular_m > 0:
-            spacing = max(2 * self.irregular_m / hf.res, 1.0)
-            x = x + self.irregular_m * smooth_noise(x.shape, spacing, rng)
-            y = y + self.irregular_m * smooth_noise(y.shape, spacing, rng)
-        hf.set_label(region_mask(x, y, self), self.label)
+        hf.set_label(ragged_cells(hf, self, rng), self.label)
 
 
 @dataclass(frozen=True)

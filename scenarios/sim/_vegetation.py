@@ -22,7 +22,7 @@ import numpy as np
 
 from perception import class_id
 
-from ._regions import region_check, region_mask, smooth_noise
+from ._regions import ragged_cells, region_check, smooth_noise
 from ._schema import param
 
 if TYPE_CHECKING:
@@ -94,18 +94,13 @@ class Vegetation:
 
     def apply(self, hf: Any, rng: np.random.Generator) -> None:
         """Set the vegetation of the covered cells of the terrain builder ``hf``."""
-        x, y = hf.xc, hf.yc
-        if self.irregular_m > 0:
-            spacing = max(2 * self.irregular_m / hf.res, 1.0)
-            x = x + self.irregular_m * smooth_noise(x.shape, spacing, rng)
-            y = y + self.irregular_m * smooth_noise(y.shape, spacing, rng)
-        inside = region_mask(x, y, self)
+        inside = ragged_cells(hf, self, rng)
         grain = max(self.grain_m / hf.res, 1.0)
-        h = self.height_m * np.clip(1.0 + self.variation * smooth_noise(x.shape, grain, rng), 0.0, None)
+        h = self.height_m * np.clip(1.0 + self.variation * smooth_noise(inside.shape, grain, rng), 0.0, None)
         if self.cover < 1.0 and inside.any():
             # clumps where a second noise field is above its (1 - cover) quantile, domed: their
             # height rises from the ground at the rim over a quarter of the noise's range
-            clumps = smooth_noise(x.shape, grain, rng)
+            clumps = smooth_noise(inside.shape, grain, rng)
             rim = np.quantile(clumps[inside], 1.0 - self.cover)
             inside &= clumps >= rim
             h = h * np.sqrt(np.clip((clumps - rim) / 0.25, 0.0, 1.0))
