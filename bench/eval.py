@@ -1,15 +1,17 @@
 """The noise study (issue 5): perception scores on the built-in scenarios, robustness stage off and on.
 
 Run: ``python bench/eval.py [--scenarios small forest_trail ...] [--noise 0 0.01 0.03]
-[--outliers 0 0.001 0.01] [--set support_min_points=4 ...] [--json build/bench/eval.json]``.
+[--outliers 0 0.001 0.01] [--params FILE.toml] [--set support_min_points=4 ...]
+[--json build/bench/eval.json]``.
 
 For every scenario and every (range noise sigma, outlier rate) cell, the scenario's scans are
 simulated once with that LiDAR noise; every vehicle of the scenario then fuses them twice, with the
-robustness stage off (``support_min_points = 0``: the analysis as in issue 2) and on (the default
-``AnalysisParams``, changed by ``--set``), each scan with its sensor origin, as ``trav eval`` does
-otherwise (``scenarios/_eval.py``: the simulator's classes as a perfect segmentation, the cost grid
-on the world's grid, scored after every pass against that pass's truth; the final pass counts). The
-truth is computed once per vehicle and pass. Prints per row lethal recall, false-lethal rate and T
+robustness stage off (``support_min_points = 0``: the analysis as in issue 2) and on (the
+scenario's parameters, changed by ``--params`` and then by ``--set``), exactly as ``trav eval``
+does (:func:`scenarios.evaluate_vehicle`: the scan loop with each scan's sensor origin and base
+pose, the simulator's classes as a perfect segmentation, the cost grid on the world's grid, scored
+after every pass against that pass's truth; the final pass counts). The truth is computed once per
+vehicle and pass. Prints per row lethal recall, false-lethal rate and T
 MAE before -> after, the worst vehicle per cell and which cells miss the targets (recall >= 0.98,
 false lethal <= 0.05). The scenarios' default sensor is the OS1-64: range noise 0.01 m, no outliers.
 """
@@ -19,42 +21,38 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would hide the package.
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
+import tomllib  # noqa: E402
+
 import numpy as np  # noqa: E402
 
-from costmap import CostmapParams, build_costmap  # noqa: E402
-from perception import AnalysisParams, TraversabilityAnalyser, write_json_atomic  # noqa: E402
-from scenarios import (  # noqa: E402
-    compute_truth,
-    iter_frames,
-    load_scenario,
-    observed_mask,
-    predicted_lethal,
-    scenario_names,
-    score_maps,
-    surface_seen,
-)
+from costmap import ParamTables, load_params, param_tables  # noqa: E402
+from perception import write_json_atomic  # noqa: E402
+from scenarios import compute_truth, evaluate_vehicle, iter_frames, load_scenario, scenario_names  # noqa: E402
 
 RECALL_MIN, FALSE_MAX = 0.98, 0.05
 VARIANTS = ("off", "on")
 
 
-def _params(pairs: list[str]) -> AnalysisParams:
-    """Default AnalysisParams with ``name=value`` overrides."""
-    types = {f.name: f.type for f in fields(AnalysisParams)}
-    kw = {}
+def _tables(params_file: Path | None, pairs: list[str]) -> ParamTables | None:
+    """The ``--params`` file's tables with the ``--set name=value`` pairs (TOML values) over them."""
+    tables = load_params(params_file) if params_file is not None else None
+    if not pairs:
+        return tables
+    analysis = {}
     for pair in pairs:
         name, _, value = pair.partition("=")
-        if name not in types:
-            raise SystemExit(f"--set: unknown AnalysisParams field {name!r}")
-        kw[name] = int(value) if types[name] in (int, "int") else float(value)
-    return AnalysisParams(**kw).validate()
+        try:
+            analysis[name.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise SystemExit(f"--set {pair}: the value must be a TOML number, boolean or string") from None
+    given = param_tables({"analysis": analysis}, source="--set")
+    return given if tables is None else tables.then(given)
 
 
 class _Scenario:
@@ -64,8 +62,10 @@ class _Scenario:
         self.sc = sc = load_scenario(name)
         self.res = sc.truth.resolution_m
         self.origin = np.asarray(sc.world.origin_m, dtype=np.float64)
-        self.shape = (int(np.ceil(sc.world.size_m[1] / self.res - 1e-9)),
-                      int(np.ceil(sc.world.size_m[0] / self.res - 1e-9)))  # fmt: skip
+        self.shape = (
+            int(np.ceil(sc.world.size_m[1] / self.res - 1e-9)),
+            int(np.ceil(sc.world.size_m[0] / self.res - 1e-9)),
+        )
         self._truth: dict = {}
         self._worlds: dict = {}
 
@@ -75,42 +75,29 @@ class _Scenario:
             if p not in self._worlds:
                 self._worlds[p] = self.sc.build_world(p)
             self._truth[key] = compute_truth(
-                self._worlds[p], vehicle, origin_xy_m=self.origin, resolution_m=self.res, shape=self.shape,
-                params=self.sc.truth, use_classes=self.sc.eval.classes == "truth",
-            )  # fmt: skip
+                self._worlds[p],
+                vehicle,
+                origin_xy_m=self.origin,
+                resolution_m=self.res,
+                shape=self.shape,
+                params=self.sc.truth,
+                use_classes=self.sc.eval.classes == "truth",
+            )
         return self._truth[key]
 
-    def score(self, vehicle, frames, params: AnalysisParams):
-        """Final-pass Scores of one vehicle, its analyser and ms per scan."""
+    def score(self, vehicle, frames, tables: ParamTables | None):
+        """Final-pass Scores of one vehicle, its final cloud and ms per scan."""
         sc = self.sc
-        analyser = TraversabilityAnalyser(vehicle, replace(params, voxel_m=sc.eval.voxel_m))
-        cm = CostmapParams(resolution_m=self.res)
-        ms, scores = 0.0, None
-        for p in range(len(sc.passes)):
-            for fr in (f for f in frames if f.pass_index == p):
-                ids = fr.scan.labels if sc.eval.classes == "truth" else None
-                t0 = time.perf_counter()
-                analyser.update(
-                    fr.scan.points,
-                    class_ids=ids,
-                    origin=fr.scan.origin,
-                    base_pose=fr.world_from_base,
-                    footprint_m=sc.passes[fr.pass_index].trajectory.footprint_m,
-                )
-                ms += (time.perf_counter() - t0) * 1e3
-            grid = build_costmap(analyser.cloud, vehicle, cm, origin_xy_m=self.origin, shape=self.shape)
-            truth = self.truth(vehicle, p)
-            pts = np.concatenate([f.scan.points for f in frames if f.pass_index <= p])
-            seen = surface_seen(pts, truth.layers["height"], self.origin, self.res,
-                                tolerance_m=sc.eval.surface_tolerance_m)  # fmt: skip
-            layers = grid.layers
-            scores, _, _ = score_maps(
-                dict(truth.layers), pred_lethal=predicted_lethal(grid), observed=observed_mask(grid),
-                pred_t=layers.get("traversability"), pred_slope=layers.get("slope_deg"),
-                pred_gap=layers.get("gap_m"), resolution_m=self.res, tolerance_m=sc.eval.tolerance_m,
-                surface_seen=seen,
-            )  # fmt: skip
-        return scores, analyser, ms / max(len(frames), 1)
+        r = evaluate_vehicle(
+            sc,
+            vehicle,
+            frames,
+            classes=sc.eval.classes,
+            tolerance_m=sc.eval.tolerance_m,
+            params=sc.stack_params(tables),
+            truths=[self.truth(vehicle, p) for p in range(len(sc.passes))],
+        )
+        return r.scores, r.cloud, r.analysis_ms / max(len(frames), 1)
 
 
 def _ok(s) -> bool:
@@ -122,12 +109,16 @@ def main() -> None:
     ap.add_argument("--scenarios", nargs="*", default=scenario_names())
     ap.add_argument("--noise", nargs="*", type=float, default=[0.0, 0.01, 0.03], help="range noise sigma, m")
     ap.add_argument("--outliers", nargs="*", type=float, default=[0.0, 0.001, 0.01], help="outlier rates")
+    ap.add_argument(
+        "--params", type=Path, metavar="FILE.toml", help="[analysis] and [costmap] tables of 'on'"
+    )
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="AnalysisParams of 'on'")
     ap.add_argument("--json", type=Path, help="write all scores here")
     args = ap.parse_args()
-    on = _params(args.set)
-    variants = {"off": replace(on, support_min_points=0), "on": on}
-    print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min); 'on' = {on}")
+    on = _tables(args.params, args.set)
+    off = param_tables({"analysis": {"support_min_points": 0}}, source="stage off")
+    variants = {"off": (on or ParamTables()).then(off), "on": on}
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min); 'on' = the scenario's parameters + {on}")
     print(f"{'scenario':<16} {'noise':>5} {'outl.':>6} {'vehicle':<9} {'recall off->on':>15} "
           f"{'false off->on':>15} {'T MAE off->on':>14} {'held':>6} {'ms/scan':>11}")  # fmt: skip
     rows = []
@@ -139,10 +130,10 @@ def main() -> None:
                 frames = list(iter_frames(scn.sc, lidar=lidar, images=False))
                 for vehicle in scn.sc.vehicles:
                     res = {v: scn.score(vehicle, frames, params) for v, params in variants.items()}
-                    (s0, _, ms0), (s1, ana, ms1) = res["off"], res["on"]
-                    held = int(np.count_nonzero(ana.cloud.layer == 0))
+                    (s0, _, ms0), (s1, cloud, ms1) = res["off"], res["on"]
+                    held = int(np.count_nonzero(cloud.layer == 0))
                     rows.append({"scenario": name, "range_noise_m": noise, "outlier_rate": rate,
-                                 "vehicle": vehicle.name, "held": held, "voxels": len(ana),
+                                 "vehicle": vehicle.name, "held": held, "voxels": len(cloud),
                                  **{f"{v}_{k}": val for v, (s, _, ms) in res.items()
                                     for k, val in (*s.to_dict().items(), ("ms_per_scan", ms))}})  # fmt: skip
                     marks = "".join(m for m, s in (("  off misses", s0), ("  ON MISSES", s1)) if not _ok(s))

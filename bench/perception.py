@@ -128,7 +128,7 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
     moved = replace(sc, passes=(replace(sc.passes[0], trajectory=replace(tr, spacing_m=step_m)),))
     frames = list(iter_frames(moved, images=False))[:n_seq]
     print(f"moving sensor in {name}: {len(frames)} scans, {step_m:.2f} m apart "
-          f"({np.mean([len(f.scan) for f in frames]):.0f} points each), {sc.rig.lidar.name}")  # fmt: skip
+          f"({np.mean([len(f) for f in frames]):.0f} points each), {sc.rig.lidar.name}")  # fmt: skip
     for label, p in (("stage on", params), ("stage off", replace(params, support_min_points=0))):
         first, last, tail, dbs, held, last_stats = [], [], [], [], [], None
         for _ in range(repeats):
@@ -136,7 +136,7 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
             rows = []
             for fr in frames:
                 c0 = time.process_time()
-                res = ana.update(fr.scan.points, class_ids=fr.scan.labels, origin=fr.scan.origin)
+                res = ana.update(fr.points, class_ids=fr.class_ids, origin=fr.origin)
                 row = dict(res.stats.timings_ms, total=res.stats.total_ms, cpu=(time.process_time() - c0) * 1e3,
                            analysed=res.stats.analysed)  # fmt: skip
                 rows.append(row)

@@ -68,7 +68,7 @@ def main() -> None:
                 print(f"grid {gi} seed {seed}: {p.status.value} ({p.reason})")
                 ratios.append(float("inf"))
                 continue
-            uv = (p.poses[:, :2] - grid.origin_xy_m) / grid.resolution_m
+            uv = grid.world_to_units(p.poses[:, :2])
             exact_cost, valid = costs.polyline(uv)
             assert valid, "plan crosses an invalid cell"
             assert abs(exact_cost * grid.resolution_m - p.cost) <= 1e-6 * p.cost

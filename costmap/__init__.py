@@ -8,7 +8,18 @@
 
 from ._api import costmap_from_file
 from ._builder import FULL_REBUILD_FRACTION, MAX_CELLS, CostmapBuilder, build_costmap
-from ._grid import LAYERS, LETHAL, UNKNOWN, CostGrid, LethalReason, load_grid, save_grid, world_to_cell
+from ._config import PARAM_TABLES, ParamTables, StackParams, load_params, param_tables
+from ._grid import (
+    LAYERS,
+    LETHAL,
+    UNKNOWN,
+    CostGrid,
+    LethalReason,
+    load_grid,
+    save_grid,
+    world_to_cell,
+    world_to_units,
+)
 from ._params import Combine, CostmapParams, UnknownPolicy
 from ._png import save_png
 from ._raster import STAT_LAYERS, cell_stats
@@ -33,6 +44,7 @@ __all__ = [
     "LAYERS",
     "LETHAL",
     "MAX_CELLS",
+    "PARAM_TABLES",
     "ROS_MODES",
     "RULES",
     "STAT_LAYERS",
@@ -43,7 +55,9 @@ __all__ = [
     "CostmapParams",
     "CostmapUpdate",
     "LethalReason",
+    "ParamTables",
     "RosMap",
+    "StackParams",
     "UnknownPolicy",
     "build_costmap",
     "cell_stats",
@@ -55,14 +69,17 @@ __all__ = [
     "inflation_decay",
     "inflation_lethal",
     "load_grid",
+    "load_params",
     "load_ros_map",
     "max_height_limit",
     "obstacle_distance",
     "occupancy_from_cost",
+    "param_tables",
     "save_grid",
     "save_png",
     "save_ros_map",
     "traversability_cost",
     "unknown_cost",
     "world_to_cell",
+    "world_to_units",
 ]

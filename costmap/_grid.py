@@ -28,6 +28,7 @@ __all__ = [
     "load_grid",
     "save_grid",
     "world_to_cell",
+    "world_to_units",
 ]
 
 #: Cost of a lethal cell.
@@ -62,10 +63,29 @@ LAYERS: dict[str, tuple[np.dtype, str]] = {
 }
 
 
+def world_to_units(xy: np.ndarray, origin_xy_m: np.ndarray, resolution_m: float) -> np.ndarray:
+    """World points in *cell units*: ``(xy - origin) / res``, so that cell ``(row, col)`` spans
+    ``[col, col + 1) x [row, row + 1)`` (the planner's continuous coordinates).
+
+    Parameters
+    ----------
+    xy : (N, 2) or (2,) float ndarray, m
+    origin_xy_m : (2,) float ndarray, m
+        Lower-left corner of the grid.
+    resolution_m : float
+
+    Returns
+    -------
+    (N, 2) or (2,) float64 ndarray
+        ``u`` (along x, columns) and ``v`` (along y, rows), the shape of ``xy``.
+    """
+    return (np.asarray(xy, dtype=np.float64) - np.asarray(origin_xy_m, dtype=np.float64)) / resolution_m
+
+
 def world_to_cell(
     xy: np.ndarray, origin_xy_m: np.ndarray, resolution_m: float, shape: tuple[int, int]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The cell formula of the file contract, vectorised.
+    """The cell formula of the file contract, vectorised: the floor of :func:`world_to_units`.
 
     Parameters
     ----------
@@ -78,15 +98,17 @@ def world_to_cell(
     Returns
     -------
     rows, cols : (N,) int64 ndarray
-        ``rows = floor((y - origin_y) / res)``, ``cols = floor((x - origin_x) / res)``.
+        ``rows = floor((y - origin_y) / res)``, ``cols = floor((x - origin_x) / res)``, clamped to
+        ``[-1, H + 1]`` and ``[-1, W + 1]`` (NaN -> -1), so that far-away points cannot overflow.
     inside : (N,) bool ndarray
         True where the point is finite and lies in the grid.
     """
     p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    origin = np.asarray(origin_xy_m, dtype=np.float64)
     h, w = shape
     out = []
     for axis, size in ((1, h), (0, w)):  # one column at a time: (N, 2) strided ops are slow
-        f = np.floor((p[:, axis] - float(origin_xy_m[axis])) / resolution_m)
+        f = np.floor(world_to_units(p[:, axis], origin[axis], resolution_m))
         np.fmax(f, -1, out=f)  # NaN -> -1 (fmax ignores NaN); far-away points cannot overflow the cast
         np.fmin(f, size + 1, out=f)
         out.append(f.astype(np.int64))
@@ -178,6 +200,10 @@ class CostGrid:
             True where the point lies in the grid.
         """
         return world_to_cell(xy, self.origin_xy_m, self.resolution_m, self.shape)
+
+    def world_to_units(self, xy: np.ndarray) -> np.ndarray:
+        """World points in cell units, (N, 2) or (2,) float64 (:func:`world_to_units`)."""
+        return world_to_units(xy, self.origin_xy_m, self.resolution_m)
 
     def index_to_world(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Centres of cells, (N, 2) float64, m."""

@@ -5,7 +5,8 @@ environments" (voxelisation with Point-Update-States, layer recognition, edges a
 by PCA, ground types from images, final assessment), see ``docs/method.md``.
 """
 
-from ._analyse_files import AnalyseOptions, ScanReport, analyse_bag, analyse_files, analyse_frames
+from ._analyse_files import analyse_bag, analyse_files
+from ._analyse_frames import AnalyseOptions, analyse_frames
 from ._analyser import TraversabilityAnalyser
 from ._assess import assess
 from ._atomic import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
@@ -30,7 +31,9 @@ from ._labels import (
     project_labels,
     visible_pixels,
 )
+from ._mapfile import MAP_FORMAT, MAP_VERSION
 from ._params import AnalysisParams
+from ._pipeline import CLASS_SOURCES, ScanReport, fuse_frames
 from ._results import ScanStats, UpdateResult
 from ._segmentation import (
     MODEL_FORMAT,
@@ -48,8 +51,11 @@ from ._vehicle import DRIVES, Vehicle, load_vehicle, preset_names, vehicle_from_
 __all__ = [
     "CLASS_COLORS",
     "CLASS_NAMES",
+    "CLASS_SOURCES",
     "DRIVES",
     "FIELDS",
+    "MAP_FORMAT",
+    "MAP_VERSION",
     "MODEL_FORMAT",
     "NUM_CLASSES",
     "UNCONFIRMED_LAYER",
@@ -80,6 +86,7 @@ __all__ = [
     "atomic_path",
     "class_id",
     "colors_to_ids",
+    "fuse_frames",
     "fuse_votes",
     "ids_to_colors",
     "load_analysed",

@@ -1,11 +1,6 @@
-"""The functions behind ``trav analyse``: real scans in (cloud files or a ROS bag, with camera images
-and poses), one analysed cloud out.
+"""Frames for ``trav analyse`` from real recordings: cloud files or a ROS bag, with camera images and
+poses, fused by :func:`perception.analyse_frames` into one analysed cloud.
 
-- :func:`analyse_frames` is the core. Each :class:`perception.io.Frame` (points in its world frame)
-  is fused into a :class:`TraversabilityAnalyser`; its camera images are segmented and their classes
-  voted onto the database (:func:`perception.apply_camera_labels`), which sets g and re-assesses T.
-  The cloud and the stats JSON are written atomically after the last scan: a failure anywhere
-  writes nothing (an existing output stays as it was).
 - :func:`analyse_files` makes the frames from cloud files, optional images with camera_info YAMLs,
   extrinsics (``T_<parent>__<child>`` YAML) and a pose CSV.
 - :func:`analyse_bag` makes them from a ROS 1 / ROS 2 bag (:func:`perception.io.iter_bag_frames`).
@@ -13,245 +8,53 @@ and poses), one analysed cloud out.
 
 from __future__ import annotations
 
-import math
-import time
+import zipfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import nullcontext
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from . import io as pio
-from ._analyser import TraversabilityAnalyser
-from ._atomic import atomic_path, write_json_atomic
+from ._analyse_frames import AnalyseOptions, analyse_frames, check_outputs, segmenter_for
 from ._camera import CameraModel
-from ._cloud import AnalysedCloud, save_analysed
-from ._errors import ConfigError, InputError
-from ._labels import ProjectionParams, apply_camera_labels
+from ._cloud import AnalysedCloud
+from ._errors import InputError
+from ._mapfile import is_map_file
 from ._params import AnalysisParams
-from ._results import ScanStats
+from ._pipeline import ScanReport
 from ._vehicle import Vehicle, load_vehicle
 
-__all__ = ["OUTPUT_SUFFIXES", "AnalyseOptions", "ScanReport", "analyse_bag", "analyse_files", "analyse_frames"]  # fmt: skip
+__all__ = ["analyse_bag", "analyse_files"]
 
-#: Suffixes of the analysed-cloud files the functions write.
-OUTPUT_SUFFIXES = (".npz", ".ply")
 _NS = 1_000_000_000
 
 
-@dataclass(frozen=True)
-class AnalyseOptions:
-    """Matching and labelling settings of :func:`analyse_files`, :func:`analyse_bag`, :func:`analyse_frames`.
-
-    Attributes
-    ----------
-    pose_tolerance_s : float
-        A scan stamp up to this far outside the poses takes the end pose, s.
-    pose_max_gap_s : float or None
-        Largest gap between the poses around a stamp, s; None: 5 s for a pose CSV, 1 s for a bag.
-    image_tolerance_s : float
-        Largest stamp difference between an image and its scan, s.
-    label_width_px : int or None
-        Images wider than this (px) are shrunk, their cameras scaled, before they are segmented and
-        projected; None: full size (the same votes on monoforce, ~3x the time: docs/real-data.md).
-    threads : int
-        onnxruntime threads of the default segmenter.
-    projection : ProjectionParams
-        Depth buffer and vote weights of :func:`perception.project_labels`.
-    """
-
-    pose_tolerance_s: float = 0.1
-    pose_max_gap_s: float | None = None
-    image_tolerance_s: float = 0.05
-    label_width_px: int | None = 640
-    threads: int = 2
-    projection: ProjectionParams = field(default_factory=ProjectionParams)
-
-    def validate(self) -> AnalyseOptions:
-        """Check every field and return ``self``; :class:`ConfigError` names a bad one."""
-        for name, v in (("pose_tolerance_s", self.pose_tolerance_s), ("image_tolerance_s", self.image_tolerance_s),
-                        ("pose_max_gap_s", 0.0 if self.pose_max_gap_s is None else self.pose_max_gap_s)):  # fmt: skip
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"AnalyseOptions.{name} must be a finite number >= 0, got {v!r}")
-        for name, v, low in (("label_width_px", self.label_width_px or 2, 2), ("threads", self.threads, 1)):
-            if not (isinstance(v, int) and v >= low):
-                raise ConfigError(f"AnalyseOptions.{name} must be an integer >= {low}, got {v!r}")
-        self.projection.validate()
-        return self
-
-
-@dataclass(frozen=True)
-class ScanReport:
-    """What :func:`analyse_frames` did with one scan; :meth:`to_dict` is its ``--stats`` entry.
-
-    Attributes
-    ----------
-    source : str
-        Cloud file, or ``bag:<topic>#<index>``.
-    stamp_ns, frame_id : int, str
-        Scan time, ns since the epoch (0: unknown); frame of the fused points.
-    stats : ScanStats
-        Counts and timings (ms) of the geometric update.
-    images : tuple of str
-        Sources of the images whose classes were voted onto the points in this scan.
-    relabelled : int
-        Database points whose class these images changed (T re-assessed).
-    read_ms, segment_ms, label_ms : float
-        Reading the frame; the UNet alone; segmentation, projection and votes together, ms.
-    """
-
-    source: str
-    stamp_ns: int
-    frame_id: str
-    stats: ScanStats
-    images: tuple[str, ...] = ()
-    relabelled: int = 0
-    read_ms: float = 0.0
-    segment_ms: float = 0.0
-    label_ms: float = 0.0
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON-ready: source, stamp, frame, the :class:`ScanStats` fields, read time and labels."""
-        labels = {"relabelled": self.relabelled, "segment_ms": round(self.segment_ms, 3),
-                  "project_ms": round(self.label_ms - self.segment_ms, 3), "total_ms": round(self.label_ms, 3)}  # fmt: skip
-        return {"source": self.source, "stamp_ns": self.stamp_ns, "frame_id": self.frame_id,
-                **self.stats.to_dict(), "read_ms": round(self.read_ms, 3), "images": list(self.images),
-                "labels": labels}  # fmt: skip
-
-
-class _TimedSegmenter:
-    """Wraps a segmenter and adds up the milliseconds of its ``predict`` calls."""
-
-    def __init__(self, segmenter: object) -> None:
-        self.segmenter, self.ms = segmenter, 0.0
-
-    def predict(self, images: object, **kwargs: object) -> object:
-        t = time.perf_counter()
-        out = self.segmenter.predict(images, **kwargs)  # type: ignore[attr-defined]
-        self.ms += (time.perf_counter() - t) * 1e3
-        return out
-
-
-def _check_outputs(out: str | Path, stats_path: str | Path | None) -> Path:
-    out = Path(out)
-    if out.suffix.lower() not in OUTPUT_SUFFIXES:
-        raise InputError(f"output {out}: unsupported suffix {out.suffix!r}; use .npz or .ply")
-    if stats_path is not None and Path(stats_path).suffix.lower() != ".json":
-        raise InputError(f"stats file {stats_path}: use a .json suffix")
-    return out
-
-
-def _segmenter(wanted: bool, model: str | Path | None, threads: int) -> object | None:
-    """The UNet (the shipped one unless ``model``) when images are to be labelled, loaded up front."""
-    if not wanted and model is not None:
-        raise InputError(f"model {model} was given but no camera images to segment")
-    from ._segmentation import Segmenter  # onnxruntime is imported when one is made
-
-    return Segmenter(model, threads=threads) if wanted else None
-
-
-def _label_inputs(images: Sequence[pio.CameraImage], width_px: int | None) -> tuple[list, list]:
-    """Images and their cameras for labelling; wider than ``width_px``: shrunk, camera scaled."""
-    out_images, out_cameras = [], []
-    for ci in images:
-        img, cam = ci.image, ci.camera
-        h, w = img.shape[:2]
-        if width_px and w > width_px:
-            nh = max(2, round(h * width_px / w))
-            img = cv2.resize(img, (width_px, nh), interpolation=cv2.INTER_AREA)
-            cam = cam.scaled(width_px, nh)
-        out_images.append(img)
-        out_cameras.append(cam)
-    return out_images, out_cameras
-
-
-def analyse_frames(
-    frames: Iterable[pio.Frame],
-    vehicle: Vehicle | str,
-    out: str | Path,
-    *,
-    voxel_m: float = 0.1,
-    stats_path: str | Path | None = None,
-    segmenter: object | None = None,
-    model: str | Path | None = None,
-    options: AnalyseOptions | None = None,
-    on_scan: Callable[[ScanReport], None] | None = None,
-) -> AnalysedCloud:
-    """Fuse frames in order into one analysed cloud, label it from their images, and write it.
-
-    Parameters
-    ----------
-    frames : iterable of perception.io.Frame
-        Scans in one world frame (z up, against gravity, for slopes to be true), each with the
-        camera images (possibly none) whose cameras map that frame.
-    vehicle : Vehicle or str
-        A vehicle, a preset name or a vehicle TOML path.
-    out : path
-        ``.npz`` or ``.ply`` (:func:`perception.save_analysed`); its ``frame_id`` is the frames'.
-    voxel_m, stats_path : float, path
-        Voxel edge, m; a JSON list of :meth:`ScanReport.to_dict`, one per scan (optional).
-    segmenter, model : Segmenter, path, optional
-        Segments the images; default one made at the first image from ``model`` (default: shipped).
-    options : AnalyseOptions, optional
-    on_scan : callable, optional
-        Called with each :class:`ScanReport` (progress output).
-
-    Returns
-    -------
-    AnalysedCloud
-        The cloud that was written.
-
-    Raises
-    ------
-    InputError, ConfigError, ModelError
-        A bad output suffix, vehicle, option or model; no frames; frames in different world frames;
-        whatever reading a frame raises (broken file, missing topic, uncovered stamp). Nothing is
-        written then.
-    """
-    out = _check_outputs(out, stats_path)
-    opts = (options if options is not None else AnalyseOptions()).validate()
-    analyser = TraversabilityAnalyser(load_vehicle(vehicle), AnalysisParams(voxel_m=voxel_m))
-    timed = None if segmenter is None else _TimedSegmenter(segmenter)
-    reports: list[dict[str, object]] = []
-    frame_id: str | None = None
-    source = iter(frames)
-    while True:
-        t0 = time.perf_counter()
-        if (frame := next(source, None)) is None:
-            break
-        read_ms = (time.perf_counter() - t0) * 1e3
-        if frame_id is not None and frame.frame_id != frame_id:
-            raise InputError(f"{frame.source}: scan is in frame {frame.frame_id!r} but the first one is in "
-                             f"{frame_id!r}; give poses for every scan or for none")  # fmt: skip
-        frame_id = frame.frame_id
-        result = analyser.update(
-            frame.points, origin=frame.T_world_from_sensor[:3, 3], base_pose=frame.T_world_from_base
+def _refuse_analysed(path: Path) -> None:
+    """Refuse an analysed cloud or a map given as a scan: its points are voxel means with results,
+    and fusing them as one raw scan would lose the state it was made with."""
+    kind = None
+    if path.suffix.lower() == ".npz":
+        if is_map_file(path):
+            kind = "a map (trav analyse --map)"
+        else:
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    names = set(z.files)
+            except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+                return  # the cloud reader names the problem
+            if {"xyz", "traversability", "layer", "surface"} <= names:
+                kind = "an analysed cloud (trav analyse output)"
+    elif path.suffix.lower() == ".ply":
+        with path.open("rb") as fh:
+            head = fh.read(4096).split(b"end_header")[0]
+        if b"comment trav-stack " in head or b" traversability\n" in head:
+            kind = "an analysed cloud (trav analyse output)"
+    if kind is not None:
+        raise InputError(
+            f"cloud {path}: is {kind}, not a scan; to fuse more scans into what was analysed "
+            "before, keep the state in a map: trav analyse --map MAP.npz SCANS..."
         )
-        relabelled, seg_ms, label_ms = 0, 0.0, 0.0
-        if frame.images:
-            if timed is None:
-                timed = _TimedSegmenter(_segmenter(True, model, opts.threads))
-            before, t1 = timed.ms, time.perf_counter()
-            imgs, cams = _label_inputs(frame.images, opts.label_width_px)
-            changed = apply_camera_labels(analyser, imgs, cams, segmenter=timed, params=opts.projection)
-            relabelled, seg_ms = len(changed), timed.ms - before
-            label_ms = (time.perf_counter() - t1) * 1e3
-        report = ScanReport(frame.source, frame.stamp_ns, frame.frame_id, result.stats,
-                            tuple(ci.source for ci in frame.images), relabelled, read_ms, seg_ms, label_ms)  # fmt: skip
-        reports.append(report.to_dict())
-        if on_scan is not None:
-            on_scan(report)
-    if frame_id is None:
-        raise InputError("no scans to analyse")
-    cloud = replace(analyser.cloud, frame_id=frame_id)
-    # both files appear together or not at all (each is written to a temporary file first)
-    with atomic_path(out) as tmp, atomic_path(stats_path) if stats_path else nullcontext() as tmp_stats:
-        save_analysed(tmp, cloud)
-        if tmp_stats is not None:
-            write_json_atomic(tmp_stats, reports)
-    return cloud
 
 
 def _calibration_graph(camera_yaml: Path) -> pio.FrameGraph | None:
@@ -360,7 +163,9 @@ def analyse_files(
     poses: str | Path | None = None,
     stamps_ns: Sequence[int] | None = None,
     model: str | Path | None = None,
-    voxel_m: float = 0.1,
+    params: AnalysisParams | None = None,
+    voxel_m: float | None = None,
+    map_path: str | Path | None = None,
     stats_path: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
@@ -370,8 +175,9 @@ def analyse_files(
     Parameters
     ----------
     clouds : sequence of path
-        Scans in fusion order (any :func:`perception.io.read_cloud` format), in the frame ``lidar_frame``.
-    vehicle, out, model, voxel_m, stats_path, options, on_scan
+        Scans in fusion order (any :func:`perception.io.read_cloud` format), in the frame ``lidar_frame``;
+        an analysed cloud or a map is refused (fuse into a map with ``map_path`` instead).
+    vehicle, out, model, params, voxel_m, map_path, stats_path, options, on_scan
         As :func:`analyse_frames`.
     images : sequence of path
         Camera images. Matched to the clouds **by stamp** when every cloud and image file name starts
@@ -416,11 +222,13 @@ def analyse_files(
     paths = [Path(c) for c in clouds]
     if not paths:
         raise InputError("no cloud files given")
-    _check_outputs(out, stats_path)
+    check_outputs(out, stats_path, map_path)
     veh, opts = load_vehicle(vehicle), (options if options is not None else AnalyseOptions()).validate()
     for p in (*paths, *map(Path, images)):
         if not p.is_file():
             raise InputError(f"{'cloud' if p in paths else 'image'} {p} does not exist")
+    for p in paths:
+        _refuse_analysed(p)
     if stamps_ns is not None and len(stamps_ns) != len(paths):
         raise InputError(f"{len(stamps_ns)} stamps for {len(paths)} clouds")
     if bool(cameras) != bool(images):
@@ -443,11 +251,21 @@ def analyse_files(
     base = pio.iter_file_frames(paths, stamps_ns=stamps_ns, poses=poses, T_world_from_sensor=fixed,
                                 world_frame=world_frame or "world", sensor_frame=sensor,
                                 tolerance_s=opts.pose_tolerance_s, max_gap_s=gap)  # fmt: skip
-    segmenter = _segmenter(bool(images), model, opts.threads)
+    segmenter = segmenter_for(bool(images), model, opts.threads)
     base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
     framed = _with_base(_with_images(base, matched, imgs, cams), base_from)
-    return analyse_frames(framed, veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
-                          options=opts, on_scan=on_scan)  # fmt: skip
+    return analyse_frames(
+        framed,
+        veh,
+        out,
+        params=params,
+        voxel_m=voxel_m,
+        map_path=map_path,
+        stats_path=stats_path,
+        segmenter=segmenter,
+        options=opts,
+        on_scan=on_scan,
+    )
 
 
 def analyse_bag(
@@ -466,7 +284,9 @@ def analyse_bag(
     extrinsics: str | Path | None = None,
     lidar_frame: str = "os_sensor",
     model: str | Path | None = None,
-    voxel_m: float = 0.1,
+    params: AnalysisParams | None = None,
+    voxel_m: float | None = None,
+    map_path: str | Path | None = None,
     stats_path: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
@@ -486,7 +306,7 @@ def analyse_bag(
         cloud's frame) is found as in :func:`analyse_files`.
     extrinsics : path, optional
         ``T_<parent>__<child>`` transforms added to (and overriding) the bag's tf_static.
-    vehicle, out, model, voxel_m, stats_path, options, on_scan
+    vehicle, out, model, params, voxel_m, map_path, stats_path, options, on_scan
         As :func:`analyse_frames`.
 
     Returns
@@ -500,7 +320,7 @@ def analyse_bag(
         As :func:`analyse_frames` and :func:`perception.io.iter_bag_frames` (a missing topic lists
         the bag's topics, a cloud without x/y/z names its fields), and inconsistent options.
     """
-    _check_outputs(out, stats_path)
+    check_outputs(out, stats_path, map_path)
     veh, opts = load_vehicle(vehicle), (options if options is not None else AnalyseOptions()).validate()
     if not cloud_topic:
         raise InputError(f"bag {bag}: name the cloud topic")  # (None from the CLI)
@@ -508,12 +328,22 @@ def analyse_bag(
         raise InputError("an image topic needs one camera calibration: a camera info topic or a file")
     graph = pio.read_transforms(extrinsics) if extrinsics is not None else None
     cam = _load_camera(camera, graph, lidar_frame, camera_frame) if camera else None
-    segmenter = _segmenter(bool(image_topic), model, opts.threads)
+    segmenter = segmenter_for(bool(image_topic), model, opts.threads)
     gap = opts.pose_max_gap_s if opts.pose_max_gap_s is not None else 1.0
     source = pio.iter_bag_frames(bag, cloud_topic=cloud_topic, image_topic=image_topic,
                                  camera_info_topic=camera_info_topic, pose_topic=pose_topic, use_tf=use_tf,
                                  world_frame=world_frame, camera=cam, extrinsics=graph,
                                  image_tolerance_s=opts.image_tolerance_s, tolerance_s=opts.pose_tolerance_s,
                                  max_gap_s=gap)  # fmt: skip
-    return analyse_frames(source, veh, out, voxel_m=voxel_m, stats_path=stats_path, segmenter=segmenter,
-                          options=opts, on_scan=on_scan)  # fmt: skip
+    return analyse_frames(
+        source,
+        veh,
+        out,
+        params=params,
+        voxel_m=voxel_m,
+        map_path=map_path,
+        stats_path=stats_path,
+        segmenter=segmenter,
+        options=opts,
+        on_scan=on_scan,
+    )

@@ -12,6 +12,7 @@ changed). Everything else keeps its values; the same scan twice analyses nothing
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -140,6 +141,29 @@ class TraversabilityAnalyser:
             voxel_m=self.params.voxel_m,
             vehicle=self.vehicle.name,
         )
+
+    def save(self, path: str | Path, *, frame_id: str = "world") -> Path:
+        """Write the whole state (database, votes, counters, vehicle, params) to a map NPZ, atomically.
+
+        ``frame_id`` names the world frame of the points. :meth:`load` gives back an analyser whose
+        next updates are bit for bit those this one would make (``perception/_mapfile.py``).
+        """
+        from ._mapfile import save_map
+
+        return save_map(path, self, frame_id=frame_id)
+
+    @classmethod
+    def load(cls, path: str | Path) -> TraversabilityAnalyser:
+        """The analyser saved by :meth:`save`.
+
+        Raises
+        ------
+        InputError
+            The file is missing, no map, of another format version, or malformed (named).
+        """
+        from ._mapfile import load_map
+
+        return load_map(path).analyser
 
     def drops(self) -> tuple[np.ndarray, np.ndarray]:
         """Rims with a proven drop towards unseen ground (``_drops.py``; their T is 0).

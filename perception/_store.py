@@ -8,10 +8,13 @@ rows of a scan's voxels, of a set of columns or of a rectangle of columns by ``s
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from ._classes import NUM_CLASSES
 from ._cloud import FIELDS
+from ._errors import InputError
 from ._fusion import KEY_BITS, KEY_OFFSET
 
 __all__ = ["VoxelStore"]
@@ -48,6 +51,7 @@ _RAYS = {"transparent": (np.bool_, False), "misses": (np.int8, 0), "cleared": (n
 _FILL = {"synthetic": (np.bool_, False)}
 # Every internal per-row array with its dtype and initial value.
 _STATE = {**_FLAGS, **_DROPS, **_RAYS, **_FILL}
+_CAPACITY = 1 << 17
 
 
 class VoxelStore:
@@ -55,7 +59,7 @@ class VoxelStore:
     state of the robustness stage (``confirmed``, ``max_points``), of the drop rule (``drop_m``,
     ``drop_col``) and of the ray evidence (``transparent``, ``misses``, ``cleared``)."""
 
-    def __init__(self, capacity: int = 1 << 17) -> None:
+    def __init__(self, capacity: int = _CAPACITY) -> None:
         self.n = 0
         self._cap = capacity
         self.keys = np.zeros(capacity, dtype=np.int64)
@@ -94,6 +98,53 @@ class VoxelStore:
     def array_names() -> tuple[str, ...]:
         """Names of every per-row array but the class votes (the whole per-voxel state)."""
         return ("keys", "xyz", *[f for f in FIELDS if f != "xyz"], *_STATE)
+
+    def rows(self) -> dict[str, np.ndarray]:
+        """Copies of the first ``n`` rows of every per-row array (:meth:`array_names`) and, once
+        made, of the class votes (``votes``): the whole per-voxel state, for :meth:`from_rows`."""
+        out = {name: self.view(name).copy() for name in self.array_names()}
+        if self.votes is not None:
+            out["votes"] = self.votes[: self.n].copy()
+        return out
+
+    @classmethod
+    def from_rows(cls, rows: Mapping[str, np.ndarray], *, where: str = "store") -> VoxelStore:
+        """The store that :meth:`rows` was taken from: same rows, same capacity, key index rebuilt.
+
+        Raises
+        ------
+        InputError
+            Naming (after ``where``) a missing or unknown array, a wrong dtype or shape, or a key
+            that appears twice.
+        """
+        names = cls.array_names()
+        unknown = sorted(set(rows) - set(names) - {"votes"})
+        missing = [k for k in names if k not in rows]
+        if unknown or missing:
+            what = f"unknown array '{unknown[0]}'" if unknown else f"no array '{missing[0]}'"
+            raise InputError(f"{where}: {what} (a store has {', '.join(names)} and votes)")
+        n = len(rows["keys"])
+        cap = _CAPACITY
+        while cap < n:
+            cap *= 2
+        store = cls(cap)
+        if "votes" in rows:
+            store.ensure_votes()
+        for name in (*names, "votes") if "votes" in rows else names:
+            arr, like = np.asarray(rows[name]), getattr(store, name)
+            if arr.dtype != like.dtype or arr.shape != (n, *like.shape[1:]):
+                raise InputError(
+                    f"{where}: array '{name}' is {arr.dtype} {arr.shape}, expected {like.dtype} "
+                    f"{(n, *like.shape[1:])}"
+                )
+            like[:n] = arr
+        order = np.argsort(store.keys[:n], kind="stable")
+        sorted_keys = store.keys[:n][order]
+        if n > 1 and np.any(sorted_keys[1:] == sorted_keys[:-1]):
+            raise InputError(f"{where}: a voxel key appears twice")
+        store._sorted_keys, store._sorted_rows = sorted_keys, order.astype(np.int64)
+        store.n = n
+        return store
 
     def ensure_votes(self) -> np.ndarray:
         """The class-vote array, (capacity, NUM_CLASSES) float32, made on first use."""

@@ -82,7 +82,7 @@ def _bound_path(
     path is also tried without those two centres."""
     if len(ref_xy) == 0:
         return math.inf, None
-    uv = (ref_xy - grid.origin_xy_m) / grid.resolution_m
+    uv = grid.world_to_units(ref_xy)
     inner = uv[1:-1]
     exact = [np.vstack([su, inner, gu])]
     if len(inner) > 2:

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from costmap import CostGrid, LethalReason
+from costmap import CostGrid, LethalReason, world_to_units
 from perception import InputError, Vehicle
 
 from ._traverse import traverse
@@ -458,8 +458,8 @@ def rectangle_cells(
     half = 0.5 - _TOL
     for lo in range(0, len(p), chunk):
         q = p[lo : lo + chunk]
-        u = (q[:, 0] - float(origin_xy_m[0])) / res
-        v = (q[:, 1] - float(origin_xy_m[1])) / res
+        u = world_to_units(q[:, 0], origin_xy_m[0], res)
+        v = world_to_units(q[:, 1], origin_xy_m[1], res)
         col = np.floor(u).astype(np.int64)[:, None] + oj[None]
         row = np.floor(v).astype(np.int64)[:, None] + oi[None]
         c, s = np.cos(q[:, 2])[:, None], np.sin(q[:, 2])[:, None]

@@ -204,8 +204,7 @@ def _endpoints_in_cells(
 ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Start and goal in cell units, (2,) each, and their yaws, rad: as given for a car, else (or when
     not given) the direction from start to goal."""
-    su = (s_pose[:2] - grid.origin_xy_m) / grid.resolution_m
-    gu = (g_pose[:2] - grid.origin_xy_m) / grid.resolution_m
+    su, gu = grid.world_to_units(s_pose[:2]), grid.world_to_units(g_pose[:2])
     heading = math.atan2(gu[1] - su[1], gu[0] - su[0])
     s_yaw = heading if np.isnan(s_pose[2]) or not car else float(s_pose[2])
     g_yaw = heading if np.isnan(g_pose[2]) or not car else float(g_pose[2])

@@ -202,7 +202,7 @@ def grid_optimum(
     if unknown_cost is not None:
         cost = np.where(np.isnan(cost), float(unknown_cost), cost)
     h, w = cost.shape
-    uv = (np.array([start, goal], dtype=np.float64).reshape(2, 2) - grid.origin_xy_m) / res
+    uv = grid.world_to_units(np.array([start, goal], dtype=np.float64).reshape(2, 2))
     cells = np.floor(uv).astype(np.int64)
     fp = footprint
     if isinstance(fp, Footprint):

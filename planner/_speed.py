@@ -169,8 +169,7 @@ def speed_limits(
     stops = s_vert[flips]
 
     # cell pieces along the path (exact), in cell units
-    res = grid.resolution_m
-    uv = (poses[:, :2] - grid.origin_xy_m) / res
+    uv = grid.world_to_units(poses[:, :2])
     tr = traverse(uv[:-1], uv[1:])
     piece_s0 = s_vert[tr.seg] + tr.t0 * seg_len[tr.seg]
 

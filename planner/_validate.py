@@ -127,7 +127,7 @@ def _check_endpoint(
     if masks is not None:
         fp = masks.footprint
         body = f"the {fp.length_m:g} x {fp.width_m:g} m footprint"
-        uv = (p[:2] - grid.origin_xy_m) / grid.resolution_m
+        uv = grid.world_to_units(p[:2])
         if yaw is None and not masks.point_turn_free(float(uv[0]), float(uv[1]), every=False):
             return (
                 f"{name} ({p[0]:g}, {p[1]:g}): {body} touches an obstacle at every heading "

@@ -11,7 +11,7 @@
 """
 
 from ._console import print_run_summary
-from ._eval import EvalReport, VehicleEval, evaluate, print_report
+from ._eval import EvalReport, VehicleEval, evaluate, evaluate_vehicle, print_report
 from ._expect import Check, check_expectations
 from ._labelled import (
     KITTI_GROUND,
@@ -29,7 +29,6 @@ from ._study import BACKENDS, StudyResult, StudyTask, run_study
 from .sim import (
     LIDAR_PRESETS,
     TRUTH_LAYERS,
-    Frame,
     LidarSpec,
     RenderStyle,
     Scan,
@@ -60,7 +59,6 @@ __all__ = [
     "TRUTH_LAYERS",
     "Check",
     "EvalReport",
-    "Frame",
     "LabelledScores",
     "LidarSpec",
     "PathSafety",
@@ -84,6 +82,7 @@ __all__ = [
     "compare_reports",
     "compute_truth",
     "evaluate",
+    "evaluate_vehicle",
     "iter_frames",
     "load_scenario",
     "observed_mask",

@@ -1,43 +1,35 @@
 """``trav eval``: fuse a scenario's simulated scans with the perception, rasterise, score against truth.
 
-For each vehicle: every scan (world frame; with the simulator's per-point classes when
-``classes = "truth"``, as a perfect segmentation) goes through ``TraversabilityAnalyser.update`` in
-order; after the last scan of each pass the analysed cloud is rasterised with ``build_costmap`` on
-the world's grid (origin and size of the world, the truth's resolution) and scored against the
-truth of the world as it was during that pass (:mod:`._score`). The report's scores are those of
-the final pass.
+For each vehicle: the scans of each pass go through the scan loop in order
+(:func:`perception.fuse_frames`; with the simulator's per-point classes when ``classes = "truth"``,
+as a perfect segmentation); after the last scan of each pass the analysed cloud is rasterised with
+``build_costmap`` on the world's grid (origin and size of the world, the truth's resolution) and
+scored against the truth of the world as it was during that pass (:mod:`._score`). The report's
+scores are those of the final pass. The analysis and cost-grid parameters are the scenario's
+(``[analysis]``, ``[costmap]``; the grid's resolution is always the truth's), with the keys of
+``params`` (``--params FILE.toml``) over them.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from costmap import CostGrid, CostmapParams, build_costmap
-from perception import ConfigError, Vehicle
+from costmap import CostGrid, ParamTables, StackParams, build_costmap
+from perception import AnalysedCloud, ConfigError, TraversabilityAnalyser, Vehicle, fuse_frames
+from perception.io import Frame
 
 from ._score import Scores, score_grid_maps, surface_seen
 from .sim._lidar import LidarSpec
 from .sim._scenario import Scenario, load_scenario
 from .sim._schema import spec_to_dict
-from .sim._simulate import Frame, iter_frames
+from .sim._simulate import iter_frames
 from .sim._truth import compute_truth
 
-__all__ = ["EvalReport", "VehicleEval", "evaluate", "print_report"]
-
-
-def _perception():
-    """The analyser classes (public names once the perception package exports them)."""
-    try:
-        from perception import AnalysisParams, TraversabilityAnalyser
-    except ImportError:  # the analysis module is in the tree but not yet re-exported
-        from perception._analyser import TraversabilityAnalyser
-        from perception._params import AnalysisParams
-    return TraversabilityAnalyser, AnalysisParams
+__all__ = ["EvalReport", "VehicleEval", "evaluate", "evaluate_vehicle", "print_report"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +51,8 @@ class VehicleEval:
         The final predicted and true grids.
     missed, false : (H, W) bool ndarray
         Cells counted as missed lethal and as false lethal.
+    cloud : AnalysedCloud or None
+        The final analysed cloud.
     """
 
     vehicle: str
@@ -71,6 +65,7 @@ class VehicleEval:
     truth: CostGrid = field(repr=False)
     missed: np.ndarray = field(repr=False)
     false: np.ndarray = field(repr=False)
+    cloud: AnalysedCloud | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -126,43 +121,79 @@ def _check(sc: Scenario, vehicle: str, s: Scores) -> list[str]:
     return out
 
 
-def _eval_vehicle(
-    sc: Scenario, vehicle: Vehicle, frames: Sequence[Frame], classes: str, tolerance: float
+def evaluate_vehicle(
+    sc: Scenario,
+    vehicle: Vehicle,
+    frames: Sequence[Frame],
+    *,
+    classes: str,
+    tolerance_m: float,
+    params: StackParams,
+    truths: Sequence[CostGrid] | None = None,
 ) -> VehicleEval:
-    analyser_cls, params_cls = _perception()
-    analyser = analyser_cls(vehicle, params_cls(voxel_m=sc.eval.voxel_m))
+    """Fuse the frames for one vehicle and score the cloud after each pass against that pass's truth.
+
+    Parameters
+    ----------
+    sc : Scenario
+    vehicle : Vehicle
+    frames : sequence of perception.io.Frame
+        The scenario's simulated frames (:func:`scenarios.iter_frames`), every pass.
+    classes : {"truth", "none"}
+        Per-point classes given to the analysis.
+    tolerance_m : float, m
+        Lethal matching tolerance.
+    params : costmap.StackParams
+        Analysis and cost-grid parameters (the grid is made at the truth's resolution).
+    truths : sequence of CostGrid, optional
+        The truth of each pass on the world's grid (computed when not given).
+
+    Returns
+    -------
+    VehicleEval
+    """
+    analyser = TraversabilityAnalyser(vehicle, params.analysis)
     res = sc.truth.resolution_m
     origin = np.asarray(sc.world.origin_m, dtype=np.float64)
     shape = (int(np.ceil(sc.world.size_m[1] / res - 1e-9)), int(np.ceil(sc.world.size_m[0] / res - 1e-9)))
-    cm_params = CostmapParams(resolution_m=res)
+    cm_params = params.costmap.with_resolution(res)
     pass_scores: list[Scores] = []
     ms = 0.0
     points = 0
     grid = truth = missed = false = None
     for p in range(len(sc.passes)):
-        for fr in (f for f in frames if f.pass_index == p):
-            t0 = time.perf_counter()
-            analyser.update(
-                fr.scan.points,
-                class_ids=fr.scan.labels if classes == "truth" else None,
-                origin=fr.scan.origin,
-                base_pose=fr.world_from_base,
-                footprint_m=sc.passes[fr.pass_index].trajectory.footprint_m,
-            )
-            ms += (time.perf_counter() - t0) * 1e3
-            points += len(fr.scan)
+        for _, report in fuse_frames(analyser, [f for f in frames if f.pass_index == p], classes=classes):
+            ms += report.stats.total_ms
+            points += report.stats.points_in
         grid = build_costmap(analyser.cloud, vehicle, cm_params, origin_xy_m=origin, shape=shape)
-        world = sc.build_world(p)
-        truth = compute_truth(
-            world, vehicle, origin_xy_m=origin, resolution_m=res, shape=shape, params=sc.truth,
-            use_classes=classes == "truth",
-        )  # fmt: skip
-        pts = np.concatenate([f.scan.points for f in frames if f.pass_index <= p])
+        if truths is not None:
+            truth = truths[p]
+        else:
+            truth = compute_truth(
+                sc.build_world(p),
+                vehicle,
+                origin_xy_m=origin,
+                resolution_m=res,
+                shape=shape,
+                params=sc.truth,
+                use_classes=classes == "truth",
+            )
+        pts = np.concatenate([f.points for f in frames if f.pass_index <= p])
         seen = surface_seen(pts, truth.layers["height"], origin, res, tolerance_m=sc.eval.surface_tolerance_m)
-        s, missed, false = score_grid_maps(truth, grid, tolerance_m=tolerance, surface_seen=seen)
+        s, missed, false = score_grid_maps(truth, grid, tolerance_m=tolerance_m, surface_seen=seen)
         pass_scores.append(s)
     return VehicleEval(
-        vehicle.name, pass_scores[-1], tuple(pass_scores), len(frames), points, ms, grid, truth, missed, false
+        vehicle=vehicle.name,
+        scores=pass_scores[-1],
+        pass_scores=tuple(pass_scores),
+        scans=len(frames),
+        points=points,
+        analysis_ms=ms,
+        grid=grid,
+        truth=truth,
+        missed=missed,
+        false=false,
+        cloud=analyser.cloud,
     )
 
 
@@ -173,6 +204,7 @@ def evaluate(
     lidar: LidarSpec | None = None,
     classes: str | None = None,
     tolerance_m: float | None = None,
+    params: ParamTables | None = None,
 ) -> EvalReport:
     """Simulate a scenario's scans, run the perception for each vehicle and score it.
 
@@ -187,6 +219,8 @@ def evaluate(
         Per-point classes given to the analysis (default: the scenario's ``[eval] classes``).
     tolerance_m : float, m, optional
         Lethal matching tolerance (default: the scenario's).
+    params : costmap.ParamTables, optional
+        ``[analysis]`` and ``[costmap]`` keys over the scenario's (:func:`costmap.load_params`).
 
     Returns
     -------
@@ -198,9 +232,12 @@ def evaluate(
     if classes not in ("truth", "none"):
         raise ConfigError(f"evaluate: classes must be 'truth' or 'none', got {classes!r}")
     tol = sc.eval.tolerance_m if tolerance_m is None else float(tolerance_m)
+    stack = sc.stack_params(params)
     chosen = [sc.vehicle(v) for v in vehicles] if vehicles else list(sc.vehicles)
     frames = list(iter_frames(sc, lidar=lidar, images=False))
-    results = tuple(_eval_vehicle(sc, v, frames, classes, tol) for v in chosen)
+    results = tuple(
+        evaluate_vehicle(sc, v, frames, classes=classes, tolerance_m=tol, params=stack) for v in chosen
+    )
     failures = tuple(f for r in results for f in _check(sc, r.vehicle, r.scores))
     return EvalReport(sc.name, lidar or sc.rig.lidar, classes, results, failures)
 

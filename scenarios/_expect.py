@@ -70,8 +70,7 @@ def endpoint_blocked(truth: CostGrid, xy: np.ndarray, radius_m: float) -> bool:
     reach = radius_m + 0.5 * res
     h, w = truth.shape
     x, y = float(xy[0]), float(xy[1])
-    c0, c1 = (int(np.floor((v - truth.origin_xy_m[0]) / res)) for v in (x - reach, x + reach))
-    r0, r1 = (int(np.floor((v - truth.origin_xy_m[1]) / res)) for v in (y - reach, y + reach))
+    (r0, r1), (c0, c1), _ = truth.world_to_index(np.array([[x - reach, y - reach], [x + reach, y + reach]]))
     rows, cols = np.mgrid[max(r0, 0) : min(r1, h - 1) + 1, max(c0, 0) : min(c1, w - 1) + 1]
     if rows.size == 0:
         return False

@@ -78,14 +78,15 @@ class RunRecorder:
         """Log one frame: its scan, the base pose and the camera images (and their segmentation)."""
         rr, rec = self._rr, self.rec
         rec.set_time("scan", sequence=int(frame.index))
-        rec.set_time("sim_time", duration=float(frame.stamp))
-        rec.log("world/scan", rr.Points3D(frame.scan.points, colors=(150, 150, 220), radii=0.02))
-        T = np.asarray(frame.world_from_base)
+        rec.set_time("sim_time", duration=frame.stamp_s)
+        rec.log("world/scan", rr.Points3D(frame.points, colors=(150, 150, 220), radii=0.02))
+        T = np.asarray(frame.T_world_from_base)
         rec.log("world/sensor", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-        for k, (cam, rgb, _mask) in enumerate(frame.images):
-            rec.log(f"camera/{cam.name}", rr.Image(rgb))
+        for k, shot in enumerate(frame.images):
+            name = shot.camera.name
+            rec.log(f"camera/{name}", rr.Image(shot.image))
             if segmentations is not None and k < len(segmentations):
-                rec.log(f"camera/{cam.name}/segmentation", rr.SegmentationImage(segmentations[k].class_id))
+                rec.log(f"camera/{name}/segmentation", rr.SegmentationImage(segmentations[k].class_id))
 
     def log_result(self, result: Any) -> None:
         """Log the final terrain, the cost grid, the path and the drive along the speed profile."""

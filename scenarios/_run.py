@@ -26,17 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from costmap import CostGrid, CostmapBuilder, CostmapParams, build_costmap, save_grid
+from costmap import CostGrid, CostmapBuilder, CostmapParams, ParamTables, build_costmap, save_grid
 from perception import (
     AnalysedCloud,
-    AnalysisParams,
     ConfigError,
     InputError,
     TraversabilityAnalyser,
     Vehicle,
-    apply_camera_labels,
+    fuse_frames,
     write_json_atomic,
 )
+from perception.io import Frame
 from planner import Plan, SpeedLimits, save_plan, speed_limits
 
 from ._expect import Check, check_expectations
@@ -44,7 +44,7 @@ from ._planning import MARGINS, footprint_radius, plan_with_margins
 from ._safety import PathSafety, path_safety, resample_path, truth_reachable
 from ._score import Scores, observed_mask, predicted_lethal, score_maps, surface_seen
 from .sim._scenario import Region, Scenario, load_scenario
-from .sim._simulate import Frame, iter_frames
+from .sim._simulate import iter_frames
 from .sim._trajectory import pose_count
 from .sim._truth import compute_truth
 
@@ -52,6 +52,8 @@ __all__ = ["LABEL_SOURCES", "METRICS_FORMAT", "RunParams", "RunResult", "run_sce
 
 #: Where the camera classes come from (``--labels``).
 LABEL_SOURCES = ("model", "truth", "none")
+# ``--labels`` -> the classes of the scan loop (perception.fuse_frames)
+_CLASSES = {"model": "camera", "truth": "truth", "none": "none"}
 
 #: ``format`` tag of metrics.json.
 METRICS_FORMAT = "trav-stack/run"
@@ -68,8 +70,8 @@ class RunParams:
     ----------
     labels : {"model", "truth", "none"}
         Source of the ground classes (see the module text).
-    resolution_m : float
-        Cost grid cell, m.
+    resolution_m : float or None
+        Cost grid cell, m; None: the ``[costmap]`` ``resolution_m`` (0.2 m by default).
     planner : str
         OMPL planner of every attempt (``planner.PLANNERS``). A first-solution planner
         (``rrtconnect``) keeps runs deterministic; an optimising one (``bitstar``) stops on its timer.
@@ -87,16 +89,20 @@ class RunParams:
         ``footprint``: the planner checks the body rectangle along the path and at every turn
         (``planner.plan(..., footprint="vehicle")``); ``half_width``: the centre line only, on the
         grid inflated by the half-width (see :mod:`._planning`).
+    param_tables : costmap.ParamTables or None
+        ``[analysis]`` and ``[costmap]`` keys over the scenario's (``--params FILE.toml``,
+        :func:`costmap.load_params`).
     """
 
     labels: str = "model"
-    resolution_m: float = 0.2
+    resolution_m: float | None = None
     planner: str = "rrtconnect"
     attempts: int = 4
     plan_time_s: float = 10.0
     smooth_time_s: float = 10.0
     seed: int | None = None
     margin: str = "footprint"
+    param_tables: ParamTables | None = None
 
     def validate(self) -> RunParams:
         """Raise ConfigError naming a bad field; returns self."""
@@ -106,6 +112,8 @@ class RunParams:
             )
         for name in ("resolution_m", "plan_time_s", "smooth_time_s"):
             v = getattr(self, name)
+            if name == "resolution_m" and v is None:
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"RunParams.{name} must be a finite number > 0, got {v!r}")
         if not (isinstance(self.attempts, int) and self.attempts >= 1):
@@ -114,6 +122,10 @@ class RunParams:
             raise ConfigError(f"RunParams.margin must be one of {', '.join(MARGINS)}, got {self.margin!r}")
         if self.seed is not None and not (isinstance(self.seed, int) and self.seed >= 1):
             raise ConfigError(f"RunParams.seed must be an integer >= 1, got {self.seed!r}")
+        if self.param_tables is not None and not isinstance(self.param_tables, ParamTables):
+            raise ConfigError(
+                f"RunParams.param_tables must be costmap.ParamTables, got {self.param_tables!r}"
+            )
         return self
 
 
@@ -328,47 +340,34 @@ def _run(
     timings: dict[str, float],
 ) -> RunResult:
     tick = time.perf_counter()
-    analyser = TraversabilityAnalyser(veh, AnalysisParams(voxel_m=sc.eval.voxel_m))
-    origin, shape = _world_geometry(sc, p.resolution_m)
-    builder = CostmapBuilder(veh, CostmapParams(resolution_m=p.resolution_m), origin_xy_m=origin, shape=shape)
+    stack = sc.stack_params(p.param_tables)
+    cm = stack.costmap if p.resolution_m is None else stack.costmap.with_resolution(p.resolution_m)
+    analyser = TraversabilityAnalyser(veh, stack.analysis)
+    origin, shape = _world_geometry(sc, cm.resolution_m)
+    builder = CostmapBuilder(veh, cm, origin_xy_m=origin, shape=shape)
     segmenter = _KeepingSegmenter(_segmenter()) if p.labels == "model" else None
+    if segmenter is not None and frames and sc.rig.cameras and not frames[0].images:
+        raise InputError("run_scenario: labels 'model' needs frames simulated with images")
     total = len(frames) if frames is not None else sum(pose_count(ps.trajectory) for ps in sc.passes)
     source = frames if frames is not None else iter_frames(sc, images=p.labels == "model")
     points, poses = [], []
     n_images = 0
     t_sim = t_per = t_rec = 0.0
-    t = time.perf_counter()
-    for i, fr in enumerate(source):
-        t_sim += time.perf_counter() - t
+    fused = fuse_frames(analyser, source, classes=_CLASSES[p.labels], segmenter=segmenter)
+    for i, (fr, report) in enumerate(fused):
         t = time.perf_counter()
-        analyser.update(
-            fr.scan.points,
-            class_ids=fr.scan.labels if p.labels == "truth" else None,
-            origin=fr.scan.origin,
-            base_pose=fr.world_from_base,
-        )
-        if segmenter is not None:
-            if not fr.images and sc.rig.cameras and frames is not None and i == 0:
-                raise InputError("run_scenario: labels 'model' needs frames simulated with images")
-            if fr.images:
-                apply_camera_labels(
-                    analyser,
-                    [im for _, im, _ in fr.images],
-                    [c for c, _, _ in fr.images],
-                    segmenter=segmenter,
-                )
-                n_images += len(fr.images)
         builder.update(analyser.cloud)
-        t_per += time.perf_counter() - t
+        t_sim += report.read_ms / 1e3
+        t_per += (report.stats.total_ms + report.label_ms) / 1e3 + time.perf_counter() - t
+        n_images += len(report.images)
         t = time.perf_counter()
         if recorder is not None:
             recorder.log_scan(fr, segmenter.last if segmenter is not None and fr.images else None)
         t_rec += time.perf_counter() - t
-        points.append(fr.scan.points)
-        poses.append(fr.world_from_base)
+        points.append(fr.points)
+        poses.append(fr.T_world_from_base)
         if progress:
             progress("scans", i + 1, total)
-        t = time.perf_counter()
     timings.update(simulate_s=t_sim, perceive_s=t_per, record_scans_s=t_rec)
     cloud = analyser.cloud
     t = time.perf_counter()
@@ -458,7 +457,7 @@ def _metrics(
         "labels": p.labels,
         "scenario_seed": sc.seed,
         "params": {
-            "resolution_m": p.resolution_m,
+            "resolution_m": grid.resolution_m,
             "planner": p.planner,
             "attempts": p.attempts,
             "plan_time_s": p.plan_time_s,

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from costmap import CostGrid, LethalReason
+from costmap import CostGrid, LethalReason, world_to_cell
 from perception import InputError
 
 from .sim._truth import CAUSE_GAP, CAUSE_GROUND, CAUSE_SLOPE, CAUSE_STEP
@@ -115,9 +115,8 @@ def surface_seen(
     """
     h, w = height.shape
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    ij = np.floor((p[:, :2] - np.asarray(origin_xy_m)) / resolution_m).astype(np.int64)
-    inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-    rows, cols = ij[inside, 1], ij[inside, 0]
+    rows, cols, inside = world_to_cell(p[:, :2], origin_xy_m, resolution_m, (h, w))
+    rows, cols = rows[inside], cols[inside]
     with np.errstate(invalid="ignore"):
         on = np.abs(p[inside, 2] - height[rows, cols]) <= tolerance_m
     seen = np.zeros(h * w, dtype=bool)

@@ -1,7 +1,9 @@
 """Frames: one scan in the world frame with its stamp, pose and camera images; from files.
 
-A :class:`Frame` is what the analysis consumes, whether it came from cloud files with a pose CSV
-(:func:`iter_file_frames`) or from a ROS bag (:func:`perception.io.iter_bag_frames`). Points are in
+A :class:`Frame` is what the analysis consumes (:func:`perception.fuse_frames`), whether it came
+from cloud files with a pose CSV (:func:`iter_file_frames`), from a ROS bag
+(:func:`perception.io.iter_bag_frames`) or from the simulator (``scenarios.iter_frames``, which adds
+the true class of every point and pixel). Points are in
 the world frame (z up, against gravity, when the poses are gravity-aligned), so that slopes are
 measured against gravity and not against the sensor's tilt; each image's camera maps that world
 frame into its optical frame.
@@ -39,13 +41,16 @@ class CameraImage:
     stamp_ns : int
         Image time, ns since the epoch (the frame's stamp for files without their own).
     source : str
-        File or ``bag:topic``.
+        File, ``bag:topic`` or ``sim:<camera>``.
+    mask : (H, W) int16 ndarray or None
+        The true RUGD class of every pixel (-1 unknown), where a simulator knows it; None otherwise.
     """
 
     image: np.ndarray
     camera: CameraModel
     stamp_ns: int
     source: str = ""
+    mask: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -57,10 +62,11 @@ class Frame:
     index : int
         Position of the scan in its input (file order or message order of the cloud topic).
     stamp_ns : int
-        Scan time, ns since the epoch (0 when unknown).
-    points : (N, 3) float64 ndarray, m, ``frame_id``
-        The scan's points in the world frame; NaN rows are no returns (kept so that per-point
-        fields stay aligned; the analysis drops and counts them).
+        Scan time, ns since the epoch (0 when unknown; a simulator's scenario time otherwise).
+    points : (N, 3) float ndarray, m, ``frame_id``
+        The scan's points in the world frame (float64 from the readers, float32 from the
+        simulator); NaN rows are no returns (kept so that per-point fields stay aligned; the
+        analysis drops and counts them).
     frame_id : str
         The world frame (``odom``, ``map``, ``world``), or the sensor frame when no poses were given.
     sensor_frame : str
@@ -72,11 +78,20 @@ class Frame:
     images : tuple of CameraImage
         Camera images matched to the scan (possibly none).
     source : str
-        File or ``bag:topic``.
+        File, ``bag:topic#index`` or ``sim:<scenario>#index``.
     T_world_from_base : (4, 4) float64 ndarray or None
         Pose of the scanning vehicle's ground-contact frame (``base_footprint``: z = 0 on the
         ground) at ``stamp_ns``, where the extrinsics know it; the analysis then drops the
         vehicle's own returns and fills the ground it stands on (``perception/_footprint.py``).
+    class_ids : (N,) int16 ndarray or None
+        The true RUGD class of every point (-1 unknown), where a simulator knows it; None from
+        real sensors. Fused as a perfect segmentation when asked (``fuse_frames(classes="truth")``).
+    pass_index : int
+        The recording pass the scan belongs to (a simulated world that changes between passes);
+        0 for real data.
+    footprint_m : (2,) float or None
+        Length and width of the scanning vehicle, m, when the recording knows them (a simulated
+        rig); None: the analysed vehicle's own.
     """
 
     index: int
@@ -89,15 +104,30 @@ class Frame:
     images: tuple[CameraImage, ...] = ()
     source: str = ""
     T_world_from_base: np.ndarray | None = None
+    class_ids: np.ndarray | None = None
+    pass_index: int = 0
+    footprint_m: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fields", MappingProxyType(dict(self.fields)))
         object.__setattr__(self, "images", tuple(self.images))
+        if self.class_ids is not None and len(self.class_ids) != len(self.points):
+            raise InputError(
+                f"{self.source or 'frame'}: {len(self.class_ids)} class ids for {len(self.points)} points"
+            )
+
+    def __len__(self) -> int:
+        return len(self.points)
 
     @property
     def stamp_s(self) -> float:
         """``stamp_ns`` in seconds (float; loses sub-microsecond precision)."""
-        return self.stamp_ns * 1e-9
+        return self.stamp_ns / 1e9
+
+    @property
+    def origin(self) -> np.ndarray:
+        """The sensor's position at ``stamp_ns``, (3,) float64, m, ``frame_id``: where its rays start."""
+        return self.T_world_from_sensor[:3, 3]
 
 
 def read_image(path: str | Path) -> np.ndarray:

@@ -17,7 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("clouds", nargs="*", metavar="CLOUD", help="scans in fusion order (PLY, PCD, LAS, NPY, NPZ, ...)")
     add("--vehicle", required=True, help="preset name or vehicle TOML")
     add("-o", "--out", required=True, metavar="OUT", help="analysed cloud, .npz or .ply")
-    add("--voxel", type=float, default=0.1, metavar="M", help="voxel edge, m (0.1)")
+    add("--map", metavar="MAP.npz", help="the whole state: fused into when it exists, saved with the scans fused")
+    add("--params", metavar="FILE.toml", help="[analysis] parameters (a map keeps its own)")
+    add("--voxel", type=float, metavar="M", help="voxel edge, m (0.1; over --params)")
     add("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
     add = parser.add_argument_group("camera labels (images go to the scan of the stamp in their name, else in order)").add_argument
     add("--image", action="append", default=[], metavar="IMG", help="camera image (repeat)")
@@ -52,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from costmap import load_params
     from perception import AnalyseOptions, InputError, analyse_bag, analyse_files
     from perception.io import parse_stamp
 
@@ -67,8 +70,9 @@ def run(args: argparse.Namespace) -> int:
     reports: list = []
     opts = AnalyseOptions(pose_tolerance_s=args.pose_tolerance, pose_max_gap_s=args.pose_max_gap, threads=args.threads,
                           image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None)  # fmt: skip
+    params = load_params(args.params).apply().analysis if args.params else None
     common = dict(extrinsics=args.extrinsics, world_frame=args.world_frame, model=args.model, voxel_m=args.voxel,
-                  stats_path=args.stats, options=opts, on_scan=reports.append)  # fmt: skip
+                  params=params, map_path=args.map, stats_path=args.stats, options=opts, on_scan=reports.append)  # fmt: skip
     if args.bag:
         cloud = analyse_bag(args.bag, args.vehicle, args.out, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
                             camera_info_topic=args.camera_info_topic, camera=next(iter(args.camera), None),
@@ -79,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
                               camera_frames=args.camera_frame, lidar_frame=args.lidar_frame, poses=args.poses,
                               base_frame=None if args.base_frame.lower() == "none" else args.base_frame,
                               stamps_ns=[parse_stamp(s) for s in args.stamp] or None, **common)  # fmt: skip
-    print(_summary(args.out, cloud, reports))
+    print(_summary(args.out, cloud, reports) + (f"; map {args.map}" if args.map else ""))
     return 0
 
 

@@ -25,11 +25,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--outliers", type=float, metavar="RATE", help="override the LiDAR's outlier rate (0-1)"
     )
+    parser.add_argument(
+        "--params", metavar="FILE.toml", help="[analysis] and [costmap] keys over the scenario's"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from costmap import load_params
     from perception import InputError, write_json_atomic
     from scenarios import evaluate, load_scenario, print_report
 
@@ -43,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
                 f"--range-noise must be in [0, 1] m and --outliers in [0, 1), got {noise}, {rate}"
             )
         lidar = replace(lidar, range_noise_m=noise, outlier_rate=rate)
-    report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes)
+    tables = load_params(args.params) if args.params else None
+    report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes, params=tables)
     print_report(report)
     out = args.output or f"{sc.name}.eval.json"
     write_json_atomic(out, report.to_dict())

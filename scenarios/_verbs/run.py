@@ -32,9 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="OMPL time per attempt, s (10; BIT* uses all of it)",
     )
     parser.add_argument("--seed", type=int, metavar="N", help="first planning seed (scenario seed + 1)")
+    parser.add_argument(
+        "--params", metavar="FILE.toml", help="[analysis] and [costmap] keys over the scenario's"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    from costmap import load_params
     from scenarios import RunParams, load_scenario, print_run_summary, run_scenario
 
     from .._console import stage_progress
@@ -48,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         attempts=args.attempts,
         seed=args.seed,
         plan_time_s=args.plan_time,
+        param_tables=load_params(args.params) if args.params else None,
     )
     with stage_progress() as progress:
         result = run_scenario(

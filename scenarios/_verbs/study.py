@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, metavar="N", help="parallel tasks (min(pairs, CPUs))")
     add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
     parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
+    parser.add_argument(
+        "--params", metavar="FILE.toml", help="[analysis] and [costmap] keys over each scenario's"
+    )
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -36,10 +39,12 @@ def _terminate(signum: int, frame: object) -> None:
 def run(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
+    from costmap import load_params
     from scenarios import RunParams, run_study
 
     scenarios = [n for s in args.scenarios for n in _names(s)]
     vehicles = [n for v in args.vehicles for n in _names(v)] if args.vehicles else None
+    tables = load_params(args.params) if args.params else None
     # SIGTERM (a batch scheduler, `kill`) unwinds like Ctrl-C: the pool's workers are stopped, not
     # left to finish their tasks, and no results file is written
     previous = signal.signal(signal.SIGTERM, _terminate)
@@ -48,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
             task = bar.add_task("study pairs", total=None)
             result = run_study(
                 scenarios, vehicles, out_dir=args.output, workers=args.workers,
-                params=RunParams(labels=args.labels, attempts=args.attempts),
+                params=RunParams(labels=args.labels, attempts=args.attempts, param_tables=tables),
                 backend=args.backend, ray_address=args.ray_address, keep_runs=args.runs,
                 progress=lambda done, total: bar.update(task, completed=done, total=total),
             )  # fmt: skip

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from perception import ConfigError, Vehicle, load_vehicle
+from costmap import ParamTables, StackParams, param_tables
+from perception import AnalysisParams, ConfigError, Vehicle, load_vehicle
 
 from ._lidar import LIDAR_PRESETS
 from ._objects import OBJECT_TYPES
@@ -145,6 +146,20 @@ class Scenario:
     source: str = ""
     base_dir: Path | None = None
     text: str = field(default="", repr=False)
+    params: ParamTables = field(default_factory=ParamTables)
+
+    def stack_params(self, overrides: ParamTables | None = None) -> StackParams:
+        """The analysis and cost-grid parameters of this scenario: the defaults with ``voxel_m`` from
+        ``[eval]``, then its ``[analysis]`` and ``[costmap]`` keys, then those of ``overrides``
+        (``--params FILE.toml``), validated.
+
+        Raises
+        ------
+        ConfigError
+            A value out of range, naming its source and key.
+        """
+        base = StackParams(analysis=AnalysisParams(voxel_m=self.eval.voxel_m))
+        return self.params.then(overrides).apply(base)
 
     def vehicle(self, name: str | None = None) -> Vehicle:
         """The scenario's vehicle called ``name`` (default: the first); a preset or file otherwise."""
@@ -210,7 +225,19 @@ def _check_inside(points: np.ndarray, world: WorldSpec, key: str, src: str) -> N
             )
 
 
-_TOP = ("scenario", "world", "sensors", "trajectory", "passes", "plan", "expect", "truth", "eval")
+_TOP = (
+    "scenario",
+    "world",
+    "sensors",
+    "trajectory",
+    "passes",
+    "plan",
+    "expect",
+    "truth",
+    "eval",
+    "analysis",
+    "costmap",
+)
 
 
 def scenario_from_text(text: str, *, source: str = "scenario", base_dir: Path | None = None) -> Scenario:
@@ -273,7 +300,17 @@ def scenario_from_text(text: str, *, source: str = "scenario", base_dir: Path | 
             )
         parsed = parse(Expectations, table, f"expect.by_vehicle.{vname}", src)
         by_vehicle[vname] = MappingProxyType({k: getattr(parsed, k) for k in table})
-    return Scenario(
+    evals = parse(EvalSpec, data.get("eval", {}), "eval", src)
+    tables = param_tables({k: data[k] for k in ("analysis", "costmap") if k in data}, source=src)
+    voxel = tables.analysis.get("voxel_m")
+    if voxel is not None and "voxel_m" in data.get("eval", {}) and voxel != evals.voxel_m:
+        raise ConfigError(
+            f"{src}: key 'analysis.voxel_m' ({voxel:g}) and key 'eval.voxel_m' ({evals.voxel_m:g}) "
+            "differ; give one of them"
+        )
+    if voxel is not None:
+        evals = replace(evals, voxel_m=voxel)
+    scenario = Scenario(
         name=head.name,
         description=head.description,
         seed=head.seed,
@@ -285,12 +322,15 @@ def scenario_from_text(text: str, *, source: str = "scenario", base_dir: Path | 
         expect=expect,
         by_vehicle=MappingProxyType(by_vehicle),
         truth=parse(TruthParams, data.get("truth", {}), "truth", src),
-        eval=parse(EvalSpec, data.get("eval", {}), "eval", src),
+        eval=evals,
         slow=head.slow,
         source=src,
         base_dir=base_dir,
         text=text,
+        params=tables,
     )
+    scenario.stack_params()  # values out of range are named on load
+    return scenario
 
 
 def load_scenario(spec: str | Path | Scenario) -> Scenario:

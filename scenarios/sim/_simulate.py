@@ -27,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from perception import CameraModel, InputError, ids_to_colors, write_json_atomic, write_text_atomic
+from perception import InputError, ids_to_colors, write_json_atomic, write_text_atomic
+from perception.io import CameraImage, Frame
 
 from ._calibration import camera_info_yaml, transformations_yaml
 from ._camera_sim import RenderStyle, render_view
 from ._files import write_grid, write_npz, write_png, write_poses_csv
-from ._lidar import LidarSpec, Scan, simulate_scan
+from ._lidar import LidarSpec, simulate_scan
 from ._rig import camera_in_world
 from ._scenario import Scenario, load_scenario
 from ._schema import spec_to_dict
@@ -40,31 +41,7 @@ from ._textures import Palette
 from ._trajectory import pose_count, trajectory_poses
 from ._truth import compute_truth
 
-__all__ = ["Frame", "SimulationResult", "iter_frames", "simulate", "stamp_name"]
-
-
-@dataclass(frozen=True)
-class Frame:
-    """One pose of the rig: the scan and the camera images taken there.
-
-    Attributes
-    ----------
-    index : int
-        Scan index over all passes.
-    pass_index : int
-    stamp : float, s
-    world_from_base : (4, 4) float64 ndarray
-    scan : Scan
-    images : tuple of (CameraModel, rgb (H, W, 3) uint8, mask (H, W) int16)
-        Cameras placed in the world (``T_cam_from_ref`` maps world points).
-    """
-
-    index: int
-    pass_index: int
-    stamp: float
-    world_from_base: np.ndarray
-    scan: Scan
-    images: tuple[tuple[CameraModel, np.ndarray, np.ndarray], ...] = ()
+__all__ = ["SimulationResult", "iter_frames", "simulate", "stamp_name"]
 
 
 @dataclass(frozen=True)
@@ -78,10 +55,13 @@ class SimulationResult:
     files: dict[str, list[str]]
 
 
-def stamp_name(stamp: float) -> str:
-    """File name stem of a stamp: ``<seconds:06d>_<nanoseconds:09d>``."""
-    ns = round(stamp * 1e9)
-    return f"{ns // 1_000_000_000:06d}_{ns % 1_000_000_000:09d}"
+#: The simulator's frame names: the world and the LiDAR of the rig.
+WORLD_FRAME, LIDAR_FRAME = "world", "os_sensor"
+
+
+def stamp_name(stamp_ns: int) -> str:
+    """File name stem of a stamp, ns: ``<seconds:06d>_<nanoseconds:09d>``."""
+    return f"{stamp_ns // 1_000_000_000:06d}_{stamp_ns % 1_000_000_000:09d}"
 
 
 def iter_frames(
@@ -102,7 +82,12 @@ def iter_frames(
 
     Yields
     ------
-    Frame
+    perception.io.Frame
+        One per pose of the rig, as the file and bag readers make them: the scan in the world
+        frame (float32 points, ``fields["ring"]`` the beam of each), stamped in ns of scenario time,
+        with the LiDAR pose (``T_world_from_sensor``), the base pose, the true class of every point
+        (``class_ids``), the pass, the trajectory's footprint, and the camera images (cameras placed
+        in the world: ``T_cam_from_ref`` maps world points) with their true class masks.
     """
     sc = load_scenario(scenario)
     spec = lidar or sc.rig.lidar
@@ -122,29 +107,44 @@ def iter_frames(
         for i, (stamp, base) in enumerate(zip(stamps, poses, strict=True)):
             rng = np.random.default_rng([sc.seed, 707, p, i])
             scan = simulate_scan(world, spec, base @ sc.rig.T_base_lidar, rng, stamp=float(stamp))
+            ns = round(float(stamp) * 1e9)
             shots = []
             for cam, cspec, T in zip(cams, sc.rig.cameras, t_cams, strict=False):
                 if i % cspec.every == 0:
                     placed = camera_in_world(cam, base @ T)
                     rgb, mask = render_view(world, placed, style=style, palette=palette, rng=rng)
-                    shots.append((placed, rgb, mask))
-            yield Frame(index, p, float(stamp), base, scan, tuple(shots))
+                    shots.append(CameraImage(rgb, placed, ns, f"sim:{cam.name}", mask=mask))
+            yield Frame(
+                index=index,
+                stamp_ns=ns,
+                points=scan.points,
+                frame_id=WORLD_FRAME,
+                sensor_frame=LIDAR_FRAME,
+                T_world_from_sensor=scan.pose,
+                fields={"ring": scan.ring},
+                images=tuple(shots),
+                source=f"sim:{sc.name}#{index}",
+                T_world_from_base=base,
+                class_ids=scan.labels,
+                pass_index=p,
+                footprint_m=(float(tr.footprint_m[0]), float(tr.footprint_m[1])),
+            )
             index += 1
         t_end = float(stamps[-1]) if len(stamps) else t_end
 
 
-def _write_scan(path: Path, scan: Scan, pass_index: int, fmt: str) -> None:
+def _write_scan(path: Path, frame: Frame, fmt: str) -> None:
     if fmt == "npz":
         write_npz(
             path,
             {
-                "xyz": scan.points,
-                "class_id": scan.labels,
-                "ring": scan.ring,
-                "origin": scan.origin,
-                "pose": scan.pose,
-                "stamp": np.float64(scan.stamp),
-                "pass_index": np.int64(pass_index),
+                "xyz": frame.points,
+                "class_id": frame.class_ids,
+                "ring": frame.fields["ring"],
+                "origin": frame.origin,
+                "pose": frame.T_world_from_sensor,
+                "stamp": np.float64(frame.stamp_s),
+                "pass_index": np.int64(frame.pass_index),
             },
         )
         return
@@ -152,9 +152,9 @@ def _write_scan(path: Path, scan: Scan, pass_index: int, fmt: str) -> None:
 
     from perception import atomic_path
 
-    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(scan.points))
-    pc.point.class_id = o3d.core.Tensor(scan.labels.astype(np.int32).reshape(-1, 1))
-    pc.point.ring = o3d.core.Tensor(scan.ring.astype(np.int32).reshape(-1, 1))
+    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(frame.points))
+    pc.point.class_id = o3d.core.Tensor(frame.class_ids.astype(np.int32).reshape(-1, 1))
+    pc.point.ring = o3d.core.Tensor(frame.fields["ring"].astype(np.int32).reshape(-1, 1))
     with atomic_path(path) as tmp:
         if not o3d.t.io.write_point_cloud(str(tmp), pc, write_ascii=False, compressed=False):
             raise InputError(f"could not write {path}")
@@ -197,20 +197,20 @@ def simulate(
     stamps, lidar_poses, base_poses = [], [], []
     n_points = n_images = 0
     for frame in iter_frames(sc, images=images):
-        name = stamp_name(frame.stamp)
+        name = stamp_name(frame.stamp_ns)
         rel = f"scans/{name}.{scan_format}"
-        _write_scan(out / rel, frame.scan, frame.pass_index, scan_format)
+        _write_scan(out / rel, frame, scan_format)
         files["scans"].append(rel)
-        for cam, rgb, mask in frame.images:
-            for kind, img in (("images", rgb), ("masks", ids_to_colors(mask))):
-                rel_img = f"{kind}/{name}_{cam.name}.png"
+        for shot in frame.images:
+            for kind, img in (("images", shot.image), ("masks", ids_to_colors(shot.mask))):
+                rel_img = f"{kind}/{name}_{shot.camera.name}.png"
                 write_png(out / rel_img, img)
                 files[kind].append(rel_img)
             n_images += 1
-        stamps.append(frame.stamp)
-        lidar_poses.append(frame.scan.pose)
-        base_poses.append(frame.world_from_base)
-        n_points += len(frame.scan)
+        stamps.append(frame.stamp_s)
+        lidar_poses.append(frame.T_world_from_sensor)
+        base_poses.append(frame.T_world_from_base)
+        n_points += len(frame)
         if progress is not None:
             progress(frame.index + 1, total)
     write_poses_csv(out / "poses" / "lidar_poses.csv", np.array(stamps), np.array(lidar_poses))

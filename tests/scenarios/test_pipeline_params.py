@@ -1,0 +1,150 @@
+"""One frame type and every parameter settable: the simulator's frames, ``[analysis]`` / ``[costmap]`` in a
+scenario TOML, ``--params`` on run, eval, study and costmap."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from costmap import load_grid, param_tables
+from perception import (
+    AnalysisParams,
+    ConfigError,
+    InputError,
+    TraversabilityAnalyser,
+    fuse_frames,
+    load_analysed,
+)
+from perception.io import CameraImage, Frame
+from scenarios import RunParams, iter_frames, load_scenario, run_scenario
+from scenarios.cli import main
+from scenarios.sim._scenario import scenario_from_text
+
+TEXT = """
+[scenario]
+name = "p"
+vehicles = ["rover"]
+
+[world]
+size_m = [8.0, 6.0]
+
+[trajectory]
+waypoints_m = [[1.0, 3.0], [7.0, 3.0]]
+"""
+
+
+def test_the_simulator_makes_the_frames_the_readers_make():
+    frames = list(iter_frames("small", images=True))
+    fr = frames[0]
+    assert isinstance(fr, Frame) and fr.frame_id == "world" and fr.source == "sim:small#0"
+    assert (
+        fr.points.shape[1] == 3 and fr.class_ids.shape == (len(fr),) and fr.fields["ring"].shape == (len(fr),)
+    )
+    assert np.array_equal(fr.origin, fr.T_world_from_sensor[:3, 3]) and fr.T_world_from_base.shape == (4, 4)
+    assert fr.footprint_m == (1.0, 0.8) and [f.pass_index for f in frames] == [0] * len(frames)
+    assert np.all(np.diff([f.stamp_ns for f in frames]) > 0) and [f.index for f in frames] == list(
+        range(len(frames))
+    )
+    shot = fr.images[0]
+    assert isinstance(shot, CameraImage) and shot.mask.shape == shot.image.shape[:2]
+    assert shot.source.startswith("sim:camera")
+
+
+def test_the_loop_refuses_what_it_cannot_label():
+    fr = next(iter_frames("small", images=True))
+    ana = TraversabilityAnalyser("rover")
+    with pytest.raises(InputError, match="no segmenter"):
+        list(fuse_frames(ana, [fr], classes="camera"))
+    with pytest.raises(InputError, match="classes must be one of"):
+        list(fuse_frames(ana, [fr], classes="model"))
+    bare = Frame(0, 0, fr.points, "world", "lidar", fr.T_world_from_sensor, source="x")
+    with pytest.raises(InputError, match="true class"):
+        list(fuse_frames(ana, [bare], classes="truth"))
+    with pytest.raises(InputError, match="frame 'odom' but the map is in 'world'"):
+        list(
+            fuse_frames(ana, [Frame(0, 0, fr.points, "odom", "l", fr.T_world_from_sensor)], frame_id="world")
+        )
+    (_, report), *_ = fuse_frames(ana, [fr], classes="none")  # the images are ignored
+    assert report.images == () and report.stats.points_in == len(fr)
+
+
+def test_a_scenario_sets_the_analysis_and_the_cost_grid():
+    sc = scenario_from_text(
+        TEXT + "[analysis]\nsupport_min_points = 0\n[costmap]\nresolution_m = 0.4\n[eval]\nvoxel_m = 0.2\n",
+        source="scenario p.toml",
+    )
+    stack = sc.stack_params()
+    assert stack.analysis == AnalysisParams(voxel_m=0.2, support_min_points=0)
+    assert stack.costmap.resolution_m == 0.4
+    over = param_tables({"analysis": {"voxel_m": 0.1}, "costmap": {"margin_m": 0.0}}, source="params x")
+    stack = sc.stack_params(over)
+    assert stack.analysis.voxel_m == 0.1 and stack.analysis.support_min_points == 0
+    assert stack.costmap.margin_m == 0.0 and stack.costmap.resolution_m == 0.4
+    assert load_scenario("small").stack_params().analysis == AnalysisParams()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ("[analysis]\nvoxel = 0.1\n", "unknown key 'analysis.voxel'"),
+        ("[analysis]\nclear_misses = 1.5\n", "key 'analysis.clear_misses' must be an integer"),
+        ("[analysis]\nray_reach_m = -1\n", "'ray_reach_m' must be >= 0"),
+        ('[costmap]\nunknown_policy = "ok"\n', "key 'costmap.unknown_policy' must be one of"),
+        ("[analysis]\nvoxel_m = 0.2\n[eval]\nvoxel_m = 0.1\n", "'analysis.voxel_m' .* 'eval.voxel_m'"),
+    ],
+)
+def test_bad_tables_in_a_scenario_name_the_key(extra, message):
+    with pytest.raises(ConfigError, match=f"scenario p.toml: .*{message}"):
+        scenario_from_text(TEXT + extra, source="scenario p.toml")
+
+
+def test_run_takes_the_grid_and_analysis_from_the_params():
+    tables = param_tables(
+        {"analysis": {"voxel_m": 0.2}, "costmap": {"resolution_m": 0.4}}, source="params t.toml"
+    )
+    r = run_scenario("small", params=RunParams(labels="none", attempts=1, param_tables=tables))
+    assert r.grid.resolution_m == 0.4 and r.metrics["params"]["resolution_m"] == 0.4
+    assert r.cloud.voxel_m == 0.2
+    # an explicit RunParams.resolution_m goes over the tables
+    r = run_scenario(
+        "small", params=RunParams(labels="none", attempts=1, resolution_m=0.5, param_tables=tables)
+    )
+    assert r.grid.resolution_m == 0.5
+    with pytest.raises(ConfigError, match="param_tables"):
+        RunParams(param_tables={"analysis": {}}).validate()
+
+
+@pytest.mark.parametrize("verb", ["run", "eval", "study", "costmap"])
+def test_every_verb_reads_a_params_file_and_names_a_bad_key(tmp_path, capsys, verb):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[costmap]\nresolution = 0.1\n")
+    args = {
+        "run": ["run", "small", "-o", str(tmp_path / "r")],
+        "eval": ["eval", "small", "-o", str(tmp_path / "e.json")],
+        "study": ["study", "--scenarios", "small", "-o", str(tmp_path / "s")],
+        "costmap": ["costmap", str(tmp_path / "c.npz"), "--vehicle", "rover", "-o", str(tmp_path / "g.npz")],
+    }[verb]
+    assert main([*args, "--params", str(bad)]) == 2
+    assert "bad.toml: unknown key 'costmap.resolution'" in capsys.readouterr().err
+    assert not any((tmp_path / n).exists() for n in ("r", "e.json", "s", "g.npz"))
+
+
+def test_trav_costmap_params_and_flags(tmp_path):
+    pts = np.c_[np.random.default_rng(0).random((4000, 2)) * 3, np.zeros(4000)]
+    np.save(tmp_path / "scan.npy", pts)
+    cloud = tmp_path / "c.npz"
+    assert main(["analyse", str(tmp_path / "scan.npy"), "--vehicle", "rover", "-o", str(cloud)]) == 0
+    assert len(load_analysed(cloud)) > 100
+    params = tmp_path / "p.toml"
+    params.write_text('[costmap]\nresolution_m = 0.5\nunknown_policy = "lethal"\nmargin_m = 2.0\n')
+    grid = tmp_path / "g.npz"
+    assert main(["costmap", str(cloud), "--vehicle", "rover", "-o", str(grid), "--params", str(params)]) == 0
+    g = load_grid(grid)
+    assert g.resolution_m == 0.5 and np.isposinf(g.cost).any()  # the unknown margin is lethal
+    flags = ["--resolution", "0.25", "--unknown", "keep"]  # the flags go over the file
+    assert (
+        main(["costmap", str(cloud), "--vehicle", "rover", "-o", str(grid), "--params", str(params), *flags])
+        == 0
+    )
+    g = load_grid(grid)
+    assert g.resolution_m == 0.25 and np.isnan(g.cost).any()
