@@ -2,7 +2,9 @@
 
 The method of "Safety through Perception: Multi-modal Traversability Analysis in rough outdoor
 environments" (voxelisation with Point-Update-States, layer recognition, edges and step height, slope
-by PCA, ground types from images, final assessment), see ``docs/method.md``.
+by PCA, ground types from images, final assessment), see ``docs/method.md``. Scans arrive as
+:class:`perception.io.Frame` (files, bags, the simulator) and go through one loop,
+:func:`fuse_frames`; :meth:`TraversabilityAnalyser.save` / ``load`` keep the whole state in a map.
 """
 
 from ._analyse_files import analyse_bag, analyse_files

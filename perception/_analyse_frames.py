@@ -75,6 +75,7 @@ class AnalyseOptions:
 
 
 def check_outputs(out: str | Path, stats_path: str | Path | None, map_path: str | Path | None) -> Path:
+    """The output path, once the suffixes of the output, the stats and the map are right (InputError)."""
     out = Path(out)
     if out.suffix.lower() not in OUTPUT_SUFFIXES:
         raise InputError(f"output {out}: unsupported suffix {out.suffix!r}; use .npz or .ply")
