@@ -42,7 +42,13 @@ KITTI = DATA / "semantickitti"
 MONOFORCE = DATA / "monoforce"
 ROBOTS = ("marv", "tradr", "tradr_2022", "husky", "husky_oru")
 #: Goal 6 m ahead on ground each scan's lidar sees, base_footprint frame, m (docs/real-data.md says why).
-GOALS = {"marv": (6.0, 2.0), "tradr": (6.0, 0.0), "tradr_2022": (6.0, 0.0), "husky": (6.0, 0.0), "husky_oru": (6.0, 0.0)}
+GOALS = {
+    "marv": (6.0, 2.0),
+    "tradr": (6.0, 0.0),
+    "tradr_2022": (6.0, 0.0),
+    "husky": (6.0, 0.0),
+    "husky_oru": (6.0, 0.0),
+}
 
 
 @dataclass(frozen=True)

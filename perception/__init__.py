@@ -11,7 +11,16 @@ from ._analyse_files import analyse_bag, analyse_files
 from ._analyse_frames import AnalyseOptions, analyse_frames
 from ._analyser import TraversabilityAnalyser
 from ._assess import assess
-from ._atomic import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
+from ._atomic import (
+    atomic_dir,
+    atomic_outputs,
+    atomic_path,
+    atomic_paths,
+    check_outputs,
+    write_bytes_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 from ._camera import CameraModel
 from ._classes import (
     CLASS_COLORS,
@@ -24,6 +33,7 @@ from ._classes import (
     read_colormap,
 )
 from ._cloud import FIELDS, AnalysedCloud, load_analysed, save_analysed
+from ._colors import UNKNOWN_COLOR, class_colors, traversability_colors
 from ._errors import ConfigError, InputError, ModelError, TravStackError
 from ._labels import (
     ClassVotes,
@@ -33,8 +43,9 @@ from ._labels import (
     project_labels,
     visible_pixels,
 )
+from ._limits import MAX_ARRAY_BYTES, MAX_IMAGE_PIXELS, MAX_POINTS
 from ._mapfile import MAP_FORMAT, MAP_VERSION
-from ._params import AnalysisParams
+from ._params import VOXEL_RANGE_M, AnalysisParams
 from ._pipeline import CLASS_SOURCES, ScanReport, fuse_frames
 from ._results import ScanStats, UpdateResult
 from ._segmentation import (
@@ -49,6 +60,7 @@ from ._segmentation import (
 )
 from ._support import UNCONFIRMED_LAYER
 from ._vehicle import DRIVES, Vehicle, load_vehicle, preset_names, vehicle_from_mapping
+from ._vehicle import LIMITS as VEHICLE_LIMITS
 
 __all__ = [
     "CLASS_COLORS",
@@ -58,10 +70,16 @@ __all__ = [
     "FIELDS",
     "MAP_FORMAT",
     "MAP_VERSION",
+    "MAX_ARRAY_BYTES",
+    "MAX_IMAGE_PIXELS",
+    "MAX_POINTS",
     "MODEL_FORMAT",
     "NUM_CLASSES",
     "UNCONFIRMED_LAYER",
     "UNKNOWN_CLASS",
+    "UNKNOWN_COLOR",
+    "VEHICLE_LIMITS",
+    "VOXEL_RANGE_M",
     "AnalyseOptions",
     "AnalysedCloud",
     "AnalysisParams",
@@ -85,7 +103,12 @@ __all__ = [
     "analyse_frames",
     "apply_camera_labels",
     "assess",
+    "atomic_dir",
+    "atomic_outputs",
     "atomic_path",
+    "atomic_paths",
+    "check_outputs",
+    "class_colors",
     "class_id",
     "colors_to_ids",
     "fuse_frames",
@@ -101,6 +124,7 @@ __all__ = [
     "save_analysed",
     "segment_file",
     "shipped_model_path",
+    "traversability_colors",
     "vehicle_from_mapping",
     "visible_pixels",
     "write_bytes_atomic",

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from . import io as pio
-from ._analyse_frames import AnalyseOptions, analyse_frames, check_outputs, segmenter_for
+from ._analyse_frames import AnalyseOptions, analyse_frames, check_suffixes, segmenter_for
+from ._atomic import check_outputs
 from ._camera import CameraModel
 from ._cloud import AnalysedCloud
 from ._errors import InputError
@@ -28,6 +29,11 @@ from ._vehicle import Vehicle, load_vehicle
 __all__ = ["analyse_bag", "analyse_files"]
 
 _NS = 1_000_000_000
+
+
+def _file(vehicle: Vehicle | str | Path) -> Path | None:
+    """The vehicle's TOML file, when it is one."""
+    return Path(vehicle) if isinstance(vehicle, str | Path) and Path(vehicle).is_file() else None
 
 
 def _refuse_analysed(path: Path) -> None:
@@ -169,6 +175,7 @@ def analyse_files(
     stats_path: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
+    origin: str | Sequence[float] | None = "auto",
 ) -> AnalysedCloud:
     """Fuse cloud files (with their camera images and poses) into one analysed cloud and write it.
 
@@ -177,8 +184,8 @@ def analyse_files(
     clouds : sequence of path
         Scans in fusion order (any :func:`perception.io.read_cloud` format), in the frame ``lidar_frame``;
         an analysed cloud or a map is refused (fuse into a map with ``map_path`` instead).
-    vehicle, out, model, params, voxel_m, map_path, stats_path, options, on_scan
-        As :func:`analyse_frames`.
+    vehicle, out, model, params, voxel_m, map_path, stats_path, options, on_scan, origin
+        As :func:`analyse_frames` (``origin``: geo-referenced clouds, e.g. LAS tiles in UTM).
     images : sequence of path
         Camera images. Matched to the clouds **by stamp** when every cloud and image file name starts
         with one (``<sec>_<nsec>``, as monoforce's): each image goes to the scan nearest in time within
@@ -222,7 +229,10 @@ def analyse_files(
     paths = [Path(c) for c in clouds]
     if not paths:
         raise InputError("no cloud files given")
-    check_outputs(out, stats_path, map_path)
+    check_suffixes(out, stats_path, map_path)
+    check_outputs(
+        [out, stats_path, map_path], [*paths, *images, *cameras, extrinsics, poses, model, _file(vehicle)]
+    )
     veh, opts = load_vehicle(vehicle), (options if options is not None else AnalyseOptions()).validate()
     for p in (*paths, *map(Path, images)):
         if not p.is_file():
@@ -265,6 +275,7 @@ def analyse_files(
         segmenter=segmenter,
         options=opts,
         on_scan=on_scan,
+        origin=origin,
     )
 
 
@@ -290,6 +301,7 @@ def analyse_bag(
     stats_path: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
+    origin: str | Sequence[float] | None = "auto",
 ) -> AnalysedCloud:
     """Fuse the scans of a ROS bag (with camera images and poses) into one analysed cloud and write it.
 
@@ -306,7 +318,7 @@ def analyse_bag(
         cloud's frame) is found as in :func:`analyse_files`.
     extrinsics : path, optional
         ``T_<parent>__<child>`` transforms added to (and overriding) the bag's tf_static.
-    vehicle, out, model, params, voxel_m, map_path, stats_path, options, on_scan
+    vehicle, out, model, params, voxel_m, map_path, stats_path, options, on_scan, origin
         As :func:`analyse_frames`.
 
     Returns
@@ -320,7 +332,8 @@ def analyse_bag(
         As :func:`analyse_frames` and :func:`perception.io.iter_bag_frames` (a missing topic lists
         the bag's topics, a cloud without x/y/z names its fields), and inconsistent options.
     """
-    check_outputs(out, stats_path, map_path)
+    check_suffixes(out, stats_path, map_path)
+    check_outputs([out, stats_path, map_path], [bag, camera, extrinsics, model, _file(vehicle)])
     veh, opts = load_vehicle(vehicle), (options if options is not None else AnalyseOptions()).validate()
     if not cloud_topic:
         raise InputError(f"bag {bag}: name the cloud topic")  # (None from the CLI)
@@ -346,4 +359,5 @@ def analyse_bag(
         segmenter=segmenter,
         options=opts,
         on_scan=on_scan,
+        origin=origin,
     )

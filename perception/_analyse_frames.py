@@ -11,23 +11,25 @@ as it was). :func:`perception.analyse_files` and :func:`perception.analyse_bag` 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
-from contextlib import nullcontext
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
+import numpy as np
+
 from . import io as pio
 from ._analyser import TraversabilityAnalyser
-from ._atomic import atomic_path, write_json_atomic
+from ._atomic import atomic_paths, write_json_atomic
 from ._cloud import AnalysedCloud, save_analysed
 from ._errors import ConfigError, InputError
 from ._labels import ProjectionParams
-from ._mapfile import load_map, save_map
+from ._mapfile import load_map, write_map
+from ._origin import parse_origin, resolve_origin, shift_frame
 from ._params import AnalysisParams
 from ._pipeline import ScanReport, fuse_frames
 from ._vehicle import Vehicle, load_vehicle
 
-__all__ = ["OUTPUT_SUFFIXES", "AnalyseOptions", "analyse_frames", "check_outputs", "segmenter_for"]
+__all__ = ["OUTPUT_SUFFIXES", "AnalyseOptions", "analyse_frames", "check_suffixes", "segmenter_for"]
 
 #: Suffixes of the analysed-cloud files the functions write.
 OUTPUT_SUFFIXES = (".npz", ".ply")
@@ -52,6 +54,9 @@ class AnalyseOptions:
         onnxruntime threads of the default segmenter.
     projection : ProjectionParams
         Depth buffer and vote weights of :func:`perception.project_labels`.
+    allow_empty : bool
+        Take scans without a finite point (else such a scan is an :class:`InputError`, "no finite
+        points": an empty or all-NaN file is almost always a broken recording).
     """
 
     pose_tolerance_s: float = 0.1
@@ -60,6 +65,7 @@ class AnalyseOptions:
     label_width_px: int | None = 640
     threads: int = 2
     projection: ProjectionParams = field(default_factory=ProjectionParams)
+    allow_empty: bool = False
 
     def validate(self) -> AnalyseOptions:
         """Check every field and return ``self``; :class:`ConfigError` names a bad one."""
@@ -74,7 +80,7 @@ class AnalyseOptions:
         return self
 
 
-def check_outputs(out: str | Path, stats_path: str | Path | None, map_path: str | Path | None) -> Path:
+def check_suffixes(out: str | Path, stats_path: str | Path | None, map_path: str | Path | None) -> Path:
     """The output path, once the suffixes of the output, the stats and the map are right (InputError)."""
     out = Path(out)
     if out.suffix.lower() not in OUTPUT_SUFFIXES:
@@ -120,15 +126,16 @@ def _differences(a: object, b: object) -> list[str]:
 
 def _open_analyser(
     vehicle: Vehicle | str, params: AnalysisParams | None, voxel_m: float | None, map_path: Path | None
-) -> tuple[TraversabilityAnalyser, str | None]:
+) -> tuple[TraversabilityAnalyser, str | None, np.ndarray | None]:
     """The analyser to fuse into: the map's when ``map_path`` exists (checked against the vehicle and
-    the parameters asked for), else a new one; and the world frame of its points (None: new)."""
+    the parameters asked for), else a new one; the world frame of its points and their local origin
+    (None, None: a new one)."""
     veh = load_vehicle(vehicle)
     asked = params if params is not None else AnalysisParams()
     if voxel_m is not None:
         asked = replace(asked, voxel_m=voxel_m)
     if map_path is None or not map_path.exists():
-        return TraversabilityAnalyser(veh, asked), None
+        return TraversabilityAnalyser(veh, asked), None, None
     saved = load_map(map_path)
     ana = saved.analyser
     if ana.vehicle != veh:
@@ -142,7 +149,41 @@ def _open_analyser(
             f"map {map_path} was made with other analysis parameters than those given "
             f"({', '.join(_differences(ana.params, asked))}); leave them out to use the map's"
         )
-    return ana, saved.frame_id
+    return ana, saved.frame_id, saved.local_origin_m
+
+
+def _map_origin(spec: str | Sequence[float] | None, saved: np.ndarray, map_path: Path) -> np.ndarray:
+    """The map's local origin, unless ``spec`` asks for another one (an error)."""
+    parsed = parse_origin(spec) if isinstance(spec, str) else spec
+    if parsed == "auto":
+        return saved
+    wanted = resolve_origin(parsed, np.zeros((0, 3)))
+    if not np.array_equal(wanted, saved):
+        raise InputError(
+            f"map {map_path} has the local origin {saved.tolist()} m; the origin given is "
+            f"{wanted.tolist()} m (leave it out, or auto, to use the map's)"
+        )
+    return saved
+
+
+class _Prepared:
+    """The frames checked (no empty scan unless allowed) and moved to the local origin, which is
+    resolved from the first frame unless known (a map's)."""
+
+    def __init__(
+        self, frames: Iterable[pio.Frame], spec: object, local: np.ndarray | None, allow_empty: bool
+    ):
+        self.frames, self.spec, self.local, self.allow_empty = frames, spec, local, allow_empty
+
+    def __iter__(self) -> Iterator[pio.Frame]:
+        for frame in self.frames:
+            if not self.allow_empty and not np.isfinite(frame.points).all(axis=1).any():
+                raise InputError(
+                    f"{frame.source}: no finite points (an empty scan; allow_empty / --allow-empty takes it)"
+                )
+            if self.local is None:
+                self.local = resolve_origin(self.spec, frame.points)
+            yield shift_frame(frame, self.local)
 
 
 def analyse_frames(
@@ -158,6 +199,7 @@ def analyse_frames(
     model: str | Path | None = None,
     options: AnalyseOptions | None = None,
     on_scan: Callable[[ScanReport], None] | None = None,
+    origin: str | Sequence[float] | None = "auto",
 ) -> AnalysedCloud:
     """Fuse frames in order into one analysed cloud, label it from their images, and write it.
 
@@ -185,6 +227,11 @@ def analyse_frames(
     options : AnalyseOptions, optional
     on_scan : callable, optional
         Called with each :class:`ScanReport` (progress output).
+    origin : "auto", "none" or (3,) float, m
+        The local origin subtracted (float64) from every frame before the analysis and recorded as
+        the cloud's ``local_origin_m`` (``perception._origin``): ``auto`` moves an axis whose median
+        over the first scan lies beyond 1 km (a UTM tile) by that median rounded to 100 m. A map
+        keeps its own (another one given is an error).
 
     Returns
     -------
@@ -194,20 +241,26 @@ def analyse_frames(
     Raises
     ------
     InputError, ConfigError, ModelError
-        A bad output suffix, vehicle, option or model; no frames; frames in different world frames
-        (or in another than the map's); a map of another vehicle or other parameters; whatever
+        A bad output suffix, vehicle, option or model; no frames; an empty scan (unless
+        ``options.allow_empty``); frames in different world frames (or in another than the map's);
+        a map of another vehicle, other parameters or another origin; whatever
         reading a frame raises (broken file, missing topic, uncovered stamp). Nothing is written
         then.
     """
-    out = check_outputs(out, stats_path, map_path)
+    out = check_suffixes(out, stats_path, map_path)
     opts = (options if options is not None else AnalyseOptions()).validate()
+    if origin is not None and not (isinstance(origin, str) and parse_origin(origin) == "auto"):
+        resolve_origin(origin, np.zeros((0, 3)))  # checked before the first scan is read
     mp = Path(map_path) if map_path is not None else None
-    analyser, frame_id = _open_analyser(vehicle, params, voxel_m, mp)
+    analyser, frame_id, local = _open_analyser(vehicle, params, voxel_m, mp)
+    if local is not None:
+        local = _map_origin(origin, local, mp)
+    prepared = _Prepared(frames, origin, local, opts.allow_empty)
     seg = segmenter if segmenter is not None else _LazySegmenter(model, opts.threads)
     reports: list[dict[str, object]] = []
     fused = fuse_frames(
         analyser,
-        frames,
+        prepared,
         classes="camera",
         segmenter=seg,
         label_width_px=opts.label_width_px,
@@ -221,16 +274,13 @@ def analyse_frames(
             on_scan(report)
     if not reports:
         raise InputError("no scans to analyse")
-    cloud = replace(analyser.cloud, frame_id=frame_id)
-    # the files appear together or not at all (each is written to a temporary file first)
-    with (
-        atomic_path(out) as tmp,
-        atomic_path(stats_path) if stats_path else nullcontext() as tmp_stats,
-        atomic_path(mp) if mp is not None else nullcontext() as tmp_map,
-    ):
-        save_analysed(tmp, cloud)
-        if tmp_stats is not None:
-            write_json_atomic(tmp_stats, reports)
-        if tmp_map is not None:
-            save_map(tmp_map, analyser, frame_id=frame_id)
+    cloud = replace(analyser.cloud, frame_id=frame_id, local_origin_m=prepared.local)
+    # the files appear together or not at all (each is written aside first, then all are moved)
+    extra = [p for p in (stats_path, mp) if p is not None]
+    with atomic_paths(out, *extra) as tmps:
+        save_analysed(tmps[0], cloud)
+        if stats_path:
+            write_json_atomic(tmps[1], reports)
+        if mp is not None:
+            write_map(tmps[-1], analyser, frame_id=frame_id, local_origin_m=prepared.local)
     return cloud

@@ -142,15 +142,18 @@ class TraversabilityAnalyser:
             vehicle=self.vehicle.name,
         )
 
-    def save(self, path: str | Path, *, frame_id: str = "world") -> Path:
+    def save(
+        self, path: str | Path, *, frame_id: str = "world", local_origin_m: np.ndarray | None = None
+    ) -> Path:
         """Write the whole state (database, votes, counters, vehicle, params) to a map NPZ, atomically.
 
-        ``frame_id`` names the world frame of the points. :meth:`load` gives back an analyser whose
-        next updates are bit for bit those this one would make (``perception/_mapfile.py``).
+        ``frame_id`` names the world frame of the points, ``local_origin_m`` (3,) where its zero lies
+        in the input's coordinates (default 0). :meth:`load` gives back an analyser whose next
+        updates are bit for bit those this one would make (``perception/_mapfile.py``).
         """
         from ._mapfile import save_map
 
-        return save_map(path, self, frame_id=frame_id)
+        return save_map(path, self, frame_id=frame_id, local_origin_m=local_origin_m)
 
     @classmethod
     def load(cls, path: str | Path) -> TraversabilityAnalyser:
@@ -445,8 +448,10 @@ class TraversabilityAnalyser:
         return rows
 
     def _fill_ground(self, base: np.ndarray, fp: tuple[float, float], scan_index: int) -> np.ndarray:
-        """The ground under the scanning vehicle and its blind zone, where no real return is: synthetic
-        voxels (``_footprint.py``). Returns the rows added or moved (sorted)."""
+        """The ground under the scanning vehicle, and on the first scan its blind zone, where no real
+        return is: synthetic voxels (``_footprint.py``). Later scans fill the footprint alone: by then
+        the ground around the vehicle was seen from farther away, and a ditch the vehicle drives up
+        to must not be filled. Returns the rows added or moved (sorted)."""
         s, p = self._store, self.params
         v = p.voxel_m
         reach = 0.5 * np.hypot(*fp) + p.blind_fill_m + 1.0  # the footprint's ring of real returns too
@@ -461,7 +466,7 @@ class TraversabilityAnalyser:
             base,
             length_m=fp[0],
             width_m=fp[1],
-            fill_m=p.blind_fill_m,
+            fill_m=p.blind_fill_m if scan_index == 0 else 0.0,
             voxel_m=v,
             real_ij=np.stack([ri[first], rj[first]], axis=1),
             real_z=s.xyz[rows[first], 2],
@@ -482,8 +487,8 @@ class TraversabilityAnalyser:
     def _rays(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
-        Hit and passed below: transparent (permeable). Passed through its voxel below the point, or
-        below it anywhere while it is not transparent, and not hit: a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
+        Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point) or
+        through its voxel below it (a transparent one): a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
         the analysis, ``layer`` 0).
         Returns the sorted rows whose evidence changed what the analysis reads (their columns are
         re-analysed).
@@ -513,7 +518,11 @@ class TraversabilityAnalyser:
         hit[fu.index] = True
         seen = rows[under & hit[rows]]
         newly = seen[~s.transparent[seen]]
-        missed = rows[~hit[rows] & (through | under & ~s.transparent[rows])]
+        # a solid point is gone when a ray passes below it (nothing stands under it any more); a
+        # permeable one (rays passed below it while it stood) only when a ray passes through its own
+        # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
+        transparent = s.transparent[rows]
+        missed = rows[~hit[rows] & np.where(transparent, through, under)]
         s.transparent[newly] = True
         cleared = _EMPTY
         if p.clear_misses > 0 and len(missed):

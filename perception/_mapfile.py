@@ -12,7 +12,8 @@ the file holds everything the next update reads:
   that state added to the analyser is saved without a change here (``state_none`` lists the
   attributes that were None);
 - ``vehicle`` (its TOML, :meth:`Vehicle.to_toml`), ``params`` (the :class:`AnalysisParams` as
-  JSON), ``frame_id`` (the world frame of the points), ``format`` and ``version``.
+  JSON), ``frame_id`` (the world frame of the points), ``local_origin_m`` (where that frame's zero
+  lies in the input's coordinates, ``perception/_origin.py``), ``format`` and ``version``.
 
 No pickle anywhere (``allow_pickle=False`` on load). The file is written atomically: a kill during
 the save leaves the old map whole. Loading checks the format, the version and every array's dtype
@@ -36,7 +37,7 @@ from ._params import AnalysisParams
 from ._store import VoxelStore
 from ._vehicle import vehicle_from_mapping
 
-__all__ = ["MAP_FORMAT", "MAP_VERSION", "LoadedMap", "is_map_file", "load_map", "save_map"]
+__all__ = ["MAP_FORMAT", "MAP_VERSION", "LoadedMap", "is_map_file", "load_map", "save_map", "write_map"]
 
 #: ``format`` member of a map file.
 MAP_FORMAT = "trav-stack/map"
@@ -48,10 +49,20 @@ _OWN = ("vehicle", "params", "_store")
 
 @dataclass(frozen=True)
 class LoadedMap:
-    """A map read by :func:`load_map`: the analyser and the world frame of its points."""
+    """A map read by :func:`load_map`.
+
+    Attributes
+    ----------
+    analyser : TraversabilityAnalyser
+    frame_id : str
+        The world frame of its points.
+    local_origin_m : (3,) float64 ndarray, m
+        Where that frame's zero lies in the input's coordinates (input = point + origin).
+    """
 
     analyser: TraversabilityAnalyser
     frame_id: str
+    local_origin_m: np.ndarray
 
 
 def _state(analyser: TraversabilityAnalyser) -> tuple[dict[str, np.ndarray], list[str]]:
@@ -69,7 +80,36 @@ def _state(analyser: TraversabilityAnalyser) -> tuple[dict[str, np.ndarray], lis
     return arrays, none
 
 
-def save_map(path: str | Path, analyser: TraversabilityAnalyser, *, frame_id: str = "world") -> Path:
+def write_map(
+    path: str | Path, analyser: TraversabilityAnalyser, *, frame_id: str, local_origin_m: np.ndarray | None
+) -> None:
+    """Write the map to ``path`` as it is (not atomically: :func:`save_map` is the atomic front)."""
+    state, none = _state(analyser)
+    origin = np.zeros(3) if local_origin_m is None else np.asarray(local_origin_m, dtype=np.float64)
+    if origin.shape != (3,) or not np.isfinite(origin).all():
+        raise InputError(f"map {path}: local_origin_m must be three finite numbers, got {local_origin_m!r}")
+    arrays = {
+        "format": np.str_(MAP_FORMAT),
+        "version": np.int64(MAP_VERSION),
+        "vehicle": np.str_(analyser.vehicle.to_toml()),
+        "params": np.str_(json.dumps(asdict(analyser.params))),
+        "frame_id": np.str_(frame_id),
+        "local_origin_m": origin,
+        "state_none": np.array(none, dtype=np.str_),
+        **state,
+        **{f"store/{k}": v for k, v in analyser._store.rows().items()},
+    }
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def save_map(
+    path: str | Path,
+    analyser: TraversabilityAnalyser,
+    *,
+    frame_id: str = "world",
+    local_origin_m: np.ndarray | None = None,
+) -> Path:
     """Write the analyser's whole state to ``path`` (``.npz``) atomically; returns the path.
 
     Raises
@@ -80,19 +120,8 @@ def save_map(path: str | Path, analyser: TraversabilityAnalyser, *, frame_id: st
     path = Path(path)
     if path.suffix.lower() != ".npz":
         raise InputError(f"map {path}: use a .npz suffix")
-    state, none = _state(analyser)
-    arrays = {
-        "format": np.str_(MAP_FORMAT),
-        "version": np.int64(MAP_VERSION),
-        "vehicle": np.str_(analyser.vehicle.to_toml()),
-        "params": np.str_(json.dumps(asdict(analyser.params))),
-        "frame_id": np.str_(frame_id),
-        "state_none": np.array(none, dtype=np.str_),
-        **state,
-        **{f"store/{k}": v for k, v in analyser._store.rows().items()},
-    }
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
+    with atomic_path(path) as tmp:
+        write_map(tmp, analyser, frame_id=frame_id, local_origin_m=local_origin_m)
     return path
 
 
@@ -182,7 +211,7 @@ def load_map(path: str | Path) -> LoadedMap:
     version = members.get("version")
     if version is None or version.ndim != 0 or version.dtype.kind not in "iu" or int(version) != MAP_VERSION:
         raise InputError(f"{where}: version {version!r} is not {MAP_VERSION} (written by another trav-stack)")
-    for key in ("vehicle", "params", "frame_id", "state_none"):
+    for key in ("vehicle", "params", "frame_id", "local_origin_m", "state_none"):
         if key not in members:
             raise InputError(f"{where}: no '{key}' member")
     z = members
@@ -193,6 +222,11 @@ def load_map(path: str | Path) -> LoadedMap:
         raise InputError(f"{where}: bad vehicle ({exc})") from None
     params = _params(_scalar_text(z["params"], "params", where), where)
     frame_id = _scalar_text(z["frame_id"], "frame_id", where)
+    local = z["local_origin_m"]
+    if local.shape != (3,) or local.dtype != np.float64 or not np.isfinite(local).all():
+        raise InputError(
+            f"{where}: 'local_origin_m' must be three finite float64, got {local.dtype} {local.shape}"
+        )
     none_arr = z["state_none"]
     if none_arr.ndim != 1 or (len(none_arr) and none_arr.dtype.kind != "U"):
         raise InputError(f"{where}: 'state_none' must be a list of names")
@@ -201,7 +235,7 @@ def load_map(path: str | Path) -> LoadedMap:
     analyser._store = VoxelStore.from_rows(rows, where=where)
     saved = {k[len("state/") :]: v for k, v in z.items() if k.startswith("state/")}
     _restore_state(analyser, saved, {str(s) for s in none_arr}, where)
-    return LoadedMap(analyser, frame_id)
+    return LoadedMap(analyser, frame_id, local)
 
 
 def _scalar_text(arr: np.ndarray, key: str, where: str) -> str:

@@ -13,6 +13,7 @@ import numpy as np
 from .._camera import CameraModel
 from .._errors import InputError
 from ._calibration import camera_from_info
+from ._images import check_image
 from ._points import xyz_from_columns
 
 __all__ = [
@@ -94,6 +95,8 @@ def pointcloud2_to_fields(msg: Any, *, where: str = "PointCloud2") -> dict[str, 
         if code is None:
             raise InputError(f"{where}: field {f.name!r} has unknown PointField datatype {f.datatype}")
         count = max(int(f.count), 1)
+        if f.name in ("x", "y", "z") and count != 1:
+            raise InputError(f"{where}: field {f.name!r} has count {count}; x, y and z must have count 1")
         size = np.dtype(code).itemsize * count
         if int(f.offset) + size > point_step:
             raise InputError(
@@ -172,7 +175,14 @@ def compressed_image_to_rgb(msg: Any, *, where: str = "CompressedImage") -> np.n
     if "compresseddepth" in str(msg.format).lower():
         raise InputError(f"{where}: compressedDepth images are not colour images (format {msg.format!r})")
     buf = np.asarray(msg.data, dtype=np.uint8).ravel()
-    img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if buf.size:
+        check_image(buf.tobytes(), where=where)
+    try:
+        img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    except cv2.error as exc:
+        raise InputError(
+            f"{where}: cannot decode the {msg.format!r} image ({' '.join(str(exc).split())})"
+        ) from None
     if img is None:
         raise InputError(f"{where}: cannot decode the {msg.format!r} image ({buf.size} bytes)")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)

@@ -50,11 +50,11 @@ def test_a_params_file_sets_both_tables(tmp_path):
         ("[analysis]\nsupport_min_points = 2.5\n", "key 'analysis.support_min_points' must be an integer"),
         ("[analysis]\nmin_neighbours = true\n", "key 'analysis.min_neighbours' must be an integer"),
         ("[analysis]\nvoxel_m = nan\n", "key 'analysis.voxel_m' must be finite"),
-        ("[analysis]\nvoxel_m = -0.1\n", "'voxel_m' must be > 0"),
+        ("[analysis]\nvoxel_m = -0.1\n", "'voxel_m' must be"),
         ("[analysis]\nedge_low_m = 0.2\nedge_high_m = 0.1\n", "'edge_low_m'"),
         ('[costmap]\nunknown_policy = "maybe"\n', "key 'costmap.unknown_policy' must be one of keep"),
         ("[costmap]\ninflate_unknown = 1\n", "key 'costmap.inflate_unknown' must be true or false"),
-        ("[costmap]\nresolution_m = 0\n", "'resolution_m' must be > 0"),
+        ("[costmap]\nresolution_m = 0\n", "'resolution_m' must be"),
         ("[analysis\n", "not valid TOML"),
     ],
 )

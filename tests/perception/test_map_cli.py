@@ -33,7 +33,7 @@ def test_scans_fused_through_a_map_give_the_cloud_of_one_run(tmp_path, scans, ca
     assert main(["analyse", scans[0], "--vehicle", "tall", "--map", m, "-o", str(tmp_path / "a.npz")]) == 0
     assert load_map(m).analyser._scan == 1
     assert main(["analyse", *scans[1:], "--vehicle", "tall", "--map", m, "-o", str(tmp_path / "b.npz")]) == 0
-    assert "map " + m in capsys.readouterr().out
+    assert "map " + m in capsys.readouterr().err
     one, through = load_analysed(tmp_path / "one.npz"), load_analysed(tmp_path / "b.npz")
     assert len(one) > 1000 and np.isfinite(one.traversability).any()
     for name, arr in one.arrays().items():
@@ -131,3 +131,28 @@ def test_params_file_sets_the_analysis(tmp_path, scans, capsys):
     capsys.readouterr()
     assert main(["analyse", scans[0], "--vehicle", "tall", "--params", str(params), "-o", str(out)]) == 2
     assert "unknown key 'analysis.support_min_point'" in capsys.readouterr().err
+
+
+def test_a_map_keeps_its_local_origin(tmp_path, capsys):
+    """Geo-referenced scans (UTM-like): the map records the local origin of its first scan and later
+    scans are moved by the same one, so the result is still that of one run."""
+    rng = np.random.default_rng(5)
+    scene = np.concatenate([surface(0, 4, 0, 3, 0.0), box(2.0, 2.5, 1.0, 1.5, 0.0, 0.5)])
+    paths = []
+    for k in range(2):
+        part = scene[rng.random(len(scene)) < 0.6] + [273_512.0, 5_274_518.0, 312.0]
+        paths.append(str(tmp_path / f"utm{k}.npy"))
+        np.save(paths[-1], part)
+    assert main(["analyse", *paths, "--vehicle", "tall", "-o", str(tmp_path / "one.npz")]) == 0
+    m = str(tmp_path / "map.npz")
+    assert main(["analyse", paths[0], "--vehicle", "tall", "--map", m, "-o", str(tmp_path / "a.npz")]) == 0
+    assert load_map(m).local_origin_m.tolist() == [273_500.0, 5_274_500.0, 0.0]
+    assert main(["analyse", paths[1], "--vehicle", "tall", "--map", m, "-o", str(tmp_path / "b.npz")]) == 0
+    one, through = load_analysed(tmp_path / "one.npz"), load_analysed(tmp_path / "b.npz")
+    assert np.array_equal(one.local_origin_m, through.local_origin_m)
+    for name, arr in one.arrays().items():
+        assert np.array_equal(arr, through.arrays()[name], equal_nan=True), name
+    capsys.readouterr()
+    args = ["analyse", paths[1], "--vehicle", "tall", "--map", m, "-o", str(tmp_path / "c.npz")]
+    assert main([*args, "--origin", "none"]) == 2
+    assert "local origin" in capsys.readouterr().err
