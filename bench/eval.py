@@ -61,11 +61,7 @@ class _Scenario:
     def __init__(self, name: str) -> None:
         self.sc = sc = load_scenario(name)
         self.res = sc.truth.resolution_m
-        self.origin = np.asarray(sc.world.origin_m, dtype=np.float64)
-        self.shape = (
-            int(np.ceil(sc.world.size_m[1] / self.res - 1e-9)),
-            int(np.ceil(sc.world.size_m[0] / self.res - 1e-9)),
-        )
+        self.origin, self.shape = sc.grid_geometry(self.res)
         self._truth: dict = {}
         self._worlds: dict = {}
 

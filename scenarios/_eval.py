@@ -154,8 +154,7 @@ def evaluate_vehicle(
     """
     analyser = TraversabilityAnalyser(vehicle, params.analysis)
     res = sc.truth.resolution_m
-    origin = np.asarray(sc.world.origin_m, dtype=np.float64)
-    shape = (int(np.ceil(sc.world.size_m[1] / res - 1e-9)), int(np.ceil(sc.world.size_m[0] / res - 1e-9)))
+    origin, shape = sc.grid_geometry(res)
     cm_params = params.costmap.with_resolution(res)
     pass_scores: list[Scores] = []
     ms = 0.0

@@ -215,9 +215,7 @@ def simulate_frames(scenario: Scenario | str | Path, *, images: bool) -> list[Fr
 
 
 def _world_geometry(sc: Scenario, res: float) -> tuple[np.ndarray, tuple[int, int]]:
-    origin = np.asarray(sc.world.origin_m, dtype=np.float64)
-    shape = (int(np.ceil(sc.world.size_m[1] / res - 1e-9)), int(np.ceil(sc.world.size_m[0] / res - 1e-9)))
-    return origin, shape
+    return sc.grid_geometry(res)
 
 
 def _perception_scores(

@@ -148,6 +148,13 @@ class Scenario:
     text: str = field(default="", repr=False)
     params: ParamTables = field(default_factory=ParamTables)
 
+    def grid_geometry(self, resolution_m: float) -> tuple[np.ndarray, tuple[int, int]]:
+        """The world's grid at ``resolution_m``: its origin (2,) m and its shape (H, W), covering the
+        world (the truth's, the run's and the evaluation's grids)."""
+        origin = np.asarray(self.world.origin_m, dtype=np.float64)
+        w, h = (int(np.ceil(size / resolution_m - 1e-9)) for size in self.world.size_m)
+        return origin, (h, w)
+
     def stack_params(self, overrides: ParamTables | None = None) -> StackParams:
         """The analysis and cost-grid parameters of this scenario: the defaults with ``voxel_m`` from
         ``[eval]``, then its ``[analysis]`` and ``[costmap]`` keys, then those of ``overrides``
