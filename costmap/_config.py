@@ -105,23 +105,22 @@ class ParamTables:
 
     Attributes
     ----------
-    analysis, costmap : mapping of str to value
-        Field name -> value of :class:`perception.AnalysisParams` and :class:`CostmapParams`.
+    analysis, costmap : dict of str to value
+        Field name -> value of :class:`perception.AnalysisParams` and :class:`CostmapParams`
+        (read them, do not change them).
     source : str
         Where they came from (``params tuned.toml``), the start of every message.
     """
 
-    analysis: Mapping[str, Any] = field(default_factory=dict)
-    costmap: Mapping[str, Any] = field(default_factory=dict)
+    analysis: dict[str, Any] = field(default_factory=dict)
+    costmap: dict[str, Any] = field(default_factory=dict)
     source: str = "params"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "analysis", MappingProxyType(dict(self.analysis)))
-        object.__setattr__(self, "costmap", MappingProxyType(dict(self.costmap)))
-
-    def __reduce__(self) -> tuple[type, tuple[dict[str, Any], dict[str, Any], str]]:
-        # a study sends its run parameters to worker processes; a mapping proxy does not pickle
-        return (type(self), (dict(self.analysis), dict(self.costmap), self.source))
+        # own copies, plain dicts: a study pickles its run parameters for its workers and hashes
+        # them as JSON (dataclasses.asdict) to recognise finished runs
+        object.__setattr__(self, "analysis", dict(self.analysis))
+        object.__setattr__(self, "costmap", dict(self.costmap))
 
     def apply(self, base: StackParams | None = None) -> StackParams:
         """``base`` (default: the defaults) with these keys replaced, validated.

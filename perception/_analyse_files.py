@@ -144,14 +144,13 @@ def _with_images(base: Iterable, matched: list, images: list[Path], cameras: lis
         yield replace(frame, images=tuple(shots)) if shots else frame
 
 
-def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None) -> Iterator:
-    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it)."""
+def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None, placed: bool = True) -> Iterator:
+    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it),
+    and whether the sensor's position is known (``placed``)."""
     for frame in frames:
-        yield (
-            frame
-            if T_sensor_from_base is None
-            else replace(frame, T_world_from_base=frame.T_world_from_sensor @ T_sensor_from_base)
-        )
+        if T_sensor_from_base is not None:
+            frame = replace(frame, T_world_from_base=frame.T_world_from_sensor @ T_sensor_from_base)
+        yield frame if placed else replace(frame, origin_known=False)
 
 
 def analyse_files(
@@ -263,7 +262,9 @@ def analyse_files(
                                 tolerance_s=opts.pose_tolerance_s, max_gap_s=gap)  # fmt: skip
     segmenter = segmenter_for(bool(images), model, opts.threads)
     base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
-    framed = _with_base(_with_images(base, matched, imgs, cams), base_from)
+    # world-frame clouds with nothing to place their sensor: its position is unknown
+    placed = poses is not None or fixed is not None or sensor != "world"
+    framed = _with_base(_with_images(base, matched, imgs, cams), base_from, placed)
     return analyse_frames(
         framed,
         veh,

@@ -28,7 +28,7 @@ from ._rays import ray_ceiling
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
-from ._support import UNCONFIRMED_LAYER, near_columns, scan_confirmed, support_radius_px
+from ._support import UNCONFIRMED_LAYER, density_radius_px, near_columns, scan_confirmed, support_radius_px
 from ._vehicle import Vehicle, load_vehicle
 from .io._tf import as_rigid
 
@@ -277,18 +277,24 @@ class TraversabilityAnalyser:
         base = None if base_pose is None else as_rigid(base_pose, "base_pose")
         fp = self._check_footprint(footprint_m)
         finite = _finite_rows(pts)
+        n_own = 0
         if base is not None:  # the vehicle's own body (and what is mounted above its sensor) is no obstacle
             mast = float((org - base[:3, 3]) @ base[:3, 2]) + _ABOVE_SENSOR_M if origin is not None else 0.0
-            finite &= ~body_returns(
-                pts,
-                base,
-                length_m=fp[0],
-                width_m=fp[1],
-                height_m=max(self.vehicle.height_max, mast),
-                margin_m=self.params.body_margin_m,
-            )
-        n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite))
-        if n_drop:
+            ok = np.flatnonzero(finite)
+            own = ok[
+                body_returns(
+                    pts[ok],
+                    base,
+                    length_m=fp[0],
+                    width_m=fp[1],
+                    height_m=max(self.vehicle.height_max, mast),
+                    margin_m=self.params.body_margin_m,
+                )
+            ]
+            finite[own] = False
+            n_own = len(own)
+        n_in, n_drop = len(pts), int(len(pts) - np.count_nonzero(finite)) - n_own
+        if n_drop or n_own:
             pts = np.compress(finite, pts, axis=0)
             ids = None if ids is None else ids[finite]
         clock.lap("validate")
@@ -321,8 +327,11 @@ class TraversabilityAnalyser:
             dirty = np.union1d(dirty, confirmed)
         clock.lap("support")
 
+        recheck = _EMPTY
         if origin is not None:
-            dirty = np.union1d(dirty, self._rays(fu, vox, org))
+            newly, cleared = self._rays(fu, vox, org)
+            dirty = np.union1d(dirty, cleared)
+            recheck = newly
         clock.lap("rays")
 
         dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
@@ -330,7 +339,7 @@ class TraversabilityAnalyser:
 
         relabelled, resolid = self._fuse_classes(fu, vox, ids)
         if len(resolid):
-            dirty = np.union1d(dirty, resolid)
+            recheck = np.union1d(recheck, resolid)
         if len(replaced):
             dirty = np.union1d(dirty, replaced)
         if base is not None:
@@ -338,8 +347,10 @@ class TraversabilityAnalyser:
         clock.lap("classes")
 
         analysed = _EMPTY
-        if len(dirty):
-            analysed = analyse_region(s, dirty, self.vehicle, self.params, self._g_table, lap=clock.lap)
+        if len(dirty) or len(recheck):
+            analysed = analyse_region(
+                s, dirty, self.vehicle, self.params, self._g_table, lap=clock.lap, recheck=recheck
+            )
             analysed = np.union1d(analysed, dirty[s.cleared[dirty]])  # cleared: written, not analysed
         # points whose only change is their class or drop: T re-assessed from the stored slope and step
         relabelled = np.union1d(relabelled, dropped)
@@ -355,6 +366,7 @@ class TraversabilityAnalyser:
             scan_index=scan_index,
             points_in=n_in,
             points_dropped=n_drop,
+            points_own=n_own,
             voxels=len(vox),
             new=len(fu.new),
             old=fu.old,
@@ -470,6 +482,7 @@ class TraversabilityAnalyser:
             voxel_m=v,
             real_ij=np.stack([ri[first], rj[first]], axis=1),
             real_z=s.xyz[rows[first], 2],
+            slope_deg=self.vehicle.theta_max_deg,
         )
         if len(ij) == 0:
             return _EMPTY
@@ -484,18 +497,18 @@ class TraversabilityAnalyser:
         s.last_seen[fu.index] = scan_index
         return np.union1d(added, back)
 
-    def _rays(self, fu, vox, origin: np.ndarray) -> np.ndarray:
+    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
         Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point) or
         through its voxel below it (a transparent one): a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
         the analysis, ``layer`` 0).
-        Returns the sorted rows whose evidence changed what the analysis reads (their columns are
-        re-analysed).
+        Returns the sorted rows newly transparent (to be checked) and the rows cleared (their columns
+        changed).
         """
         s, p = self._store, self.params
         if p.ray_reach_m <= 0 or len(vox) == 0:
-            return _EMPTY
+            return _EMPTY, _EMPTY
         trusted = s.confirmed[fu.index]
         ceil = ray_ceiling(
             vox.keys[trusted],
@@ -507,7 +520,7 @@ class TraversabilityAnalyser:
         )
         a, b = ceil.ceiling.shape
         if a == 0:
-            return _EMPTY
+            return _EMPTY, _EMPTY
         rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
         rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
         i, j, _ = unpack_keys(s.keys[rows])
@@ -530,7 +543,7 @@ class TraversabilityAnalyser:
             cleared = missed[s.misses[missed] >= p.clear_misses]
             if len(cleared):
                 self._clear_rows(cleared)
-        return np.union1d(newly, cleared)
+        return newly, cleared
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).
@@ -562,8 +575,9 @@ class TraversabilityAnalyser:
         if len(query) == 0:
             return _EMPTY
         d = vox.means[query] - origin
+        rng = np.sqrt(np.einsum("ij,ij->i", d, d))
         radius = support_radius_px(
-            np.sqrt(np.einsum("ij,ij->i", d, d)),
+            rng,
             voxel_m=p.voxel_m,
             radius_m=p.support_radius_m,
             radius_per_m=p.support_radius_per_m,
@@ -571,6 +585,25 @@ class TraversabilityAnalyser:
             near_m=p.support_near_m,
         )
         ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
+        if p.support_density_max_m > 0 and not ok.all():
+            # sparse data: what the range's ball did not confirm gets the ball the scan's own density
+            # needs there (never near the sensor)
+            left = np.flatnonzero(~ok & (rng >= p.support_near_m))
+            dense = density_radius_px(
+                vox.keys,
+                vox.counts,
+                query[left],
+                voxel_m=p.voxel_m,
+                min_points=p.support_min_points,
+                cell_m=p.support_density_cell_m,
+                radius_max_m=p.support_density_max_m,
+            )
+            wider = dense > radius[left]
+            if wider.any():
+                more = left[wider]
+                ok[more] = scan_confirmed(
+                    vox.keys, vox.counts, query[more], dense[wider], min_points=p.support_min_points
+                )
         qrows = rows[query]
         s.confirmed[qrows[ok]] = True
         held_new = qrows[~ok & (qrows >= first_new)]
@@ -642,12 +675,14 @@ class TraversabilityAnalyser:
             ]
             analysed = _EMPTY
             if len(resolid):
-                analysed = analyse_region(s, np.sort(resolid), self.vehicle, self.params, self._g_table)
+                analysed = analyse_region(
+                    s, _EMPTY, self.vehicle, self.params, self._g_table, recheck=np.sort(resolid)
+                )
             only = _not_in_sorted(changed, analysed)
             self._reassess(only)
-            changed = _merge_sorted(analysed, only)
-            s.updated[changed] = True
-            self._prev_updated = np.union1d(self._prev_updated, changed)
+            touched = _merge_sorted(analysed, only)
+            s.updated[touched] = True
+            self._prev_updated = np.union1d(self._prev_updated, touched)
         return changed
 
     def _bbox(self, rows: np.ndarray) -> np.ndarray | None:

@@ -4,8 +4,8 @@ Every consumer of scans runs it: ``trav analyse`` on cloud files and bags
 (:func:`perception.analyse_frames`), ``trav run`` and ``trav eval`` on simulated scans, and the
 benchmarks. Per :class:`perception.io.Frame`, in order:
 
-1. fuse the scan: :meth:`TraversabilityAnalyser.update` with the sensor origin (the rays of the drop
-   rule and the ray evidence), the vehicle's base pose (its own returns, the ground it stands on),
+1. fuse the scan: :meth:`TraversabilityAnalyser.update` with the sensor origin where it is known
+   (the rays of the drop rule and the ray evidence), the vehicle's base pose (its own returns, the ground it stands on),
    the scanning vehicle's footprint and, with ``classes="truth"``, the simulator's class per point;
 2. with ``classes="camera"``, label from the frame's camera images: segment them and vote their
    classes onto the database (:func:`perception.apply_camera_labels`), which re-assesses T;
@@ -183,7 +183,7 @@ def fuse_frames(
         result = analyser.update(
             frame.points,
             class_ids=ids,
-            origin=frame.origin,
+            origin=frame.origin if frame.origin_known else None,
             base_pose=frame.T_world_from_base,
             footprint_m=frame.footprint_m,
         )

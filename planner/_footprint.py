@@ -49,6 +49,7 @@ __all__ = [
     "MAX_SUBCELL_COUNT",
     "Footprint",
     "FootprintMasks",
+    "clear_memo",
     "footprint_masks",
     "obstacle_cells",
     "rectangle_cells",
@@ -162,6 +163,9 @@ class FootprintMasks:
     bits : (K,) uint64 ndarray
         The mask of each bin.
     build_time_s : float
+    key : tuple
+        What the masks are made of (the obstacles' content, the footprint, the cell size, the extra
+        growth): equal keys, equal masks.
     """
 
     def __init__(
@@ -175,6 +179,7 @@ class FootprintMasks:
         if not (math.isfinite(resolution_m) and resolution_m > 0):
             raise InputError(f"resolution_m must be a finite number > 0, got {resolution_m!r}")
         res = float(resolution_m)
+        self.key = _masks_key(obs, footprint, res, float(extra_cells))
         h, w = obs.shape
         hl = (0.5 * footprint.length_m + footprint.margin_m) / res
         hw = (0.5 * footprint.width_m + footprint.margin_m) / res
@@ -201,20 +206,24 @@ class FootprintMasks:
         off = np.arange(-r, r + 1, dtype=np.float64)
         dy, dx = np.meshgrid(off, off, indexing="ij")
         box = 0.5 + 0.5 / sub  # half an obstacle cell plus half a sub-cell of positions
-        for b in range(k if src.any() else 0):
-            th = b * self.bin_rad
-            c, s_ = math.cos(th), math.sin(th)
-            bit = np.uint64(1 << b)
-            for sy in range(sub):
-                for sx in range(sub):
+        acc = np.zeros((h, w), np.uint64)  # the bits of one sub-cell position, all bins
+        for sy in range(sub if src.any() else 0):
+            for sx in range(sub):
+                acc[:] = 0
+                done: dict[bytes, np.ndarray] = {}  # nearby sub-cells often share a kernel: dilate once
+                for b in range(k):
+                    th = b * self.bin_rad
                     # obstacle cell (a, b) minus positions in sub-cell (sx, sy): a box round this centre
                     cx, cy = dx + 0.5 - (sx + 0.5) / sub, dy + 0.5 - (sy + 0.5) / sub
-                    kern = _box_meets_rectangle(cx, cy, box, c, s_, hl + grow, hw + grow).astype(np.uint8)
-                    d = cv2.dilate(src, kern, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+                    kern = _box_meets_rectangle(
+                        cx, cy, box, math.cos(th), math.sin(th), hl + grow, hw + grow
+                    ).astype(np.uint8)
+                    key = kern.tobytes()
+                    if key not in done:
+                        done[key] = cv2.dilate(src, kern, borderType=cv2.BORDER_CONSTANT, borderValue=0)
                     # d[i, j] = any obstacle at (i + a, j + b) for the kernel's offsets (a, b)
-                    padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] |= (
-                        d.astype(np.uint64) * bit
-                    )
+                    np.bitwise_or(acc, np.uint64(1 << b), out=acc, where=done[key].view(bool))
+                padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] = acc
         self.flat = padded.ravel()
         self.stride = sub * w + 2
         self.full = np.uint64((1 << k) - 1)
@@ -292,16 +301,20 @@ class FootprintMasks:
         on both sides of it; on the grid's outer border only the inner side is a sub-cell (the
         padding holds no masks)."""
         p = np.asarray(uv, dtype=np.float64).reshape(-1, 2) * self.subcells
-        sides = []
-        for x, n in ((p[:, 0], self.subcells * self.shape[1]), (p[:, 1], self.subcells * self.shape[0])):
-            r = np.round(x)
-            on = np.abs(x - r) <= _TOL
-            f = np.floor(x)
-            lo, hi = np.where(on, r - 1, f), np.where(on, r, f)
-            edge = on & ((r == 0) | (r == n))
-            lo, hi = np.where(edge, np.clip(lo, 0, n - 1), lo), np.where(edge, np.clip(hi, 0, n - 1), hi)
-            sides.append((lo.astype(np.int64), hi.astype(np.int64)))
-        return np.stack([self.flat[self._index(col, row)] for col in sides[0] for row in sides[1]])
+        n = np.array([self.subcells * self.shape[1], self.subcells * self.shape[0]], dtype=np.float64)
+        r = np.round(p)
+        on = np.abs(p - r) <= _TOL
+        f = np.floor(p)
+        lo, hi = np.where(on, r - 1, f), np.where(on, r, f)
+        edge = on & ((r == 0) | (r == n))
+        lo = np.where(edge, np.clip(lo, 0, n - 1), lo)
+        hi = np.where(edge, np.clip(hi, 0, n - 1), hi)
+        # (N, 2) sub-cell columns and rows of the sides, clipped to the padding ring once
+        lo = np.clip(lo + 1, 0, n + 1).astype(np.int64)
+        hi = np.clip(hi + 1, 0, n + 1).astype(np.int64)
+        rows = np.stack([lo[:, 1], hi[:, 1]]) * self.stride  # (2, N)
+        cols = np.stack([lo[:, 0], hi[:, 0]])
+        return self.flat[(cols[:, None, :] + rows[None, :, :]).reshape(4, -1)]
 
     def points_free(self, uv: np.ndarray, masks: np.ndarray | np.uint64) -> np.ndarray:
         """(N,) bool: a sub-cell whose closed square holds point ``uv[i]`` (cell units) is free in
@@ -388,19 +401,24 @@ def obstacle_cells(grid: CostGrid) -> np.ndarray:
     return lethal
 
 
+def _masks_key(obs: np.ndarray, footprint: Footprint, resolution_m: float, extra_cells: float) -> tuple:
+    """The memo key of masks: the obstacles' content (hashed), the footprint, the cell size, the growth."""
+    digest = hashlib.blake2b(np.packbits(np.ascontiguousarray(obs, dtype=bool)).tobytes(), digest_size=16)
+    return (obs.shape, digest.digest(), footprint, float(resolution_m), float(extra_cells))
+
+
+def clear_memo() -> None:
+    """Forget the memoised masks of :func:`footprint_masks`."""
+    _CACHE.clear()
+
+
 def footprint_masks(
     obstacles: np.ndarray, footprint: Footprint, resolution_m: float, *, extra_cells: float = 0.0
 ) -> FootprintMasks:
     """:class:`FootprintMasks`, memoised on the obstacle array's content (the last few are kept: a
     runner plans several times on one grid)."""
     obs = np.ascontiguousarray(obstacles, dtype=bool)
-    key = (
-        obs.shape,
-        hashlib.blake2b(np.packbits(obs).tobytes(), digest_size=16).digest(),
-        footprint,
-        float(resolution_m),
-        float(extra_cells),
-    )
+    key = _masks_key(obs, footprint, resolution_m, extra_cells)
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)

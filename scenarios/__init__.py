@@ -6,8 +6,10 @@
   ``trav simulate`` (:func:`simulate`). See ``docs/simulation.md``.
 * Scoring against the truth (:func:`score_grids`) and ``trav eval`` (:func:`evaluate`).
 * End to end: ``trav run`` (:func:`run_scenario`: perception, cost grid, plan, speed profile, scored
-  against truth; run.rrd, report.md, metrics.json), ``trav study`` (:func:`run_study`, local pool or
-  Ray) and ``trav regress`` (:func:`regress`). See ``docs/running.md``.
+  against truth; run.rrd, report.md, metrics.json), ``trav study`` (:func:`run_study`: scenarios x
+  seeds x vehicles x vehicle settings into one tidy table with speed per terrain class, local pool
+  or Ray, resumable) and ``trav regress`` (:func:`regress`: expectations against a baseline, JUnit
+  XML). See ``docs/running.md``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "read_semantickitti_poses",
         "score_labelled_grid",
     ),
-    "._regress": ("TOLERANCES", "RegressionReport", "Tolerance", "compare_reports", "regress"),
+    "._regress": ("TOLERANCES", "Comparison", "RegressionReport", "Tolerance", "compare_reports", "regress"),
     "._run": ("LABEL_SOURCES", "RunParams", "RunResult", "run_scenario", "simulate_frames"),
     "._safety": ("PathSafety", "path_safety"),
     "._score": ("Scores", "observed_mask", "predicted_lethal", "score_grids", "score_maps", "surface_seen"),
@@ -82,6 +84,7 @@ __all__ = [
     "TOLERANCES",
     "TRUTH_LAYERS",
     "Check",
+    "Comparison",
     "EvalReport",
     "LabelledScores",
     "LidarSpec",

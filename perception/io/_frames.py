@@ -94,6 +94,9 @@ class Frame:
     footprint_m : (2,) float or None
         Length and width of the scanning vehicle, m, when the recording knows them (a simulated
         rig); None: the analysed vehicle's own.
+    origin_known : bool
+        False when nothing placed the sensor (world-frame clouds without poses): its position is
+        then unknown, and the analysis follows no ray back to it.
     """
 
     index: int
@@ -109,6 +112,7 @@ class Frame:
     class_ids: np.ndarray | None = None
     pass_index: int = 0
     footprint_m: tuple[float, float] | None = None
+    origin_known: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fields", MappingProxyType(dict(self.fields)))
