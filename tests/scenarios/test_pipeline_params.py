@@ -148,3 +148,14 @@ def test_trav_costmap_params_and_flags(tmp_path):
     )
     g = load_grid(grid)
     assert g.resolution_m == 0.25 and np.isnan(g.cost).any()
+
+
+def test_a_study_tells_runs_with_other_params_apart():
+    """The resume key of a study's run covers the --params tables (a changed file is a new run)."""
+    from scenarios._study_tasks import study_tasks, task_key
+
+    tables = param_tables({"analysis": {"clear_misses": 6}}, source="params t.toml")
+    plain = study_tasks(["small"], ["rover"], params=RunParams(labels="none"))
+    tuned = study_tasks(["small"], ["rover"], params=RunParams(labels="none", param_tables=tables))
+    again = study_tasks(["small"], ["rover"], params=RunParams(labels="none", param_tables=tables))
+    assert task_key(plain[0]) != task_key(tuned[0]) == task_key(again[0])
