@@ -122,6 +122,7 @@ def fuse_frames(
     label_width_px: int | None = None,
     projection: ProjectionParams | None = None,
     frame_id: str | None = None,
+    footprint_m: tuple[float, float] | None = None,
 ) -> Iterator[tuple[pio.Frame, ScanReport]]:
     """Fuse frames in order into ``analyser`` and label them; yield each frame with its report.
 
@@ -144,6 +145,9 @@ def fuse_frames(
         Depth buffer and vote weights of the projection (default :class:`ProjectionParams`).
     frame_id : str, optional
         The world frame the database is in (a loaded map's); default that of the first frame.
+    footprint_m : (2,) float, m, optional
+        Length and width of the scanning vehicle for every frame, over the frames' own
+        ``footprint_m``; None: each frame's, else the analysed vehicle's.
 
     Yields
     ------
@@ -185,7 +189,7 @@ def fuse_frames(
             class_ids=ids,
             origin=frame.origin if frame.origin_known else None,
             base_pose=frame.T_world_from_base,
-            footprint_m=frame.footprint_m,
+            footprint_m=footprint_m if footprint_m is not None else frame.footprint_m,
         )
         relabelled, seg_ms, label_ms, used = 0, 0.0, 0.0, ()
         if classes == "camera" and frame.images:

@@ -346,7 +346,10 @@ def _run(
     points, poses = [], []
     n_images = 0
     t_sim = t_per = t_rec = 0.0
-    fused = fuse_frames(analyser, source, classes=_CLASSES[p.labels], segmenter=segmenter)
+    # the body each scan is cleared of and filled under: the analysed vehicle's own, as the run always
+    # did (trav eval takes the rig's, the frames' footprint_m: the two differ, docs/running.md)
+    own = (float(veh.length), float(veh.width))
+    fused = fuse_frames(analyser, source, classes=_CLASSES[p.labels], segmenter=segmenter, footprint_m=own)
     for i, (fr, report) in enumerate(fused):
         t = time.perf_counter()
         builder.update(analyser.cloud)

@@ -159,3 +159,23 @@ def test_a_study_tells_runs_with_other_params_apart():
     tuned = study_tasks(["small"], ["rover"], params=RunParams(labels="none", param_tables=tables))
     again = study_tasks(["small"], ["rover"], params=RunParams(labels="none", param_tables=tables))
     assert task_key(plain[0]) != task_key(tuned[0]) == task_key(again[0])
+
+
+def test_the_scanning_footprint_comes_from_the_frames_unless_given():
+    """fuse_frames takes each frame's footprint_m (the rig's, from the simulator) unless one is given for
+    every frame (trav run gives the analysed vehicle's own)."""
+    frames = list(iter_frames("small", images=False))
+    clouds = {}
+    for name, fp in (("frames", None), ("same", frames[0].footprint_m), ("tall", (3.0, 1.6))):
+        ana = TraversabilityAnalyser("rover")
+        for _ in fuse_frames(ana, frames, classes="truth", footprint_m=fp):
+            pass
+        clouds[name] = ana.cloud
+    same = [
+        np.array_equal(a, b, equal_nan=True)
+        for a, b in zip(*(clouds[k].arrays().values() for k in ("frames", "same")), strict=True)
+    ]
+    assert all(same)
+    assert len(clouds["tall"]) != len(clouds["frames"]) or not np.array_equal(
+        clouds["tall"].xyz, clouds["frames"].xyz
+    )
