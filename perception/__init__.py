@@ -2,10 +2,13 @@
 
 The method of "Safety through Perception: Multi-modal Traversability Analysis in rough outdoor
 environments" (voxelisation with Point-Update-States, layer recognition, edges and step height, slope
-by PCA, ground types from images, final assessment), see ``docs/method.md``.
+by PCA, ground types from images, final assessment), see ``docs/method.md``. Scans arrive as
+:class:`perception.io.Frame` (files, bags, the simulator) and go through one loop,
+:func:`fuse_frames`; :meth:`TraversabilityAnalyser.save` / ``load`` keep the whole state in a map.
 """
 
-from ._analyse_files import AnalyseOptions, ScanReport, analyse_bag, analyse_files, analyse_frames
+from ._analyse_files import analyse_bag, analyse_files
+from ._analyse_frames import AnalyseOptions, analyse_frames
 from ._analyser import TraversabilityAnalyser
 from ._assess import assess
 from ._atomic import (
@@ -41,7 +44,9 @@ from ._labels import (
     visible_pixels,
 )
 from ._limits import MAX_ARRAY_BYTES, MAX_IMAGE_PIXELS, MAX_POINTS
+from ._mapfile import MAP_FORMAT, MAP_VERSION
 from ._params import VOXEL_RANGE_M, AnalysisParams
+from ._pipeline import CLASS_SOURCES, ScanReport, fuse_frames
 from ._results import ScanStats, UpdateResult
 from ._segmentation import (
     MODEL_FORMAT,
@@ -60,8 +65,11 @@ from ._vehicle import LIMITS as VEHICLE_LIMITS
 __all__ = [
     "CLASS_COLORS",
     "CLASS_NAMES",
+    "CLASS_SOURCES",
     "DRIVES",
     "FIELDS",
+    "MAP_FORMAT",
+    "MAP_VERSION",
     "MAX_ARRAY_BYTES",
     "MAX_IMAGE_PIXELS",
     "MAX_POINTS",
@@ -103,6 +111,7 @@ __all__ = [
     "class_colors",
     "class_id",
     "colors_to_ids",
+    "fuse_frames",
     "fuse_votes",
     "ids_to_colors",
     "load_analysed",

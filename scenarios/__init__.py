@@ -21,7 +21,7 @@ from typing import Any
 # stays light: ``trav --help`` must not pay for numpy, open3d and the planner (bench/cli_startup.py).
 _LAZY: dict[str, tuple[str, ...]] = {
     "._console": ("print_run_summary",),
-    "._eval": ("EvalReport", "VehicleEval", "evaluate", "print_report"),
+    "._eval": ("EvalReport", "VehicleEval", "evaluate", "evaluate_vehicle", "print_report"),
     "._expect": ("Check", "check_expectations"),
     "._labelled": (
         "KITTI_GROUND",
@@ -39,7 +39,6 @@ _LAZY: dict[str, tuple[str, ...]] = {
     ".sim": (
         "LIDAR_PRESETS",
         "TRUTH_LAYERS",
-        "Frame",
         "LidarSpec",
         "RenderStyle",
         "Scan",
@@ -87,7 +86,6 @@ __all__ = [
     "Check",
     "Comparison",
     "EvalReport",
-    "Frame",
     "LabelledScores",
     "LidarSpec",
     "PathSafety",
@@ -111,6 +109,7 @@ __all__ = [
     "compare_reports",
     "compute_truth",
     "evaluate",
+    "evaluate_vehicle",
     "iter_frames",
     "load_scenario",
     "observed_mask",

@@ -35,9 +35,7 @@ METRICS_FORMAT = "trav-stack/run"
 
 def world_geometry(sc: Scenario, res: float) -> tuple[np.ndarray, tuple[int, int]]:
     """Origin (m) and (H, W) shape of a grid of cell ``res`` (m) over the scenario's world."""
-    origin = np.asarray(sc.world.origin_m, dtype=np.float64)
-    shape = (int(np.ceil(sc.world.size_m[1] / res - 1e-9)), int(np.ceil(sc.world.size_m[0] / res - 1e-9)))
-    return origin, shape
+    return sc.grid_geometry(res)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,13 +72,17 @@ class RunScore:
 
 
 def _perception_scores(
-    sc: Scenario, veh: Vehicle, cloud: AnalysedCloud, points: np.ndarray, truth: CostGrid
+    sc: Scenario,
+    veh: Vehicle,
+    cloud: AnalysedCloud,
+    points: np.ndarray,
+    truth: CostGrid,
+    costmap: CostmapParams | None = None,
 ) -> Scores:
     """Scores of the final cloud as ``trav eval`` computes them (its grid at the truth's resolution)."""
     res = truth.resolution_m
-    fine = build_costmap(
-        cloud, veh, CostmapParams(resolution_m=res), origin_xy_m=truth.origin_xy_m, shape=truth.shape
-    )
+    cm = (costmap if costmap is not None else CostmapParams()).with_resolution(res)
+    fine = build_costmap(cloud, veh, cm, origin_xy_m=truth.origin_xy_m, shape=truth.shape)
     seen = surface_seen(
         points, truth.layers["height"], truth.origin_xy_m, res, tolerance_m=sc.eval.surface_tolerance_m
     )
@@ -109,6 +111,7 @@ def score_run(
     points: np.ndarray,
     start: tuple[float, float, float],
     goal: tuple[float, float, float],
+    costmap: CostmapParams | None = None,
 ) -> RunScore:
     """Score a run against the truth of the scenario's final world (see the module text).
 
@@ -127,6 +130,9 @@ def score_run(
     points : (N, 3) float ndarray, m, world
         Every scan point (for the surface the sensor saw).
     start, goal : (x, y, yaw) m, m, rad
+    costmap : CostmapParams, optional
+        The run's cost-grid parameters; the perception is scored on a grid made with them at the
+        truth's resolution, as ``trav eval`` does (default: the defaults).
 
     Returns
     -------
@@ -143,7 +149,7 @@ def score_run(
     truth = compute_truth(world, veh, use_classes=True, **truth_kw)
     # the perception is scored against what it could know: without classes, g is unknown (as trav eval)
     score_truth = truth if labels != "none" else compute_truth(world, veh, use_classes=False, **truth_kw)
-    scores = _perception_scores(sc, veh, cloud, points, score_truth)
+    scores = _perception_scores(sc, veh, cloud, points, score_truth, costmap)
     ex = sc.expectations_for(veh.name)
     safety = limits = true_limit = None
     min_t = min_t_true = over_true = math.nan
