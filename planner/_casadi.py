@@ -30,7 +30,11 @@ geometrically (from 1e-4 m) next to the rest points, where the profile is steepe
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +42,35 @@ import numpy as np
 from perception import InputError
 
 from ._ruckig import ProfileCase
+
+
+@contextlib.contextmanager
+def _keep_interrupts() -> Iterator[None]:
+    """Re-raise a Ctrl-C that a CasADi solver swallowed.
+
+    CasADi's solvers poll Python's signals while they iterate and turn a pending Ctrl-C into a
+    warning and an early stop (IPOPT's ``KeyboardInterruptException``), so the caller would carry
+    on as if nothing happened: a study or a regression run could not be interrupted. The SIGINT
+    handler is wrapped for the call (main thread only) and the interrupt raised again after it.
+    """
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield
+        return
+    seen: list[int] = []
+
+    def on_sigint(signum: int, frame: object) -> None:
+        seen.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if seen:
+            raise KeyboardInterrupt
+
 
 __all__ = ["OptimalProfile", "jerk_limited_optimum", "time_optimal_profile"]
 
@@ -138,7 +171,8 @@ def time_optimal_profile(
     opts = {"highs": {"output_flag": False}} if solver == "highs" else {"clp": {"verbose": 0}}
     lp = casadi.conic("speed_lp", solver, {"a": sp, "h": casadi.Sparsity(n, n)}, opts)
     bound = 2.0 * case.a_max_mps2 * ds
-    sol = lp(g=-np.ones(n), a=a_mat, lba=-bound, uba=bound, lbx=np.zeros(n), ubx=ub)
+    with _keep_interrupts():
+        sol = lp(g=-np.ones(n), a=a_mat, lba=-bound, uba=bound, lbx=np.zeros(n), ubx=ub)
     b = np.clip(np.asarray(sol["x"]).ravel(), 0.0, ub)
     v = np.sqrt(b)
     dt = 2.0 * ds / np.maximum(v[:-1] + v[1:], 1e-300)
@@ -205,7 +239,8 @@ def jerk_limited_optimum(
     lbx[n] = ubx[n] = lbx[-1] = ubx[-1] = 0.0  # at rest: a = 0 at both ends
     opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": max_iter}
     solver = casadi.nlpsol("jerk_nlp", "ipopt", {"x": casadi.vertcat(v, a), "f": f, "g": g}, opts)
-    sol = solver(x0=np.concatenate([v0, a0]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    with _keep_interrupts():
+        sol = solver(x0=np.concatenate([v0, a0]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     x = np.asarray(sol["x"]).ravel()
     vv, aa = np.clip(x[:n], 0.0, None), x[n:]
     dt = factor * ds / np.maximum(vv[:-1] + vv[1:], 1e-300)

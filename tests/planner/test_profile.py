@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import signal
 
 import numpy as np
 import pytest
@@ -157,6 +158,39 @@ def test_jerk_limited_optimum_matches_the_analytic_time():
     assert nlp.converged and nlp.time_s == pytest.approx(4.0 + 7.0 / 1.5, rel=2e-3)
     assert ruckig_profile(case).time_s == pytest.approx(4.0 + 7.0 / 1.5, abs=0.02)
     assert time_optimal_profile(case).time_s < nlp.time_s
+
+
+@pytest.mark.parametrize("kind", ["lp", "nlp"])
+def test_a_ctrl_c_during_a_casadi_solve_is_not_swallowed(monkeypatch, kind):
+    """CasADi's solvers poll Python's signals and turn a Ctrl-C into a warning and an early stop
+    (IPOPT's KeyboardInterruptException, seen as `trav study` ignoring Ctrl-C): the solve is
+    emulated doing just that, and the interrupt must still reach the caller."""
+    import casadi
+
+    make = "conic" if kind == "lp" else "nlpsol"
+    real = getattr(casadi, make)
+
+    def swallowing(*args, **kwargs):
+        solver = real(*args, **kwargs)
+
+        def call(**inputs):
+            try:
+                signal.raise_signal(signal.SIGINT)  # the handler runs here, as in CasADi's poll
+            except KeyboardInterrupt:
+                pass  # what CasADi does with it
+            return solver(**inputs)
+
+        class Solver:
+            __call__ = staticmethod(call)
+            stats = staticmethod(solver.stats)
+
+        return Solver()
+
+    monkeypatch.setattr(casadi, make, swallowing)
+    case = ProfileCase([0.0, 10.0], [1.5], 1.0, 2.0)
+    with pytest.raises(KeyboardInterrupt):
+        (time_optimal_profile if kind == "lp" else jerk_limited_optimum)(case)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
 
 
 @pytest.mark.parametrize("seed", range(8))
