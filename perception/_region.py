@@ -34,6 +34,7 @@ from ._fusion import KEY_BITS, KEY_OFFSET, column_keys, unpack_keys
 from ._ground import class_solidity, support_surface
 from ._layers import local_ground, overhead_only_columns, recognise_layers
 from ._params import AnalysisParams
+from ._sets import union_sorted, unique_sorted
 from ._slope import adaptive_pca
 from ._store import VoxelStore
 from ._vehicle import Vehicle
@@ -127,7 +128,7 @@ def analyse_region(
     ro = p.overhead_radius_px
     sup_r, reach = p.support_reach_px, p.analysis_reach_px
     recheck = np.zeros(0, dtype=np.int64) if recheck is None else recheck
-    cols = np.unique(column_keys(s.keys[np.concatenate([dirty, recheck])]))
+    cols = unique_sorted(column_keys(s.keys[np.concatenate([dirty, recheck])]))
     ci = (cols >> KEY_BITS) - KEY_OFFSET
     cj = (cols & _MASK) - KEY_OFFSET
     di, dj, _ = unpack_keys(s.keys[dirty])
@@ -322,7 +323,7 @@ def analyse_region(
     for name in _ASSESSED:
         getattr(s, name)[over] = np.nan
     lap("assess")
-    return np.union1d(lr, sr)
+    return union_sorted(lr, sr)
 
 
 def _support_points(s, rows, pix, z, solid, sup, solid_top, on_edge, window, v):
