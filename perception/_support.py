@@ -283,15 +283,23 @@ class _ColumnTable:
         else:
             pix, k, n = (i[inside] - i0) * b + (j[inside] - j0), k[inside] - z0, counts[inside]
         # pix is non-decreasing: keys sort by column, then by layer
-        first = np.flatnonzero(np.r_[True, pix[1:] != pix[:-1]])
+        new_col = np.empty(len(pix), dtype=bool)
+        new_col[0] = True
+        np.not_equal(pix[1:], pix[:-1], out=new_col[1:])
+        first = np.flatnonzero(new_col)
         zmin = k[first]
         zmax = k[np.r_[first[1:], len(k)] - 1]
         length = zmax - zmin + 1
         base = np.cumsum(length) - length
-        column = np.repeat(np.arange(len(first)), np.diff(np.r_[first, len(k)]))
-        slots = np.zeros(int(length.sum()) + 1, dtype=np.int64)  # + the empty column's one slot
-        slots[base[column] + (k - zmin[column])] = n
-        self.prefix = np.zeros(len(slots) + 1, dtype=np.int64)
+        # each voxel's slot: one layer up within its column, the next slot at a new column
+        step = np.empty(len(k), dtype=np.int64)
+        step[0] = 0
+        np.subtract(k[1:], k[:-1], out=step[1:])
+        step[new_col] = 1
+        step[0] = 0
+        slots = np.zeros(int(length.sum()) + 1, dtype=np.int32)  # + the empty column's one slot
+        slots[np.cumsum(step)] = n
+        self.prefix = np.zeros(len(slots) + 1, dtype=np.int32)
         np.cumsum(slots, out=self.prefix[1:])
         empty = (len(slots) - 1 + _LOW) << (2 * _FIELD)  # one empty slot, at layer 0
         packed = ((base - zmin + _LOW) << (2 * _FIELD)) | (zmin << _FIELD) | zmax
@@ -300,8 +308,8 @@ class _ColumnTable:
         self.column_pix = pix[first]
         self.image = None
         if a * b <= _DENSE * pairs:
-            self.image = np.full(a * b, self.empty, dtype=np.int64)
-            self.image[self.column_pix] = np.arange(self.empty)
+            self.image = np.full(a * b, self.empty, dtype=np.int32)
+            self.image[self.column_pix] = np.arange(self.empty, dtype=np.int32)
         self.q_pix = (qi - i0) * b + (qj - j0)
         self.q_k = qk - z0
         self.width = b
