@@ -32,9 +32,6 @@ import cv2
 import numpy as np
 import scipy.sparse as sp
 
-#: (query, disc column) pairs per pass of :meth:`_MomentTable.sum`
-_PAIRS = 1 << 15
-
 __all__ = ["SlopeResult", "adaptive_pca", "disc_offsets", "local_pca"]
 
 
@@ -283,15 +280,10 @@ class _MomentTable:
 
     Column c gets one slot per layer from ``zmin[c] - kz`` to ``zmax[c] + kz`` (kz empty layers
     padding each end), after ``kz + 1`` leading zero slots (slot 0: "no column"). Candidates are
-    sorted by pixel then layer; of several in one (pixel, layer) (a synthetic support in a measured
-    point's voxel) the last counts. Pixels find their column through an image of column ids.
+    unique per (pixel, layer), sorted by pixel then layer.
     """
 
     def __init__(self, e_pix, e_iz, mom, q_iz, *, n_pix: int, kz: int) -> None:
-        again = (e_pix[1:] == e_pix[:-1]) & (e_iz[1:] == e_iz[:-1])
-        if again.any():
-            keep = np.flatnonzero(np.r_[~again, True])
-            e_pix, e_iz, mom = e_pix[keep], e_iz[keep], mom[keep]
         ne = len(e_pix)
         first = np.flatnonzero(np.r_[True, e_pix[1:] != e_pix[:-1]])
         last = np.r_[first[1:], ne] - 1
@@ -302,47 +294,30 @@ class _MomentTable:
         z_ref = int(q_iz.min())  # query layers relative to it are >= 0
         if n_slots + int(zmax.max()) + abs(int(zmin.min()) - z_ref) + 2 * kz >= 2**31:
             raise ValueError("slope neighbourhood window too large")
-        n_col = len(first)
-        # per column: start, first slot, last slot; the last row (all 0) is "no column"
-        self.columns = np.zeros((n_col + 1, 3), dtype=np.int32)
-        self.columns[:-1] = np.stack([base + kz - (zmin - z_ref), base, base + length - 1], axis=1)
-        self.image = np.full(n_pix, n_col, dtype=np.int32)
-        self.image[e_pix[first]] = np.arange(n_col, dtype=np.int32)
-        e_col = np.repeat(np.arange(n_col), last - first + 1)
-        own = base[e_col] + kz + (e_iz - zmin[e_col])  # each candidate's own slot
-        # per slot, the moments of the candidates within kz layers of it, added bottom-up (the
+        table = np.zeros((n_pix, 3), dtype=np.int32)  # per pixel: start, first slot, last slot
+        table[e_pix[first]] = np.stack([base + kz - (zmin - z_ref), base, base + length - 1], axis=1)
+        e_col = np.repeat(np.arange(len(first)), last - first + 1)
+        # per slot, the moments summed over the layers within kz of it: 2 kz + 1 shifted slices (the
         # padding keeps every window inside its own column)
-        window = np.zeros((n_slots, 10))
-        for j in range(2 * kz + 1):
-            window[own + (kz - j)] += mom
-        self.window, self.z_ref, self.n_slots = window, z_ref, n_slots
+        padded = np.zeros((n_slots + 2 * kz, 10))
+        padded[kz + base[e_col] + kz + (e_iz - zmin[e_col])] = mom
+        window = padded[:n_slots].copy()
+        for j in range(1, 2 * kz + 1):
+            window += padded[j : j + n_slots]
+        self.table, self.window, self.z_ref, self.n_slots = table, window, z_ref, n_slots
 
     def sum(self, q_pix: np.ndarray, q_iz: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-        """(Q, 10) moments over the disc ``offsets`` (flat) and ``kz`` layers of each query.
-
-        Queries go in chunks, so that the (query, disc column) temporaries stay small.
-        """
+        """(Q, 10) moments over the disc ``offsets`` (flat) and ``kz`` layers of each query."""
         nq, k = len(q_pix), len(offsets)
-        out = np.empty((nq, 10))
-        off = offsets.astype(np.int32)[None, :]
-        step = max(1, _PAIRS // k)
-        for c in range(0, nq, step):
-            qp, qz = q_pix[c : c + step], q_iz[c : c + step]
-            # for every (query, disc column): the window sum at the query's layer, if in the column's
-            # range
-            cell = np.take(
-                self.columns, np.take(self.image, (qp.astype(np.int32)[:, None] + off).ravel()), axis=0
-            )
-            idx = cell[:, 0] + np.repeat((qz - self.z_ref).astype(np.int32), k)
-            # first <= idx <= last as one unsigned comparison: idx - first wraps round when below first
-            inside = (idx - cell[:, 1]).view(np.uint32) <= (cell[:, 2] - cell[:, 1]).view(np.uint32)
-            idx = np.where(inside, idx, 0)
-            m = len(qp)
-            indptr = np.arange(0, m * k + 1, k, dtype=np.int32)
-            out[c : c + m] = (
-                sp.csr_matrix((np.ones(m * k), idx, indptr), shape=(m, self.n_slots)) @ self.window
-            )
-        return out
+        # for every (query, disc column): the window sum at the query's layer, if in the column's range
+        nb = (q_pix.astype(np.int32)[:, None] + offsets.astype(np.int32)[None, :]).ravel()
+        cell = np.take(self.table, nb, axis=0)  # one row gather (much faster than three 1-D ones)
+        idx = cell[:, 0] + np.repeat((q_iz - self.z_ref).astype(np.int32), k)
+        # first <= idx <= last as one unsigned comparison: idx - first wraps round when below first
+        inside = (idx - cell[:, 1]).view(np.uint32) <= (cell[:, 2] - cell[:, 1]).view(np.uint32)
+        idx = np.where(inside, idx, 0)
+        indptr = np.arange(0, nq * k + 1, k, dtype=np.int32)
+        return sp.csr_matrix((np.ones(nq * k), idx, indptr), shape=(nq, self.n_slots)) @ self.window
 
 
 def _pca_from_moments(
