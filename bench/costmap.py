@@ -225,10 +225,18 @@ def figures(folder: Path) -> None:
     cloud = synthetic_scan()
     fork = build_costmap(cloud, "forklift")
     save_png(folder / "costmap_synthetic_cost.png", fork, "cost", title="cost, forklift, synthetic scan")
-    save_png(folder / "costmap_synthetic_max_height.png", fork, "max_height",
-             title="max_height, forklift (1.8-3.5 m) under a 3 m roof and tree canopies")  # fmt: skip
-    save_png(folder / "costmap_synthetic_lethal.png", fork, "lethal",
-             title="lethal bits: 1 T=0, 2 height gap, 4 inflation")  # fmt: skip
+    save_png(
+        folder / "costmap_synthetic_max_height.png",
+        fork,
+        "max_height",
+        title="max_height, forklift (1.8-3.5 m) under a 3 m roof and tree canopies",
+    )
+    save_png(
+        folder / "costmap_synthetic_lethal.png",
+        fork,
+        "lethal",
+        title="lethal bits: 1 T=0, 2 height gap, 4 inflation",
+    )
     analyser_cls = _analyser_class()
     if analyser_cls is not None and MONOFORCE.is_dir():
         from perception.io import read_cloud
@@ -240,8 +248,12 @@ def figures(folder: Path) -> None:
         save_png(
             folder / "costmap_marv_cost.png", grid, "cost", title=f"cost, rover, monoforce marv {scan.stem}"
         )
-        save_png(folder / "costmap_marv_traversability.png", grid, "traversability",
-                 title="traversability (min per cell), rover, monoforce marv")  # fmt: skip
+        save_png(
+            folder / "costmap_marv_traversability.png",
+            grid,
+            "traversability",
+            title="traversability (min per cell), rover, monoforce marv",
+        )
     print(f"figures in {folder}")
 
 

@@ -115,8 +115,10 @@ def main() -> None:
     off = param_tables({"analysis": {"support_min_points": 0}}, source="stage off")
     variants = {"off": (on or ParamTables()).then(off), "on": on}
     print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min); 'on' = the scenario's parameters + {on}")
-    print(f"{'scenario':<16} {'noise':>5} {'outl.':>6} {'vehicle':<9} {'recall off->on':>15} "
-          f"{'false off->on':>15} {'T MAE off->on':>14} {'held':>6} {'ms/scan':>11}")  # fmt: skip
+    print(
+        f"{'scenario':<16} {'noise':>5} {'outl.':>6} {'vehicle':<9} {'recall off->on':>15} "
+        f"{'false off->on':>15} {'T MAE off->on':>14} {'held':>6} {'ms/scan':>11}"
+    )
     rows = []
     for name in args.scenarios:
         scn = _Scenario(name)
@@ -128,15 +130,29 @@ def main() -> None:
                     res = {v: scn.score(vehicle, frames, params) for v, params in variants.items()}
                     (s0, _, ms0), (s1, cloud, ms1) = res["off"], res["on"]
                     held = int(np.count_nonzero(cloud.layer == 0))
-                    rows.append({"scenario": name, "range_noise_m": noise, "outlier_rate": rate,
-                                 "vehicle": vehicle.name, "held": held, "voxels": len(cloud),
-                                 **{f"{v}_{k}": val for v, (s, _, ms) in res.items()
-                                    for k, val in (*s.to_dict().items(), ("ms_per_scan", ms))}})  # fmt: skip
+                    rows.append(
+                        {
+                            "scenario": name,
+                            "range_noise_m": noise,
+                            "outlier_rate": rate,
+                            "vehicle": vehicle.name,
+                            "held": held,
+                            "voxels": len(cloud),
+                            **{
+                                f"{v}_{k}": val
+                                for v, (s, _, ms) in res.items()
+                                for k, val in (*s.to_dict().items(), ("ms_per_scan", ms))
+                            },
+                        }
+                    )
                     marks = "".join(m for m, s in (("  off misses", s0), ("  ON MISSES", s1)) if not _ok(s))
-                    print(f"{name:<16} {noise:>5.3f} {rate:>6.3f} {vehicle.name:<9} "
-                          f"{s0.lethal_recall:>6.4f}->{s1.lethal_recall:.4f} "
-                          f"{s0.false_lethal_rate:>6.4f}->{s1.false_lethal_rate:.4f} "
-                          f"{s0.t_mae:>6.3f}->{s1.t_mae:.3f} {held:>6d} {ms0:>5.0f}->{ms1:<5.0f}{marks}", flush=True)  # fmt: skip
+                    print(
+                        f"{name:<16} {noise:>5.3f} {rate:>6.3f} {vehicle.name:<9} "
+                        f"{s0.lethal_recall:>6.4f}->{s1.lethal_recall:.4f} "
+                        f"{s0.false_lethal_rate:>6.4f}->{s1.false_lethal_rate:.4f} "
+                        f"{s0.t_mae:>6.3f}->{s1.t_mae:.3f} {held:>6d} {ms0:>5.0f}->{ms1:<5.0f}{marks}",
+                        flush=True,
+                    )
     print("\nworst over the vehicles of each scenario: recall / false lethal, off -> on")
     cells = [(n, r) for n in args.noise for r in args.outliers]
     print(f"{'scenario':<16} " + " ".join(f"{f'{n * 100:g} cm/{r * 100:g} %':>23}" for n, r in cells))
@@ -148,10 +164,14 @@ def main() -> None:
                 for r in rows
                 if r["scenario"] == name and r["range_noise_m"] == noise and r["outlier_rate"] == rate
             ]
-            w = {v: (min(r[f"{v}_lethal_recall"] for r in sel), max(r[f"{v}_false_lethal_rate"] for r in sel))
-                 for v in VARIANTS}  # fmt: skip
-            line.append(f"{w['off'][0]:.3f}/{w['off'][1]:.3f}->{w['on'][0]:.3f}/{w['on'][1]:.3f}"
-                        + ("*" if w["on"][0] < RECALL_MIN or w["on"][1] > FALSE_MAX else " "))  # fmt: skip
+            w = {
+                v: (min(r[f"{v}_lethal_recall"] for r in sel), max(r[f"{v}_false_lethal_rate"] for r in sel))
+                for v in VARIANTS
+            }
+            line.append(
+                f"{w['off'][0]:.3f}/{w['off'][1]:.3f}->{w['on'][0]:.3f}/{w['on'][1]:.3f}"
+                + ("*" if w["on"][0] < RECALL_MIN or w["on"][1] > FALSE_MAX else " ")
+            )
         print(f"{name:<16} " + " ".join(f"{c:>23}" for c in line))
     print("* : stage on misses recall >= 0.98 or false lethal <= 0.05 for some vehicle")
     for v in VARIANTS:

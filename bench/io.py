@@ -68,9 +68,14 @@ def _files(tmp: Path, xyz: np.ndarray, intensity: np.ndarray) -> dict[str, Path]
 
 
 def _ouster_msg(ros, stamp: int, xyz: np.ndarray):
-    dt = np.dtype({"names": ["x", "y", "z", "intensity", "t", "reflectivity", "ring", "ambient", "range"],
-                   "formats": ["<f4", "<f4", "<f4", "<f4", "<u4", "<u2", "<u2", "<u2", "<u4"],
-                   "offsets": [0, 4, 8, 16, 20, 24, 26, 28, 32], "itemsize": 48})  # fmt: skip
+    dt = np.dtype(
+        {
+            "names": ["x", "y", "z", "intensity", "t", "reflectivity", "ring", "ambient", "range"],
+            "formats": ["<f4", "<f4", "<f4", "<f4", "<u4", "<u2", "<u2", "<u2", "<u4"],
+            "offsets": [0, 4, 8, 16, 20, 24, 26, 28, 32],
+            "itemsize": 48,
+        }
+    )
     rec = np.zeros(len(xyz), dtype=dt)
     rec["x"], rec["y"], rec["z"] = np.nan_to_num(xyz).T
     return ros.cloud(stamp, "os_sensor", rec, height=128)

@@ -46,12 +46,19 @@ class Demo:
 
 
 DEMOS = (
-    Demo("husky", "camera_front", False, "grass field with dirt mounds; scan 7 s before the first pose: base_link"),
+    Demo(
+        "husky",
+        "camera_front",
+        False,
+        "grass field with dirt mounds; scan 7 s before the first pose: base_link",
+    ),
     Demo("husky_oru", None, True, "no image; poses interpolated (2.4 s before, 2.6 s after)"),
-    Demo("marv", None, False, "forest trail; no intrinsics in the shared data; scan 30 min after the last pose"),
+    Demo(
+        "marv", None, False, "forest trail; no intrinsics in the shared data; scan 30 min after the last pose"
+    ),
     Demo("tradr", None, True, "mulch by bushes; no intrinsics in the shared data; a pose at the stamp"),
     Demo("tradr_2022", "camera_front", True, "steep grass slope; a pose at the stamp"),
-)  # fmt: skip
+)
 
 
 def inputs(demo: Demo) -> dict[str, object]:
@@ -73,10 +80,23 @@ def inputs(demo: Demo) -> dict[str, object]:
 def analyse_args(demo: Demo, out: Path, vehicle: str) -> list[str]:
     """The ``trav analyse`` arguments of a demo."""
     kw = inputs(demo)
-    args = ["analyse", *map(str, kw.pop("clouds")), "--vehicle", vehicle, "-o", str(out / "analysed.ply"),
-            "--stats", str(out / "stats.json")]  # fmt: skip
-    flags = {"images": "--image", "cameras": "--camera", "poses": "--poses", "extrinsics": "--extrinsics",
-             "world_frame": "--world-frame"}  # fmt: skip
+    args = [
+        "analyse",
+        *map(str, kw.pop("clouds")),
+        "--vehicle",
+        vehicle,
+        "-o",
+        str(out / "analysed.ply"),
+        "--stats",
+        str(out / "stats.json"),
+    ]
+    flags = {
+        "images": "--image",
+        "cameras": "--camera",
+        "poses": "--poses",
+        "extrinsics": "--extrinsics",
+        "world_frame": "--world-frame",
+    }
     for key, value in kw.items():
         for v in value if isinstance(value, list) else [value]:
             args += [flags[key], str(v)]
@@ -84,8 +104,16 @@ def analyse_args(demo: Demo, out: Path, vehicle: str) -> list[str]:
 
 
 def costmap_args(out: Path, vehicle: str) -> list[str]:
-    return ["costmap", str(out / "analysed.ply"), "--vehicle", vehicle, "-o", str(out / "grid.npz"),
-            "--png", str(out / "grid.png")]  # fmt: skip
+    return [
+        "costmap",
+        str(out / "analysed.ply"),
+        "--vehicle",
+        vehicle,
+        "-o",
+        str(out / "grid.npz"),
+        "--png",
+        str(out / "grid.png"),
+    ]
 
 
 def _shown(argv: list[str]) -> str:
@@ -181,18 +209,39 @@ def top_down_figure(demo: Demo, out: Path, path: Path, view_m: float = VIEW_M) -
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 2).ravel()
     axes[0].scatter(cloud.xyz[over, 0], cloud.xyz[over, 1], s=0.5, c="0.82", label="overhead (not surface)")
-    _scatter_values(axes[0], fig, x, y, cloud.traversability[order], cmap="RdYlGn", vmin=0, vmax=1,
-                    label="T (0 lethal, 1 perfect)")  # fmt: skip
+    _scatter_values(
+        axes[0],
+        fig,
+        x,
+        y,
+        cloud.traversability[order],
+        cmap="RdYlGn",
+        vmin=0,
+        vmax=1,
+        label="T (0 lethal, 1 perfect)",
+    )
     axes[0].legend(loc="lower left", fontsize=7, markerscale=6)
     axes[0].set_title(f"{demo.robot}: T for the {cloud.vehicle} ({cloud.frame_id} frame)")
-    _scatter_values(axes[1], fig, x, y, cloud.slope_deg[order], cmap="magma", vmin=0, vmax=45,
-                    label="slope, deg (grey: none, e.g. on a lethal step)")  # fmt: skip
+    _scatter_values(
+        axes[1],
+        fig,
+        x,
+        y,
+        cloud.slope_deg[order],
+        cmap="magma",
+        vmin=0,
+        vmax=45,
+        label="slope, deg (grey: none, e.g. on a lethal step)",
+    )
     axes[1].set_title("slope against the frame's vertical")
     axes[2].scatter(x, y, s=1.5, c=_class_rgb(cloud.class_id[order]))
     _legend(axes[2], cloud.class_id[order])
     labelled = np.count_nonzero(cloud.class_id[surf] >= 0)
-    axes[2].set_title(f"class (camera votes): {labelled} of {surf.sum()} surface points" if labelled
-                      else "no camera image: no classes (g = ground.unknown)")  # fmt: skip
+    axes[2].set_title(
+        f"class (camera votes): {labelled} of {surf.sum()} surface points"
+        if labelled
+        else "no camera image: no classes (g = ground.unknown)"
+    )
     ax = axes[3]
     cost = np.asarray(grid.cost, np.float64)
     ax.set_facecolor((0.82, 0.82, 0.82))
@@ -261,13 +310,17 @@ def summary(demo: Demo, out: Path) -> str:
     (entry,) = json.loads((out / "stats.json").read_text())
     cloud = load_analysed(out / "analysed.ply")
     d = np.linalg.norm(cloud.xyz[:, :2] - base_pose(demo)[:2, 3], axis=1)
-    parts = [f"{entry['points_in'] - entry['points_dropped']} returns -> {entry['voxels']} voxels, "
-             f"{np.mean(cloud.class_id >= 0):.0%} with a class; analysis {entry['total_ms']:.0f} ms, "
-             f"labels {entry['labels']['total_ms']:.0f} ms (UNet {entry['labels']['segment_ms']:.0f})"]  # fmt: skip
+    parts = [
+        f"{entry['points_in'] - entry['points_dropped']} returns -> {entry['voxels']} voxels, "
+        f"{np.mean(cloud.class_id >= 0):.0%} with a class; analysis {entry['total_ms']:.0f} ms, "
+        f"labels {entry['labels']['total_ms']:.0f} ms (UNet {entry['labels']['segment_ms']:.0f})"
+    ]
     for lo, hi in ((0, 3), (3, 6), (6, 12)):
         t = cloud.traversability[cloud.surface & (d >= lo) & (d < hi)]
-        parts.append(f"{lo}-{hi} m: T>0 {np.mean(t > 0):.0%} lethal {np.mean(t == 0):.0%} "
-                     f"unknown {np.mean(np.isnan(t)):.0%}")  # fmt: skip
+        parts.append(
+            f"{lo}-{hi} m: T>0 {np.mean(t > 0):.0%} lethal {np.mean(t == 0):.0%} "
+            f"unknown {np.mean(np.isnan(t)):.0%}"
+        )
     return "; ".join(parts)
 
 
@@ -282,16 +335,31 @@ def timings(demo: Demo, vehicle: str, repeats: int, out: Path) -> None:
         for k in range(repeats + 1):
             reports: list = []
             t = time.perf_counter()
-            analyse_files(clouds, vehicle, out / "timing.npz", options=AnalyseOptions(label_width_px=width),
-                          on_scan=reports.append, **kw)  # fmt: skip
+            analyse_files(
+                clouds,
+                vehicle,
+                out / "timing.npz",
+                options=AnalyseOptions(label_width_px=width),
+                on_scan=reports.append,
+                **kw,
+            )
             wall = (time.perf_counter() - t) * 1e3
             (r,) = reports
             if k:
-                rows.append({"read": r.read_ms, "analysis": r.stats.total_ms, "segment": r.segment_ms,
-                             "project+vote": r.label_ms - r.segment_ms, "call (model load incl.)": wall})  # fmt: skip
+                rows.append(
+                    {
+                        "read": r.read_ms,
+                        "analysis": r.stats.total_ms,
+                        "segment": r.segment_ms,
+                        "project+vote": r.label_ms - r.segment_ms,
+                        "call (model load incl.)": wall,
+                    }
+                )
         med = {key: statistics.median(row[key] for row in rows) for key in rows[0]}
-        print(f"  median of {repeats}, label width {width or 'full'}: "
-              + ", ".join(f"{k} {v:.0f} ms" for k, v in med.items()))  # fmt: skip
+        print(
+            f"  median of {repeats}, label width {width or 'full'}: "
+            + ", ".join(f"{k} {v:.0f} ms" for k, v in med.items())
+        )
     (out / "timing.npz").unlink(missing_ok=True)
 
 

@@ -127,8 +127,12 @@ def kitti_cases() -> list[KittiCase]:
     """spvnas_000000, the three seq00 frames alone, and seq00 fused."""
     from scenarios import read_semantickitti_poses
 
-    cases = [KittiCase("spvnas_000000", ((KITTI / "spvnas_000000" / "000000.bin",
-                                          KITTI / "spvnas_000000" / "000000.label", np.eye(4)),))]  # fmt: skip
+    cases = [
+        KittiCase(
+            "spvnas_000000",
+            ((KITTI / "spvnas_000000" / "000000.bin", KITTI / "spvnas_000000" / "000000.label", np.eye(4)),),
+        )
+    ]
     seq = KITTI / "seq00"
     poses = read_semantickitti_poses(seq)
     frames = tuple(
@@ -163,8 +167,15 @@ def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
     scores = score_labelled_grid(
         grid, np.concatenate(all_pts), np.concatenate(all_sem), height_max=veh.height_max, sensor_xy=last
     )
-    return {"case": case.name, "vehicle": vehicle, **scores.as_dict(), "analysis_ms": ms, "grid_ms": grid_ms,
-            "_grid": grid, "_cloud": ana.cloud}  # fmt: skip
+    return {
+        "case": case.name,
+        "vehicle": vehicle,
+        **scores.as_dict(),
+        "analysis_ms": ms,
+        "grid_ms": grid_ms,
+        "_grid": grid,
+        "_cloud": ana.cloud,
+    }
 
 
 def _trav(args: list[str]) -> tuple[int, str]:
@@ -222,8 +233,20 @@ def run_monoforce(robot: str, vehicle: str, out: Path) -> dict:
     d.mkdir(parents=True, exist_ok=True)
     cloud_file = sorted((root / "clouds").glob("*.npz"))[0]
     t0 = time.perf_counter()
-    code, msg = _trav(["analyse", str(cloud_file), "--extrinsics", str(root / "calibration" / "transformations.yaml"),
-                       "--world-frame", "base_footprint", "--vehicle", vehicle, "-o", str(d / "analysed.npz")])  # fmt: skip
+    code, msg = _trav(
+        [
+            "analyse",
+            str(cloud_file),
+            "--extrinsics",
+            str(root / "calibration" / "transformations.yaml"),
+            "--world-frame",
+            "base_footprint",
+            "--vehicle",
+            vehicle,
+            "-o",
+            str(d / "analysed.npz"),
+        ]
+    )
     analyse_s = time.perf_counter() - t0
     if code:
         return {"robot": robot, "vehicle": vehicle, "error": msg}
@@ -236,14 +259,36 @@ def run_monoforce(robot: str, vehicle: str, out: Path) -> dict:
     plan_code, plan_msg, plan_s = 1, f"no cell {GOAL_DISTANCE_M:g} m ahead the planner takes as a goal", 0.0
     if goal is not None:
         t0 = time.perf_counter()
-        plan_code, plan_msg = _trav(["plan", str(d / "grid.npz"), "--vehicle", vehicle, "--start", "0,0,0",
-                                     "--goal", f"{goal[0]:.2f},{goal[1]:.2f}", "-o", str(d / "plan.json")])  # fmt: skip
+        plan_code, plan_msg = _trav(
+            [
+                "plan",
+                str(d / "grid.npz"),
+                "--vehicle",
+                vehicle,
+                "--start",
+                "0,0,0",
+                "--goal",
+                f"{goal[0]:.2f},{goal[1]:.2f}",
+                "-o",
+                str(d / "plan.json"),
+            ]
+        )
         plan_s = time.perf_counter() - t0
     ahead_m2, reach_m = free_ahead(grid)
-    row = {"robot": robot, "vehicle": vehicle, "goal": goal, "plan_ok": plan_code == 0,
-           "plan_message": plan_msg.splitlines()[-1:], "free_area_m2": free_area_m2(grid),
-           "free_ahead_m2": ahead_m2, "free_ahead_reach_m": reach_m, "sweep": sweep_plans(grid, vehicle),
-           "analyse_s": analyse_s, "plan_s": plan_s, **ground_shares(cloud)}  # fmt: skip
+    row = {
+        "robot": robot,
+        "vehicle": vehicle,
+        "goal": goal,
+        "plan_ok": plan_code == 0,
+        "plan_message": plan_msg.splitlines()[-1:],
+        "free_area_m2": free_area_m2(grid),
+        "free_ahead_m2": ahead_m2,
+        "free_ahead_reach_m": reach_m,
+        "sweep": sweep_plans(grid, vehicle),
+        "analyse_s": analyse_s,
+        "plan_s": plan_s,
+        **ground_shares(cloud),
+    }
     if plan_code == 0:
         plan = json.loads((d / "plan.json").read_text())
         row["path_length_m"] = plan.get("length_m")
@@ -266,8 +311,10 @@ def density_inputs():
         )
         pts = pts[np.isfinite(pts).all(axis=1)] @ t[:3, :3].T + t[:3, 3]
         yield robot, pts, t[:3, 3], 20.0
-    for name, scan in (("spvnas_000000", KITTI / "spvnas_000000" / "000000.bin"),
-                       ("seq00_000000", KITTI / "seq00" / "velodyne" / "000000.bin")):  # fmt: skip
+    for name, scan in (
+        ("spvnas_000000", KITTI / "spvnas_000000" / "000000.bin"),
+        ("seq00_000000", KITTI / "seq00" / "velodyne" / "000000.bin"),
+    ):
         yield name, read_semantickitti(scan)[0], np.zeros(3), 25.0
 
 
@@ -314,8 +361,9 @@ def draw(row: dict, path: Path, title: str, view_m: float) -> None:
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_under("black")
     cmap.set_bad("0.8")
-    im = ax.imshow(shown, origin="lower", extent=(x0, x1, y0, y1), cmap=cmap, vmin=0, vmax=1.2,
-                   interpolation="nearest")  # fmt: skip
+    im = ax.imshow(
+        shown, origin="lower", extent=(x0, x1, y0, y1), cmap=cmap, vmin=0, vmax=1.2, interpolation="nearest"
+    )
     fig.colorbar(im, ax=ax, label="log10 cost per m (black lethal, grey unknown)")
     plan = row.get("_plan")
     if plan and plan.get("poses"):
@@ -345,8 +393,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--density", action="store_true", help="also: held-back voxels with the density rule off/on"
     )
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="an AnalysisParams field for the SemanticKITTI runs (repeatable)")  # fmt: skip
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an AnalysisParams field for the SemanticKITTI runs (repeatable)",
+    )
     a = ap.parse_args(argv)
     from dataclasses import fields
 
@@ -367,16 +420,22 @@ def main(argv: list[str] | None = None) -> int:
             for v in a.vehicles:
                 r = run_kitti(case, v, params)
                 rows.append(r)
-                print(f"{r['case']:15s} {v:8s} {r['ground_cells']:7d} {r['ground_lethal']:7.1%} {r['ground_unknown']:8.1%} "
-                      f"{r['obstacle_cells']:6d} {r['obstacle_lethal']:7.1%} {np.median(r['analysis_ms']):6.0f}")  # fmt: skip
+                print(
+                    f"{r['case']:15s} {v:8s} {r['ground_cells']:7d} {r['ground_lethal']:7.1%} {r['ground_unknown']:8.1%} "
+                    f"{r['obstacle_cells']:6d} {r['obstacle_lethal']:7.1%} {np.median(r['analysis_ms']):6.0f}"
+                )
                 if a.figures and v == a.vehicles[0] and case.name in ("spvnas_000000", "seq00_fused"):
                     draw(r, a.figures / f"real_terrain_{case.name}_{a.tag}.png", f"{case.name} / {v}", 25.0)
     if a.only != "kitti":
-        print(f"\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal "
-              f"(the cell {GOAL_DISTANCE_M:g} m away nearest straight ahead within "
-              f"+-{GOAL_HALF_ANGLE_DEG:g} deg that the planner takes as a goal); sweep: {GOAL_DISTANCE_M:g} m goals at {SWEEP_DEG[0]}..{SWEEP_DEG[-1]} deg")  # fmt: skip
-        print(f"{'robot':11s} {'vehicle':8s} {'goal':>12s} {'plan':5s} {'free m2':>8s} {'ahead m2':>9s} {'reach':>6s} "
-              f"{'sweep':>8s} {'T>0 0-3':>8s} {'3-6':>5s} {'6-12':>5s}  message")  # fmt: skip
+        print(
+            f"\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal "
+            f"(the cell {GOAL_DISTANCE_M:g} m away nearest straight ahead within "
+            f"+-{GOAL_HALF_ANGLE_DEG:g} deg that the planner takes as a goal); sweep: {GOAL_DISTANCE_M:g} m goals at {SWEEP_DEG[0]}..{SWEEP_DEG[-1]} deg"
+        )
+        print(
+            f"{'robot':11s} {'vehicle':8s} {'goal':>12s} {'plan':5s} {'free m2':>8s} {'ahead m2':>9s} {'reach':>6s} "
+            f"{'sweep':>8s} {'T>0 0-3':>8s} {'3-6':>5s} {'6-12':>5s}  message"
+        )
         for robot in ROBOTS:
             r = run_monoforce(robot, a.vehicles[0], a.out)
             rows.append(r)
@@ -384,10 +443,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{robot:11s} error: {r['error']}")
                 continue
             goal = "none" if r["goal"] is None else f"({r['goal'][0]:.1f}, {r['goal'][1]:.1f})"
-            print(f"{robot:11s} {r['vehicle']:8s} {goal:>12s} {'ok' if r['plan_ok'] else 'FAIL':5s} "
-                  f"{r['free_area_m2']:8.1f} {r['free_ahead_m2']:9.1f} {r['free_ahead_reach_m']:6.1f} {r['sweep']:>8s} "
-                  f"{r['ground_0_3_traversable']:8.0%} {r['ground_3_6_traversable']:5.0%} {r['ground_6_12_traversable']:5.0%}  "
-                  f"{'' if r['plan_ok'] else ' '.join(r['plan_message'])[:80]}")  # fmt: skip
+            print(
+                f"{robot:11s} {r['vehicle']:8s} {goal:>12s} {'ok' if r['plan_ok'] else 'FAIL':5s} "
+                f"{r['free_area_m2']:8.1f} {r['free_ahead_m2']:9.1f} {r['free_ahead_reach_m']:6.1f} {r['sweep']:>8s} "
+                f"{r['ground_0_3_traversable']:8.0%} {r['ground_3_6_traversable']:5.0%} {r['ground_6_12_traversable']:5.0%}  "
+                f"{'' if r['plan_ok'] else ' '.join(r['plan_message'])[:80]}"
+            )
             if a.figures:
                 draw(r, a.figures / f"real_terrain_{robot}_{a.tag}.png", f"{robot} / {r['vehicle']}", 10.0)
     if a.density:

@@ -82,8 +82,10 @@ def _load_camera(
     cam = pio.read_camera_info(path)
     graph = graph if graph is not None else _calibration_graph(path)
     if graph is None:
-        raise InputError(f"camera {path}: no extrinsic (not in a calibration/cameras/ folder beside "
-                         "transformations.yaml); give the extrinsics file")  # fmt: skip
+        raise InputError(
+            f"camera {path}: no extrinsic (not in a calibration/cameras/ folder beside "
+            "transformations.yaml); give the extrinsics file"
+        )
     names = [frame] if frame else list(dict.fromkeys([cam.name, path.stem]))
     for name in names:
         if name in graph.frames:
@@ -91,8 +93,10 @@ def _load_camera(
                 return cam.with_extrinsic(graph.lookup(name, lidar))
             except InputError as exc:
                 raise InputError(f"camera {path}: {exc}") from None
-    raise InputError(f"camera {path}: frame {' or '.join(map(repr, names))} is not in the extrinsics "
-                     f"(frames: {', '.join(graph.frames)}); name the camera's optical frame")  # fmt: skip
+    raise InputError(
+        f"camera {path}: frame {' or '.join(map(repr, names))} is not in the extrinsics "
+        f"(frames: {', '.join(graph.frames)}); name the camera's optical frame"
+    )
 
 
 def _pick(values: Sequence, count: int, what: str, per: str) -> list:
@@ -116,8 +120,10 @@ def _match_images(
     image_stamps = [_try_stamp(p) for p in images]
     if any(s is None for s in (*stamps, *image_stamps)):
         if len(images) != len(clouds):
-            raise InputError(f"{len(images)} image(s) for {len(clouds)} cloud(s): without stamps in every "
-                             "file name, images are matched to clouds in order, one per cloud")  # fmt: skip
+            raise InputError(
+                f"{len(images)} image(s) for {len(clouds)} cloud(s): without stamps in every "
+                "file name, images are matched to clouds in order, one per cloud"
+            )
         return [[k] for k in range(len(images))]
     matched: list[list[int]] = [[] for _ in clouds]
     scans = np.asarray(stamps, dtype=np.int64)
@@ -125,8 +131,10 @@ def _match_images(
         dt = np.abs(scans - s)
         i = int(np.argmin(dt))
         if dt[i] > round(tolerance_s * _NS):
-            raise InputError(f"image {images[k]}: {dt[i] / _NS:.3f} s from the nearest scan ({clouds[i].name}); "
-                             f"images are matched to scans by the stamps in their names within {tolerance_s:g} s")  # fmt: skip
+            raise InputError(
+                f"image {images[k]}: {dt[i] / _NS:.3f} s from the nearest scan ({clouds[i].name}); "
+                f"images are matched to scans by the stamps in their names within {tolerance_s:g} s"
+            )
         matched[i].append(k)
     return matched
 
@@ -257,9 +265,16 @@ def analyse_files(
             raise InputError(f"world frame {world_frame!r} without poses needs extrinsics to place the scans")
         fixed = graph.lookup(world_frame, sensor)
     gap = opts.pose_max_gap_s if opts.pose_max_gap_s is not None else 5.0
-    base = pio.iter_file_frames(paths, stamps_ns=stamps_ns, poses=poses, T_world_from_sensor=fixed,
-                                world_frame=world_frame or "world", sensor_frame=sensor,
-                                tolerance_s=opts.pose_tolerance_s, max_gap_s=gap)  # fmt: skip
+    base = pio.iter_file_frames(
+        paths,
+        stamps_ns=stamps_ns,
+        poses=poses,
+        T_world_from_sensor=fixed,
+        world_frame=world_frame or "world",
+        sensor_frame=sensor,
+        tolerance_s=opts.pose_tolerance_s,
+        max_gap_s=gap,
+    )
     segmenter = segmenter_for(bool(images), model, opts.threads)
     base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
     # world-frame clouds with nothing to place their sensor: its position is unknown
@@ -344,11 +359,20 @@ def analyse_bag(
     cam = _load_camera(camera, graph, lidar_frame, camera_frame) if camera else None
     segmenter = segmenter_for(bool(image_topic), model, opts.threads)
     gap = opts.pose_max_gap_s if opts.pose_max_gap_s is not None else 1.0
-    source = pio.iter_bag_frames(bag, cloud_topic=cloud_topic, image_topic=image_topic,
-                                 camera_info_topic=camera_info_topic, pose_topic=pose_topic, use_tf=use_tf,
-                                 world_frame=world_frame, camera=cam, extrinsics=graph,
-                                 image_tolerance_s=opts.image_tolerance_s, tolerance_s=opts.pose_tolerance_s,
-                                 max_gap_s=gap)  # fmt: skip
+    source = pio.iter_bag_frames(
+        bag,
+        cloud_topic=cloud_topic,
+        image_topic=image_topic,
+        camera_info_topic=camera_info_topic,
+        pose_topic=pose_topic,
+        use_tf=use_tf,
+        world_frame=world_frame,
+        camera=cam,
+        extrinsics=graph,
+        image_tolerance_s=opts.image_tolerance_s,
+        tolerance_s=opts.pose_tolerance_s,
+        max_gap_s=gap,
+    )
     return analyse_frames(
         source,
         veh,

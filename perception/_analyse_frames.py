@@ -69,8 +69,11 @@ class AnalyseOptions:
 
     def validate(self) -> AnalyseOptions:
         """Check every field and return ``self``; :class:`ConfigError` names a bad one."""
-        for name, v in (("pose_tolerance_s", self.pose_tolerance_s), ("image_tolerance_s", self.image_tolerance_s),
-                        ("pose_max_gap_s", 0.0 if self.pose_max_gap_s is None else self.pose_max_gap_s)):  # fmt: skip
+        for name, v in (
+            ("pose_tolerance_s", self.pose_tolerance_s),
+            ("image_tolerance_s", self.image_tolerance_s),
+            ("pose_max_gap_s", 0.0 if self.pose_max_gap_s is None else self.pose_max_gap_s),
+        ):
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"AnalyseOptions.{name} must be a finite number >= 0, got {v!r}")
         for name, v, low in (("label_width_px", self.label_width_px or 2, 2), ("threads", self.threads, 1)):

@@ -263,10 +263,16 @@ def print_report(report: EvalReport, console: object | None = None) -> None:
     for r in report.results:
         s = r.scores
         table.add_row(
-            r.vehicle, f(s.lethal_recall), f(s.false_lethal_rate), f(s.t_mae), f(s.slope_mae_deg, ".2f"),
-            f(s.free_height_mae_m), f(s.coverage, ".2f"), str(s.true_lethal),
+            r.vehicle,
+            f(s.lethal_recall),
+            f(s.false_lethal_rate),
+            f(s.t_mae),
+            f(s.slope_mae_deg, ".2f"),
+            f(s.free_height_mae_m),
+            f(s.coverage, ".2f"),
+            str(s.true_lethal),
             f"{r.analysis_ms / max(r.scans, 1):.0f}",
-        )  # fmt: skip
+        )
     con.print(table)
     for msg in report.failures:
         con.print(f"[red]FAIL[/red] {msg}")

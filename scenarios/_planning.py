@@ -101,10 +101,18 @@ def _attempts(
         last: Plan | None = None
         for k in range(params.attempts):
             last = plan(
-                g, start, goal, vehicle=veh, time_limit_s=params.plan_time_s, planner=params.planner,
-                seed=seed0 + k, smoothing=smoothing, with_profile=False, raise_on_invalid=False,
+                g,
+                start,
+                goal,
+                vehicle=veh,
+                time_limit_s=params.plan_time_s,
+                planner=params.planner,
+                seed=seed0 + k,
+                smoothing=smoothing,
+                with_profile=False,
+                raise_on_invalid=False,
                 footprint="vehicle" if body else "point",
-            )  # fmt: skip
+            )
             log.append({"search": where, "seed": seed0 + k, "status": last.status.value, "cost": last.cost})
             tick()
             if last.ok and (best is None or last.cost < best.cost):
@@ -126,9 +134,12 @@ def _attempts(
     # the yardstick follows the planner's rule for the body (its grid graph: per cell, the headings
     # the body can turn between on the spot; docs/planner.md, "Footprint")
     ref = grid_optimum(
-        grid, np.asarray(start[:2]), np.asarray(goal[:2]), connectivity=16,
+        grid,
+        np.asarray(start[:2]),
+        np.asarray(goal[:2]),
+        connectivity=16,
         footprint=Footprint.of(veh) if body else None,
-    )  # fmt: skip
+    )
     if not ref.found or (best is not None and best.cost <= ref.cost):
         return best, last
     lane = _corridor(grid, ref.xy, max(CORRIDOR_M, 4 * grid.resolution_m))

@@ -39,9 +39,24 @@ _EXAMPLES = """examples:
 # Exceptions of the file-format libraries (by module prefix, so that none is imported to match):
 # bad data that reached a library without a check of ours is still one line and exit 2.
 _LIBRARY_ERRORS = (
-    "zipfile", "zlib", "struct", "tomllib", "json", "yaml", "PIL", "cv2", "laspy", "lazrs",
-    "rosbags", "apsw", "onnx", "onnxruntime", "google.protobuf", "open3d", "csv",
-)  # fmt: skip
+    "zipfile",
+    "zlib",
+    "struct",
+    "tomllib",
+    "json",
+    "yaml",
+    "PIL",
+    "cv2",
+    "laspy",
+    "lazrs",
+    "rosbags",
+    "apsw",
+    "onnx",
+    "onnxruntime",
+    "google.protobuf",
+    "open3d",
+    "csv",
+)
 _USER_BUILTINS = (UnicodeDecodeError, MemoryError, OverflowError, RecursionError)
 
 

@@ -25,8 +25,19 @@ __all__ = ["CLOUD_SUFFIXES", "read_cloud", "read_cloud_fields"]
 
 #: File suffixes :func:`read_cloud` understands (case-insensitive).
 CLOUD_SUFFIXES = (
-    ".bin", ".las", ".laz", ".npy", ".npz", ".pcd", ".ply", ".pts", ".txt", ".xyz", ".xyzn", ".xyzrgb",
-)  # fmt: skip
+    ".bin",
+    ".las",
+    ".laz",
+    ".npy",
+    ".npz",
+    ".pcd",
+    ".ply",
+    ".pts",
+    ".txt",
+    ".xyz",
+    ".xyzn",
+    ".xyzrgb",
+)
 
 #: Names of the extra columns of plain-text formats, after x y z.
 _TEXT_EXTRA = {".xyzn": "normal", ".xyzrgb": "rgb"}

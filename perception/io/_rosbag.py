@@ -151,8 +151,12 @@ def _pose_graph(reader: Any, conns: list[Any], topic: str, default_child: str) -
         msg = reader.deserialize(raw, conn.msgtype)
         kind = conn.msgtype.rsplit("/", 1)[-1]
         child = msg.child_frame_id if kind in ("Odometry", "TransformStamped") else default_child
-        pose = {"Odometry": lambda m: m.pose.pose, "PoseWithCovarianceStamped": lambda m: m.pose.pose,
-                "PoseStamped": lambda m: m.pose, "TransformStamped": lambda m: m.transform}[kind](msg)  # fmt: skip
+        pose = {
+            "Odometry": lambda m: m.pose.pose,
+            "PoseWithCovarianceStamped": lambda m: m.pose.pose,
+            "PoseStamped": lambda m: m.pose,
+            "TransformStamped": lambda m: m.transform,
+        }[kind](msg)
         p = getattr(pose, "position", None) or pose.translation
         q = getattr(pose, "orientation", None) or pose.rotation
         edge = (msg.header.frame_id.lstrip("/"), child.lstrip("/") or default_child)

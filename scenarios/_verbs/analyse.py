@@ -84,23 +84,56 @@ def run(args: argparse.Namespace) -> int:
     if args.bag and max(len(args.camera), len(args.camera_frame)) > 1:
         raise InputError("with --bag give at most one --camera and one --camera-frame")
     reports: list = []
-    opts = AnalyseOptions(pose_tolerance_s=args.pose_tolerance, pose_max_gap_s=args.pose_max_gap, threads=args.threads,
-                          image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None,
-                          allow_empty=args.allow_empty)  # fmt: skip
+    opts = AnalyseOptions(
+        pose_tolerance_s=args.pose_tolerance,
+        pose_max_gap_s=args.pose_max_gap,
+        threads=args.threads,
+        image_tolerance_s=args.image_tolerance,
+        label_width_px=args.label_width or None,
+        allow_empty=args.allow_empty,
+    )
     params = load_params(args.params).apply().analysis if args.params else None
-    common = dict(extrinsics=args.extrinsics, world_frame=args.world_frame, model=args.model, voxel_m=args.voxel,
-                  params=params, map_path=args.map, stats_path=args.stats, options=opts, on_scan=reports.append,
-                  origin=parse_origin(args.origin))  # fmt: skip
+    common = dict(
+        extrinsics=args.extrinsics,
+        world_frame=args.world_frame,
+        model=args.model,
+        voxel_m=args.voxel,
+        params=params,
+        map_path=args.map,
+        stats_path=args.stats,
+        options=opts,
+        on_scan=reports.append,
+        origin=parse_origin(args.origin),
+    )
     if args.bag:
-        cloud = analyse_bag(args.bag, args.vehicle, args.output, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
-                            camera_info_topic=args.camera_info_topic, camera=next(iter(args.camera), None),
-                            camera_frame=next(iter(args.camera_frame), None), pose_topic=args.pose_topic,
-                            use_tf=args.tf, lidar_frame=args.lidar_frame or "os_sensor", **common)  # fmt: skip
+        cloud = analyse_bag(
+            args.bag,
+            args.vehicle,
+            args.output,
+            cloud_topic=args.cloud_topic,
+            image_topic=args.image_topic,
+            camera_info_topic=args.camera_info_topic,
+            camera=next(iter(args.camera), None),
+            camera_frame=next(iter(args.camera_frame), None),
+            pose_topic=args.pose_topic,
+            use_tf=args.tf,
+            lidar_frame=args.lidar_frame or "os_sensor",
+            **common,
+        )
     else:
-        cloud = analyse_files(args.clouds, args.vehicle, args.output, images=args.image, cameras=args.camera,
-                              camera_frames=args.camera_frame, lidar_frame=args.lidar_frame, poses=args.poses,
-                              base_frame=None if args.base_frame.lower() == "none" else args.base_frame,
-                              stamps_ns=[parse_stamp(s) for s in args.stamp] or None, **common)  # fmt: skip
+        cloud = analyse_files(
+            args.clouds,
+            args.vehicle,
+            args.output,
+            images=args.image,
+            cameras=args.camera,
+            camera_frames=args.camera_frame,
+            lidar_frame=args.lidar_frame,
+            poses=args.poses,
+            base_frame=None if args.base_frame.lower() == "none" else args.base_frame,
+            stamps_ns=[parse_stamp(s) for s in args.stamp] or None,
+            **common,
+        )
     say(args, _summary(args.output, cloud, reports) + (f"; map {args.map}" if args.map else ""))
     return 0
 

@@ -19,8 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="GRID.npz", help="the grid (NPZ)")
     parser.add_argument("--params", metavar="FILE.toml", help="[costmap] parameters (the flags go over them)")
     parser.add_argument("--resolution", type=float, metavar="M", help="cell size, m (0.2)")
-    parser.add_argument("--unknown", choices=["keep", "lethal", "fixed", "free"],
-                        help="cost of unknown cells: keep NaN (default), lethal, fixed (3 per m), free (1)")  # fmt: skip
+    parser.add_argument(
+        "--unknown",
+        choices=["keep", "lethal", "fixed", "free"],
+        help="cost of unknown cells: keep NaN (default), lethal, fixed (3 per m), free (1)",
+    )
     parser.add_argument("--png", metavar="GRID.png", help="also a picture of a layer")
     parser.add_argument("--png-layer", default="cost", metavar="LAYER", help="layer of the picture (cost)")
     parser.add_argument(
@@ -56,9 +59,18 @@ def run(args: argparse.Namespace) -> int:
     params = load_params(args.params).apply().costmap if args.params else StackParams().costmap
     flags = {"resolution_m": args.resolution, "unknown_policy": args.unknown}
     params = replace(params, **{k: v for k, v in flags.items() if v is not None})
-    grid = costmap_from_file(args.analysed, args.vehicle, args.output, params=params, png=args.png,
-                             png_layer=args.png_layer, ros_map=args.ros_map, ros_mode=args.ros_mode,
-                             grid_map=args.grid_map, grid_map_topic=args.grid_map_topic)  # fmt: skip
+    grid = costmap_from_file(
+        args.analysed,
+        args.vehicle,
+        args.output,
+        params=params,
+        png=args.png,
+        png_layer=args.png_layer,
+        ros_map=args.ros_map,
+        ros_mode=args.ros_mode,
+        grid_map=args.grid_map,
+        grid_map_topic=args.grid_map_topic,
+    )
     h, w = grid.shape
     known = int(np.count_nonzero(~np.isnan(grid.layers["traversability"])))
     lethal = int(np.count_nonzero(np.isposinf(grid.cost)))

@@ -64,19 +64,40 @@ def _preset(**kw: object) -> LidarSpec:
 LIDAR_PRESETS: MappingProxyType[str, LidarSpec] = MappingProxyType(
     {
         "VLP-16": _preset(
-            name="VLP-16", beams=16, vfov_min_deg=-15.0, vfov_max_deg=15.0, horizontal_samples=1800,
-            range_min_m=0.5, range_max_m=100.0, range_noise_m=0.015, dropout_rate=0.01,
+            name="VLP-16",
+            beams=16,
+            vfov_min_deg=-15.0,
+            vfov_max_deg=15.0,
+            horizontal_samples=1800,
+            range_min_m=0.5,
+            range_max_m=100.0,
+            range_noise_m=0.015,
+            dropout_rate=0.01,
         ),
         "OS1-64": _preset(
-            name="OS1-64", beams=64, vfov_min_deg=-22.5, vfov_max_deg=22.5, horizontal_samples=1024,
-            range_min_m=0.3, range_max_m=100.0, range_noise_m=0.01, dropout_rate=0.01,
+            name="OS1-64",
+            beams=64,
+            vfov_min_deg=-22.5,
+            vfov_max_deg=22.5,
+            horizontal_samples=1024,
+            range_min_m=0.3,
+            range_max_m=100.0,
+            range_noise_m=0.01,
+            dropout_rate=0.01,
         ),
         "OS1-128": _preset(
-            name="OS1-128", beams=128, vfov_min_deg=-22.5, vfov_max_deg=22.5, horizontal_samples=1024,
-            range_min_m=0.3, range_max_m=100.0, range_noise_m=0.01, dropout_rate=0.01,
+            name="OS1-128",
+            beams=128,
+            vfov_min_deg=-22.5,
+            vfov_max_deg=22.5,
+            horizontal_samples=1024,
+            range_min_m=0.3,
+            range_max_m=100.0,
+            range_noise_m=0.01,
+            dropout_rate=0.01,
         ),
     }
-)  # fmt: skip
+)
 
 LIDAR_FIELDS = tuple(f.name for f in fields(LidarSpec))
 

@@ -65,9 +65,17 @@ def test_the_corpus_covers_every_verb_and_format():
     verbs = Counter(c.verb for c in CASES)
     assert len(CASES) >= 150
     assert set(verbs) == {
-        "analyse", "costmap", "plan", "segment", "simulate", "eval", "run", "study", "regress",
+        "analyse",
+        "costmap",
+        "plan",
+        "segment",
+        "simulate",
+        "eval",
+        "run",
+        "study",
+        "regress",
         "train-segmentation",
-    }  # fmt: skip
+    }
     ids = {c.id for c in CASES}
     assert len(ids) == len(CASES)
     for fmt in ("npy", "npz", "ply", "pcd", "las", "laz", "bin", "xyz", "txt", "bag", "mcap", "db3", "image"):
@@ -107,6 +115,19 @@ def test_controls_pass(tmp_path, monkeypatch, capsys):
         str(tmp_path / "p.json"),
     ]
     assert run([*argv, "--time", "0.2", "--planner", "rrtconnect", "--seed", "1", "-q"]) == 0
-    assert run(["analyse", corpus.write(tmp_path, "n.npy", corpus.npy_bytes(np.full((9, 3), np.nan))), "--vehicle", "rover",
-                "-o", str(tmp_path / "n.npz"), "--allow-empty", "-q"]) == 0  # fmt: skip
+    assert (
+        run(
+            [
+                "analyse",
+                corpus.write(tmp_path, "n.npy", corpus.npy_bytes(np.full((9, 3), np.nan))),
+                "--vehicle",
+                "rover",
+                "-o",
+                str(tmp_path / "n.npz"),
+                "--allow-empty",
+                "-q",
+            ]
+        )
+        == 0
+    )
     assert capsys.readouterr().err == ""

@@ -22,10 +22,22 @@ def _analysed(tmp_path, suffix=".npz", vehicle=""):
 def test_costmap_verb_writes_all_files(tmp_path, capsys):
     src = _analysed(tmp_path)
     out = tmp_path / "out" / "grid.npz"
-    code = main([
-        "costmap", str(src), "--vehicle", "tall", "-o", str(out), "--resolution", "0.25",
-        "--png", str(tmp_path / "grid.png"), "--ros-map", str(tmp_path / "grid.yaml"),
-    ])  # fmt: skip
+    code = main(
+        [
+            "costmap",
+            str(src),
+            "--vehicle",
+            "tall",
+            "-o",
+            str(out),
+            "--resolution",
+            "0.25",
+            "--png",
+            str(tmp_path / "grid.png"),
+            "--ros-map",
+            str(tmp_path / "grid.yaml"),
+        ]
+    )
     assert code == 0
     assert "cells at 0.25 m" in capsys.readouterr().err
     grid = load_grid(out)
@@ -45,15 +57,62 @@ def test_costmap_verb_reads_ply(tmp_path):
 def test_costmap_verb_user_errors_exit_2(tmp_path, capsys):
     src = _analysed(tmp_path, vehicle="rover")
     cases = [
-        (["costmap", str(tmp_path / "none.npz"), "--vehicle", "rover", "-o", str(tmp_path / "g.npz")], "does not exist"),
+        (
+            ["costmap", str(tmp_path / "none.npz"), "--vehicle", "rover", "-o", str(tmp_path / "g.npz")],
+            "does not exist",
+        ),
         (["costmap", str(src), "--vehicle", "hovercraft", "-o", str(tmp_path / "g.npz")], "hovercraft"),
         (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.tif")], ".npz suffix"),
-        (["costmap", str(src), "--vehicle", "tall", "-o", str(tmp_path / "g.npz")], "made for vehicle 'rover'"),
-        (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--resolution", "0"], "resolution_m"),
-        (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--ros-map", str(tmp_path / "m.pgm")], ".yaml"),
-        (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--png", str(tmp_path / "p.png"), "--png-layer", "height"], "PNG layer 'height'"),
-        (["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--grid-map", str(src)], "not a ROS 2 bag"),
-    ]  # fmt: skip
+        (
+            ["costmap", str(src), "--vehicle", "tall", "-o", str(tmp_path / "g.npz")],
+            "made for vehicle 'rover'",
+        ),
+        (
+            ["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--resolution", "0"],
+            "resolution_m",
+        ),
+        (
+            [
+                "costmap",
+                str(src),
+                "--vehicle",
+                "rover",
+                "-o",
+                str(tmp_path / "g.npz"),
+                "--ros-map",
+                str(tmp_path / "m.pgm"),
+            ],
+            ".yaml",
+        ),
+        (
+            [
+                "costmap",
+                str(src),
+                "--vehicle",
+                "rover",
+                "-o",
+                str(tmp_path / "g.npz"),
+                "--png",
+                str(tmp_path / "p.png"),
+                "--png-layer",
+                "height",
+            ],
+            "PNG layer 'height'",
+        ),
+        (
+            [
+                "costmap",
+                str(src),
+                "--vehicle",
+                "rover",
+                "-o",
+                str(tmp_path / "g.npz"),
+                "--grid-map",
+                str(src),
+            ],
+            "not a ROS 2 bag",
+        ),
+    ]
     for argv, message in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
@@ -63,9 +122,22 @@ def test_costmap_verb_user_errors_exit_2(tmp_path, capsys):
 
 def test_costmap_verb_writes_the_nav2_profile_and_the_grid_map_bag(tmp_path):
     src = _analysed(tmp_path, vehicle="rover")
-    argv = ["costmap", str(src), "--vehicle", "rover", "-o", str(tmp_path / "g.npz"), "--ros-map",
-            str(tmp_path / "m.yaml"), "--ros-mode", "trinary", "--grid-map", str(tmp_path / "bag"),
-            "--grid-map-topic", "/terrain"]  # fmt: skip
+    argv = [
+        "costmap",
+        str(src),
+        "--vehicle",
+        "rover",
+        "-o",
+        str(tmp_path / "g.npz"),
+        "--ros-map",
+        str(tmp_path / "m.yaml"),
+        "--ros-mode",
+        "trinary",
+        "--grid-map",
+        str(tmp_path / "bag"),
+        "--grid-map-topic",
+        "/terrain",
+    ]
     assert main(argv) == 0
     assert load_ros_map(tmp_path / "m.yaml").mode == "trinary"
     assert (tmp_path / "m_nav2_params.yaml").is_file()

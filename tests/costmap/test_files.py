@@ -95,8 +95,13 @@ def test_png_of_any_layer(tmp_path, layer):
     cloud = with_overhang(0, 6, 0, 6, z=3.0, region=(2, 4, 2, 4))
     t = np.ones(len(cloud.xyz))
     t[:30] = 0.0
-    cloud = make_cloud(cloud.xyz, traversability=np.where(cloud.surface, t, np.nan), surface=cloud.surface,
-                       gap_m=cloud.gap_m, class_id=np.arange(len(cloud.xyz)) % 4)  # fmt: skip
+    cloud = make_cloud(
+        cloud.xyz,
+        traversability=np.where(cloud.surface, t, np.nan),
+        surface=cloud.surface,
+        gap_m=cloud.gap_m,
+        class_id=np.arange(len(cloud.xyz)) % 4,
+    )
     grid = build_costmap(cloud, "forklift")
     path = save_png(tmp_path / f"{layer}.png", grid, layer)
     data = path.read_bytes()

@@ -84,9 +84,12 @@ def test_inflate_unknown_only_when_asked():
     plain = build_costmap(cloud, "tall", lethal, origin_xy_m=(0, 0), shape=(20, 20))
     assert np.isfinite(plain.cost[:, :10]).all()
     inflated = build_costmap(
-        cloud, "tall", CostmapParams(unknown_policy="lethal", inflate_unknown=True, decay_radius_m=0.0),
-        origin_xy_m=(0, 0), shape=(20, 20),
-    )  # fmt: skip
+        cloud,
+        "tall",
+        CostmapParams(unknown_policy="lethal", inflate_unknown=True, decay_radius_m=0.0),
+        origin_xy_m=(0, 0),
+        shape=(20, 20),
+    )
     k = int(0.8 / 0.2)  # tall: half-width 0.8 m
     assert np.isposinf(inflated.cost[:, 10 - k : 10]).all() and np.isfinite(inflated.cost[:, : 10 - k]).all()
 
@@ -110,8 +113,13 @@ def test_rule_order_regression():
     gap = np.where((ground[:, 0] >= 3.0) & (ground[:, 0] < 3.2), 0.4, np.nan)  # rover: 0.6 m
     keep = (ground[:, 0] < 2.0) | (ground[:, 0] >= 3.0)  # x in [2, 3) unknown
     cloud = make_cloud(ground[keep], gap_m=gap[keep])
-    params = CostmapParams(unknown_policy="fixed", unknown_cost_per_m=3.0, decay_radius_m=1.0,
-                           decay_cost_per_m=1.0, decay_rate_per_m=3.0)  # fmt: skip
+    params = CostmapParams(
+        unknown_policy="fixed",
+        unknown_cost_per_m=3.0,
+        decay_radius_m=1.0,
+        decay_cost_per_m=1.0,
+        decay_rate_per_m=3.0,
+    )
     grid = build_costmap(cloud, "rover", params, origin_xy_m=(0, 0), shape=(10, 30))
     r = load_vehicle("rover").half_width
     assert grid.layers["lethal"][5, 15] == LethalReason.HEIGHT_GAP

@@ -57,9 +57,14 @@ def rig(tmp_path):
     """Calibration folder, two level lidar scans named by stamp (100.25 s, 101.25 s), their images."""
     calib = tmp_path / "calib"
     (calib / "cameras").mkdir(parents=True)
-    info = {"image_width": 80, "image_height": 60, "camera_name": "camera_front",
-            "camera_matrix": {"rows": 3, "cols": 3, "data": [40.0, 0, 39.5, 0, 40.0, 29.5, 0, 0, 1]},
-            "distortion_model": "plumb_bob", "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5}}  # fmt: skip
+    info = {
+        "image_width": 80,
+        "image_height": 60,
+        "camera_name": "camera_front",
+        "camera_matrix": {"rows": 3, "cols": 3, "data": [40.0, 0, 39.5, 0, 40.0, 29.5, 0, 0, 1]},
+        "distortion_model": "plumb_bob",
+        "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5},
+    }
     (calib / "cameras" / "camera_front.yaml").write_text(yaml.safe_dump(info))
     tf = {"T_base_link__os_sensor": _matrix(T_BASE_LIDAR), "T_os_sensor__camera_front": _matrix(T_LIDAR_CAM)}
     (calib / "transformations.yaml").write_text(yaml.safe_dump(tf))
@@ -74,8 +79,14 @@ def rig(tmp_path):
         cv2.imwrite(str(tmp_path / f"{name}_camera_front.png"), img)
         clouds.append(tmp_path / f"{name}.npy")
         images.append(tmp_path / f"{name}_camera_front.png")
-    return {"dir": tmp_path, "calib": calib, "clouds": clouds, "images": images,
-            "camera": calib / "cameras" / "camera_front.yaml", "tf": calib / "transformations.yaml"}  # fmt: skip
+    return {
+        "dir": tmp_path,
+        "calib": calib,
+        "clouds": clouds,
+        "images": images,
+        "camera": calib / "cameras" / "camera_front.yaml",
+        "tf": calib / "transformations.yaml",
+    }
 
 
 def _pose_csv(path, T_world_lidar, stamps_s=(99.0, 102.0)):
@@ -122,8 +133,17 @@ def _analyse(rig, *extra, out="o.npz", stats=None):
 
 def test_camera_labels_only_what_the_camera_sees(rig):
     """The shipped UNet labels the points in front of the camera, inside its 90 deg view; none behind it."""
-    cloud = _analyse(rig, rig["clouds"][0], "--image", rig["images"][0], "--camera", rig["camera"],
-                     "--world-frame", "base_link", stats="s.json")  # fmt: skip
+    cloud = _analyse(
+        rig,
+        rig["clouds"][0],
+        "--image",
+        rig["images"][0],
+        "--camera",
+        rig["camera"],
+        "--world-frame",
+        "base_link",
+        stats="s.json",
+    )
     assert cloud.frame_id == "base_link"
     labelled = cloud.class_id >= 0
     x, y = cloud.xyz[:, 0], cloud.xyz[:, 1]
@@ -140,9 +160,23 @@ def test_camera_labels_only_what_the_camera_sees(rig):
     # the same through an explicit extrinsics file, the camera YAML elsewhere, frames named
     other = rig["dir"] / "elsewhere.yaml"
     other.write_text(rig["camera"].read_text().replace("camera_front", "narrow_stereo"))
-    again = _analyse(rig, rig["clouds"][0], "--image", rig["images"][0], "--camera", other, "--extrinsics", rig["tf"],
-                     "--camera-frame", "camera_front", "--lidar-frame", "os_sensor", "--world-frame", "base_link",
-                     out="o2.npz")  # fmt: skip
+    again = _analyse(
+        rig,
+        rig["clouds"][0],
+        "--image",
+        rig["images"][0],
+        "--camera",
+        other,
+        "--extrinsics",
+        rig["tf"],
+        "--camera-frame",
+        "camera_front",
+        "--lidar-frame",
+        "os_sensor",
+        "--world-frame",
+        "base_link",
+        out="o2.npz",
+    )
     np.testing.assert_array_equal(again.class_id, cloud.class_id)
 
 
@@ -166,15 +200,33 @@ def test_poses_measure_slopes_against_gravity(rig):
 
 def test_images_matched_by_stamp_or_in_order(rig, tmp_path):
     """By stamp: the one image goes to the second scan. Without stamps in the names: in order."""
-    _analyse(rig, *rig["clouds"], "--image", rig["images"][1], "--camera", rig["camera"], "--extrinsics", rig["tf"],
-             stats="s.json")  # fmt: skip
+    _analyse(
+        rig,
+        *rig["clouds"],
+        "--image",
+        rig["images"][1],
+        "--camera",
+        rig["camera"],
+        "--extrinsics",
+        rig["tf"],
+        stats="s.json",
+    )
     first, second = json.loads((tmp_path / "s.json").read_text())
     assert first["images"] == [] and second["images"] == [str(rig["images"][1])]
     plain = [tmp_path / "a.npy", tmp_path / "b.npy"]
     for src, dst in zip(rig["clouds"], plain, strict=True):
         dst.write_bytes(src.read_bytes())
-    _analyse(rig, *plain, "--image", rig["images"][1], "--image", rig["images"][0], "--camera", rig["camera"],
-             stats="s2.json")  # fmt: skip
+    _analyse(
+        rig,
+        *plain,
+        "--image",
+        rig["images"][1],
+        "--image",
+        rig["images"][0],
+        "--camera",
+        rig["camera"],
+        stats="s2.json",
+    )
     first, second = json.loads((tmp_path / "s2.json").read_text())
     assert first["images"] == [str(rig["images"][1])] and second["images"] == [str(rig["images"][0])]
 
@@ -193,14 +245,30 @@ def _bag(tmp_path, *, version="ros2", storage="mcap", images=True, tf_from_s=0.0
     """3 scans at 10 Hz of a robot driving +x at 1 m/s (odom -> base_link on tf), images + camera info."""
     ros = _ros(version)
     t0 = 1_700_000_000 * S
-    msgs = [("/tf_static", "tf2_msgs/msg/TFMessage", t0, ros.tf([
-        ros.transform(t0, "base_link", "os_sensor", T_BASE_LIDAR),
-        ros.transform(t0, "os_sensor", "camera_front", T_LIDAR_CAM)]))]  # fmt: skip
+    msgs = [
+        (
+            "/tf_static",
+            "tf2_msgs/msg/TFMessage",
+            t0,
+            ros.tf(
+                [
+                    ros.transform(t0, "base_link", "os_sensor", T_BASE_LIDAR),
+                    ros.transform(t0, "os_sensor", "camera_front", T_LIDAR_CAM),
+                ]
+            ),
+        )
+    ]
     for k in range(11):
         t = t0 + k * S // 20
         if t >= t0 + tf_from_s * S:
-            msgs.append(("/tf", "tf2_msgs/msg/TFMessage", t, ros.tf([
-                ros.transform(t, "odom", "base_link", _T(np.eye(3), [t / S - t0 / S, 0, 0]))])))  # fmt: skip
+            msgs.append(
+                (
+                    "/tf",
+                    "tf2_msgs/msg/TFMessage",
+                    t,
+                    ros.tf([ros.transform(t, "odom", "base_link", _T(np.eye(3), [t / S - t0 / S, 0, 0]))]),
+                )
+            )
     K = np.array([[40.0, 0, 39.5], [0, 40.0, 29.5], [0, 0, 1]])
     for k in range(3):
         t = t0 + S // 10 + k * S // 10
@@ -219,17 +287,43 @@ def _bag(tmp_path, *, version="ros2", storage="mcap", images=True, tf_from_s=0.0
                     ros.image(t, "camera_front", img, "rgb8"),
                 )
             )
-            msgs.append(("/cam/info", "sensor_msgs/msg/CameraInfo", t + S // 500,
-                         ros.camera_info(t, "camera_front", K, [0.0] * 5, 80, 60)))  # fmt: skip
+            msgs.append(
+                (
+                    "/cam/info",
+                    "sensor_msgs/msg/CameraInfo",
+                    t + S // 500,
+                    ros.camera_info(t, "camera_front", K, [0.0] * 5, 80, 60),
+                )
+            )
     return ros.write_bag(tmp_path / "run", storage, msgs)
 
 
 def test_bag_with_tf_and_camera(tmp_path):
     bag = _bag(tmp_path)
     out, stats = tmp_path / "bag.npz", tmp_path / "bag.json"
-    assert main(["analyse", "--bag", str(bag), "--cloud-topic", "/points", "--image-topic", "/cam/image",
-                 "--camera-info-topic", "/cam/info", "--tf", "--vehicle", "rover", "-o", str(out),
-                 "--stats", str(stats)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "analyse",
+                "--bag",
+                str(bag),
+                "--cloud-topic",
+                "/points",
+                "--image-topic",
+                "/cam/image",
+                "--camera-info-topic",
+                "/cam/info",
+                "--tf",
+                "--vehicle",
+                "rover",
+                "-o",
+                str(out),
+                "--stats",
+                str(stats),
+            ]
+        )
+        == 0
+    )
     cloud = load_analysed(out)
     assert cloud.frame_id == "odom"
     # the robot moved 0.2 m between the first and last scan: the fused floor stays one flat floor at z = 0
@@ -240,8 +334,22 @@ def test_bag_with_tf_and_camera(tmp_path):
     assert all(e["images"] == ["bag:/cam/image"] for e in entries) and np.any(cloud.class_id >= 0)
     # geometry only, from a ROS 1 bag, the scans in the lidar's own frame
     bag1 = _bag(tmp_path, version="ros1", storage="ros1", images=False)
-    assert main(["analyse", "--bag", str(bag1), "--cloud-topic", "/points", "--vehicle", "rover",
-                 "-o", str(tmp_path / "raw.npz")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "analyse",
+                "--bag",
+                str(bag1),
+                "--cloud-topic",
+                "/points",
+                "--vehicle",
+                "rover",
+                "-o",
+                str(tmp_path / "raw.npz"),
+            ]
+        )
+        == 0
+    )
     assert load_analysed(tmp_path / "raw.npz").frame_id == "os_sensor"
 
 
@@ -255,8 +363,10 @@ def _ply(path, n=100):
 
 
 def _pcd_ascii(path, n=100):
-    head = (f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\n"
-            f"HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n")  # fmt: skip
+    head = (
+        f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\n"
+        f"HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n"
+    )
     path.write_text(head + "".join(f"{i * 0.01:.3f} 0.5 0.25\n" for i in range(n)))
     return path
 

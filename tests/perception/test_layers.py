@@ -151,8 +151,13 @@ def test_a_box_and_a_wall_that_reach_the_ground_stay_lethal(vehicle):
     # a 1 m box and a 2.5 m wall 0.2 m thick; their top faces float above the ground 0.3 m away for the
     # rover (0.6 m), but their sides reach down to it in their own columns
     holes = [(1.0, 2.0, 1.0, 2.0), (3.5, 3.7, 0.5, 3.5)]
-    pts = np.concatenate([ground_without(0, 5, 0, 4, holes), box(1.0, 2.0, 1.0, 2.0, 0.0, 1.0),
-                          box(3.5, 3.7, 0.5, 3.5, 0.0, 2.5)])  # fmt: skip
+    pts = np.concatenate(
+        [
+            ground_without(0, 5, 0, 4, holes),
+            box(1.0, 2.0, 1.0, 2.0, 0.0, 1.0),
+            box(3.5, 3.7, 0.5, 3.5, 0.0, 2.5),
+        ]
+    )
     ana = TraversabilityAnalyser(vehicle)
     ana.update(pts)
     c = ana.cloud

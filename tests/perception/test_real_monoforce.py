@@ -35,8 +35,13 @@ def husky(shared_data, tmp_path_factory):
     root = shared_data / "monoforce" / "husky"
     (scan,) = (root / "clouds").glob("*.npz")
     out = tmp_path_factory.mktemp("husky") / "husky.npz"
-    cloud = analyse_files([scan], "rover", out, extrinsics=root / "calibration" / "transformations.yaml",
-                          world_frame="base_link")  # fmt: skip
+    cloud = analyse_files(
+        [scan],
+        "rover",
+        out,
+        extrinsics=root / "calibration" / "transformations.yaml",
+        world_frame="base_link",
+    )
     return cloud, *_base_frame(cloud, np.eye(4))
 
 

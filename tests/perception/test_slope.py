@@ -43,8 +43,18 @@ def test_summed_moments_equal_brute_force_pca(seed, radius):
     pix = (i - i.min() + pad) * shape[1] + (j - j.min() + pad)
     offs = disc_offsets(radius)
     kz = int(np.floor(radius))
-    res = local_pca(pix, k, vox.means, pix, k, n_pix=shape[0] * shape[1],
-                    offsets=offs[:, 0] * shape[1] + offs[:, 1], kz=kz, min_neighbours=3, min_spread_m=0.0)  # fmt: skip
+    res = local_pca(
+        pix,
+        k,
+        vox.means,
+        pix,
+        k,
+        n_pix=shape[0] * shape[1],
+        offsets=offs[:, 0] * shape[1] + offs[:, 1],
+        kz=kz,
+        min_neighbours=3,
+        min_spread_m=0.0,
+    )
     for q in rng.choice(len(pix), 15, replace=False):
         n_q, slope, rough, w = _brute_force(vox.means, ijk, q, radius, kz)
         assert res.count[q] == n_q
@@ -188,8 +198,16 @@ def test_adaptive_pca_first_disc_is_local_pca_and_grow_is_respected():
     width = j.max() - j.min() + 1 + 2 * pad
     pix = (i - i.min() + pad) * width + (j - j.min() + pad)
     d = disc_offsets(2.5)
-    ref = local_pca(pix, k, xyz, pix, k, n_pix=int(pix.max() + pad * width + pad + 1),
-                    offsets=d[:, 0] * width + d[:, 1], **kw)  # fmt: skip
+    ref = local_pca(
+        pix,
+        k,
+        xyz,
+        pix,
+        k,
+        n_pix=int(pix.max() + pad * width + pad + 1),
+        offsets=d[:, 0] * width + d[:, 1],
+        **kw,
+    )
     np.testing.assert_array_equal(one.slope_deg, ref.slope_deg)
     np.testing.assert_array_equal(one.level, ref.level)
     assert np.all(one.level == -1)  # one ring per disc

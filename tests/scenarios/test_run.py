@@ -80,10 +80,26 @@ def test_recording_holds_the_documented_entities(demo):
     raw = (demo.out_dir / "run.rrd").read_bytes()
     assert raw[:4] == b"RRF2"
     # entity paths and archetype names sit in the (uncompressed) chunk schemas
-    for name in (b"world/scan", b"world/terrain/traversability", b"world/terrain/class", b"world/cost_grid",
-                 b"world/path", b"world/vehicle", b"speed/v", b"speed/v_limit", b"world/camera/", b"GridMap",
-                 b"Pinhole", b"Transform3D", b"Tensor", b"grid/cost", b"grid/traversability",
-                 b"LineStrips3D", b"Scalars", b"drive"):  # fmt: skip
+    for name in (
+        b"world/scan",
+        b"world/terrain/traversability",
+        b"world/terrain/class",
+        b"world/cost_grid",
+        b"world/path",
+        b"world/vehicle",
+        b"speed/v",
+        b"speed/v_limit",
+        b"world/camera/",
+        b"GridMap",
+        b"Pinhole",
+        b"Transform3D",
+        b"Tensor",
+        b"grid/cost",
+        b"grid/traversability",
+        b"LineStrips3D",
+        b"Scalars",
+        b"drive",
+    ):
         assert name in raw, name
     rec = json.loads((demo.out_dir / "metrics.json").read_text())["recording"]
     assert rec["file"] == "run.rrd" and rec["recording_id"].startswith("small-rover-")
@@ -337,9 +353,18 @@ def test_truth_reachable_follows_the_inflated_walls():
 
 
 def _plan(status: PlanStatus, goal=(9.0, 2.5)) -> Plan:
-    return Plan(status=status, poses=np.zeros((0, 3)), length_m=math.inf, cost=math.inf, profile=None,
-                traversal_time_s=math.inf, planner="rrtconnect", start=np.array([1.0, 2.5, 0.0]),
-                goal=np.array([*goal, 0.0]), reason="why")  # fmt: skip
+    return Plan(
+        status=status,
+        poses=np.zeros((0, 3)),
+        length_m=math.inf,
+        cost=math.inf,
+        profile=None,
+        traversal_time_s=math.inf,
+        planner="rrtconnect",
+        start=np.array([1.0, 2.5, 0.0]),
+        goal=np.array([*goal, 0.0]),
+        reason="why",
+    )
 
 
 def test_no_path_expectation_needs_a_truly_blocked_refusal():

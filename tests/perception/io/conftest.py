@@ -37,27 +37,41 @@ class Ros:
         for name in names:
             dt, off = rec.dtype.fields[name][:2]
             base, count = (dt.base, int(np.prod(dt.shape))) if dt.shape else (dt, 1)
-            fields.append(self.t["sensor_msgs/msg/PointField"](
-                name=name, offset=off, datatype=_DATATYPE[base.str[1:]], count=count))  # fmt: skip
+            fields.append(
+                self.t["sensor_msgs/msg/PointField"](
+                    name=name, offset=off, datatype=_DATATYPE[base.str[1:]], count=count
+                )
+            )
         big = any(rec.dtype.fields[n][0].base.byteorder == ">" for n in names)
         width = len(rec) // height
         rows = rec.tobytes()
         step = width * rec.dtype.itemsize
         data = b"".join(rows[i * step : (i + 1) * step] + b"\xee" * row_pad for i in range(height))
         return self.t["sensor_msgs/msg/PointCloud2"](
-            header=self.header(stamp_ns, frame), height=height, width=width, fields=fields,
-            is_bigendian=big, point_step=rec.dtype.itemsize, row_step=step + row_pad,
-            data=np.frombuffer(data, np.uint8).copy(), is_dense=False,
-        )  # fmt: skip
+            header=self.header(stamp_ns, frame),
+            height=height,
+            width=width,
+            fields=fields,
+            is_bigendian=big,
+            point_step=rec.dtype.itemsize,
+            row_step=step + row_pad,
+            data=np.frombuffer(data, np.uint8).copy(),
+            is_dense=False,
+        )
 
     def image(self, stamp_ns: int, frame: str, pixels: np.ndarray, encoding: str, *, pad: int = 0):
         h, w = pixels.shape[:2]
         row = pixels.reshape(h, -1).view(np.uint8).reshape(h, -1)
         data = np.concatenate([row, np.full((h, pad), 7, np.uint8)], axis=1).ravel()
         return self.t["sensor_msgs/msg/Image"](
-            header=self.header(stamp_ns, frame), height=h, width=w, encoding=encoding,
-            is_bigendian=pixels.dtype.byteorder == ">", step=row.shape[1] + pad, data=data,
-        )  # fmt: skip
+            header=self.header(stamp_ns, frame),
+            height=h,
+            width=w,
+            encoding=encoding,
+            is_bigendian=pixels.dtype.byteorder == ">",
+            step=row.shape[1] + pad,
+            data=data,
+        )
 
     def compressed(self, stamp_ns: int, frame: str, rgb: np.ndarray, fmt: str = "png"):
         import cv2
@@ -76,9 +90,15 @@ class Ros:
         keys = ("D", "K", "R", "P") if self.version == "ros1" else ("d", "k", "r", "p")
         vals = (np.asarray(D, float), np.asarray(K, float).ravel(), np.eye(3).ravel(), P)
         return self.t["sensor_msgs/msg/CameraInfo"](
-            header=self.header(stamp_ns, frame), height=h, width=w, distortion_model=model,
-            binning_x=0, binning_y=0, roi=roi, **dict(zip(keys, vals, strict=True)),
-        )  # fmt: skip
+            header=self.header(stamp_ns, frame),
+            height=h,
+            width=w,
+            distortion_model=model,
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+            **dict(zip(keys, vals, strict=True)),
+        )
 
     def _vec(self, v, kind="Vector3"):
         return self.t[f"geometry_msgs/msg/{kind}"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
@@ -107,10 +127,11 @@ class Ros:
         cov = np.zeros(36)
         twist = self.t["geometry_msgs/msg/Twist"](linear=self._vec([0, 0, 0]), angular=self._vec([0, 0, 0]))
         return self.t["nav_msgs/msg/Odometry"](
-            header=self.header(stamp_ns, parent), child_frame_id=child,
+            header=self.header(stamp_ns, parent),
+            child_frame_id=child,
             pose=self.t["geometry_msgs/msg/PoseWithCovariance"](pose=self._pose(T), covariance=cov),
             twist=self.t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
-        )  # fmt: skip
+        )
 
     def pose_stamped(self, stamp_ns: int, parent: str, T: np.ndarray):
         return self.t["geometry_msgs/msg/PoseStamped"](

@@ -47,17 +47,29 @@ def test_camera_info_yaml(tmp_path):
 @pytest.mark.parametrize(
     ("change", "pattern"),
     [
-        ({"camera_matrix": {"rows": 3, "cols": 3, "data": [1, 0, 0, 0, 1, 0, 0, 0]}}, "rows x cols = 3 x 3 but data has 8"),
-        ({"camera_matrix": {"rows": 2, "cols": 4, "data": [500, 0, 320, 0, 0, 500, 240, 0]}}, "camera_matrix: must be 3 x 3"),
+        (
+            {"camera_matrix": {"rows": 3, "cols": 3, "data": [1, 0, 0, 0, 1, 0, 0, 0]}},
+            "rows x cols = 3 x 3 but data has 8",
+        ),
+        (
+            {"camera_matrix": {"rows": 2, "cols": 4, "data": [500, 0, 320, 0, 0, 500, 240, 0]}},
+            "camera_matrix: must be 3 x 3",
+        ),
         ({"camera_matrix": [500, 0, 320, 0, 500, 240]}, "camera_matrix: must be 3 x 3 .9 values., got 6"),
-        ({"projection_matrix": {"rows": 3, "cols": 3, "data": [1, 0, 0, 0, 1, 0, 0, 0, 1]}}, "projection_matrix: must be 3 x 4"),
+        (
+            {"projection_matrix": {"rows": 3, "cols": 3, "data": [1, 0, 0, 0, 1, 0, 0, 0, 1]}},
+            "projection_matrix: must be 3 x 4",
+        ),
         ({"rectification_matrix": {"data": [1, 0, 0]}}, "rectification_matrix: must be 3 x 3"),
-        ({"distortion_coefficients": {"rows": 1, "cols": 3, "data": [0.1, 0.2, 0.3]}}, "needs 0 or 4 or 5 or 8 coefficients, got 3"),
+        (
+            {"distortion_coefficients": {"rows": 1, "cols": 3, "data": [0.1, 0.2, 0.3]}},
+            "needs 0 or 4 or 5 or 8 coefficients, got 3",
+        ),
         ({"distortion_model": "equidistant"}, "distortion_model 'equidistant' is not supported"),
         ({"camera_matrix": {"data": ["a", 0, 0, 0, 1, 0, 0, 0, 1]}}, "not a number"),
         ({"image_width": 0}, "size must be positive"),
     ],
-)  # fmt: skip
+)
 def test_camera_info_bad(tmp_path, change, pattern):
     p = _write(tmp_path, {**INFO, **change})
     with pytest.raises(InputError, match=pattern) as exc:
@@ -116,10 +128,19 @@ def test_transforms_bad(tmp_path):
     cases = {
         "T_a_b": (good["T_a__b"], "not of the form T_<parent>__<child>"),
         "T_a__c": ({"rows": 3, "cols": 3, "data": list(range(9))}, r"key T_a__c: must be 4 x 4"),
-        "T_a__d": ({"rows": 4, "cols": 4, "data": [2, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]}, "key T_a__d: rotation"),
-        "T_a__e": ({"rows": 4, "cols": 4, "data": [-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]}, "key T_a__e: rotation.*det"),
-        "T_a__f": ({"rows": 4, "cols": 4, "data": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1]}, "key T_a__f: last row"),
-    }  # fmt: skip
+        "T_a__d": (
+            {"rows": 4, "cols": 4, "data": [2, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]},
+            "key T_a__d: rotation",
+        ),
+        "T_a__e": (
+            {"rows": 4, "cols": 4, "data": [-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]},
+            "key T_a__e: rotation.*det",
+        ),
+        "T_a__f": (
+            {"rows": 4, "cols": 4, "data": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1]},
+            "key T_a__f: last row",
+        ),
+    }
     for key, (node, pattern) in cases.items():
         p = _write(tmp_path, {**good, key: node}, f"{key}.yaml")
         with pytest.raises(InputError, match=pattern) as exc:

@@ -18,9 +18,16 @@ def _ply(path, fmt, dtype=np.float32, *, extra_element=False):
     """A PLY with x y z intensity ring (and optionally a face element after the vertices)."""
     order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt, "<")
     ptype = {np.float32: "float", np.float64: "double"}[dtype]
-    rec = np.zeros(len(PTS), dtype=[("x", order + np.dtype(dtype).str[1:]), ("y", order + np.dtype(dtype).str[1:]),
-                                    ("z", order + np.dtype(dtype).str[1:]), ("intensity", order + "f4"),
-                                    ("ring", order + "u2")])  # fmt: skip
+    rec = np.zeros(
+        len(PTS),
+        dtype=[
+            ("x", order + np.dtype(dtype).str[1:]),
+            ("y", order + np.dtype(dtype).str[1:]),
+            ("z", order + np.dtype(dtype).str[1:]),
+            ("intensity", order + "f4"),
+            ("ring", order + "u2"),
+        ],
+    )
     rec["x"], rec["y"], rec["z"], rec["intensity"], rec["ring"] = *PTS.T, INTENSITY, RING
     head = (
         f"ply\nformat {fmt} 1.0\ncomment test\nelement vertex {len(PTS)}\n"
@@ -34,8 +41,11 @@ def _ply(path, fmt, dtype=np.float32, *, extra_element=False):
         )
         body = body.encode() + (b"3 0 1 2\n" if extra_element else b"")
     else:
-        body = rec.tobytes() + (np.array([3], "u1").tobytes() + np.array([0, 1, 2], order + "i4").tobytes()
-                                if extra_element else b"")  # fmt: skip
+        body = rec.tobytes() + (
+            np.array([3], "u1").tobytes() + np.array([0, 1, 2], order + "i4").tobytes()
+            if extra_element
+            else b""
+        )
     path.write_bytes(head.encode() + body)
     return path
 

@@ -85,8 +85,10 @@ def test_without_poses(tmp_path):
     (g,) = iter_file_frames(clouds, T_world_from_sensor=level, world_frame="base_link")
     assert g.frame_id == "base_link"
     np.testing.assert_allclose(g.points[:-2, 2], f.points[:-2, 2] + 0.5)
-    (tmp_path / "scan.ply").write_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                                       "property float y\nproperty float z\nend_header\n1 2 3\n")  # fmt: skip
+    (tmp_path / "scan.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+        "property float y\nproperty float z\nend_header\n1 2 3\n"
+    )
     (h,) = iter_file_frames([tmp_path / "scan.ply"])  # no stamp in the name: fine without poses
     assert h.stamp_ns == 0
 
@@ -119,8 +121,13 @@ def test_monoforce_tradr_2022_frame(shared_data):
     (cloud,) = (root / "clouds").glob("*.npz")
     (image,) = (root / "images").glob("*_camera_front.png")
     cam = camera_from_calibration(root / "calibration", "camera_front", ref_frame="os_sensor")
-    (f,) = iter_file_frames([cloud], poses=root / "poses" / "lidar_poses.csv", images=[image], camera=cam,
-                            sensor_frame="os_sensor")  # fmt: skip
+    (f,) = iter_file_frames(
+        [cloud],
+        poses=root / "poses" / "lidar_poses.csv",
+        images=[image],
+        camera=cam,
+        sensor_frame="os_sensor",
+    )
     assert f.stamp_ns == stamp_from_path(cloud) and f.images[0].image.shape == (1616, 1232, 3)
     ok = np.isfinite(f.points).all(1)
     assert ok.sum() == 61502

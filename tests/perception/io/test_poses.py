@@ -39,8 +39,11 @@ def test_stamps():
 
 def _write_csv(path, stamps_s, T, header=True):
     rows = [",".join([s, *(f"{v:.12g}" for v in M[:3].ravel())]) for s, M in zip(stamps_s, T, strict=True)]
-    path.write_text(("stamp, T00, T01, T02, T03, T10, T11, T12, T13, T20, T21, T22, T23\n" if header else "")
-                    + "\n".join(rows) + "\n")  # fmt: skip
+    path.write_text(
+        ("stamp, T00, T01, T02, T03, T10, T11, T12, T13, T20, T21, T22, T23\n" if header else "")
+        + "\n".join(rows)
+        + "\n"
+    )
     return path
 
 
@@ -91,8 +94,11 @@ def test_slerp_moves_at_constant_rate(seed, alpha):
 
 def test_coverage_errors():
     track = PoseTrack.from_matrices([10 * S, 11 * S, 20 * S], _poses(3), child_frame="os_sensor")
-    with pytest.raises(PoseCoverageError, match=r"stamp 9\.500000000 is outside the poses of os_sensor in world "
-                       r"\(10\.000000000 \.\. 20\.000000000, tolerance 0\.1 s\)"):  # fmt: skip
+    with pytest.raises(
+        PoseCoverageError,
+        match=r"stamp 9\.500000000 is outside the poses of os_sensor in world "
+        r"\(10\.000000000 \.\. 20\.000000000, tolerance 0\.1 s\)",
+    ):
         track.at([10 * S, 9 * S + S // 2])
     assert isinstance(PoseCoverageError("x"), InputError)
     np.testing.assert_allclose(track.at([20 * S + S // 20])[0], track.at([20 * S])[0])  # within tolerance

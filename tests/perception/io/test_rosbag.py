@@ -18,8 +18,14 @@ from perception.io import bag_topics, iter_bag_frames, read_bag_tf, transform_po
 S = 1_000_000_000
 T0 = 1_700_000_000 * S
 WORLD = np.random.default_rng(1).uniform([-10, -10, -1], [10, 10, 3], size=(40, 3))
-LAYOUT = np.dtype({"names": ["x", "y", "z", "intensity", "ring"], "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
-                   "offsets": [0, 4, 8, 16, 20], "itemsize": 32})  # fmt: skip
+LAYOUT = np.dtype(
+    {
+        "names": ["x", "y", "z", "intensity", "ring"],
+        "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
+        "offsets": [0, 4, 8, 16, 20],
+        "itemsize": 32,
+    }
+)
 K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
 
 
@@ -60,9 +66,19 @@ def _image(k):
 def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compressed=False, tf_from=0.0):
     msgs = []
     lat = S // 1000  # messages are recorded 1 ms after their stamp
-    msgs.append(("/tf_static", "tf2_msgs/msg/TFMessage", T0, ros.tf([
-        ros.transform(T0, "base_link", "os_sensor", T_BASE_LIDAR),
-        ros.transform(T0, "base_link", "camera_optical", T_BASE_CAM)])))  # fmt: skip
+    msgs.append(
+        (
+            "/tf_static",
+            "tf2_msgs/msg/TFMessage",
+            T0,
+            ros.tf(
+                [
+                    ros.transform(T0, "base_link", "os_sensor", T_BASE_LIDAR),
+                    ros.transform(T0, "base_link", "camera_optical", T_BASE_CAM),
+                ]
+            ),
+        )
+    )
     for k in range(41):  # poses at 20 Hz over 2 s
         t = T0 + k * S // 20
         if t < T0 + tf_from * S:
@@ -86,8 +102,14 @@ def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compress
                 )
             )
         if pose_stamped:
-            msgs.append(("/lidar_pose", "geometry_msgs/msg/PoseStamped", t + lat,
-                         ros.pose_stamped(t, "map", base_pose(t) @ T_BASE_LIDAR)))  # fmt: skip
+            msgs.append(
+                (
+                    "/lidar_pose",
+                    "geometry_msgs/msg/PoseStamped",
+                    t + lat,
+                    ros.pose_stamped(t, "map", base_pose(t) @ T_BASE_LIDAR),
+                )
+            )
     for t in scan_stamps():
         msgs.append(("/points", "sensor_msgs/msg/PointCloud2", t + 30 * lat, _cloud_msg(ros, t)))
     if images:
@@ -106,8 +128,14 @@ def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compress
                     msg,
                 )
             )
-            msgs.append(("/cam/info", "sensor_msgs/msg/CameraInfo", t + lat,
-                         ros.camera_info(t, "camera_optical", K, [0, 0, 0, 0, 0], 320, 240)))  # fmt: skip
+            msgs.append(
+                (
+                    "/cam/info",
+                    "sensor_msgs/msg/CameraInfo",
+                    t + lat,
+                    ros.camera_info(t, "camera_optical", K, [0, 0, 0, 0, 0], 320, 240),
+                )
+            )
     return msgs
 
 
@@ -122,8 +150,11 @@ def _ros(request, storage):
 def test_tf_chain_gives_world_points_and_nearest_images(request, tmp_path, storage):
     ros = _ros(request, storage)
     bag = ros.write_bag(tmp_path / "b", storage, scene(ros, compressed=storage == "mcap"))
-    frames = list(iter_bag_frames(bag, cloud_topic="/points", image_topic="/cam/image",
-                                  camera_info_topic="/cam/info", use_tf=True))  # fmt: skip
+    frames = list(
+        iter_bag_frames(
+            bag, cloud_topic="/points", image_topic="/cam/image", camera_info_topic="/cam/info", use_tf=True
+        )
+    )
     assert [f.stamp_ns for f in frames] == scan_stamps() and [f.index for f in frames] == list(range(12))
     image_stamps = np.array([T0 + k * S // 15 + S // 100 for k in range(1, 25)])
     for f in frames:
@@ -194,8 +225,11 @@ def test_topics_and_tf_graph(ros1, tmp_path):
 
 def test_bag_errors(ros2, tmp_path):
     bag = ros2.write_bag(tmp_path / "b", "sqlite3", scene(ros2, tf_from=1.0))
-    with pytest.raises(InputError, match=r"has no cloud topic '/velodyne_points' \(topics: /cam/image "
-                       r"\[sensor_msgs/msg/Image\], /cam/info \[sensor_msgs/msg/CameraInfo\], .*/points"):  # fmt: skip
+    with pytest.raises(
+        InputError,
+        match=r"has no cloud topic '/velodyne_points' \(topics: /cam/image "
+        r"\[sensor_msgs/msg/Image\], /cam/info \[sensor_msgs/msg/CameraInfo\], .*/points",
+    ):
         list(iter_bag_frames(bag, cloud_topic="/velodyne_points"))
     with pytest.raises(InputError, match="cloud topic '/cam/image' carries sensor_msgs/msg/Image, expected"):
         list(iter_bag_frames(bag, cloud_topic="/cam/image"))
@@ -234,8 +268,13 @@ def test_given_camera_instead_of_camera_info(ros2, tmp_path):
 
     bag = ros2.write_bag(tmp_path / "b", "mcap", scene(ros2))
     cam = CameraModel(320, 240, K, T_cam_from_ref=np.linalg.inv(T_BASE_CAM) @ T_BASE_LIDAR, name="front")
-    frames = [f for f in iter_bag_frames(bag, cloud_topic="/points", image_topic="/cam/image", camera=cam, use_tf=True)
-              if f.images]  # fmt: skip
+    frames = [
+        f
+        for f in iter_bag_frames(
+            bag, cloud_topic="/points", image_topic="/cam/image", camera=cam, use_tf=True
+        )
+        if f.images
+    ]
     f = frames[0]
     expected = np.linalg.inv(f.T_world_from_sensor @ np.linalg.inv(cam.T_cam_from_ref))
     np.testing.assert_allclose(f.images[0].camera.T_cam_from_ref, expected, atol=1e-9)
