@@ -206,24 +206,43 @@ class FootprintMasks:
         off = np.arange(-r, r + 1, dtype=np.float64)
         dy, dx = np.meshgrid(off, off, indexing="ij")
         box = 0.5 + 0.5 / sub  # half an obstacle cell plus half a sub-cell of positions
-        acc = np.zeros((h, w), np.uint64)  # the bits of one sub-cell position, all bins
+        # planes[sy, sx]: the bits of sub-cell position (sx, sy) of every cell, all bins
+        planes = np.zeros((sub, sub, h, w), np.uint64)
+        some_free = np.zeros((h, w), bool)
+        full = np.uint64((1 << k) - 1)
+        cos_sin = [(math.cos(b * self.bin_rad), math.sin(b * self.bin_rad)) for b in range(k)]
+        cos, sin = (np.array(v)[:, None, None] for v in zip(*cos_sin, strict=True))
+        n_bytes = (k + 7) // 8
+        # the obstacles as bit b mod 8 of a byte: a dilation of src_bits[b % 8] is bit b's byte
+        src_bits = [src << v for v in range(8)]
+        byte = [np.empty((h, w), np.uint8) for _ in range(n_bytes)]
+        zeros = [np.zeros((h, w), np.uint8)] * (8 - n_bytes)
         for sy in range(sub if src.any() else 0):
             for sx in range(sub):
-                acc[:] = 0
-                done: dict[bytes, np.ndarray] = {}  # nearby sub-cells often share a kernel: dilate once
+                # obstacle cell (a, b) minus positions in sub-cell (sx, sy): a box round this centre,
+                # against the rectangle at every bin's centre heading: (K, 2r + 1, 2r + 1) kernels
+                cx, cy = dx + 0.5 - (sx + 0.5) / sub, dy + 0.5 - (sy + 0.5) / sub
+                kernels = _box_meets_rectangle(cx, cy, box, cos, sin, hl + grow, hw + grow).astype(np.uint8)
+                for y in byte:
+                    y[:] = 0
+                done: dict[bytes, tuple[np.ndarray, int]] = {}  # bins of one position may share a kernel
                 for b in range(k):
-                    th = b * self.bin_rad
-                    # obstacle cell (a, b) minus positions in sub-cell (sx, sy): a box round this centre
-                    cx, cy = dx + 0.5 - (sx + 0.5) / sub, dy + 0.5 - (sy + 0.5) / sub
-                    kern = _box_meets_rectangle(
-                        cx, cy, box, math.cos(th), math.sin(th), hl + grow, hw + grow
-                    ).astype(np.uint8)
-                    key = kern.tobytes()
-                    if key not in done:
-                        done[key] = cv2.dilate(src, kern, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-                    # d[i, j] = any obstacle at (i + a, j + b) for the kernel's offsets (a, b)
-                    np.bitwise_or(acc, np.uint64(1 << b), out=acc, where=done[key].view(bool))
+                    key = kernels[b].tobytes()
+                    if key in done:  # the same dilation, moved to this bin's bit
+                        d, v = done[key]
+                        d = (d >> v) << (b % 8)
+                    else:
+                        d = cv2.dilate(src_bits[b % 8], kernels[b], borderType=cv2.BORDER_CONSTANT, borderValue=0)
+                        done[key] = d, b % 8
+                    # d[i, j] = any obstacle at (i + a, j + b) for the kernel's offsets (a, b): bit b
+                    np.bitwise_or(byte[b // 8], d, out=byte[b // 8])
+                octets = cv2.merge(byte + zeros)  # (H, W, 8): the bytes of each mask, little-endian
+                acc = planes[sy, sx]
+                acc[:] = octets.view("<u8").reshape(h, w)
+                some_free |= acc != full
                 padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] = acc
+        self.planes = planes
+        self._some_free = some_free if src.any() else np.ones((h, w), bool)
         self.flat = padded.ravel()
         self.stride = sub * w + 2
         self.full = np.uint64((1 << k) - 1)
@@ -359,10 +378,7 @@ class FootprintMasks:
 
     def some_heading_free(self) -> np.ndarray:
         """(H, W) bool: cells with a sub-cell where some heading bin is free."""
-        h, w = self.shape
-        sub = self.subcells
-        inner = self.flat.reshape(sub * h + 2, sub * w + 2)[1:-1, 1:-1] != self.full
-        return inner.reshape(h, sub, w, sub).any(axis=(1, 3))
+        return self._some_free.copy()
 
     def grid(self) -> np.ndarray:
         """(S H, S W) uint64: the sub-cell masks without the padding."""

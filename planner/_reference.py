@@ -93,11 +93,7 @@ def _offset_costs(
     pad = 4
     cp = np.full((h + 2 * pad, w + 2 * pad), np.inf)
     cp[pad:-pad, pad:-pad] = np.where(np.isnan(cost), np.inf, cost)
-    if footprint is not None:
-        sub = footprint.subcells
-        fpad = pad * sub
-        masks = np.zeros((sub * h + 2 * fpad, sub * w + 2 * fpad), np.uint64)
-        masks[fpad:-fpad, fpad:-fpad] = footprint.grid()
+    bad = ~np.isfinite(cp)
     centre = np.array([[0.5, 0.5]])
     for di, dj in offsets:
         tr = traverse(centre, centre + np.array([[dj, di]]))
@@ -105,32 +101,33 @@ def _offset_costs(
         for r, c, length in zip(tr.row, tr.col, tr.length, strict=True):
             total += length * cp[pad + r : pad + r + h, pad + c : pad + c + w]
         for r, c in zip(tr.touch_row, tr.touch_col, strict=True):
-            total[~np.isfinite(cp[pad + r : pad + r + h, pad + c : pad + c + w])] = np.inf
+            np.copyto(total, np.inf, where=bad[pad + r : pad + r + h, pad + c : pad + c + w])
         if footprint is not None:
-            # the sub-cells the edge crosses, relative to its source cell's corner (sub-cell units)
-            bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
-            ftr = traverse(centre * sub, (centre + np.array([[dj, di]])) * sub)
-            for r, c in zip(ftr.row, ftr.col, strict=True):
-                r0, c0 = fpad + r, fpad + c
-                total[(masks[r0 : r0 + sub * h : sub, c0 : c0 + sub * w : sub] & bit) != 0] = np.inf
+            # edges whose target is off the grid cost inf already (the padding): only the others
+            i0, i1, j0, j1 = max(0, -di), min(h, h - di), max(0, -dj), min(w, w - dj)
+            np.copyto(total[i0:i1, j0:j1], np.inf, where=_body_blocked(footprint, di, dj))
         yield total
 
 
-def _edge_costs(
-    cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """All usable edges: (source flat cell, target flat cell, cost in cell units, offset index); with a
-    footprint, only edges clear for the body at their heading."""
-    h, w = cost.shape
-    src_all = np.arange(h * w).reshape(h, w)
-    srcs, dsts, vals, dirs = [], [], [], []
-    for k, ((di, dj), total) in enumerate(zip(offsets, _offset_costs(cost, offsets, footprint), strict=True)):
-        ok = np.isfinite(total)
-        srcs.append(src_all[ok])
-        dsts.append(src_all[ok] + di * w + dj)
-        vals.append(total[ok])
-        dirs.append(np.full(int(ok.sum()), k))
-    return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(vals), np.concatenate(dirs)
+def _body_blocked(footprint: FootprintMasks, di: int, dj: int) -> np.ndarray:
+    """The body is not clear along the edge from each cell's centre by (di, dj) cells at its heading (a
+    sub-cell the edge crosses is blocked in the heading's bin): (H', W') bool over the cells whose
+    target lies on the grid, ``[max(0, -di), min(H, H - di)) x [max(0, -dj), min(W, W - dj))``
+    (every sub-cell such an edge crosses lies in the box of its source and target cells)."""
+    h, w = footprint.shape
+    sub = footprint.subcells
+    bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
+    centre = np.array([[0.5, 0.5]]) * sub
+    # the sub-cells the edge crosses, relative to its source cell's corner (sub-cell units): sub-cell
+    # (r, c) is position (r mod S, c mod S) of the cell (r div S, c div S) away
+    ftr = traverse(centre, centre + np.array([[dj, di]]) * sub)
+    i0, i1, j0, j1 = max(0, -di), min(h, h - di), max(0, -dj), min(w, w - dj)
+    acc = np.zeros((i1 - i0, j1 - j0), np.uint64)
+    for r, c in zip(ftr.row.tolist(), ftr.col.tolist(), strict=True):
+        oi, pr = divmod(r, sub)
+        oj, pc = divmod(c, sub)
+        np.bitwise_or(acc, footprint.planes[pr, pc, i0 + oi : i1 + oi, j0 + oj : j1 + oj], out=acc)
+    return (acc & bit) != 0
 
 
 def _cell_graph(cost: np.ndarray, offsets: np.ndarray) -> csr_matrix:
@@ -146,6 +143,66 @@ def _cell_graph(cost: np.ndarray, offsets: np.ndarray) -> csr_matrix:
         data[:, k] = total.ravel()
         nbr[:, k] = np.where(np.isfinite(data[:, k]), flat + (di * w + dj), flat)
     return csr_matrix((data.ravel(), nbr.ravel(), np.arange(0, n * d + 1, d)), shape=(n, n))
+
+
+def _body_graph(
+    cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks, usable: np.ndarray
+) -> tuple[csr_matrix, np.ndarray, np.ndarray]:
+    """The graph of the turn groups (module text).
+
+    Parameters
+    ----------
+    cost : (H, W) float64 ndarray
+        Cost per cell unit, inf lethal, NaN not traversable.
+    offsets : (D, 2) int64 ndarray, (d_row, d_col)
+    footprint : FootprintMasks
+    usable : (H, W) bool ndarray
+        Cells split into turn groups (:func:`_turn_groups`).
+
+    Returns
+    -------
+    graph : (M, M) csr_matrix
+        Edge costs between nodes, cell units; only usable edges.
+    node_cell : (M,) int64 ndarray
+        The flat cell of each node.
+    first : (H * W,) int64 ndarray
+        Each cell's first node (its groups are the nodes ``first .. first + count - 1``).
+
+    Notes
+    -----
+    An edge leaves its source in the group of its heading and arrives at its target in it. The rows
+    are built in place, each node's edges in the order of ``offsets`` (so sorted by target, as a
+    conversion from triplets would give them), without a conversion from triplets.
+    """
+    h, w = cost.shape
+    n, d = h * w, len(offsets)
+    group, count = _turn_groups(footprint, offsets, usable)
+    first = np.cumsum(count) - count
+    n_nodes = int(first[-1] + count[-1])
+    step = offsets[:, 0] * w + offsets[:, 1]
+    val = np.empty((n, d))
+    for k, total in enumerate(_offset_costs(cost, offsets, footprint)):
+        val[:, k] = total.ravel()
+    # the entries (cell, direction) in the order of the nodes: a split cell's edges in the order of its
+    # groups, then of the offsets; every other cell has one group (0)
+    kk = np.broadcast_to(np.arange(d, dtype=np.int8), (n, d)).copy()  # each entry's direction
+    src_node = np.broadcast_to(first[:, None], (n, d)).copy()
+    split = np.flatnonzero(count > 1)
+    if len(split):
+        grp = group[:, split].T
+        order = np.argsort(grp * d + np.arange(d), axis=1)
+        kk[split] = order
+        src_node[split] += np.take_along_axis(grp, order, axis=1)
+        val[split] = np.take_along_axis(val[split], order, axis=1)
+    ok = np.isfinite(val)
+    src_node = src_node[ok]
+    k_ok = kk[ok]
+    dst = np.flatnonzero(ok) // d + step[k_ok]
+    dst_node = first[dst] + group[k_ok, dst]  # the target's group for the same heading
+    indptr = np.zeros(n_nodes + 1, np.int64)
+    np.cumsum(np.bincount(src_node, minlength=n_nodes), out=indptr[1:])
+    graph = csr_matrix((val[ok], dst_node, indptr), shape=(n_nodes, n_nodes))
+    return graph, np.repeat(np.arange(n), count), first
 
 
 def _turn_groups(
@@ -171,25 +228,32 @@ def _turn_groups(
     n = len(offsets)
     ang = np.arctan2(offsets[:, 0], offsets[:, 1]).astype(np.float64)
     order = np.argsort(ang)
-    rows, cols = np.nonzero(usable)
-    uv = np.column_stack([cols + 0.5, rows + 0.5])
+    # the sub-cells whose closed squares hold a cell's centre (points_free's rule): the 2 x 2 round
+    # the sub-cell corner at the centre for an even S, the middle one for an odd S
+    sub = footprint.subcells
+    pos = (sub // 2 - 1, sub // 2) if sub % 2 == 0 else (sub // 2,)
+    planes = [footprint.planes[a, b].ravel() for a in pos for b in pos]
     # a cell where every heading is free turns freely; only the others need the steps
-    some = ~footprint.points_free(uv, footprint.full)
-    uv, idx = uv[some], (rows * w + cols)[some]
-    # step k: from the k-th direction (circular order) to the next (the rule of points_free)
-    cover = footprint.covering_masks(uv)
-    step = np.ones((n, h * w), bool)
+    free_all = np.zeros(h * w, bool)
+    for p in planes:
+        free_all |= p == 0
+    idx = np.flatnonzero(usable.ravel() & ~free_all)
+    cover = np.stack([p[idx] for p in planes])
+    # step k: from the k-th direction (circular order) to the next (the rule of points_free); the
+    # other cells take every step: one group
+    brk = np.empty((n, len(idx)), bool)  # brk[k]: no step from direction k - 1 to k
     for k in range(n):
-        a0, a1 = ang[order[k]], ang[order[(k + 1) % n]]
+        a0, a1 = ang[order[k - 1]], ang[order[k]]
         mask = footprint.sweep_masks(np.array([a0]), np.array([a1]), _TURN_WIDEN)[0]
-        step[k, idx] = np.any((cover & mask) == 0, axis=0)
-    brk = ~np.roll(step, 1, axis=0)  # brk[k]: no step from direction k - 1 to k
+        brk[k] = np.all((cover & mask) != 0, axis=0)
     breaks = brk.sum(axis=0)
     run = np.cumsum(brk, axis=0)
     sorted_group = np.where(run == breaks, 0, run)  # the run after the last break wraps round to 0
-    group = np.empty_like(sorted_group)
-    group[order] = sorted_group
-    return group, np.maximum(breaks, 1)
+    group = np.zeros((n, h * w), np.int64)
+    group[:, idx] = sorted_group[np.argsort(order)]
+    count = np.ones(h * w, np.int64)
+    count[idx] = np.maximum(breaks, 1)
+    return group, count
 
 
 def grid_optimum(
@@ -244,18 +308,10 @@ def grid_optimum(
     if fp is None:
         graph, node_cell, s, g = _cell_graph(cost, offsets), None, s_cell, g_cell
     else:
-        src, dst, val, k = _edge_costs(cost, offsets, fp)
         usable = np.isfinite(np.where(np.isnan(cost), np.inf, cost))
         usable.ravel()[[s_cell, g_cell]] = False  # one node each: no turn at the ends
-        group, count = _turn_groups(fp, offsets, usable)
-        first = np.cumsum(count) - count  # each cell's first node
-        n_nodes = int(count.sum())
-        # an edge leaves its source in the group of its heading and arrives at its target in it
-        src_node = first[src] + group[k, src]
-        dst_node = first[dst] + group[k, dst]
-        node_cell = np.repeat(np.arange(h * w), count)
+        graph, node_cell, first = _body_graph(cost, offsets, fp, usable)
         s, g = int(first[s_cell]), int(first[g_cell])
-        graph = csr_matrix((val, (src_node, dst_node)), shape=(n_nodes, n_nodes))
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return GridPath(cost=math.inf, length_m=math.inf, xy=np.zeros((0, 2)), connectivity=connectivity)
