@@ -72,10 +72,11 @@ def _queries(
     grid, body: Footprint, unknown_cost: float, rng: np.random.Generator, n_narrow: int, n_open: int
 ):
     """(start, goal, narrow, ref8) tuples: see the module text."""
-    masks = footprint_masks(obstacle_cells(grid), body, grid.resolution_m)
-    wide = footprint_masks(
-        obstacle_cells(grid), Footprint(body.length_m, body.width_m, margin_m=GROWTH_M), grid.resolution_m
-    )
+    # the masks plan() uses with an unknown cost: the space beyond the grid free for the body
+    obs, res = obstacle_cells(grid), grid.resolution_m
+    masks = footprint_masks(obs, body, res, outside_free=True)
+    grown = Footprint(body.length_m, body.width_m, margin_m=GROWTH_M)
+    wide = footprint_masks(obs, grown, res, outside_free=True)
     sub = masks.subcells
     centre = masks.grid()[sub // 2 :: sub, sub // 2 :: sub]  # the sub-cell holding each cell's centre
     ok = np.isfinite(grid.cost) & (centre != masks.full)

@@ -7,49 +7,65 @@ with the Nav2 profile and its parameters (:func:`save_ros_map`), a ROS 2 bag wit
 grid_map_msgs/GridMap (:func:`save_grid_map_bag`), PNG (:func:`save_png`). See ``docs/costmap.md``.
 """
 
-from ._api import costmap_from_file
-from ._builder import FULL_REBUILD_FRACTION, MAX_CELLS, CostmapBuilder, build_costmap
-from ._grid import (
-    LAYERS,
-    LETHAL,
-    RESOLUTION_RANGE_M,
-    UNKNOWN,
-    CostGrid,
-    LethalReason,
-    load_grid,
-    save_grid,
-    world_to_cell,
+from __future__ import annotations
+
+from perception._lazy import lazy_exports
+
+# The names below load on first use (PEP 562): importing the package imports none of its modules.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "._api": ("costmap_from_file",),
+        "._builder": ("FULL_REBUILD_FRACTION", "MAX_CELLS", "CostmapBuilder", "build_costmap"),
+        "._grid": (
+            "LAYERS",
+            "LETHAL",
+            "RESOLUTION_RANGE_M",
+            "UNKNOWN",
+            "CostGrid",
+            "LethalReason",
+            "load_grid",
+            "save_grid",
+            "world_to_cell",
+        ),
+        "._gridmap": (
+            "GRID_MAP_MSGTYPE",
+            "GRID_MAP_TOPIC",
+            "grid_map_layers",
+            "load_grid_map_bag",
+            "save_grid_map_bag",
+        ),
+        "._nav2": (
+            "NAV2_INSCRIBED",
+            "NAV2_LETHAL",
+            "NAV2_OCCUPANCY_INSCRIBED",
+            "NAV2_PARAMETERS",
+            "NAV2_UNKNOWN",
+            "nav2_costs",
+            "nav2_params_text",
+            "occupancy_from_cost",
+            "static_layer_costs",
+        ),
+        "._params": ("Combine", "CostmapParams", "UnknownPolicy"),
+        "._png": ("save_png",),
+        "._raster": ("STAT_LAYERS", "cell_stats"),
+        "._ros": ("ROS_MODES", "RosMap", "load_ros_map", "nav2_params_path", "save_ros_map"),
+        "._rules": (
+            "RULES",
+            "combine",
+            "compose",
+            "footprint_disk",
+            "height_gap_lethal",
+            "inflation_decay",
+            "inflation_lethal",
+            "max_height_limit",
+            "obstacle_distance",
+            "traversability_cost",
+            "unknown_cost",
+        ),
+        "._update": ("CostmapUpdate",),
+    },
 )
-from ._gridmap import GRID_MAP_MSGTYPE, GRID_MAP_TOPIC, grid_map_layers, load_grid_map_bag, save_grid_map_bag
-from ._nav2 import (
-    NAV2_INSCRIBED,
-    NAV2_LETHAL,
-    NAV2_OCCUPANCY_INSCRIBED,
-    NAV2_PARAMETERS,
-    NAV2_UNKNOWN,
-    nav2_costs,
-    nav2_params_text,
-    occupancy_from_cost,
-    static_layer_costs,
-)
-from ._params import Combine, CostmapParams, UnknownPolicy
-from ._png import save_png
-from ._raster import STAT_LAYERS, cell_stats
-from ._ros import ROS_MODES, RosMap, load_ros_map, nav2_params_path, save_ros_map
-from ._rules import (
-    RULES,
-    combine,
-    compose,
-    footprint_disk,
-    height_gap_lethal,
-    inflation_decay,
-    inflation_lethal,
-    max_height_limit,
-    obstacle_distance,
-    traversability_cost,
-    unknown_cost,
-)
-from ._update import CostmapUpdate
 
 __all__ = [
     "FULL_REBUILD_FRACTION",

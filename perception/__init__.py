@@ -5,57 +5,73 @@ environments" (voxelisation with Point-Update-States, layer recognition, edges a
 by PCA, ground types from images, final assessment), see ``docs/method.md``.
 """
 
-from ._analyse_files import AnalyseOptions, ScanReport, analyse_bag, analyse_files, analyse_frames
-from ._analyser import TraversabilityAnalyser
-from ._assess import assess
-from ._atomic import (
-    atomic_dir,
-    atomic_outputs,
-    atomic_path,
-    atomic_paths,
-    check_outputs,
-    write_bytes_atomic,
-    write_json_atomic,
-    write_text_atomic,
+from __future__ import annotations
+
+from ._lazy import lazy_exports
+
+# The names below load on first use (PEP 562): importing the package imports none of its modules.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "._analyse_files": ("AnalyseOptions", "ScanReport", "analyse_bag", "analyse_files", "analyse_frames"),
+        "._analyser": ("TraversabilityAnalyser",),
+        "._assess": ("assess",),
+        "._atomic": (
+            "atomic_dir",
+            "atomic_outputs",
+            "atomic_path",
+            "atomic_paths",
+            "check_outputs",
+            "write_bytes_atomic",
+            "write_json_atomic",
+            "write_text_atomic",
+        ),
+        "._camera": ("CameraModel",),
+        "._classes": (
+            "CLASS_COLORS",
+            "CLASS_NAMES",
+            "NUM_CLASSES",
+            "UNKNOWN_CLASS",
+            "class_id",
+            "colors_to_ids",
+            "ids_to_colors",
+            "read_colormap",
+        ),
+        "._cloud": ("FIELDS", "AnalysedCloud", "load_analysed", "save_analysed"),
+        "._colors": ("UNKNOWN_COLOR", "class_colors", "traversability_colors"),
+        "._errors": ("ConfigError", "InputError", "ModelError", "TravStackError"),
+        "._labels": (
+            "ClassVotes",
+            "ProjectionParams",
+            "apply_camera_labels",
+            "fuse_votes",
+            "project_labels",
+            "visible_pixels",
+        ),
+        "._limits": ("MAX_ARRAY_BYTES", "MAX_IMAGE_PIXELS", "MAX_POINTS"),
+        "._params": ("VOXEL_RANGE_M", "AnalysisParams"),
+        "._results": ("ScanStats", "UpdateResult"),
+        "._segmentation": (
+            "MODEL_FORMAT",
+            "ModelInfo",
+            "Segmentation",
+            "Segmenter",
+            "overlay",
+            "read_image",
+            "segment_file",
+            "shipped_model_path",
+        ),
+        "._support": ("UNCONFIRMED_LAYER",),
+        "._vehicle": (
+            "DRIVES",
+            "Vehicle",
+            "load_vehicle",
+            "preset_names",
+            "vehicle_from_mapping",
+            ("VEHICLE_LIMITS", "LIMITS"),
+        ),
+    },
 )
-from ._camera import CameraModel
-from ._classes import (
-    CLASS_COLORS,
-    CLASS_NAMES,
-    NUM_CLASSES,
-    UNKNOWN_CLASS,
-    class_id,
-    colors_to_ids,
-    ids_to_colors,
-    read_colormap,
-)
-from ._cloud import FIELDS, AnalysedCloud, load_analysed, save_analysed
-from ._colors import UNKNOWN_COLOR, class_colors, traversability_colors
-from ._errors import ConfigError, InputError, ModelError, TravStackError
-from ._labels import (
-    ClassVotes,
-    ProjectionParams,
-    apply_camera_labels,
-    fuse_votes,
-    project_labels,
-    visible_pixels,
-)
-from ._limits import MAX_ARRAY_BYTES, MAX_IMAGE_PIXELS, MAX_POINTS
-from ._params import VOXEL_RANGE_M, AnalysisParams
-from ._results import ScanStats, UpdateResult
-from ._segmentation import (
-    MODEL_FORMAT,
-    ModelInfo,
-    Segmentation,
-    Segmenter,
-    overlay,
-    read_image,
-    segment_file,
-    shipped_model_path,
-)
-from ._support import UNCONFIRMED_LAYER
-from ._vehicle import DRIVES, Vehicle, load_vehicle, preset_names, vehicle_from_mapping
-from ._vehicle import LIMITS as VEHICLE_LIMITS
 
 __all__ = [
     "CLASS_COLORS",

@@ -7,28 +7,32 @@ CasADi's time optimum. See ``docs/planner.md``. OMPL, Ruckig and CasADi are impo
 so importing planner is cheap.
 """
 
-from ._casadi import OptimalProfile, jerk_limited_optimum, time_optimal_profile
-from ._footprint import (
-    MAX_HEADINGS,
-    Footprint,
-    FootprintMasks,
-    footprint_masks,
-    obstacle_cells,
-    rectangle_cells,
+from __future__ import annotations
+
+from perception._lazy import lazy_exports
+
+# The names below load on first use (PEP 562): importing the package imports none of its modules.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "._casadi": ("OptimalProfile", "jerk_limited_optimum", "time_optimal_profile"),
+        "._footprint": ("MAX_HEADINGS", "Footprint", "FootprintMasks", "footprint_masks", "obstacle_cells"),
+        "._rectangle": ("rectangle_cells",),
+        "._movingai": ("PASSABLE", "MovingAIQuery", "read_movingai_map", "read_movingai_scenarios"),
+        "._ompl": ("EXCLUDED_PLANNERS", "PLANNERS", "SPACES"),
+        "._plan": ("clear_caches", "plan"),
+        "._plan_file": ("PLAN_FORMAT", "load_plan", "plan_to_dict", "save_plan"),
+        "._png": ("save_plan_png",),
+        "._profile": ("SpeedProfile", "speed_profile"),
+        "._reference": ("CONNECTIVITIES", "GridPath", "grid_optimum"),
+        "._result": ("Plan", "PlanStatus"),
+        "._ruckig": ("ProfileCase", "RuckigProfile", "brake_distance", "ruckig_profile"),
+        "._smooth": ("SmoothParams", "smooth_polyline"),
+        "._speed": ("SpeedLimits", "SpeedParams", "phi", "speed_limits"),
+        "._synthetic": ("random_cost_grid",),
+        "._traverse": ("CellCosts", "Traversal", "traverse"),
+    },
 )
-from ._movingai import PASSABLE, MovingAIQuery, read_movingai_map, read_movingai_scenarios
-from ._ompl import EXCLUDED_PLANNERS, PLANNERS, SPACES
-from ._plan import clear_caches, plan
-from ._plan_file import PLAN_FORMAT, load_plan, plan_to_dict, save_plan
-from ._png import save_plan_png
-from ._profile import SpeedProfile, speed_profile
-from ._reference import CONNECTIVITIES, GridPath, grid_optimum
-from ._result import Plan, PlanStatus
-from ._ruckig import ProfileCase, RuckigProfile, brake_distance, ruckig_profile
-from ._smooth import SmoothParams, smooth_polyline
-from ._speed import SpeedLimits, SpeedParams, phi, speed_limits
-from ._synthetic import random_cost_grid
-from ._traverse import CellCosts, Traversal, traverse
 
 __all__ = [
     "CONNECTIVITIES",

@@ -10,8 +10,8 @@ import time
 from collections import OrderedDict
 from typing import Any
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from costmap import CostGrid
 
@@ -110,10 +110,17 @@ def _components(
     (exactly the moves the validity rule allows) and, with a body, the 8-connected cells where some
     heading is free (every valid path stays in them)."""
     free = np.isfinite(np.where(np.isnan(cost), unknown_cost if unknown_cost is not None else np.inf, cost))
-    out = [ndimage.label(free)[0]]
+    out = [_labels(free, 4)]
     if masks is not None:
-        out.append(ndimage.label(free & masks.some_heading_free(), structure=np.ones((3, 3), bool))[0])
+        out.append(_labels(free & masks.some_heading_free(), 8))
     return out
+
+
+def _labels(mask: np.ndarray, connectivity: int) -> np.ndarray:
+    """(H, W) int32: the 4- or 8-connected components of ``mask`` (H, W) bool, 0 where it is False
+    (OpenCV: the same partition as ``scipy.ndimage.label`` without its import time)."""
+    image = np.ascontiguousarray(mask, dtype=bool).view(np.uint8)
+    return cv2.connectedComponents(image, connectivity=connectivity, ltype=cv2.CV_32S)[1]
 
 
 def _walled_off(

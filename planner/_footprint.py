@@ -41,6 +41,7 @@ import numpy as np
 from costmap import CostGrid, LethalReason
 from perception import InputError, Vehicle
 
+from ._rectangle import _box_meets_rectangle
 from ._traverse import traverse
 
 __all__ = [
@@ -52,7 +53,6 @@ __all__ = [
     "clear_memo",
     "footprint_masks",
     "obstacle_cells",
-    "rectangle_cells",
 ]
 
 #: Most heading bins (one bit of a uint64 per bin).
@@ -64,7 +64,7 @@ MAX_SUBCELLS = 8
 #: Most sub-cells in all (the masks take 8 bytes each): fewer sub-cells per side on larger grids.
 MAX_SUBCELL_COUNT = 6_000_000
 
-_TOL = 1e-9  # cell units: touching counts as overlapping (kernels); half-open cells (rectangle_cells)
+_TOL = 1e-9  # cell units: a point this close to a sub-cell border lies on it
 _ZERO = np.zeros(1)
 _ONE = np.ones(1)
 _CACHE: OrderedDict[tuple, FootprintMasks] = OrderedDict()
@@ -117,20 +117,6 @@ class Footprint:
         return math.hypot(0.5 * self.length_m + self.margin_m, 0.5 * self.width_m + self.margin_m)
 
 
-def _box_meets_rectangle(
-    dx: np.ndarray, dy: np.ndarray, box: float, c: np.ndarray, s: np.ndarray, hl: float, hw: float
-) -> np.ndarray:
-    """Separating-axis test: the axis-aligned box of half-size ``box`` centred at (dx, dy) against the
-    rectangle centred at 0 with axes (c, s), (-s, c) and half-sizes (hl, hw); touching counts."""
-    ac, as_ = np.abs(c), np.abs(s)
-    return (
-        (np.abs(dx) <= box + hl * ac + hw * as_ + _TOL)
-        & (np.abs(dy) <= box + hl * as_ + hw * ac + _TOL)
-        & (np.abs(dx * c + dy * s) <= hl + box * (ac + as_) + _TOL)
-        & (np.abs(dy * c - dx * s) <= hw + box * (ac + as_) + _TOL)
-    )
-
-
 class FootprintMasks:
     """Per-sub-cell bit masks of the heading bins at which the footprint may touch an obstacle.
 
@@ -143,6 +129,10 @@ class FootprintMasks:
         Cell size, m.
     extra_cells : float
         Further growth of the rectangle, cells (e.g. the sagitta of curve chords).
+    outside_free : bool
+        False (default): the space beyond the grid's edge is an obstacle for the body, which then
+        never leaves the grid; True: it is free (the body may hang over the edge, as over unknown
+        cells; :func:`planner.plan` does this when given an ``unknown_cost``).
 
     Attributes
     ----------
@@ -156,8 +146,11 @@ class FootprintMasks:
     sweep_error_m, position_error_m : float
         The bounds ``e`` and ``res / S`` actually used, m.
     flat : ((S H + 2) * (S W + 2),) uint64 ndarray
-        The masks of the sub-cells, padded by one ring of zeros; positions outside the grid hold no
-        obstacle for the body (the centre's validity is the cost's job).
+        The masks of the sub-cells, padded by one ring of positions outside the grid (every bin set,
+        or none with ``outside_free``; the centre's validity there is the cost's job).
+    planes : (S, S, H, W) uint64 ndarray
+        The same masks by sub-cell position: ``planes[sy, sx, i, j]`` is sub-cell ``(sx, sy)`` of cell
+        ``(i, j)`` (contiguous per position: the grid reference reads whole positions).
     full : numpy.uint64
         The mask with every bin set.
     bits : (K,) uint64 ndarray
@@ -165,11 +158,17 @@ class FootprintMasks:
     build_time_s : float
     key : tuple
         What the masks are made of (the obstacles' content, the footprint, the cell size, the extra
-        growth): equal keys, equal masks.
+        growth, ``outside_free``): equal keys, equal masks.
     """
 
     def __init__(
-        self, obstacles: np.ndarray, footprint: Footprint, resolution_m: float, *, extra_cells: float = 0.0
+        self,
+        obstacles: np.ndarray,
+        footprint: Footprint,
+        resolution_m: float,
+        *,
+        extra_cells: float = 0.0,
+        outside_free: bool = False,
     ) -> None:
         tick = time.perf_counter()
         footprint.validate()
@@ -179,7 +178,8 @@ class FootprintMasks:
         if not (math.isfinite(resolution_m) and resolution_m > 0):
             raise InputError(f"resolution_m must be a finite number > 0, got {resolution_m!r}")
         res = float(resolution_m)
-        self.key = _masks_key(obs, footprint, res, float(extra_cells))
+        self.outside_free = bool(outside_free)
+        self.key = _masks_key(obs, footprint, res, float(extra_cells), self.outside_free)
         h, w = obs.shape
         hl = (0.5 * footprint.length_m + footprint.margin_m) / res
         hw = (0.5 * footprint.width_m + footprint.margin_m) / res
@@ -200,52 +200,20 @@ class FootprintMasks:
         self.position_error_m = res / sub
         self.extra_cells = float(extra_cells)
         grow = e + self.extra_cells
-        padded = np.zeros((sub * h + 2, sub * w + 2), np.uint64)
-        src = obs.astype(np.uint8)
-        r = math.ceil(math.hypot(hl + grow, hw + grow)) + 2
-        off = np.arange(-r, r + 1, dtype=np.float64)
-        dy, dx = np.meshgrid(off, off, indexing="ij")
-        box = 0.5 + 0.5 / sub  # half an obstacle cell plus half a sub-cell of positions
-        # planes[sy, sx]: the bits of sub-cell position (sx, sy) of every cell, all bins
-        planes = np.zeros((sub, sub, h, w), np.uint64)
-        some_free = np.zeros((h, w), bool)
         full = np.uint64((1 << k) - 1)
-        cos_sin = [(math.cos(b * self.bin_rad), math.sin(b * self.bin_rad)) for b in range(k)]
-        cos, sin = (np.array(v)[:, None, None] for v in zip(*cos_sin, strict=True))
-        n_bytes = (k + 7) // 8
-        # the obstacles as bit b mod 8 of a byte: a dilation of src_bits[b % 8] is bit b's byte
-        src_bits = [src << v for v in range(8)]
-        byte = [np.empty((h, w), np.uint8) for _ in range(n_bytes)]
-        zeros = [np.zeros((h, w), np.uint8)] * (8 - n_bytes)
-        for sy in range(sub if src.any() else 0):
+        self._obstacles = obs
+        self._reach = math.hypot(hl + grow, hw + grow) + math.sqrt(2.0) / sub  # cells, from a pose
+        self.planes, self._some_free = _dilated_masks(
+            obs, k, sub, hl + grow, hw + grow, outside_free=self.outside_free
+        )
+        # the flat layout, its ring of outside positions blocked in every bin (or in none)
+        padded = np.full((sub * h + 2, sub * w + 2), 0 if self.outside_free else full, np.uint64)
+        for sy in range(sub):
             for sx in range(sub):
-                # obstacle cell (a, b) minus positions in sub-cell (sx, sy): a box round this centre,
-                # against the rectangle at every bin's centre heading: (K, 2r + 1, 2r + 1) kernels
-                cx, cy = dx + 0.5 - (sx + 0.5) / sub, dy + 0.5 - (sy + 0.5) / sub
-                kernels = _box_meets_rectangle(cx, cy, box, cos, sin, hl + grow, hw + grow).astype(np.uint8)
-                for y in byte:
-                    y[:] = 0
-                done: dict[bytes, tuple[np.ndarray, int]] = {}  # bins of one position may share a kernel
-                for b in range(k):
-                    key = kernels[b].tobytes()
-                    if key in done:  # the same dilation, moved to this bin's bit
-                        d, v = done[key]
-                        d = (d >> v) << (b % 8)
-                    else:
-                        d = cv2.dilate(src_bits[b % 8], kernels[b], borderType=cv2.BORDER_CONSTANT, borderValue=0)
-                        done[key] = d, b % 8
-                    # d[i, j] = any obstacle at (i + a, j + b) for the kernel's offsets (a, b): bit b
-                    np.bitwise_or(byte[b // 8], d, out=byte[b // 8])
-                octets = cv2.merge(byte + zeros)  # (H, W, 8): the bytes of each mask, little-endian
-                acc = planes[sy, sx]
-                acc[:] = octets.view("<u8").reshape(h, w)
-                some_free |= acc != full
-                padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] = acc
-        self.planes = planes
-        self._some_free = some_free if src.any() else np.ones((h, w), bool)
+                padded[1 + sy : 1 + sub * h : sub, 1 + sx : 1 + sub * w : sub] = self.planes[sy, sx]
         self.flat = padded.ravel()
         self.stride = sub * w + 2
-        self.full = np.uint64((1 << k) - 1)
+        self.full = full
         self.bits = np.array([1 << b for b in range(k)], dtype=np.uint64)
         # _range[k0, n]: the bins k0 .. k0 + n - 1 (mod K)
         table = np.zeros((k, k + 1), dtype=np.uint64)
@@ -376,6 +344,24 @@ class FootprintMasks:
         m = self._subcell_mask(u, v)
         return not (m & self._range[k_lo % self.headings, min(n, self.headings)])
 
+    def blocking(self, u: float, v: float) -> str:
+        """What may block the body at point (u, v), cell units, for a message: ``"touches an
+        obstacle"``, ``"leaves the grid"`` (no obstacle cell within the body's reach, but the grid's edge
+        is and the space beyond it is not free) or ``"touches an obstacle or leaves the grid"``."""
+        h, w = self.shape
+        r = self._reach
+        edge = not self.outside_free and min(u, v, w - u, h - v) < r
+        r0, r1 = max(0, math.floor(v - r)), min(h, math.ceil(v + r) + 1)
+        c0, c1 = max(0, math.floor(u - r)), min(w, math.ceil(u + r) + 1)
+        rows, cols = np.nonzero(self._obstacles[r0:r1, c0:c1])
+        # the distance from the point to each obstacle cell's square
+        du = np.maximum(np.abs(cols + c0 + 0.5 - u) - 0.5, 0.0)
+        dv = np.maximum(np.abs(rows + r0 + 0.5 - v) - 0.5, 0.0)
+        near = bool(np.any(np.hypot(du, dv) <= r))
+        if edge and not near:
+            return "leaves the grid"
+        return "touches an obstacle or leaves the grid" if edge else "touches an obstacle"
+
     def some_heading_free(self) -> np.ndarray:
         """(H, W) bool: cells with a sub-cell where some heading bin is free."""
         return self._some_free.copy()
@@ -402,6 +388,64 @@ class FootprintMasks:
         }
 
 
+def _dilated_masks(
+    obs: np.ndarray, k: int, sub: int, half_length: float, half_width: float, *, outside_free: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The masks by sub-cell position (:attr:`FootprintMasks.planes`, (S, S, H, W) uint64) and the cells
+    with a sub-cell where some bin is free ((H, W) bool).
+
+    ``obs`` (H, W) bool obstacle cells, ``k`` bins over 180 degrees, ``sub`` sub-cells per cell side,
+    the grown rectangle's half-sizes in cells; beyond the grid obstacles everywhere unless
+    ``outside_free``. One OpenCV dilation per bin and sub-cell position (bins of one position that
+    share a kernel dilate once); the bins are OR-ed into bytes (bin ``b`` is bit ``b mod 8`` of byte
+    ``b div 8``) and the bytes merged into one little-endian uint64 per cell.
+    """
+    h, w = obs.shape
+    planes = np.zeros((sub, sub, h, w), np.uint64)
+    if not obs.any() and outside_free:
+        return planes, np.ones((h, w), bool)
+    full = np.uint64((1 << k) - 1)
+    bin_rad = math.pi / k
+    r = math.ceil(math.hypot(half_length, half_width)) + 2
+    off = np.arange(-r, r + 1, dtype=np.float64)
+    dy, dx = np.meshgrid(off, off, indexing="ij")
+    box = 0.5 + 0.5 / sub  # half an obstacle cell plus half a sub-cell of positions
+    cos_sin = [(math.cos(b * bin_rad), math.sin(b * bin_rad)) for b in range(k)]
+    cos, sin = (np.array(v)[:, None, None] for v in zip(*cos_sin, strict=True))
+    n_bytes = (k + 7) // 8
+    # the obstacles as bit v of a byte (the space beyond the edge too, unless it is free): a dilation
+    # of bit b mod 8's image is bin b's contribution to its byte
+    src = obs.astype(np.uint8)
+    src_bits = [(src << v, 0 if outside_free else 1 << v) for v in range(8)]
+    byte = [np.empty((h, w), np.uint8) for _ in range(n_bytes)]
+    zeros = [np.zeros((h, w), np.uint8)] * (8 - n_bytes)
+    some_free = np.zeros((h, w), bool)
+    for sy in range(sub):
+        for sx in range(sub):
+            # obstacle cell (a, b) minus positions in sub-cell (sx, sy): a box round this centre, against
+            # the rectangle at every bin's centre heading: (K, 2r + 1, 2r + 1) kernels
+            cx, cy = dx + 0.5 - (sx + 0.5) / sub, dy + 0.5 - (sy + 0.5) / sub
+            kernels = _box_meets_rectangle(cx, cy, box, cos, sin, half_length, half_width).astype(np.uint8)
+            for y in byte:
+                y[:] = 0
+            done: dict[bytes, tuple[np.ndarray, int]] = {}
+            for b in range(k):
+                key = kernels[b].tobytes()
+                if key in done:  # the same dilation, moved to this bin's bit
+                    d, v = done[key]
+                    d = (d >> v) << (b % 8)
+                else:
+                    image, border = src_bits[b % 8]
+                    d = cv2.dilate(image, kernels[b], borderType=cv2.BORDER_CONSTANT, borderValue=border)
+                    done[key] = d, b % 8
+                # d[i, j] = any obstacle at (i + a, j + b) for the kernel's offsets (a, b): bit b
+                np.bitwise_or(byte[b // 8], d, out=byte[b // 8])
+            octets = cv2.merge(byte + zeros)  # (H, W, 8): the bytes of each cell's mask, little-endian
+            planes[sy, sx] = octets.view("<u8").reshape(h, w)
+            some_free |= planes[sy, sx] != full
+    return planes, some_free
+
+
 def obstacle_cells(grid: CostGrid) -> np.ndarray:
     """(H, W) bool: the cells the body must not touch.
 
@@ -417,10 +461,20 @@ def obstacle_cells(grid: CostGrid) -> np.ndarray:
     return lethal
 
 
-def _masks_key(obs: np.ndarray, footprint: Footprint, resolution_m: float, extra_cells: float) -> tuple:
-    """The memo key of masks: the obstacles' content (hashed), the footprint, the cell size, the growth."""
+def _masks_key(
+    obs: np.ndarray, footprint: Footprint, resolution_m: float, extra_cells: float, outside_free: bool
+) -> tuple:
+    """The memo key of masks: the obstacles' content (hashed), the footprint, the cell size, the growth,
+    whether the space beyond the grid is free."""
     digest = hashlib.blake2b(np.packbits(np.ascontiguousarray(obs, dtype=bool)).tobytes(), digest_size=16)
-    return (obs.shape, digest.digest(), footprint, float(resolution_m), float(extra_cells))
+    return (
+        obs.shape,
+        digest.digest(),
+        footprint,
+        float(resolution_m),
+        float(extra_cells),
+        bool(outside_free),
+    )
 
 
 def clear_memo() -> None:
@@ -429,80 +483,23 @@ def clear_memo() -> None:
 
 
 def footprint_masks(
-    obstacles: np.ndarray, footprint: Footprint, resolution_m: float, *, extra_cells: float = 0.0
+    obstacles: np.ndarray,
+    footprint: Footprint,
+    resolution_m: float,
+    *,
+    extra_cells: float = 0.0,
+    outside_free: bool = False,
 ) -> FootprintMasks:
-    """:class:`FootprintMasks`, memoised on the obstacle array's content (the last few are kept: a
-    runner plans several times on one grid)."""
+    """:class:`FootprintMasks`, memoised on the obstacle array's content and the options (the last few
+    are kept: a runner plans several times on one grid)."""
     obs = np.ascontiguousarray(obstacles, dtype=bool)
-    key = _masks_key(obs, footprint, resolution_m, extra_cells)
+    key = _masks_key(obs, footprint, resolution_m, extra_cells, outside_free)
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)
         return hit
-    out = FootprintMasks(obs, footprint, resolution_m, extra_cells=extra_cells)
+    out = FootprintMasks(obs, footprint, resolution_m, extra_cells=extra_cells, outside_free=outside_free)
     _CACHE[key] = out
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
     return out
-
-
-def rectangle_cells(
-    poses: np.ndarray,
-    *,
-    length_m: float,
-    width_m: float,
-    origin_xy_m: np.ndarray,
-    resolution_m: float,
-    shape: tuple[int, int],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The cells a rectangle covers at each pose, exactly (separating axes per cell).
-
-    Cells are half-open, ``[x0, x0 + res) x [y0, y0 + res)`` (the grid contract), the rectangle is
-    closed: a cell counts when it holds a point of the rectangle.
-
-    Parameters
-    ----------
-    poses : (N, 3) float ndarray, m, m, rad
-        Centre and long-axis yaw of each rectangle.
-    length_m, width_m : float, m
-    origin_xy_m : (2,) float, m
-        Lower-left corner of the grid.
-    resolution_m : float, m
-    shape : (H, W)
-
-    Returns
-    -------
-    pose : (M,) int64 ndarray
-        Pose index of each covered cell.
-    flat : (M,) int64 ndarray
-        ``row * W + col`` of the cell; -1 for cells outside the grid.
-    count : (N,) int64 ndarray
-        Covered cells per pose, outside ones included.
-    """
-    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    res = float(resolution_m)
-    h, w = shape
-    hl, hw = 0.5 * length_m / res, 0.5 * width_m / res
-    r = math.ceil(math.hypot(hl, hw)) + 1
-    off = np.arange(-r, r + 1)
-    oi, oj = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
-    poses_out, flats = [], []
-    chunk = max(1, 400_000 // len(oi))
-    # the box [j - tol, j + 1 - tol] once the test's tolerance is added: a half-open cell
-    half = 0.5 - _TOL
-    for lo in range(0, len(p), chunk):
-        q = p[lo : lo + chunk]
-        u = (q[:, 0] - float(origin_xy_m[0])) / res
-        v = (q[:, 1] - float(origin_xy_m[1])) / res
-        col = np.floor(u).astype(np.int64)[:, None] + oj[None]
-        row = np.floor(v).astype(np.int64)[:, None] + oi[None]
-        c, s = np.cos(q[:, 2])[:, None], np.sin(q[:, 2])[:, None]
-        hit = _box_meets_rectangle(col + half - u[:, None], row + half - v[:, None], half, c, s, hl, hw)
-        k, m = np.nonzero(hit)
-        rr, cc = row[k, m], col[k, m]
-        inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        poses_out.append(k + lo)
-        flats.append(np.where(inside, rr * w + cc, -1))
-    pose = np.concatenate(poses_out) if poses_out else np.zeros(0, np.int64)
-    flat = np.concatenate(flats) if flats else np.zeros(0, np.int64)
-    return pose, flat, np.bincount(pose, minlength=len(p))

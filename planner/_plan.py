@@ -141,7 +141,9 @@ def plan(
     stats: dict[str, Any] = {"seed": seed, "time_limit_s": float(time_limit_s)}
     res = grid.resolution_m
     car = veh.drive == "car"
-    masks = _body_masks(grid, _footprint(footprint, veh), car, stats)
+    # the body never leaves the grid, unless unknown cells may be entered: then the space beyond the
+    # edge is like them, free for the body (the centre stays on the grid either way)
+    masks = _body_masks(grid, _footprint(footprint, veh), car, stats, outside_free=unknown_cost is not None)
     su, gu, s_yaw, g_yaw = _endpoints_in_cells(grid, s_pose, g_pose, car)
     if tolerance_m > 0:
         s_pose, g_pose, snapped = _snap_endpoints(
@@ -280,15 +282,17 @@ def _check_stop_ratio(stop_ratio: Any) -> float | None:
 
 
 def _body_masks(
-    grid: CostGrid, body: Footprint | None, car: bool, stats: dict[str, Any]
+    grid: CostGrid, body: Footprint | None, car: bool, stats: dict[str, Any], *, outside_free: bool
 ) -> FootprintMasks | None:
-    """The heading-binned obstacle masks of ``body`` on the grid (None for a point); records their
-    description as ``footprint`` in ``stats``."""
+    """The heading-binned obstacle masks of ``body`` on the grid (None for a point; the space beyond the
+    grid free for the body when ``outside_free``, else an obstacle); records their description as
+    ``footprint`` in ``stats``."""
     if body is None:
         return None
     # curves are checked on chords: their sagitta grows the body (module _ompl)
+    extra = CURVE_SAGITTA if car else 0.0
     masks = footprint_masks(
-        obstacle_cells(grid), body, grid.resolution_m, extra_cells=CURVE_SAGITTA if car else 0.0
+        obstacle_cells(grid), body, grid.resolution_m, extra_cells=extra, outside_free=outside_free
     )
     stats["footprint"] = masks.describe()
     return masks

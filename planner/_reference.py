@@ -279,7 +279,8 @@ def grid_optimum(
     footprint : Footprint or FootprintMasks, optional
         The body (module text: turns on the spot at the cell centres, split by turn group); a
         Footprint is checked against the grid's obstacle cells (:func:`planner.obstacle_cells`, masks
-        memoised by :func:`planner.footprint_masks`). None (default): the centre line only.
+        memoised by :func:`planner.footprint_masks`) and kept on the grid unless ``unknown_cost`` is
+        given (as by :func:`planner.plan`). None (default): the centre line only.
 
     Returns
     -------
@@ -291,12 +292,13 @@ def grid_optimum(
     cost = np.asarray(grid.cost, dtype=np.float64)
     if unknown_cost is not None:
         cost = np.where(np.isnan(cost), float(unknown_cost), cost)
-    h, w = cost.shape
+    w = cost.shape[1]
     uv = (np.array([start, goal], dtype=np.float64).reshape(2, 2) - grid.origin_xy_m) / res
     cells = np.floor(uv).astype(np.int64)
     fp = footprint
     if isinstance(fp, Footprint):
-        fp = footprint_masks(obstacle_cells(grid), fp, res)  # memoised: plan() builds the same
+        # memoised: plan() builds the same (the space beyond the grid free only with an unknown cost)
+        fp = footprint_masks(obstacle_cells(grid), fp, res, outside_free=unknown_cost is not None)
     cc = CellCosts(cost)
     for name, p in (("start", uv[0]), ("goal", uv[1])):
         if not cc.point_valid(p[None])[0]:

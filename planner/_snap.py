@@ -5,7 +5,10 @@ for the goal, that the start reaches.
 
 "Can stand" is the rule of the endpoint checks: a traversable cell (unknown ones only with an
 ``unknown_cost``) and, with a body, some free heading bin at the cell's centre (a car: the bin of its
-yaw). "Reaches" is the reachability test that comes before planning (:func:`planner._bound._components`):
+yaw). A 2-D vehicle's body goes to the nearest centre where it turns freely (every bin free) when
+there is one within the tolerance: a centre where it fits at a few headings only may be a trap (beside
+the grid's edge, a body that fits only along the edge cannot leave it), then to the nearest where it
+fits at some heading. "Reaches" is the reachability test that comes before planning (:func:`planner._bound._components`):
 the same 4-connected free cells and, with a body, the same 8-connected cells where it fits.
 """
 
@@ -36,15 +39,17 @@ def _check_tolerance(tolerance_m: Any) -> float:
 
 def _standable(
     cost: np.ndarray, unknown_cost: float | None, masks: FootprintMasks | None, yaw: float | None
-) -> np.ndarray:
-    """(H, W) bool: cells whose centre is a valid endpoint (module text)."""
+) -> list[np.ndarray]:
+    """The cells whose centre is a valid endpoint (module text), (H, W) bool each, the preferred first:
+    for a 2-D vehicle's body those where it turns freely, then those where it fits at some heading."""
     free = np.isfinite(np.where(np.isnan(cost), np.inf if unknown_cost is None else unknown_cost, cost))
-    if masks is not None:
-        sub = masks.subcells
-        centre = masks.grid()[sub // 2 :: sub, sub // 2 :: sub]  # the sub-cell holding each centre
-        blocked = masks.full if yaw is None else masks.bits[masks.bin_of(yaw)]
-        free &= (centre & blocked) != blocked if yaw is None else (centre & blocked) == 0
-    return free
+    if masks is None:
+        return [free]
+    sub = masks.subcells
+    centre = masks.grid()[sub // 2 :: sub, sub // 2 :: sub]  # the sub-cell holding each centre
+    if yaw is not None:
+        return [free & ((centre & masks.bits[masks.bin_of(yaw)]) == 0)]
+    return [free & (centre == 0), free & (centre != masks.full)]
 
 
 def _nearest(grid: CostGrid, ok: np.ndarray, xy: np.ndarray, tolerance_m: float) -> np.ndarray | None:
@@ -101,9 +106,9 @@ def _snap_endpoints(
         return out[0], out[1], snapped
     res = grid.resolution_m
     for k, name in enumerate(("start", "goal")):
-        ok = _standable(cost, unknown_cost, masks, None if yaws is None else yaws[k])
         if k == 0 and not invalid[0]:
             continue
+        tiers = _standable(cost, unknown_cost, masks, None if yaws is None else yaws[k])
         if k == 1:
             # the goal must be reachable from the start (the labels of the reachability test)
             h, w = cost.shape
@@ -115,8 +120,8 @@ def _snap_endpoints(
                     reach &= (labels == here) & (here != 0)
             if not invalid[1] and 0 <= gu[0] < w and 0 <= gu[1] < h and reach[gu[1], gu[0]]:
                 continue  # the goal is fine where it is
-            ok &= reach
-        xy = _nearest(grid, ok, out[k][:2], tolerance_m)
+            tiers = [ok & reach for ok in tiers]
+        xy = next((q for ok in tiers if (q := _nearest(grid, ok, out[k][:2], tolerance_m)) is not None), None)
         if xy is None:
             continue
         snapped[name] = {

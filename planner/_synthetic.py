@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter
 
 from costmap import CostGrid
 from perception import InputError
@@ -12,6 +11,8 @@ __all__ = ["random_cost_grid"]
 
 
 def _unit_field(rng: np.random.Generator, shape: tuple[int, int], sigma: float) -> np.ndarray:
+    from scipy.ndimage import gaussian_filter  # here: importing planner does not load scipy.ndimage
+
     f = gaussian_filter(rng.standard_normal(shape), sigma, mode="wrap")
     return (f - f.min()) / max(float(f.max() - f.min()), 1e-12)
 

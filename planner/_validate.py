@@ -156,6 +156,18 @@ def _footprint(footprint: Footprint | str, veh: Vehicle) -> Footprint | None:
     raise InputError(f"footprint must be 'vehicle', 'point' or a planner.Footprint, got {footprint!r}")
 
 
+def _blocking(masks: FootprintMasks, uv: np.ndarray) -> tuple[str, str]:
+    """What blocks the body at ``uv`` (cell units; :meth:`FootprintMasks.blocking`) and, when the grid's
+    edge may, the remedies."""
+    what = masks.blocking(float(uv[0]), float(uv[1]))
+    if what == "touches an obstacle":
+        return what, ""
+    return what, (
+        "; the body may not leave the grid: move the point inward, or a tolerance_m moves it to the "
+        "nearest cell where the body fits, or an unknown_cost treats the space beyond the edge as unknown"
+    )
+
+
 def _check_endpoint(
     name: str,
     p: np.ndarray,
@@ -185,16 +197,13 @@ def _check_endpoint(
         fp = masks.footprint
         body = f"the {fp.length_m:g} x {fp.width_m:g} m footprint"
         uv = (p[:2] - grid.origin_xy_m) / grid.resolution_m
+        where = f"(row {rows[0]}, col {cols[0]})"
         if yaw is None and not masks.point_turn_free(float(uv[0]), float(uv[1]), every=False):
-            return (
-                f"{name} ({p[0]:g}, {p[1]:g}): {body} touches an obstacle at every heading "
-                f"(row {rows[0]}, col {cols[0]})"
-            )
+            what, edge = _blocking(masks, uv)
+            return f"{name} ({p[0]:g}, {p[1]:g}): {body} {what} at every heading {where}{edge}"
         if yaw is not None and not masks.points_free(uv[None], masks.bits[masks.bin_of(yaw)])[0]:
-            return (
-                f"{name} ({p[0]:g}, {p[1]:g}, yaw {math.degrees(yaw):g} deg): {body} touches an obstacle "
-                f"at that yaw (row {rows[0]}, col {cols[0]})"
-            )
+            what, edge = _blocking(masks, uv)
+            return f"{name} ({p[0]:g}, {p[1]:g}, yaw {math.degrees(yaw):g} deg): {body} {what} at that yaw {where}{edge}"
     return ""
 
 

@@ -10,30 +10,40 @@
   :func:`iter_bag_frames` (ROS 1/2 bags through rosbags), each yielding :class:`Frame`.
 """
 
-from ._calibration import (
-    DISTORTION_MODELS,
-    camera_from_calibration,
-    camera_from_info,
-    read_camera_info,
-    read_transforms,
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+
+# The names below load on first use (PEP 562): importing the package imports none of its modules.
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "._calibration": (
+            "DISTORTION_MODELS",
+            "camera_from_calibration",
+            "camera_from_info",
+            "read_camera_info",
+            "read_transforms",
+        ),
+        "._clouds": ("CLOUD_SUFFIXES", "read_cloud", "read_cloud_fields"),
+        "._frames": ("CameraImage", "Frame", "fit_camera_to_image", "iter_file_frames", "read_image"),
+        "._images": ("check_image",),
+        "._las_header": ("LasHeader", "check_las_header"),
+        "._npy": ("read_npy", "read_npz"),
+        "._poses": ("PoseCoverageError", "PoseTrack", "parse_stamp", "read_pose_csv", "stamp_from_path"),
+        "._rosbag": ("bag_topics", "iter_bag_frames", "read_bag_tf"),
+        "._rosmsg": (
+            "IMAGE_ENCODINGS",
+            "camera_info_to_camera",
+            "compressed_image_to_rgb",
+            "image_to_rgb",
+            "pointcloud2_to_fields",
+            "pose_to_matrix",
+            "stamp_ns",
+        ),
+        "._tf": ("FrameGraph", "as_rigid", "invert_rigid", "transform_points"),
+    },
 )
-from ._clouds import CLOUD_SUFFIXES, read_cloud, read_cloud_fields
-from ._frames import CameraImage, Frame, fit_camera_to_image, iter_file_frames, read_image
-from ._images import check_image
-from ._las_header import LasHeader, check_las_header
-from ._npy import read_npy, read_npz
-from ._poses import PoseCoverageError, PoseTrack, parse_stamp, read_pose_csv, stamp_from_path
-from ._rosbag import bag_topics, iter_bag_frames, read_bag_tf
-from ._rosmsg import (
-    IMAGE_ENCODINGS,
-    camera_info_to_camera,
-    compressed_image_to_rgb,
-    image_to_rgb,
-    pointcloud2_to_fields,
-    pose_to_matrix,
-    stamp_ns,
-)
-from ._tf import FrameGraph, as_rigid, invert_rigid, transform_points
 
 __all__ = [
     "CLOUD_SUFFIXES",

@@ -52,8 +52,17 @@ def _cell_set(poses, length, width, *, res=1.0, origin=ORIGIN, shape=(10, 10)) -
     return {(int(f) // shape[1], int(f) % shape[1]) for f in flat[flat >= 0]}
 
 
-def _touches(obs: np.ndarray, poses_m: np.ndarray, length_m: float, width_m: float, res: float) -> np.ndarray:
-    """(N,) bool: the rectangle at each pose (m, m, rad; grid origin 0) covers an obstacle cell."""
+def _touches(
+    obs: np.ndarray,
+    poses_m: np.ndarray,
+    length_m: float,
+    width_m: float,
+    res: float,
+    *,
+    outside_free: bool = True,
+) -> np.ndarray:
+    """(N,) bool: the rectangle at each pose (m, m, rad; grid origin 0) covers an obstacle cell, or
+    (unless ``outside_free``) a cell beyond the grid."""
     p = np.asarray(poses_m, dtype=np.float64).reshape(-1, 3)
     pose, flat, _ = rectangle_cells(
         p, length_m=length_m, width_m=width_m, origin_xy_m=ORIGIN, resolution_m=res, shape=obs.shape
@@ -61,6 +70,8 @@ def _touches(obs: np.ndarray, poses_m: np.ndarray, length_m: float, width_m: flo
     inside = flat >= 0
     out = np.zeros(len(p), bool)
     out[pose[inside][obs.ravel()[flat[inside]]]] = True
+    if not outside_free:
+        out[pose[~inside]] = True
     return out
 
 
@@ -244,7 +255,7 @@ def test_bins_and_subcells_are_the_fewest_meeting_the_bounds(name, res):
 
 
 def test_fewer_subcells_on_large_grids():
-    m = FootprintMasks(np.zeros((1000, 1000), bool), Footprint(1.0, 0.5), 0.2)
+    m = FootprintMasks(np.zeros((1000, 1000), bool), Footprint(1.0, 0.5), 0.2, outside_free=True)
     assert m.subcells == math.isqrt(MAX_SUBCELL_COUNT // 1000**2) == 2
     assert m.flat.shape == ((2 * 1000 + 2) ** 2,) and not m.flat.any()
 
@@ -274,7 +285,8 @@ def test_obstacle_cells_are_lethal_cells_except_inflation_only():
 
 @st.composite
 def _cases(draw):
-    """(obstacles, footprint, resolution m, extra cells, seed): sizes and bounds drawn in cells."""
+    """(obstacles, footprint, resolution m, extra cells, seed, outside_free): sizes and bounds drawn in
+    cells; the space beyond the grid an obstacle or free."""
     h, w = draw(st.integers(3, 10)), draw(st.integers(3, 10))
     res = draw(st.sampled_from([0.1, 0.25, 1.0]))
     fp = Footprint(
@@ -288,7 +300,7 @@ def _cases(draw):
     density = draw(st.sampled_from([0.03, 0.1, 0.25]))
     seed = draw(st.integers(0, 2**31))
     obs = np.random.default_rng(seed).random((h, w)) < density
-    return obs, fp, res, extra, seed
+    return obs, fp, res, extra, seed, draw(st.booleans())
 
 
 def _random_points(rng: np.random.Generator, m: FootprintMasks, n: int) -> np.ndarray:
@@ -319,15 +331,17 @@ def _body(fp: Footprint) -> tuple[float, float]:
 @given(_cases())
 def test_masks_are_never_optimistic(case):
     """Whatever the masks call free -- a pose, a segment at its heading, a chord over a yaw range, a
-    turn on the spot -- the exact rectangle there (dense poses) covers no obstacle cell."""
-    obs, fp, res, extra, seed = case
-    m = FootprintMasks(obs, fp, res, extra_cells=extra)
+    turn on the spot -- the exact rectangle there (dense poses) covers no obstacle cell (nor, unless the
+    space beyond the grid is free, a cell beyond it)."""
+    obs, fp, res, extra, seed, outside_free = case
+    m = FootprintMasks(obs, fp, res, extra_cells=extra, outside_free=outside_free)
     length, width = _body(fp)
     rng = np.random.default_rng(seed + 1)
     h, w = obs.shape
 
     def clear(uv: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        return ~_touches(obs, np.column_stack([uv * res, yaw]), length, width, res)
+        poses = np.column_stack([uv * res, yaw])
+        return ~_touches(obs, poses, length, width, res, outside_free=outside_free)
 
     # poses at the bin of their yaw
     uv, yaw = _random_points(rng, m, 300), _random_yaws(rng, m, 300)
@@ -386,15 +400,17 @@ def test_masks_are_conservative_by_a_bounded_margin(case):
     """A pose whose rectangle is farther than sqrt(2) (p + e + x) + e from every obstacle cell is free
     (p = res / S, e the sweep error, x the extra growth, all in cells): the positions of a sub-cell
     are at most sqrt(2) p apart; the bin's centre heading moves the body by at most e, and growing
-    its half-sizes by e + x moves its corners by sqrt(2) (e + x)."""
-    obs, fp, res, extra, seed = case
-    m = FootprintMasks(obs, fp, res, extra_cells=extra)
+    its half-sizes by e + x moves its corners by sqrt(2) (e + x). Unless the space beyond the grid is
+    free, its cells count as obstacle cells."""
+    obs, fp, res, extra, seed, outside_free = case
+    m = FootprintMasks(obs, fp, res, extra_cells=extra, outside_free=outside_free)
     length, width = _body(fp)
     rng = np.random.default_rng(seed + 2)
     uv, yaw = _random_points(rng, m, 300), _random_yaws(rng, m, 300)
     e = m.sweep_error_m / res
     d = (SQRT2 * (1.0 / m.subcells + e + extra) + e + 1e-6) * res
-    far = ~_touches(obs, np.column_stack([uv * res, yaw]), length + 2 * d, width + 2 * d, res)
+    kw = {"outside_free": outside_free}
+    far = ~_touches(obs, np.column_stack([uv * res, yaw]), length + 2 * d, width + 2 * d, res, **kw)
     free = m.points_free(uv, m.bits[m.bins(yaw)])
     assert free[far].all()
     # the same at every heading (1 deg apart: between samples the grown body moves by < step)
@@ -402,7 +418,7 @@ def test_masks_are_conservative_by_a_bounded_margin(case):
     step = 2.0 * math.hypot(length / 2 + d, width / 2 + d) * math.sin(math.radians(0.25))
     for v in uv[far][:20]:
         poses = np.column_stack([np.repeat(v[None] * res, len(every), 0), every])
-        if not _touches(obs, poses, length + 2 * (d + step), width + 2 * (d + step), res).any():
+        if not _touches(obs, poses, length + 2 * (d + step), width + 2 * (d + step), res, **kw).any():
             assert m.point_turn_free(*v, every=True)
 
 
@@ -411,7 +427,7 @@ def test_masks_block_exactly_the_poses_near_one_obstacle():
     obs = np.zeros((9, 9), bool)
     obs[4, 4] = True  # the square [4, 5] x [4, 5]
     fp = Footprint(2.0, 1.0, max_sweep_error_m=0.01, max_position_error_m=0.25)
-    m = FootprintMasks(obs, fp, 1.0)
+    m = FootprintMasks(obs, fp, 1.0, outside_free=True)  # the obstacle alone (the edge: below)
     assert m.subcells == 4 and m.headings == MAX_HEADINGS
     # at yaw 0 the body spans u +- 1 (+ e), v +- 0.5 (+ e); sub-cell centres along v = 4.5 + 0.125
     u = np.arange(0.125, 9.0, 0.25)
@@ -425,6 +441,48 @@ def test_masks_block_exactly_the_poses_near_one_obstacle():
     assert m.points_free(np.array([[2.875, 4.625]]), m.bits[m.bin_of(math.pi / 2)])[0]
     # a point on a sub-cell border lies in both closed squares: the free one (left) will do
     assert m.points_free(np.array([[2.75, 4.625], [2.75 + 1e-6, 4.625]]), m.bits[0]).tolist() == [True, False]
+
+
+def test_the_grids_edge_is_an_obstacle_for_the_body_unless_the_outside_is_free():
+    """The body never leaves the grid: beyond the edge counts as obstacle cells (closed squares, so a
+    body touching the edge is blocked too), unless ``outside_free``; the padding ring agrees."""
+    fp = Footprint(2.0, 1.0, max_sweep_error_m=0.01, max_position_error_m=0.25)
+    walled = FootprintMasks(np.zeros((9, 9), bool), fp, 1.0)
+    open_ = FootprintMasks(np.zeros((9, 9), bool), fp, 1.0, outside_free=True)
+    assert not open_.flat.any() and open_.some_heading_free().all()
+    # at yaw 0 the body spans u +- 1 (+ e): blocked when it comes within a sub-cell of the edge
+    u = np.arange(0.125, 9.0, 0.25)
+    e = walled.sweep_error_m
+    free = walled.points_free(np.column_stack([u, np.full(len(u), 4.625)]), walled.bits[0])
+    assert free.tolist() == ((u - 1 - e - 0.125 > 0) & (u + 1 + e + 0.125 < 9)).tolist()
+    assert open_.points_free(np.column_stack([u, np.full(len(u), 4.625)]), open_.bits[0]).all()
+    # across the edge the narrow side fits: at yaw 90 deg u = 0.875 is free, at yaw 0 not
+    assert walled.points_free(np.array([[0.875, 4.625]]), walled.bits[walled.bin_of(math.pi / 2)])[0]
+    assert not walled.points_free(np.array([[0.875, 4.625]]), walled.bits[0])[0]
+    ring = walled.flat.reshape(4 * 9 + 2, 4 * 9 + 2)
+    assert (ring[0] == walled.full).all() and (ring[:, -1] == walled.full).all()
+    assert walled.blocking(0.875, 4.625) == "leaves the grid"
+    assert walled.blocking(4.5, 4.5) == "touches an obstacle"  # neither here: the default wording
+    obs = np.zeros((9, 9), bool)
+    obs[4, 1] = True
+    assert FootprintMasks(obs, fp, 1.0).blocking(0.875, 4.625) == "touches an obstacle or leaves the grid"
+    assert open_.blocking(0.875, 4.625) == "touches an obstacle"
+
+
+def test_plan_keeps_the_body_on_the_grid_unless_unknown_cells_may_be_entered():
+    """A start whose body sticks out at every heading is refused with the remedies; with a tolerance
+    it moves to where the body turns freely; with an unknown cost the body may hang over the edge.
+    The planned body stays on the grid (every pose along the path and its turns)."""
+    grid = _grid(np.ones((24, 60)), res=0.25)  # 15 x 6 m
+    kw = {"vehicle": LONG, "seed": 1, "with_profile": False, "smoothing": FAST}
+    with pytest.raises(InputError, match=r"leaves the grid at every heading.*tolerance_m.*unknown_cost"):
+        plan(grid, (0.4, 3.0), (12.0, 3.0), **kw)
+    p = plan(grid, (0.4, 3.0), (12.0, 3.0), tolerance_m=2.0, **kw)
+    assert p.ok and p.statistics["snapped"]["start"]["used"][0] >= 1.5  # the 3 m body turns there
+    swept = _swept(p.poses, on_the_spot=True)
+    assert not _touches(np.zeros((24, 60), bool), swept, 3.0, 1.0, 0.25, outside_free=False).any()
+    loose = plan(grid, (0.4, 3.0), (12.0, 3.0), unknown_cost=2.0, **kw)
+    assert loose.ok and loose.poses[0, 0] == 0.4
 
 
 @pytest.mark.parametrize(("v", "toward"), [(3.2, 1.0), (5.8, -1.0)])
@@ -447,23 +505,25 @@ def test_chords_are_checked_over_the_widened_yaw_range(v, toward):
 def test_masks_are_memoised_on_the_obstacles_content():
     obs = np.random.default_rng(3).random((6, 8)) < 0.2
     fp = Footprint(1.0, 0.5)
-    a = footprint_masks(obs, fp, 0.2)
-    assert footprint_masks(obs.copy(), fp, 0.2) is a
-    assert footprint_masks(obs.astype(np.uint8), fp, 0.2) is a  # same cells, another dtype
+    free = {"outside_free": True}  # (a 1.6 x 1.2 m grid: the edge would block the body everywhere)
+    a = footprint_masks(obs, fp, 0.2, **free)
+    assert footprint_masks(obs.copy(), fp, 0.2, **free) is a
+    assert footprint_masks(obs.astype(np.uint8), fp, 0.2, **free) is a  # same cells, another dtype
     changed = obs.copy()
     changed[0, 0] = ~changed[0, 0]
     others = [
-        footprint_masks(changed, fp, 0.2),
-        footprint_masks(obs.reshape(8, 6), fp, 0.2),  # same bits, another shape
-        footprint_masks(obs, Footprint(1.0, 0.6), 0.2),
-        footprint_masks(obs, fp, 0.25),
-        footprint_masks(obs, fp, 0.2, extra_cells=0.01),
+        footprint_masks(changed, fp, 0.2, **free),
+        footprint_masks(obs.reshape(8, 6), fp, 0.2, **free),  # same bits, another shape
+        footprint_masks(obs, Footprint(1.0, 0.6), 0.2, **free),
+        footprint_masks(obs, fp, 0.25, **free),
+        footprint_masks(obs, fp, 0.2, extra_cells=0.01, **free),
+        footprint_masks(obs, fp, 0.2),  # the edge an obstacle
     ]
     assert all(o is not a for o in others) and len({id(o) for o in others}) == len(others)
-    assert not np.array_equal(others[0].flat, a.flat)
+    assert not np.array_equal(others[0].flat, a.flat) and not np.array_equal(others[-1].flat, a.flat)
     # only the last few are kept
-    assert len(others) > _CACHE_SIZE and footprint_masks(obs, fp, 0.2) is not a
-    assert footprint_masks(obs, fp, 0.2, extra_cells=0.01) is others[-1]
+    assert len(others) > _CACHE_SIZE and footprint_masks(obs, fp, 0.2, **free) is not a
+    assert footprint_masks(obs, fp, 0.2) is others[-1]
 
 
 # -- plan(..., footprint=...) end to end ----------------------------------------------------------
@@ -494,7 +554,7 @@ def test_an_end_where_the_body_fits_at_no_heading_is_invalid(end):
     cost[18:23, 18:23] = np.inf
     cost[20, 20:] = 1.0  # a one-cell corridor from the right edge to the middle of the block
     grid = _grid(cost)
-    pocket, out = (5.125, 5.125), (9.0, 1.0)
+    pocket, out = (5.125, 5.125), (4.0, 1.0)  # out: the 3 m body fits along the bottom edge
     s, g = (pocket, out) if end == "start" else (out, pocket)
     kw = {"vehicle": LONG, "time_limit_s": 0.3, "seed": 1, "smoothing": FAST, "with_profile": False}
     p = plan(grid, s, g, raise_on_invalid=False, **kw)

@@ -25,3 +25,24 @@ def test_the_heavy_libraries_load_when_used():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "casadi,ruckig"
+
+
+def test_trav_plan_imports_only_what_it_uses(tmp_path):
+    """``trav plan`` (issue 14: <= 1.5 s from process start to exit) loads neither perception's analysis
+    (open3d, onnxruntime, scipy.spatial) nor what it does not draw or read (matplotlib, rerun, torch,
+    scipy.ndimage): the packages' names load on first use."""
+    import numpy as np
+
+    from costmap import CostGrid, save_grid
+
+    grid = save_grid(tmp_path / "g.npz", CostGrid([0.0, 0.0], 0.5, {"cost": np.ones((20, 20), np.float32)}))
+    code = (
+        "import sys\n"
+        "from scenarios.cli import main\n"
+        f"code = main(['plan', {str(grid)!r}, '--vehicle', 'rover', '--start', '2,2', '--goal', '8,7',"
+        f" '-o', {str(tmp_path / 'p.json')!r}, '--seed', '1', '-q'])\n"
+        "heavy = ('open3d', 'onnxruntime', 'matplotlib', 'rerun', 'torch', 'scipy.ndimage', 'scipy.spatial')\n"
+        "print(code, ','.join(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "0"

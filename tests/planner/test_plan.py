@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from costmap import CostGrid
 from perception import InputError, load_vehicle
@@ -169,8 +171,8 @@ def test_same_seed_same_path():
 
 
 def test_plan_json_round_trip(tmp_path):
-    grid = _grid(np.ones((20, 20)))
-    p = plan(grid, (0.6, 0.6), (4.4, 2.4), vehicle="tall", time_limit_s=0.2, seed=1, smoothing=FAST)
+    grid = _grid(np.ones((40, 40)))
+    p = plan(grid, (2.0, 2.0), (7.0, 4.5), vehicle="tall", time_limit_s=0.2, seed=1, smoothing=FAST)
     q = load_plan(save_plan(tmp_path / "PLAN.json", p))
     assert q.status is PlanStatus.OK and q.planner == "bitstar" and q.vehicle == "tall"
     np.testing.assert_allclose(q.poses, p.poses)
@@ -375,3 +377,24 @@ def test_the_tolerance_checks_the_body_where_it_moves_to():
     masks = footprint_masks(obstacle_cells(grid), Footprint.of(load_vehicle("rover")), grid.resolution_m)
     uv = (p.poses[:, :2] - grid.origin_xy_m) / grid.resolution_m
     assert p.ok and CellCosts(grid.cost, footprint=masks).polyline(uv)[1] and p.poses[-1, 0] < 3.9
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    shape=st.tuples(st.integers(1, 40), st.integers(1, 40)),
+    fill=st.floats(0.1, 0.9),
+    seed=st.integers(0, 2**16),
+    connectivity=st.sampled_from([4, 8]),
+)
+def test_reachability_labels_are_scipy_s_components(shape, fill, seed, connectivity):
+    """The reachability labels (OpenCV) partition the cells as ``scipy.ndimage.label`` does."""
+    from scipy import ndimage
+
+    from planner._bound import _labels
+
+    mask = np.random.default_rng(seed).random(shape) < fill
+    ours = _labels(mask, connectivity)
+    theirs = ndimage.label(mask, structure=np.ones((3, 3), bool) if connectivity == 8 else None)[0]
+    assert np.array_equal(ours == 0, theirs == 0)
+    pairs = set(zip(ours.ravel().tolist(), theirs.ravel().tolist(), strict=True))
+    assert len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})  # a bijection

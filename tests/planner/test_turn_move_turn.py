@@ -173,13 +173,13 @@ def test_turn_groups_split_a_passage_by_direction():
     off = grid_offsets(8)
     group, count = _turn_groups(m, off, np.isfinite(cost))
     w = cost.shape[1]
-    assert count[5 * w + 5] == 1  # open ground: one node
+    assert count[10 * w + 20] == 1  # open ground: one node
     gap = 24 * w + 20  # in the gap: up and down are two groups, sideways no heading fits
     assert count[gap] >= 2
     up, down = (int(np.flatnonzero((off == d).all(1))[0]) for d in ((1, 0), (-1, 0)))
     assert group[up, gap] != group[down, gap]
     # the reference now crosses the gap with bends (each node only needs the turn it makes)
-    ref = grid_optimum(grid, (1.0, 2.0), (9.0, 10.0), connectivity=16, footprint=Footprint.of(LONG))
+    ref = grid_optimum(grid, (2.0, 3.0), (8.0, 9.0), connectivity=16, footprint=Footprint.of(LONG))
     assert ref.found
     uv = (ref.xy - grid.origin_xy_m) / grid.resolution_m
     c, ok = CellCosts(cost, footprint=m).polyline(np.vstack([uv[0], uv[2:-2], uv[-1]]))
@@ -202,7 +202,7 @@ def test_a_gap_narrower_than_the_circle_is_passed_with_a_bend(seed):
     one straight segment, which here does not lead to the goal."""
     grid = _gap_grid()
     p = plan(
-        grid, (1.0, 2.0), (9.0, 10.0), vehicle=LONG, planner="rrtconnect", time_limit_s=2.0, seed=seed,
+        grid, (2.0, 3.0), (8.0, 9.0), vehicle=LONG, planner="rrtconnect", time_limit_s=2.0, seed=seed,
         smoothing=FAST, with_profile=False,
     )  # fmt: skip
     assert p.ok, p.reason
@@ -220,7 +220,7 @@ def test_the_tall_body_takes_the_hairpin(seed):
     grid = _hairpin()
     tall = "tall"  # 3.0 x 1.6 m, drive diff
     p = plan(
-        grid, (1.5, 3.0), (1.5, 10.0), vehicle=tall, planner="rrtconnect", time_limit_s=2.0, seed=seed,
+        grid, (2.5, 3.0), (2.5, 10.0), vehicle=tall, planner="rrtconnect", time_limit_s=2.0, seed=seed,
         smoothing=FAST, with_profile=False,
     )  # fmt: skip
     assert p.ok, p.reason

@@ -17,71 +17,15 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_MISLABEL = (
-    "segmentation model: the UNet labels patches of the gravel track mulch, bush or building (g 0.2, "
-    "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones, 12.8 m in 8.9 s "
-    "(10.2 m in 6.3 s with the true labels)"
-)
-
-
 _OVER_TRUE = (
     "segmentation model: the UNet's classes on the gravel track give the rover a higher T than the true "
     "ground (g of the class it sees is lower than gravel's), so it plans up to 0.28 m/s faster than the true "
     "terrain allows over 1.5 m (0.004 m/s with the true classes)"
 )
-_EDGE = (
-    "scenario and planner: the {where} puts the {veh}'s {length} m body {reach} the world's edge, and the "
-    "planner's body check treats cells outside its grid as free, so the swept body reaches {out} m beyond "
-    "the known world"
-)
 
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "rover", "model"): {"max_over_true_limit_mps": _OVER_TRUE},
-    ("small", "tall", "model"): {
-        "max_traversal_time_s": _MISLABEL,
-        "body_in_world": _EDGE.format(
-            where="start x = 1 m", veh="tall vehicle", length=3, reach="0.5 m past", out=0.59
-        ),
-    },
-    ("small", "tall", "truth"): {
-        "body_in_world": _EDGE.format(
-            where="start x = 1 m", veh="tall vehicle", length=3, reach="0.5 m past", out=0.59
-        )
-    },
-    ("terrain_change", "tall", "truth"): {
-        "body_in_world": _EDGE.format(
-            where="start x = 1.5 m and goal x = 22.5 m (world 24 m)",
-            veh="tall vehicle",
-            length=3,
-            reach="exactly on",
-            out=0.19,
-        )
-    },
-    ("rubble_field", "tall", "truth"): {
-        "body_in_world": _EDGE.format(
-            where="goal y = 14.5 m at 90 deg (world 16 m)",
-            veh="tall vehicle",
-            length=3,
-            reach="exactly on",
-            out=0.05,
-        )
-    },
-    ("rubble_field", "tractor", "truth"): {
-        "body_in_world": _EDGE.format(
-            where="goal y = 14.5 m at 90 deg (world 16 m)",
-            veh="tractor",
-            length=4.2,
-            reach="0.6 m past",
-            out=0.65,
-        )
-    },
-    ("ditch_crossing", "tractor", "truth"): {
-        "body_in_world": (
-            "planner: the car's Reeds-Shepp manoeuvre before the goal (x = 25 m) swings the 4.2 m body 1.38 m "
-            "beyond the world's east edge (x = 28 m); the planner's body check treats cells outside its grid as free"
-        )
-    },
 }
 
 
