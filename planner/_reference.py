@@ -22,6 +22,7 @@ segment's).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -88,46 +89,74 @@ def _offset_costs(
     cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
 ) -> Iterator[np.ndarray]:
     """For each offset, the (H, W) cost, cell units, of the edge from every cell along it (inf where it
-    is not usable; with a footprint also where the body is not clear along it at its heading)."""
+    is not usable; with a footprint also where the body is not clear along it at its heading). The
+    arrays yielded are one buffer, overwritten by the next offset: copy what is kept."""
     h, w = cost.shape
     pad = 4
     cp = np.full((h + 2 * pad, w + 2 * pad), np.inf)
     cp[pad:-pad, pad:-pad] = np.where(np.isnan(cost), np.inf, cost)
     bad = ~np.isfinite(cp)
-    centre = np.array([[0.5, 0.5]])
-    for di, dj in offsets:
-        tr = traverse(centre, centre + np.array([[dj, di]]))
-        total = np.zeros((h, w))
-        for r, c, length in zip(tr.row, tr.col, tr.length, strict=True):
-            total += length * cp[pad + r : pad + r + h, pad + c : pad + c + w]
-        for r, c in zip(tr.touch_row, tr.touch_col, strict=True):
+    total, piece = np.empty((h, w)), np.empty((h, w))
+    acc, blocked = np.empty((h, w), np.uint64), np.empty((h, w), bool)
+    for di, dj in offsets.tolist():
+        pieces, touches = _edge_pieces(di, dj)
+        for k, (r, c, length) in enumerate(pieces):  # the sum in the order of the pieces along the edge
+            np.multiply(
+                cp[pad + r : pad + r + h, pad + c : pad + c + w], length, out=total if k == 0 else piece
+            )
+            if k:
+                total += piece
+        for r, c in touches:
             np.copyto(total, np.inf, where=bad[pad + r : pad + r + h, pad + c : pad + c + w])
         if footprint is not None:
             # edges whose target is off the grid cost inf already (the padding): only the others
             i0, i1, j0, j1 = max(0, -di), min(h, h - di), max(0, -dj), min(w, w - dj)
-            np.copyto(total[i0:i1, j0:j1], np.inf, where=_body_blocked(footprint, di, dj))
+            region = (slice(0, i1 - i0), slice(0, j1 - j0))
+            _body_blocked(footprint, di, dj, acc[region], blocked[region])
+            np.copyto(total[i0:i1, j0:j1], np.inf, where=blocked[region])
         yield total
 
 
-def _body_blocked(footprint: FootprintMasks, di: int, dj: int) -> np.ndarray:
-    """The body is not clear along the edge from each cell's centre by (di, dj) cells at its heading (a
-    sub-cell the edge crosses is blocked in the heading's bin): (H', W') bool over the cells whose
-    target lies on the grid, ``[max(0, -di), min(H, H - di)) x [max(0, -dj), min(W, W - dj))``
-    (every sub-cell such an edge crosses lies in the box of its source and target cells)."""
-    h, w = footprint.shape
-    sub = footprint.subcells
-    bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
+@functools.lru_cache(maxsize=512)
+def _edge_pieces(di: int, dj: int) -> tuple[tuple[tuple[int, int, float], ...], tuple[tuple[int, int], ...]]:
+    """The edge from a cell's centre by (di, dj) cells: its pieces (row, col relative to the source
+    cell, length in cell units) in order along it, and the cells it only touches (row, col)."""
+    centre = np.array([[0.5, 0.5]])
+    tr = traverse(centre, centre + np.array([[dj, di]]))
+    pieces = tuple(zip(tr.row.tolist(), tr.col.tolist(), tr.length.tolist(), strict=True))
+    return pieces, tuple(zip(tr.touch_row.tolist(), tr.touch_col.tolist(), strict=True))
+
+
+@functools.lru_cache(maxsize=512)
+def _body_pieces(di: int, dj: int, sub: int) -> tuple[tuple[int, int, int, int], ...]:
+    """The sub-cells the edge from a cell's centre by (di, dj) cells crosses, relative to its source
+    cell's corner: (position row, position col, cell rows away, cell cols away) each (sub-cell
+    (r, c) is position (r mod S, c mod S) of the cell (r div S, c div S) away)."""
     centre = np.array([[0.5, 0.5]]) * sub
-    # the sub-cells the edge crosses, relative to its source cell's corner (sub-cell units): sub-cell
-    # (r, c) is position (r mod S, c mod S) of the cell (r div S, c div S) away
     ftr = traverse(centre, centre + np.array([[dj, di]]) * sub)
+    return tuple(
+        (r % sub, c % sub, r // sub, c // sub)
+        for r, c in zip(ftr.row.tolist(), ftr.col.tolist(), strict=True)
+    )
+
+
+def _body_blocked(footprint: FootprintMasks, di: int, dj: int, acc: np.ndarray, out: np.ndarray) -> None:
+    """Into ``out`` (H', W') bool: the body is not clear along the edge from each cell's centre by
+    (di, dj) cells at its heading (a sub-cell the edge crosses is blocked in the heading's bin), over
+    the cells whose target lies on the grid, ``[max(0, -di), min(H, H - di)) x [max(0, -dj), min(W, W -
+    dj))`` (every sub-cell such an edge crosses lies in the box of its source and target cells);
+    ``acc`` (H', W') uint64 is scratch."""
+    h, w = footprint.shape
+    bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
     i0, i1, j0, j1 = max(0, -di), min(h, h - di), max(0, -dj), min(w, w - dj)
-    acc = np.zeros((i1 - i0, j1 - j0), np.uint64)
-    for r, c in zip(ftr.row.tolist(), ftr.col.tolist(), strict=True):
-        oi, pr = divmod(r, sub)
-        oj, pc = divmod(c, sub)
-        np.bitwise_or(acc, footprint.planes[pr, pc, i0 + oi : i1 + oi, j0 + oj : j1 + oj], out=acc)
-    return (acc & bit) != 0
+    for k, (pr, pc, oi, oj) in enumerate(_body_pieces(di, dj, footprint.subcells)):
+        plane = footprint.planes[pr, pc, i0 + oi : i1 + oi, j0 + oj : j1 + oj]
+        if k == 0:
+            np.copyto(acc, plane)
+        else:
+            np.bitwise_or(acc, plane, out=acc)
+    np.bitwise_and(acc, bit, out=acc)
+    np.not_equal(acc, 0, out=out)
 
 
 def _cell_graph(cost: np.ndarray, offsets: np.ndarray) -> csr_matrix:
@@ -163,8 +192,6 @@ def _body_graph(
     -------
     graph : (M, M) csr_matrix
         Edge costs between nodes, cell units; only usable edges.
-    node_cell : (M,) int64 ndarray
-        The flat cell of each node.
     first : (H * W,) int64 ndarray
         Each cell's first node (its groups are the nodes ``first .. first + count - 1``).
 
@@ -179,30 +206,41 @@ def _body_graph(
     group, count = _turn_groups(footprint, offsets, usable)
     first = np.cumsum(count) - count
     n_nodes = int(first[-1] + count[-1])
-    step = offsets[:, 0] * w + offsets[:, 1]
-    val = np.empty((n, d))
-    for k, total in enumerate(_offset_costs(cost, offsets, footprint)):
-        val[:, k] = total.ravel()
-    # the entries (cell, direction) in the order of the nodes: a split cell's edges in the order of its
-    # groups, then of the offsets; every other cell has one group (0)
-    kk = np.broadcast_to(np.arange(d, dtype=np.int8), (n, d)).copy()  # each entry's direction
-    src_node = np.broadcast_to(first[:, None], (n, d)).copy()
+    index = np.int32 if n_nodes < 2**31 else np.int64  # scipy's own index type when it fits
+    first_i = first.astype(index)
+    # entry (cell, direction): the edge's cost and the node it arrives at, the target's node for the
+    # same heading (targets of usable edges lie on the grid, so the flat shift is their cell)
+    # (written by direction, contiguously; read by cell through the transposed views)
+    val_by_dir = np.empty((d, n))
+    dst_by_dir = np.zeros((d, n), index)
+    for k, ((di, dj), total) in enumerate(
+        zip(offsets.tolist(), _offset_costs(cost, offsets, footprint), strict=True)
+    ):
+        val_by_dir[k] = total.ravel()
+        step = di * w + dj
+        lo, hi = max(0, -step), min(n, n - step)
+        np.add(first_i[lo + step : hi + step], group[k, lo + step : hi + step], out=dst_by_dir[k, lo:hi])
+    val, dst = val_by_dir.T, dst_by_dir.T
+    # the rows in the order of the nodes: a split cell's edges by group, then in the order of the
+    # offsets; every other cell has one group (0)
     split = np.flatnonzero(count > 1)
     if len(split):
-        grp = group[:, split].T
+        grp = group[:, split].T.astype(np.int64)
         order = np.argsort(grp * d + np.arange(d), axis=1)
-        kk[split] = order
-        src_node[split] += np.take_along_axis(grp, order, axis=1)
         val[split] = np.take_along_axis(val[split], order, axis=1)
+        dst[split] = np.take_along_axis(dst[split], order, axis=1)
     ok = np.isfinite(val)
-    src_node = src_node[ok]
-    k_ok = kk[ok]
-    dst = np.flatnonzero(ok) // d + step[k_ok]
-    dst_node = first[dst] + group[k_ok, dst]  # the target's group for the same heading
-    indptr = np.zeros(n_nodes + 1, np.int64)
-    np.cumsum(np.bincount(src_node, minlength=n_nodes), out=indptr[1:])
-    graph = csr_matrix((val[ok], dst_node, indptr), shape=(n_nodes, n_nodes))
-    return graph, np.repeat(np.arange(n), count), first
+    per_cell = np.count_nonzero(ok, axis=1)
+    per_node = np.zeros(n_nodes, np.int64)
+    per_node[first] = per_cell
+    if len(split):  # a split cell's edges by node
+        per_node[first[split]] = 0
+        nodes = first[split][:, None] + np.take_along_axis(grp, order, axis=1)
+        per_node += np.bincount(nodes[ok[split]], minlength=n_nodes)
+    indptr = np.zeros(n_nodes + 1, index)
+    np.cumsum(per_node, out=indptr[1:])
+    graph = csr_matrix((val[ok], dst[ok], indptr), shape=(n_nodes, n_nodes))
+    return graph, first
 
 
 def _turn_groups(
@@ -219,7 +257,7 @@ def _turn_groups(
 
     Returns
     -------
-    group : (D, H * W) int64 ndarray
+    group : (D, H * W) int8 ndarray
         The group of direction ``offsets[k]`` at each flat cell.
     count : (H * W,) int64 ndarray
         Groups per cell (>= 1).
@@ -249,7 +287,7 @@ def _turn_groups(
     breaks = brk.sum(axis=0)
     run = np.cumsum(brk, axis=0)
     sorted_group = np.where(run == breaks, 0, run)  # the run after the last break wraps round to 0
-    group = np.zeros((n, h * w), np.int64)
+    group = np.zeros((n, h * w), np.int8)  # at most 32 directions
     group[:, idx] = sorted_group[np.argsort(order)]
     count = np.ones(h * w, np.int64)
     count[idx] = np.maximum(breaks, 1)
@@ -308,11 +346,11 @@ def grid_optimum(
     s_cell = int(cells[0, 1] * w + cells[0, 0])
     g_cell = int(cells[1, 1] * w + cells[1, 0])
     if fp is None:
-        graph, node_cell, s, g = _cell_graph(cost, offsets), None, s_cell, g_cell
+        graph, first, s, g = _cell_graph(cost, offsets), None, s_cell, g_cell
     else:
         usable = np.isfinite(np.where(np.isnan(cost), np.inf, cost))
         usable.ravel()[[s_cell, g_cell]] = False  # one node each: no turn at the ends
-        graph, node_cell, first = _body_graph(cost, offsets, fp, usable)
+        graph, first = _body_graph(cost, offsets, fp, usable)
         s, g = int(first[s_cell]), int(first[g_cell])
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
@@ -321,8 +359,8 @@ def grid_optimum(
     while nodes[-1] != s:
         nodes.append(int(pred[nodes[-1]]))
     nodes = np.array(nodes[::-1])
-    if node_cell is not None:
-        nodes = node_cell[nodes]
+    if first is not None:  # the cell of each node
+        nodes = np.searchsorted(first, nodes, side="right") - 1
     centres = np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1)
     ends, _ = cc.segments(np.array([uv[0], centres[-1]]), np.array([centres[0], uv[1]]))
     path_uv = np.vstack([uv[0], centres, uv[1]])
