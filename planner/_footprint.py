@@ -42,7 +42,7 @@ from costmap import CostGrid, LethalReason
 from perception import InputError, Vehicle
 
 from ._rectangle import _box_meets_rectangle
-from ._traverse import traverse
+from ._traverse import _clamp, traverse
 
 __all__ = [
     "MAX_HEADINGS",
@@ -254,13 +254,15 @@ class FootprintMasks:
         """Flat indices of sub-cells (sub-cell units, clipped to the padding ring)."""
         h, w = self.shape
         sub = self.subcells
-        return np.clip(fv + 1, 0, sub * h + 1) * self.stride + np.clip(fu + 1, 0, sub * w + 1)
+        return _clamp(fv + 1, sub * h + 1) * self.stride + _clamp(fu + 1, sub * w + 1)
 
     def segment_cells(self, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The sub-cells segments cross: (segment index, flat index) of each piece; every point of a
         segment lies in the closed square of one of its pieces. ``p0, p1`` (N, 2) cell units."""
         sub = self.subcells
-        tr = traverse(np.asarray(p0, dtype=np.float64) * sub, np.asarray(p1, dtype=np.float64) * sub)
+        tr = traverse(
+            np.asarray(p0, dtype=np.float64) * sub, np.asarray(p1, dtype=np.float64) * sub, touches=False
+        )
         return tr.seg, self._index(tr.col, tr.row)
 
     def segment_blocked(self, u0: float, v0: float, u1: float, v1: float, mask: np.uint64) -> bool:
@@ -295,11 +297,11 @@ class FootprintMasks:
         f = np.floor(p)
         lo, hi = np.where(on, r - 1, f), np.where(on, r, f)
         edge = on & ((r == 0) | (r == n))
-        lo = np.where(edge, np.clip(lo, 0, n - 1), lo)
-        hi = np.where(edge, np.clip(hi, 0, n - 1), hi)
+        lo = np.where(edge, _clamp(lo, n - 1), lo)
+        hi = np.where(edge, _clamp(hi, n - 1), hi)
         # (N, 2) sub-cell columns and rows of the sides, clipped to the padding ring once
-        lo = np.clip(lo + 1, 0, n + 1).astype(np.int64)
-        hi = np.clip(hi + 1, 0, n + 1).astype(np.int64)
+        lo = _clamp(lo + 1, n + 1).astype(np.int64)
+        hi = _clamp(hi + 1, n + 1).astype(np.int64)
         rows = np.stack([lo[:, 1], hi[:, 1]]) * self.stride  # (2, N)
         cols = np.stack([lo[:, 0], hi[:, 0]])
         return self.flat[(cols[:, None, :] + rows[None, :, :]).reshape(4, -1)]

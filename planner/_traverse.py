@@ -74,6 +74,11 @@ def _line_crossings(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return seg, np.repeat(first, count) + offset
 
 
+def _clamp(x: np.ndarray, hi: float) -> np.ndarray:
+    """``x`` clipped to ``[0, hi]``: ``np.clip`` without its per-call checks (the hot lookups)."""
+    return np.minimum(np.maximum(x, 0), hi)
+
+
 def _on_line(x: np.ndarray) -> np.ndarray:
     return np.abs(x - np.round(x)) <= _ON_LINE
 
@@ -97,12 +102,26 @@ def _closure_cells(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.tile(k, 4), rows, cols
 
 
-def traverse(p0: np.ndarray, p1: np.ndarray) -> Traversal:
+def _by_segment_then_t(seg: np.ndarray, t: np.ndarray, n: int) -> np.ndarray:
+    """The order of the breakpoints of ``n`` segments by segment, then by parameter: ``seg[order]`` and
+    ``t[order]`` are those of ``np.lexsort((t, seg))``. An (unstable) sort by ``t``, then a stable radix
+    sort by segment (16-bit ids): several times faster; equal ``t`` of one segment are interchangeable
+    (the piece between them has length 0)."""
+    if n > 2**16:
+        return np.lexsort((t, seg))
+    by_t = np.argsort(t)
+    return by_t[np.argsort(seg[by_t].astype(np.uint16), kind="stable")]
+
+
+def traverse(p0: np.ndarray, p1: np.ndarray, *, touches: bool = True) -> Traversal:
     """Cut segments ``p0[k] -> p1[k]`` at the grid lines they cross.
 
     Parameters
     ----------
     p0, p1 : (N, 2) float ndarray, cell units (u, v)
+    touches : bool
+        Also find the cells the segments only touch (default); False leaves ``touch_*`` empty (the
+        body's checks use the pieces alone).
 
     Returns
     -------
@@ -122,7 +141,7 @@ def traverse(p0: np.ndarray, p1: np.ndarray) -> Traversal:
     ids = np.arange(n)
     seg = np.concatenate([ids, ids, sx, sy])
     t = np.concatenate([np.zeros(n), np.ones(n), tx, ty])
-    order = np.lexsort((t, seg))
+    order = _by_segment_then_t(seg, t, n)
     seg, t = seg[order], t[order]
     # consecutive breakpoints of the same segment bound one piece
     same = seg[1:] == seg[:-1]
@@ -137,6 +156,19 @@ def traverse(p0: np.ndarray, p1: np.ndarray) -> Traversal:
     col = np.floor(um).astype(np.int64)
     row = np.floor(vm).astype(np.int64)
     length = (tb - ta) * seg_len[ps]
+    if not touches:
+        none = np.zeros(0, np.int64)
+        return Traversal(
+            seg=ps,
+            row=row,
+            col=col,
+            t0=ta,
+            t1=tb,
+            length=length,
+            touch_seg=none,
+            touch_row=none,
+            touch_col=none,
+        )
 
     # touches: pieces along grid lines, endpoints on cell borders, vertex crossings
     ends = np.concatenate([p0, p1])
@@ -204,8 +236,8 @@ class CellCosts:
 
     def _at(self, arr: np.ndarray, row: np.ndarray, col: np.ndarray) -> np.ndarray:
         h, w = self.shape
-        r = np.clip(row + 1, 0, h + 1)
-        c = np.clip(col + 1, 0, w + 1)
+        r = _clamp(row + 1, h + 1)
+        c = _clamp(col + 1, w + 1)
         return arr[r, c]
 
     def cell_cost(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:

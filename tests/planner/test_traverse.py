@@ -108,3 +108,19 @@ def test_single_segment_path_agrees_with_batch(dtype):
         assert ok[0] == math.isfinite(single), (p0, p1)
         if ok[0]:
             assert single == pytest.approx(batch[0], rel=1e-9, abs=1e-12)
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(1, 200), seed=st.integers(0, 2**16), ties=st.booleans())
+def test_the_breakpoints_sort_as_lexsort_does(n, seed, ties):
+    """The fast order (by t, then a stable radix sort by segment) gives lexsort's (segment, t) sequence,
+    equal t included."""
+    from planner._traverse import _by_segment_then_t
+
+    rng = np.random.default_rng(seed)
+    seg = np.concatenate([np.arange(n), np.arange(n), np.sort(rng.integers(0, n, 3 * n))])
+    t = np.concatenate([np.zeros(n), np.ones(n), rng.random(3 * n)])
+    if ties:
+        t = np.round(t * 4) / 4
+    order, expect = _by_segment_then_t(seg, t, n), np.lexsort((t, seg))
+    assert np.array_equal(seg[order], seg[expect]) and np.array_equal(t[order], t[expect])
