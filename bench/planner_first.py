@@ -4,9 +4,10 @@ The 5 synthetic grids and far queries of ``bench/planner_grids.py`` (400 x 400 c
 planned cold (``planner.clear_caches()`` first: the footprint masks and the grid reference are built
 anew) with the default settings (BIT* with a 1 s limit, stopped at its first path) for the centre
 point and for the rover's body, and once more warm (the masks memoised, as a runner's second plan on
-a grid). Reports ``statistics["first_path_time_s"]`` (from the call to the post-processed grid
-optimum: a valid path) and ``total_time_s`` (the whole call, without the speed profile); every
-returned path is checked exactly. Target (issue 14): the first valid path <= 0.2 s.
+a grid). Reports ``statistics["first_path_time_s"]`` (from the call to the grid optimum's polyline
+checked valid: a valid path), its CPU time ``first_path_cpu_s`` (the process's, less sensitive to a
+loaded machine) and ``total_time_s`` (the whole call, without the speed profile); every returned path
+is checked exactly. Target (issue 14): the first valid path <= 0.2 s.
 
     python bench/planner_first.py [--grids 5] [--seeds 3]
 """
@@ -59,7 +60,7 @@ def main() -> None:
     ap.add_argument("--grids", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=3)
     args = ap.parse_args()
-    runs: dict[str, list[tuple[float, float, float]]] = {"point": [], "body, cold": [], "body, warm": []}
+    runs: dict[str, list[tuple[float, ...]]] = {"point": [], "body, cold": [], "body, warm": []}
     body = Footprint.of(load_vehicle(VEHICLE))
     for gi in range(args.grids):
         grid = random_cost_grid((400, 400), seed=gi)
@@ -81,9 +82,12 @@ def main() -> None:
                 )
                 st = p.statistics
                 build = st["footprint"]["build_time_s"] if "footprint" in st else 0.0
-                runs[case].append((st["first_path_time_s"], st["total_time_s"], build))
+                runs[case].append(
+                    (st["first_path_time_s"], st["total_time_s"], build, st["first_path_cpu_s"])
+                )
                 print(
                     f"grid {gi} seed {seed} {case:10s}: first path {st['first_path_time_s']:.3f} s "
+                    f"(CPU {st['first_path_cpu_s']:.3f}) "
                     f"(masks {build:.3f}, grid optimum {st['bound_time_s']:.3f}, its post-processing "
                     f"{st['reference_time_s']:.3f}), whole plan {st['total_time_s']:.3f} s, from {st['source']}",
                     flush=True,
@@ -93,7 +97,8 @@ def main() -> None:
     for case, rows in runs.items():
         print(
             f"{case:10s}: first valid path median {med(r[0] for r in rows):.3f} s (max {max(r[0] for r in rows):.3f};"
-            f" target <= 0.2), whole plan median {med(r[1] for r in rows):.3f} s, masks {med(r[2] for r in rows):.3f} s"
+            f" target <= 0.2; CPU {med(r[3] for r in rows):.3f} s), whole plan median {med(r[1] for r in rows):.3f} s,"
+            f" masks {med(r[2] for r in rows):.3f} s"
         )
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 

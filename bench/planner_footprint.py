@@ -53,21 +53,26 @@ def _grid(res: float, seed: int):
 
 
 def bench_masks(runs: int) -> None:
-    print("masks: preset, cell m, K, bin deg, e m, S, res/S m, memory MB, build s (median of runs)")
+    print(
+        "masks: preset, cell m, K, bin deg, e m, S, res/S m, memory MB (flat + planes), build s (median of runs,"
+        " min-max; CPU s median)"
+    )
     for res in (0.2, 0.1):
         obs = obstacle_cells(_grid(res, 0))
         for name in PRESETS:
             veh = load_vehicle(name)
             extra = CURVE_SAGITTA if veh.drive == "car" else 0.0
-            times = []
+            times, cpu = [], []
             for _ in range(runs):
-                tick = time.perf_counter()
+                tick, tock = time.perf_counter(), time.process_time()
                 m = FootprintMasks(obs, Footprint.of(veh), res, extra_cells=extra)
                 times.append(time.perf_counter() - tick)
+                cpu.append(time.process_time() - tock)
             print(
                 f"| {name} | {res:g} | {m.headings} | {np.degrees(m.bin_rad):.2f} | {m.sweep_error_m:.3f} "
-                f"| {m.subcells} | {m.position_error_m:.3f} | {m.flat.nbytes / 1e6:.1f} "
-                f"| {statistics.median(times):.2f} (min {min(times):.2f}, max {max(times):.2f}) |",
+                f"| {m.subcells} | {m.position_error_m:.3f} | {(m.flat.nbytes + m.planes.nbytes) / 1e6:.1f} "
+                f"| {statistics.median(times):.2f} ({min(times):.2f}-{max(times):.2f}) "
+                f"| {statistics.median(cpu):.2f} |",
                 flush=True,
             )
 

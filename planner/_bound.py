@@ -46,6 +46,7 @@ def _grid_reference(
     smoothing: SmoothParams | None,
     stats: dict[str, Any],
     t_begin: float,
+    cpu_begin: float,
 ) -> tuple[float, np.ndarray | None, float]:
     """The grid reference of a 2-D query: its cost bound (cost x cell units, :func:`_grid_bound`), its
     post-processed polyline as poses (K, 3) in cell units and rad (None when it has no valid one) and
@@ -53,7 +54,9 @@ def _grid_reference(
     the ends, the body, the post-processing): a runner plans one query several times with other
     seeds. Records the statistics of :func:`_grid_bound`, ``first_path_time_s`` (from ``t_begin``,
     a ``time.perf_counter()`` value, to the grid optimum's polyline checked valid: a valid path from
-    then on), ``reference_time_s`` (its post-processing) and ``reference_memoised``."""
+    then on), ``first_path_cpu_s`` (the process's CPU time to then, from ``cpu_begin``, a
+    ``time.process_time()`` value), ``reference_time_s`` (its post-processing) and
+    ``reference_memoised``."""
     key = (
         cost.shape,
         hashlib.blake2b(np.ascontiguousarray(cost).tobytes(), digest_size=16).digest(),
@@ -69,6 +72,7 @@ def _grid_reference(
         stats.update(recorded, reference_memoised=True)
         if poses is not None:
             stats["first_path_time_s"] = time.perf_counter() - t_begin
+            stats["first_path_cpu_s"] = time.process_time() - cpu_begin
         return bound, None if poses is None else poses.copy(), ref_cost
     before = set(stats)
     bound, polyline = _grid_bound(
@@ -77,12 +81,12 @@ def _grid_reference(
     poses, ref_cost = None, math.inf
     if polyline is not None:
         tick = time.perf_counter()
-        first = tick - t_begin  # the polyline passed the exact checks in _grid_bound
+        first = tick - t_begin, time.process_time() - cpu_begin  # the polyline passed the exact checks
         poses, ref_cost = _reference_path(costs, polyline, smoothing)
         stats["reference_time_s"] = time.perf_counter() - tick
     recorded = {k: v for k, v in stats.items() if k not in before}
     if poses is not None:
-        stats["first_path_time_s"] = first
+        stats["first_path_time_s"], stats["first_path_cpu_s"] = first
     _MEMO[key] = (bound, None if poses is None else poses.copy(), ref_cost, recorded)
     while len(_MEMO) > _MEMO_SIZE:
         _MEMO.popitem(last=False)

@@ -128,7 +128,7 @@ def plan(
     InputError
         Bad arguments, a grid without a usable ``cost`` layer, an unknown planner.
     """
-    t_begin = time.perf_counter()
+    t_begin, cpu_begin = time.perf_counter(), time.process_time()
     veh, key, smoothing = _check_args(
         grid, vehicle, time_limit_s, planner, seed, unknown_cost, smoothing, speed
     )
@@ -199,6 +199,7 @@ def plan(
             smoothing=smooth,
             stats=stats,
             t_begin=t_begin,
+            cpu_begin=cpu_begin,
         )
         if reference is not None:
             stats["reference_cost"] = ref_cost * res

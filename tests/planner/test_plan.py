@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 import pytest
@@ -328,6 +329,20 @@ def test_the_grid_reference_is_memoised_per_query():
     assert a.statistics["reference_cost"] == b.statistics["reference_cost"]
     other = _grid(np.asarray(grid.cost) * 1.5)  # other content: computed anew
     assert not plan(other, (1.0, 1.0), (19.0, 1.0), seed=1, **kw).statistics["reference_memoised"]
+
+
+def test_the_first_path_is_timed_in_wall_and_cpu_time_memoised_or_not():
+    grid = _wall_grid()
+    clear_caches()
+    kw = {"vehicle": "rover", "with_profile": False}
+    for seed in (1, 2):  # the second plan reads the memoised grid reference
+        cpu = time.process_time()
+        p = plan(grid, (1.0, 1.0), (19.0, 1.0), seed=seed, **kw)
+        cpu = time.process_time() - cpu
+        st = p.statistics
+        assert st["reference_memoised"] == (seed == 2)
+        assert 0 < st["first_path_time_s"] <= st["total_time_s"]
+        assert 0 < st["first_path_cpu_s"] <= cpu  # the process's CPU time within the call
 
 
 def test_the_tolerance_moves_a_blocked_goal_to_the_nearest_valid_cell():
