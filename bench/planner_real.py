@@ -145,7 +145,7 @@ def main() -> None:
                 print(f"{tag}: {p.status.value} ({p.reason})", flush=True)
                 rows.append((narrow, np.inf, np.inf, wall))
                 continue
-            uv = (p.poses[:, :2] - grid.origin_xy_m) / grid.resolution_m
+            uv = grid.world_to_units(p.poses[:, :2])
             cost, valid = CellCosts(grid.cost, args.unknown_cost, footprint=masks).polyline(uv)
             assert valid, f"{tag}: the plan breaks the exact checks"
             assert abs(cost * grid.resolution_m - p.cost) <= 1e-6 * p.cost

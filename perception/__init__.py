@@ -2,7 +2,9 @@
 
 The method of "Safety through Perception: Multi-modal Traversability Analysis in rough outdoor
 environments" (voxelisation with Point-Update-States, layer recognition, edges and step height, slope
-by PCA, ground types from images, final assessment), see ``docs/method.md``.
+by PCA, ground types from images, final assessment), see ``docs/method.md``. Scans arrive as
+:class:`perception.io.Frame` (files, bags, the simulator) and go through one loop,
+:func:`fuse_frames`; :meth:`TraversabilityAnalyser.save` / ``load`` keep the whole state in a map.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ from ._lazy import lazy_exports
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
-        "._analyse_files": ("AnalyseOptions", "ScanReport", "analyse_bag", "analyse_files", "analyse_frames"),
+        "._analyse_files": ("analyse_bag", "analyse_files"),
+        "._analyse_frames": ("AnalyseOptions", "analyse_frames"),
         "._analyser": ("TraversabilityAnalyser",),
         "._assess": ("assess",),
         "._atomic": (
@@ -49,7 +52,9 @@ __getattr__, __dir__ = lazy_exports(
             "visible_pixels",
         ),
         "._limits": ("MAX_ARRAY_BYTES", "MAX_IMAGE_PIXELS", "MAX_POINTS"),
+        "._mapfile": ("MAP_FORMAT", "MAP_VERSION"),
         "._params": ("VOXEL_RANGE_M", "AnalysisParams"),
+        "._pipeline": ("CLASS_SOURCES", "ScanReport", "fuse_frames"),
         "._results": ("ScanStats", "UpdateResult"),
         "._segmentation": (
             "MODEL_FORMAT",
@@ -76,8 +81,11 @@ __getattr__, __dir__ = lazy_exports(
 __all__ = [
     "CLASS_COLORS",
     "CLASS_NAMES",
+    "CLASS_SOURCES",
     "DRIVES",
     "FIELDS",
+    "MAP_FORMAT",
+    "MAP_VERSION",
     "MAX_ARRAY_BYTES",
     "MAX_IMAGE_PIXELS",
     "MAX_POINTS",
@@ -119,6 +127,7 @@ __all__ = [
     "class_colors",
     "class_id",
     "colors_to_ids",
+    "fuse_frames",
     "fuse_votes",
     "ids_to_colors",
     "load_analysed",

@@ -37,13 +37,28 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
         np.dtype(np.float32),
         "sqrt of the smallest PCA eigenvalue, m (RMS distance to the local plane)",
     ),
+    "slope_radius_m": (
+        np.dtype(np.float32),
+        "radius of the PCA disc that decided the slope, m (wider: sparser data); NaN where none found a "
+        "plane or the slope was not evaluated (a step decided)",
+    ),
     "step_m": (
         np.dtype(np.float32),
         "step height read across an edge through this column, m; 0 where no edge",
     ),
+    "vegetation_m": (
+        np.dtype(np.float32),
+        "height of permeable vegetation above the supporting ground of the point's column, m; 0 none; "
+        "NaN where not assessed",
+    ),
+    "ground_m": (
+        np.dtype(np.float32),
+        "height (z) of the supporting ground of the point's column, m, world frame; NaN where not assessed",
+    ),
     "layer": (
         np.dtype(np.int8),
-        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max; 0 held back (no scan confirmed it)",
+        "layer of Eq. 1 in the voxel column: 1 principal, 2.. above a gap > height_max; "
+        "0 not analysed (held back: no scan confirmed it; or cleared: later rays passed through it)",
     ),
     "surface": (np.dtype(np.bool_), "True for the driving surface (assessed); False for overhead points"),
     "gap_m": (np.dtype(np.float32), "free height of the column above the ground surface, m; NaN where none"),
@@ -51,6 +66,11 @@ FIELDS: dict[str, tuple[np.dtype, str]] = {
     "updated": (np.dtype(np.bool_), "Point-Update-State of the last update: True if (re)analysed"),
     "last_seen": (np.dtype(np.int32), "index of the last scan that measured this voxel"),
 }
+
+
+# Fields newer than the first file format: optional in the constructor, and files written before
+# them read as NaN (not assessed).
+_OPTIONAL = ("slope_radius_m", "vegetation_m", "ground_m")
 
 
 @dataclass(frozen=True)
@@ -82,6 +102,9 @@ class AnalysedCloud:
     class_id: np.ndarray
     updated: np.ndarray
     last_seen: np.ndarray
+    slope_radius_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
+    vegetation_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
+    ground_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
     voxel_m: float = 0.1
     vehicle: str = ""
     frame_id: str = "world"
@@ -95,6 +118,11 @@ class AnalysedCloud:
             )
         object.__setattr__(self, "local_origin_m", origin)
         n = None
+        for name in _OPTIONAL:
+            if getattr(self, name) is None:
+                object.__setattr__(
+                    self, name, np.full(len(np.asarray(self.xyz).reshape(-1, 3)), np.nan, np.float32)
+                )
         for name, (dtype, _) in FIELDS.items():
             arr = np.asarray(getattr(self, name))
             if arr.dtype != dtype:
@@ -136,6 +164,14 @@ class AnalysedCloud:
 
 
 _META = [f.name for f in fields(AnalysedCloud) if f.name not in FIELDS]
+
+
+def _fill_optional(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    n = len(arrays["xyz"])
+    for k in _OPTIONAL:
+        if k not in arrays:
+            arrays[k] = np.full(n, np.nan, dtype=FIELDS[k][0])
+    return arrays
 
 
 def save_analysed(path: str | Path, cloud: AnalysedCloud) -> Path:
@@ -238,20 +274,21 @@ def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
     from .io._npy import read_npz
 
     names, arrays = read_npz(path, what="analysed cloud", members=[*FIELDS, *_META])
-    missing = [k for k in FIELDS if k not in names]
+    missing = [k for k in FIELDS if k not in names and k not in _OPTIONAL]
     if missing:
         raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
-    return {k: arrays[k] for k in FIELDS}, {k: arrays[k] for k in _META if k in arrays}
+    fields_ = _fill_optional({k: arrays[k] for k in FIELDS if k in arrays})
+    return fields_, {k: arrays[k] for k in _META if k in arrays}
 
 
 def _read_ply(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
     from .io._plypcd import read_ply_fields
 
     cols = read_ply_fields(path)  # the header checked against the data (open3d is silent on damage)
-    missing = [k for k in FIELDS if k != "xyz" and k not in cols]
+    missing = [k for k in FIELDS if k != "xyz" and k not in cols and k not in _OPTIONAL]
     if missing:
         raise InputError(f"{path}: not an analysed cloud, missing field(s) {', '.join(missing)}")
-    arrays = {k: cols[k] for k in FIELDS}
+    arrays = _fill_optional({k: cols[k] for k in FIELDS if k in cols})
     meta: dict[str, object] = {}
     with open(path, "rb") as fh:
         head = fh.read(4096)

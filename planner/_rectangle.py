@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from costmap import world_to_units
+
 __all__ = ["rectangle_cells"]
 
 _TOL = 1e-9  # cell units: touching counts as overlapping (kernels); half-open cells (rectangle_cells)
@@ -75,8 +77,8 @@ def rectangle_cells(
     half = 0.5 - _TOL
     for lo in range(0, len(p), chunk):
         q = p[lo : lo + chunk]
-        u = (q[:, 0] - float(origin_xy_m[0])) / res
-        v = (q[:, 1] - float(origin_xy_m[1])) / res
+        u = world_to_units(q[:, 0], origin_xy_m[0], res)
+        v = world_to_units(q[:, 1], origin_xy_m[1], res)
         col = np.floor(u).astype(np.int64)[:, None] + oj[None]
         row = np.floor(v).astype(np.int64)[:, None] + oi[None]
         c, s = np.cos(q[:, 2])[:, None], np.sin(q[:, 2])[:, None]

@@ -57,7 +57,7 @@ def _nearest(grid: CostGrid, ok: np.ndarray, xy: np.ndarray, tolerance_m: float)
     row, then column), or None."""
     res = grid.resolution_m
     h, w = ok.shape
-    uv = (np.asarray(xy, dtype=np.float64) - grid.origin_xy_m) / res
+    uv = grid.world_to_units(xy)
     r = tolerance_m / res
     c0, c1 = max(0, math.floor(uv[0] - r - 0.5)), min(w, math.ceil(uv[0] + r + 0.5))
     r0, r1 = max(0, math.floor(uv[1] - r - 0.5)), min(h, math.ceil(uv[1] + r + 0.5))
@@ -104,7 +104,6 @@ def _snap_endpoints(
     snapped: dict[str, Any] = {}
     if tolerance_m <= 0:
         return out[0], out[1], snapped
-    res = grid.resolution_m
     for k, name in enumerate(("start", "goal")):
         if k == 0 and not invalid[0]:
             continue
@@ -112,7 +111,7 @@ def _snap_endpoints(
         if k == 1:
             # the goal must be reachable from the start (the labels of the reachability test)
             h, w = cost.shape
-            su, gu = (np.floor((q[:2] - grid.origin_xy_m) / res).astype(np.int64) for q in out)
+            su, gu = (np.floor(grid.world_to_units(q[:2])).astype(np.int64) for q in out)
             reach = np.ones((h, w), bool)
             if 0 <= su[0] < w and 0 <= su[1] < h:
                 for labels in _components(cost, unknown_cost, masks):

@@ -196,7 +196,7 @@ def _check_endpoint(
     if masks is not None:
         fp = masks.footprint
         body = f"the {fp.length_m:g} x {fp.width_m:g} m footprint"
-        uv = (p[:2] - grid.origin_xy_m) / grid.resolution_m
+        uv = grid.world_to_units(p[:2])
         where = f"(row {rows[0]}, col {cols[0]})"
         if yaw is None and not masks.point_turn_free(float(uv[0]), float(uv[1]), every=False):
             what, edge = _blocking(masks, uv)

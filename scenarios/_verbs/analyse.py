@@ -24,8 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--vehicle", required=True, help="preset name or vehicle TOML")
     add("-o", "--output", metavar="OUT", help="analysed cloud, .npz or .ply (required)")
     add("--out", dest="output", help=argparse.SUPPRESS)  # the name before -o/--output everywhere
+    add("--map", metavar="MAP.npz", help="the whole state: fused into when it exists, saved with the scans fused")
+    add("--params", metavar="FILE.toml", help="[analysis] parameters (a map keeps its own)")
     add("--allow-empty", action="store_true", help="take scans without a finite point (else an error)")
-    add("--voxel", type=float, default=0.1, metavar="M", help="voxel edge, m (0.1)")
+    add("--voxel", type=float, metavar="M", help="voxel edge, m (0.1; over --params)")
     add("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
     add("--origin", default="auto", metavar="auto|none|X,Y,Z",
         help="local origin subtracted from every point, recorded in the outputs (auto: a UTM tile's rounded median)")
@@ -48,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--pose-tolerance", type=float, default=0.1, metavar="S", help="stamp slack beyond the poses, s (0.1)")
     add("--pose-max-gap", type=float, metavar="S", help="largest gap between two poses, s (5; bags 1)")
     add("--world-frame", metavar="F", help="the poses' frame; without poses, the extrinsics' frame to put scans in")
+    add("--base-frame", default="base_footprint", metavar="F",
+        help="the vehicle's ground-contact frame in the extrinsics: its own returns are dropped and the "
+             "ground it stands on filled (base_footprint; 'none': neither)")
     add = parser.add_argument_group("ROS bag (instead of CLOUD files)").add_argument
     add("--bag", metavar="BAG", help="ROS 1 .bag, ROS 2 folder, .db3 or .mcap")
     add("--cloud-topic", metavar="T", help="sensor_msgs/PointCloud2 topic")
@@ -59,6 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from costmap import load_params
     from perception import AnalyseOptions, InputError, analyse_bag, analyse_files
     from perception._origin import parse_origin
     from perception.io import parse_stamp
@@ -81,8 +87,10 @@ def run(args: argparse.Namespace) -> int:
     opts = AnalyseOptions(pose_tolerance_s=args.pose_tolerance, pose_max_gap_s=args.pose_max_gap, threads=args.threads,
                           image_tolerance_s=args.image_tolerance, label_width_px=args.label_width or None,
                           allow_empty=args.allow_empty)  # fmt: skip
+    params = load_params(args.params).apply().analysis if args.params else None
     common = dict(extrinsics=args.extrinsics, world_frame=args.world_frame, model=args.model, voxel_m=args.voxel,
-                  stats_path=args.stats, options=opts, on_scan=reports.append, origin=parse_origin(args.origin))  # fmt: skip
+                  params=params, map_path=args.map, stats_path=args.stats, options=opts, on_scan=reports.append,
+                  origin=parse_origin(args.origin))  # fmt: skip
     if args.bag:
         cloud = analyse_bag(args.bag, args.vehicle, args.output, cloud_topic=args.cloud_topic, image_topic=args.image_topic,
                             camera_info_topic=args.camera_info_topic, camera=next(iter(args.camera), None),
@@ -91,8 +99,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         cloud = analyse_files(args.clouds, args.vehicle, args.output, images=args.image, cameras=args.camera,
                               camera_frames=args.camera_frame, lidar_frame=args.lidar_frame, poses=args.poses,
+                              base_frame=None if args.base_frame.lower() == "none" else args.base_frame,
                               stamps_ns=[parse_stamp(s) for s in args.stamp] or None, **common)  # fmt: skip
-    say(args, _summary(args.output, cloud, reports))
+    say(args, _summary(args.output, cloud, reports) + (f"; map {args.map}" if args.map else ""))
     return 0
 
 

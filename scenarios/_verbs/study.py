@@ -54,9 +54,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, metavar="N", help="parallel runs (min(runs, CPUs))")
     add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
     parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
+    parser.add_argument(
+        "--params", metavar="FILE.toml", help="[analysis] and [costmap] keys over each scenario's"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    from costmap import load_params
     from perception import InputError
     from scenarios import RunParams, run_study
     from scenarios._study import pairs_dir
@@ -74,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     settings = dict(parse_setting(s) for s in args.set)
     if len(settings) != len(args.set):
         raise InputError("--set: a key is given twice (put every value in one --set KEY=V1,V2)")
+    tables = load_params(args.params) if args.params else None
     done = [0, 0]
     try:
         with progress_bar(args, "study runs") as bar:
@@ -82,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
                 vehicles,
                 out_dir=out,
                 workers=args.workers,
-                params=RunParams(labels=args.labels, attempts=args.attempts),
+                params=RunParams(labels=args.labels, attempts=args.attempts, param_tables=tables),
                 seeds=args.seeds,
                 repeats=args.repeats,
                 settings=settings,
