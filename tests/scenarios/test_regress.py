@@ -100,16 +100,14 @@ def test_regress_report_and_baseline_round_trip(small):
     data = json.loads((root / "r.json").read_text())
     assert data["format"] == "trav-stack/regress" and set(data["cases"]) == {"small/rover", "small/tall"}
     assert data["labels"] == "truth" and data["scenarios"] == ["small"]
-    # small/tall's start puts its body beyond the world (KNOWN in test_regression_suite.py)
-    assert rep.failing_checks == ("small/tall: body_in_world",) and not rep.ok and not data["ok"]
-    message = rep.failing[0][2]
-    assert "body beyond the known world" in message and "(expected <= 0 m)" in message
+    # every check holds (the planner keeps the body inside the world: no body_in_world failure)
+    assert rep.failing_checks == () and rep.ok and data["ok"]
     sha = data["cases"]["small/rover"]["scenario_sha256"]
     assert len(sha) == 64 and sha == data["cases"]["small/tall"]["scenario_sha256"]
     assert len(list(cases_dir_for(root / "r.json").glob("*.json"))) == 2  # each case saved as it ended
     c = compare_reports(rep.cases, data)
     assert c.regressions == c.improvements == c.notes == () and c.compared == 2
-    assert c.known_failures == ("small/tall: body_in_world",)  # failed in the baseline too
+    assert c.known_failures == ()
 
 
 def test_cli_flags_a_regression_in_junit_xml(small, capsys):
@@ -146,8 +144,7 @@ def test_cli_flags_a_regression_in_junit_xml(small, capsys):
     assert len(suites) == 1 and suites[0].tests == 2 and suites[0].failures == 1
     by_name = {c.name: c for c in suites[0]}
     assert set(by_name) == {"rover (truth)", "tall (truth)"}
-    assert by_name["tall (truth)"].is_skipped  # its failure is known: it failed in the baseline too
-    assert "body beyond the known world" in by_name["tall (truth)"].result[0].message
+    assert not by_name["tall (truth)"].result  # it passes
     (fail,) = by_name["rover (truth)"].result
     assert isinstance(fail, junitparser.Failure) and fail.type == "regression"
     assert "plan.traversal_time_s" in fail.message
@@ -265,5 +262,5 @@ def test_an_interrupted_regression_keeps_its_finished_cases_and_resumes(tmp_path
     assert code == 128 + signal.SIGTERM, err
     assert f"1 finished run(s) (of 2) kept in {cases}/" in err and f"--resume {cases}" in err
     assert not out.exists() and len(list(cases.glob("*.json"))) == 1
-    assert main([*args, "--resume", str(cases)]) == 1  # small/tall's known body failure, no baseline
+    assert main([*args, "--resume", str(cases)]) == 0  # every check holds, no baseline
     assert set(json.loads(out.read_text())["cases"]) == {"small/rover", "small/tall"}

@@ -17,12 +17,6 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_MISLABEL = (
-    "segmentation model: the UNet labels patches of the gravel track mulch, bush or building (g 0.2, "
-    "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones and takes 8.6 s "
-    "(the limit of 8.5 s holds with the true labels)"
-)
-
 _DROP_ON_VEGETATION = (
     "perception (drop rule, perception/_drops.py): where litter, low plants or grass hide the ground, "
     "the lowest voxel of a column is a return in the vegetation, and behind it the rays 'prove' falls "
@@ -43,7 +37,6 @@ _BOX_STAYS = (
 
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
-    ("small", "tall", "model"): {"max_traversal_time_s": _MISLABEL},
     ("forest_litter", "rover", "truth"): {
         "path_exists": _DROP_ON_VEGETATION.format(where="12 points on the trail, inflated, wall it off"),
         "lethal_recall_min": _SPARSE_UNDERGROWTH,
