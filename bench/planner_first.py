@@ -81,7 +81,8 @@ def main() -> None:
                     "the plan breaks the exact checks"
                 )
                 st = p.statistics
-                build = st["footprint"]["build_time_s"] if "footprint" in st else 0.0
+                # the masks' build in this call (warm: memoised, their build_time_s is the earlier build's)
+                build = st["footprint"]["build_time_s"] if case == "body, cold" else 0.0
                 runs[case].append(
                     (st["first_path_time_s"], st["total_time_s"], build, st["first_path_cpu_s"])
                 )
