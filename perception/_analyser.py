@@ -28,8 +28,9 @@ from ._rays import ray_ceiling
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
-from ._support import UNCONFIRMED_LAYER, density_radius_px, near_columns, scan_confirmed, support_radius_px
+from ._support import UNCONFIRMED_LAYER, confirm_scan
 from ._vehicle import Vehicle, load_vehicle
+from ._votes import fuse_scan_votes, reassess, relabel, scatter_votes
 from .io._tf import as_rigid
 
 __all__ = ["TraversabilityAnalyser"]
@@ -337,7 +338,7 @@ class TraversabilityAnalyser:
         dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
         clock.lap("drops")
 
-        relabelled, resolid = self._fuse_classes(fu, vox, ids)
+        relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids)
         if len(resolid):
             recheck = np.union1d(recheck, resolid)
         if len(replaced):
@@ -546,71 +547,9 @@ class TraversabilityAnalyser:
         return newly, cleared
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
-        """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).
-
-        New voxels are tested and confirmed or held back. A held-back voxel the scan measured again
-        is tested again when the scan brings new evidence within ``support_radius_max_m`` (in
-        columns along x and y): a new or changed voxel, or a voxel with more points than any earlier
-        scan put into it; those it confirms are returned (sorted) and analysed like new voxels.
-        Confirmation is never withdrawn; a scan that repeats earlier ones brings no evidence, so
-        it tests and changes nothing.
-        """
-        s, p = self._store, self.params
-        rows = fu.index
-        if p.support_min_points == 0:
-            s.confirmed[fu.new] = True
-            return _EMPTY
-        before = s.max_points[rows]
-        s.max_points[rows] = np.maximum(before, vox.counts)
-        held = ~s.confirmed[rows]  # new voxels start held back
-        first_new = s.n - len(fu.new)
-        is_new = rows >= first_new
-        again = held & ~is_new
-        if again.any():
-            evidence = np.flatnonzero(is_new | fu.moved | (vox.counts > before))
-            reach = max(1, int(np.floor(p.support_radius_max_m / p.voxel_m + 1e-9)))
-            cand = np.flatnonzero(again)
-            again[cand] = near_columns(vox.keys, evidence, cand, reach)
-        query = np.flatnonzero((held & is_new) | again)
-        if len(query) == 0:
-            return _EMPTY
-        d = vox.means[query] - origin
-        rng = np.sqrt(np.einsum("ij,ij->i", d, d))
-        radius = support_radius_px(
-            rng,
-            voxel_m=p.voxel_m,
-            radius_m=p.support_radius_m,
-            radius_per_m=p.support_radius_per_m,
-            radius_max_m=p.support_radius_max_m,
-            near_m=p.support_near_m,
-        )
-        ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
-        if p.support_density_max_m > 0 and not ok.all():
-            # sparse data: what the range's ball did not confirm gets the ball the scan's own density
-            # needs there (never near the sensor)
-            left = np.flatnonzero(~ok & (rng >= p.support_near_m))
-            dense = density_radius_px(
-                vox.keys,
-                vox.counts,
-                query[left],
-                voxel_m=p.voxel_m,
-                min_points=p.support_min_points,
-                cell_m=p.support_density_cell_m,
-                radius_max_m=p.support_density_max_m,
-            )
-            wider = dense > radius[left]
-            if wider.any():
-                more = left[wider]
-                ok[more] = scan_confirmed(
-                    vox.keys, vox.counts, query[more], dense[wider], min_points=p.support_min_points
-                )
-        qrows = rows[query]
-        s.confirmed[qrows[ok]] = True
-        held_new = qrows[~ok & (qrows >= first_new)]
-        s.layer[held_new] = UNCONFIRMED_LAYER
-        s.surface[held_new] = False
-        confirmed = np.sort(qrows[ok & (qrows < first_new)])
-        self._held += len(held_new) - len(confirmed)
+        """The robustness stage (``_support.confirm_scan``); keeps the held-back count."""
+        confirmed, held = confirm_scan(self._store, fu, vox, origin, self.params)
+        self._held += held
         return confirmed
 
     def add_class_votes(
@@ -660,13 +599,10 @@ class TraversabilityAnalyser:
         keep = cls >= 0
         if not keep.any():
             return _EMPTY
-        votes = self._store.ensure_votes()
-        urows, inv = np.unique(idx[keep].astype(np.int64), return_inverse=True)
-        add = np.bincount(inv * NUM_CLASSES + cls[keep], weights=w[keep], minlength=len(urows) * NUM_CLASSES)
-        votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
         s = self._store
+        urows = scatter_votes(s.ensure_votes(), idx[keep], cls[keep], w[keep])
         before = class_solidity(s.class_id[urows])
-        changed = self._relabel(urows)
+        changed = relabel(s, urows)
         if len(changed):
             # a class that makes a point solid or permeable moves its column's support: re-analyse
             # the columns around it; any other new class only changes g
@@ -692,54 +628,6 @@ class TraversabilityAnalyser:
         v = self.params.voxel_m
         return np.array([i.min() * v, j.min() * v, (i.max() + 1) * v, (j.max() + 1) * v])
 
-    def _fuse_classes(self, fu, vox, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """Reset the votes of changed voxels, add this scan's votes; the rows of *same* voxels
-        relabelled, and those whose class changed their solidity (``_ground.py``: their column's
-        support must be found again)."""
-        s = self._store
-        if s.votes is None and ids is None:
-            return _EMPTY, _EMPTY
-        votes = s.ensure_votes()
-        votes[fu.changed] = 0.0
-        touched = fu.changed
-        if ids is not None:
-            labelled = ids >= 0
-            rows = fu.index[vox.inverse[labelled]]
-            if len(rows):
-                urows, inv = np.unique(rows, return_inverse=True)
-                add = np.bincount(inv * NUM_CLASSES + ids[labelled], minlength=len(urows) * NUM_CLASSES)
-                votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
-                touched = np.union1d(touched, urows)
-        if len(touched) == 0:
-            return _EMPTY, _EMPTY
-        before = class_solidity(s.class_id[touched])
-        changed_class = self._relabel(touched)
-        resolid = touched[class_solidity(s.class_id[touched]) != before]
-        resolid = resolid[s.confirmed[resolid] & ~s.cleared[resolid]]
-        return np.intersect1d(changed_class, fu.same), np.sort(resolid)
-
-    def _relabel(self, rows: np.ndarray) -> np.ndarray:
-        """Set class_id = most-voted class (-1 without votes) for ``rows``; rows whose class changed."""
-        s = self._store
-        v = s.votes[rows]
-        new = np.where(v.sum(axis=1) > 0, np.argmax(v, axis=1), -1).astype(np.int16)
-        diff = new != s.class_id[rows]
-        s.class_id[rows] = new
-        return np.sort(rows[diff])
-
     def _reassess(self, rows: np.ndarray) -> None:
-        """T from the stored slope and step and the current class, for the surface points of ``rows``."""
-        from ._assess import assess
-
-        s = self._store
-        rows = rows[s.surface[rows]]
-        if len(rows):
-            g = self._g_table[s.class_id[rows].astype(np.int64) + 1]
-            s.traversability[rows] = assess(
-                s.slope_deg[rows],
-                s.step_m[rows],
-                g,
-                self.vehicle,
-                drop_m=s.drop_m[rows],
-                vegetation_m=s.vegetation_m[rows],
-            )
+        """T re-assessed where only the class or the drop changed (``_votes.reassess``)."""
+        reassess(self._store, rows, self.vehicle, self._g_table)

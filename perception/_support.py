@@ -18,7 +18,7 @@ Support counts the points of **one scan**, never of the database: a return that 
 repeats never gains support, however many scans pile their own spurious returns around the sensor's
 path. A voxel no scan has confirmed stays in the database, held back from the analysis; a later scan
 that measures it again tests it again when that scan brings new evidence near it (the analyser
-decides which: ``TraversabilityAnalyser._confirm``). Confirmation is never withdrawn.
+decides which: :func:`confirm_scan`). Confirmation is never withdrawn.
 
 The counts are exact and vectorised: the scan's voxels in a column-slot table (per column one slot
 per layer, prefix sums of the point counts), columns found through a dense image of column ids (or
@@ -31,6 +31,7 @@ stay unconfirmed pay for the whole ball.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -38,9 +39,14 @@ import numpy as np
 from ._errors import InputError
 from ._fusion import unpack_keys
 
+if TYPE_CHECKING:
+    from ._params import AnalysisParams
+    from ._store import VoxelStore
+
 __all__ = [
     "UNCONFIRMED_LAYER",
     "ball_columns",
+    "confirm_scan",
     "density_radius_px",
     "near_columns",
     "scan_confirmed",
@@ -50,6 +56,8 @@ __all__ = [
 #: ``layer`` of a database point no scan has confirmed yet: kept, but held back from the analysis
 #: (``surface`` False; T, slope, roughness, step and free height NaN).
 UNCONFIRMED_LAYER = 0
+
+_EMPTY = np.zeros(0, dtype=np.int64)
 
 
 @lru_cache(maxsize=64)
@@ -353,3 +361,89 @@ class _ColumnTable:
             total += np.take(self.prefix, hi).sum(axis=1)
             total -= np.take(self.prefix, lo).sum(axis=1)
         return total
+
+
+def confirm_scan(
+    store: VoxelStore, fu, vox, origin: np.ndarray, params: AnalysisParams
+) -> tuple[np.ndarray, int]:
+    """The robustness stage on the store: confirm the voxels this scan supports.
+
+    New voxels are tested and confirmed or held back. A held-back voxel the scan measured again
+    is tested again when the scan brings new evidence within ``support_radius_max_m`` (in
+    columns along x and y): a new or changed voxel, or a voxel with more points than any earlier
+    scan put into it; those it confirms are returned (sorted) and analysed like new voxels.
+    Confirmation is never withdrawn; a scan that repeats earlier ones brings no evidence, so
+    it tests and changes nothing.
+
+    Parameters
+    ----------
+    store : VoxelStore (``_store.py``), updated in place (``confirmed``, ``max_points``; held-back new
+        voxels get ``layer`` :data:`UNCONFIRMED_LAYER` and ``surface`` False)
+    fu : the scan's fusion result (``_fusion.fuse``: ``index``, ``new``, ``moved``)
+    vox : the scan's voxels (``keys``, ``means``, ``counts``)
+    origin : (3,) float ndarray, the sensor origin, m, in the store's frame
+    params : AnalysisParams (the ``support_*`` keys)
+
+    Returns
+    -------
+    confirmed : (K,) int64 ndarray
+        Sorted rows of earlier held-back voxels this scan confirmed.
+    held : int
+        Change in the number of held-back voxels (new ones held back less those confirmed).
+    """
+    s, p = store, params
+    rows = fu.index
+    if p.support_min_points == 0:
+        s.confirmed[fu.new] = True
+        return _EMPTY, 0
+    before = s.max_points[rows]
+    s.max_points[rows] = np.maximum(before, vox.counts)
+    held = ~s.confirmed[rows]  # new voxels start held back
+    first_new = s.n - len(fu.new)
+    is_new = rows >= first_new
+    again = held & ~is_new
+    if again.any():
+        evidence = np.flatnonzero(is_new | fu.moved | (vox.counts > before))
+        reach = max(1, int(np.floor(p.support_radius_max_m / p.voxel_m + 1e-9)))
+        cand = np.flatnonzero(again)
+        again[cand] = near_columns(vox.keys, evidence, cand, reach)
+    query = np.flatnonzero((held & is_new) | again)
+    if len(query) == 0:
+        return _EMPTY, 0
+    d = vox.means[query] - origin
+    rng = np.sqrt(np.einsum("ij,ij->i", d, d))
+    radius = support_radius_px(
+        rng,
+        voxel_m=p.voxel_m,
+        radius_m=p.support_radius_m,
+        radius_per_m=p.support_radius_per_m,
+        radius_max_m=p.support_radius_max_m,
+        near_m=p.support_near_m,
+    )
+    ok = scan_confirmed(vox.keys, vox.counts, query, radius, min_points=p.support_min_points)
+    if p.support_density_max_m > 0 and not ok.all():
+        # sparse data: what the range's ball did not confirm gets the ball the scan's own density
+        # needs there (never near the sensor)
+        left = np.flatnonzero(~ok & (rng >= p.support_near_m))
+        dense = density_radius_px(
+            vox.keys,
+            vox.counts,
+            query[left],
+            voxel_m=p.voxel_m,
+            min_points=p.support_min_points,
+            cell_m=p.support_density_cell_m,
+            radius_max_m=p.support_density_max_m,
+        )
+        wider = dense > radius[left]
+        if wider.any():
+            more = left[wider]
+            ok[more] = scan_confirmed(
+                vox.keys, vox.counts, query[more], dense[wider], min_points=p.support_min_points
+            )
+    qrows = rows[query]
+    s.confirmed[qrows[ok]] = True
+    held_new = qrows[~ok & (qrows >= first_new)]
+    s.layer[held_new] = UNCONFIRMED_LAYER
+    s.surface[held_new] = False
+    confirmed = np.sort(qrows[ok & (qrows < first_new)])
+    return confirmed, len(held_new) - len(confirmed)
