@@ -75,7 +75,7 @@ def main() -> None:
                 masks = None
                 if fp == "vehicle":
                     masks = footprint_masks(obstacle_cells(grid), body, grid.resolution_m)
-                uv = (p.poses[:, :2] - grid.origin_xy_m) / grid.resolution_m
+                uv = grid.world_to_units(p.poses[:, :2])
                 assert CellCosts(grid.cost, footprint=masks).polyline(uv)[1], (
                     "the plan breaks the exact checks"
                 )
