@@ -334,7 +334,7 @@ class TraversabilityAnalyser:
             recheck = newly
         clock.lap("rays")
 
-        dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
+        dropped = self._drops(fu, vox, org if origin is not None else None, dirty, recheck)
         clock.lap("drops")
 
         relabelled, resolid = self._fuse_classes(fu, vox, ids)
@@ -381,13 +381,17 @@ class TraversabilityAnalyser:
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
 
-    def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray) -> np.ndarray:
-        """The drop rule (``_drops.py``): clear the evidence this scan refutes, add the rims this scan
-        proves steep on their unseen side (only with a sensor ``origin``); returns the sorted rows
-        whose evidence changed (their T must be assessed again)."""
+    def _drops(
+        self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray, permeable: np.ndarray
+    ) -> np.ndarray:
+        """The drop rule (``_drops.py``): clear the evidence this scan refutes (and that of rims
+        its rays showed ``permeable``: no rim), add the rims this scan proves steep on their unseen
+        side (only with a sensor ``origin``); returns the sorted rows whose evidence changed (their
+        T must be assessed again)."""
         s, p = self._store, self.params
         gradient = float(np.tan(np.radians(min(p.drop_slope_deg, self.vehicle.theta_max_deg))))
-        cleared = clear_refuted(s, fu.changed, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
+        gone = np.union1d(fu.changed, permeable) if len(permeable) else fu.changed
+        cleared = clear_refuted(s, gone, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
         if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
             return cleared
         # a scan that repeats the last traced one (no new or changed voxel, the same place within
@@ -407,6 +411,7 @@ class TraversabilityAnalyser:
             vox.means,
             s.confirmed[fu.index],
             origin,
+            solid=~s.transparent[fu.index],  # a point the rays showed permeable is no rim
             voxel_m=p.voxel_m,
             max_gradient=gradient,
             min_drop_m=p.drop_min_m,

@@ -22,7 +22,9 @@ evidence until the unseen column is measured, ``_analyser.py``).
 
 Only confirmed voxels (``_support.py``) are used, as returns and as rims, and of each column only the
 lowest (its ray is the lowest over the ground before it); a ray must pass over the rim's lowest
-voxel (not under it, as under a canopy), and the rim is that lowest voxel.
+voxel (not under it, as under a canopy), and the rim is that lowest voxel. A rim must stand on
+something: a voxel the same or an earlier scan's rays passed below (transparent, ``_rays.py``: a
+grass tip in a column whose ground no ray reached) is no rim, and the ray proves nothing.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ def scan_drops(
     usable: np.ndarray,
     origin: np.ndarray,
     *,
+    solid: np.ndarray | None = None,
     voxel_m: float,
     max_gradient: float,
     min_drop_m: float,
@@ -92,6 +95,10 @@ def scan_drops(
         Voxels that may serve as returns and rims (the confirmed ones).
     origin : (3,) float64 ndarray
         The sensor's position during the scan, m.
+    solid : (N,) bool ndarray, optional
+        Voxels that may be a rim (default all): a rim's height is the ground's only if it stands on
+        something, so a voxel the rays showed permeable (a grass tip, ``_rays.py``) is none; a ray
+        whose first column back holds one proves nothing.
     voxel_m : float
         Voxel edge, m; rays are sampled every voxel edge.
     max_gradient : float
@@ -111,6 +118,7 @@ def scan_drops(
     """
     v = float(voxel_m)
     k_max = math.floor(reach_m / v + 1e-9)
+    rim_ok = np.ones(len(keys), dtype=bool) if solid is None else np.asarray(solid, dtype=bool)
     sel = np.flatnonzero(usable)
     if len(sel) == 0 or range_m <= 0 or k_max < 2:
         return DropEvidence.none()
@@ -179,7 +187,7 @@ def scan_drops(
         beyond &= dist <= window_m
         fall = z_rim[:, None] - z
         proof = beyond & (fall >= min_drop_m) & (fall > max_gradient * np.maximum(dist, 1e-6))
-        ok = np.flatnonzero(proof.any(axis=1))
+        ok = np.flatnonzero(proof.any(axis=1) & rim_ok[rim])
         drop = np.where(proof[ok], fall[ok], -np.inf).max(axis=1).astype(np.float32)
         # the unseen column right beyond the rim: the last unseen sample before it
         nearest = np.where(beyond[ok], np.arange(k)[None, :], -1).max(axis=1)

@@ -245,14 +245,6 @@ def test_vegetation_taller_than_the_vehicle_pushes_through_is_lethal():
     assert np.all(fork.traversability[far] > 0.9) and np.all(rover.traversability[far] > 0.9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the drop rule (_drops.scan_drops) takes the lowest confirmed voxel of each column as a rim; "
-    "in grass whose column holds no ground return that is a blade's tip, the rays to the ground behind it "
-    "pass over the unseen column beside it far below the tip, and a fall of 0.08-0.19 m is 'proven' "
-    "(T = 0) at a point the same scan's rays made transparent; scan_drops never reads "
-    "VoxelStore.transparent (nor the column's support), so a permeable point serves as a rim",
-)
 def test_grass_makes_no_drop():
     """Sparse grass (50 blades per square metre) on flat ground: no drop is proven at a blade the
     rays showed permeable."""
