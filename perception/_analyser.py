@@ -540,7 +540,19 @@ class TraversabilityAnalyser:
         # permeable one (rays passed below it while it stood) only when a ray passes through its own
         # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
         transparent = s.transparent[rows]
-        missed = rows[~hit[rows] & np.where(transparent, through, under)]
+        miss = ~hit[rows] & np.where(transparent, through, under)
+        # the lowest voxel of a face, level with the ground beyond it, is crossed at its foot, less
+        # than the margin below its mean: once the voxel above it is missed or gone, a ray below
+        # its mean (and no hit) counts; the object above it has left
+        foot = ~hit[rows] & ~transparent & ~miss & (z > ceil.at(i, j))
+        if foot.any():
+            up = s.lookup(s.keys[rows[foot]] + 1)
+            gone = np.zeros(s.n, dtype=bool)
+            gone[rows[miss]] = True
+            gone[s.cleared[: s.n] & ~hit] = True
+            foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
+            miss |= foot
+        missed = rows[miss]
         s.transparent[newly] = True
         cleared = _EMPTY
         if p.clear_misses > 0 and len(missed):

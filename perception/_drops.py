@@ -217,18 +217,31 @@ def scan_drops(
 def _refuted(
     store: VoxelStore, rims: np.ndarray, cols: np.ndarray, *, min_drop_m: float, gradient: float
 ) -> np.ndarray:
-    """Whether the measured column beside each rim refutes its drop: the column's lowest confirmed
-    voxel lies less than ``max(min_drop_m, d * gradient)`` below the rim, ``d`` apart (every column
-    in ``cols`` has a confirmed voxel)."""
+    """Whether the measured column beside each rim refutes its drop: the column's lowest
+    measurement (:func:`_measurements`) lies less than ``max(min_drop_m, d * gradient)`` below the
+    rim, ``d`` apart; a column with none refutes nothing."""
     s = store
     uniq, inv = np.unique(cols, return_inverse=True)
     rows = s.rows_in_columns(uniq)  # key order: by column, lowest first
-    rows = rows[s.confirmed[rows]]
+    rows = rows[_measurements(s, rows)]
+    out = np.zeros(len(rims), dtype=bool)
+    if len(rows) == 0:
+        return out
     rc = column_keys(s.keys[rows])
-    low = rows[np.r_[True, rc[1:] != rc[:-1]]][inv]
-    d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims, :2]).T)
-    fall = s.xyz[rims, 2] - s.xyz[low, 2]
-    return fall < np.maximum(min_drop_m, gradient * d)
+    first = np.r_[True, rc[1:] != rc[:-1]]
+    at = np.searchsorted(rc[first], uniq[inv])
+    has = rc[first][np.minimum(at, len(rc[first]) - 1)] == uniq[inv]
+    low = rows[first][np.minimum(at, len(rc[first]) - 1)][has]
+    d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims[has], :2]).T)
+    fall = s.xyz[rims[has], 2] - s.xyz[low, 2]
+    out[has] = fall < np.maximum(min_drop_m, gradient * d)
+    return out
+
+
+def _measurements(store: VoxelStore, rows: np.ndarray) -> np.ndarray:
+    """Which ``rows`` measure their column for the drop rule: confirmed, and not cleared (a voxel
+    the rays showed gone measures nothing); (M,) -> (M,) bool."""
+    return store.confirmed[rows] & ~store.cleared[rows]
 
 
 def clear_refuted(
@@ -238,7 +251,7 @@ def clear_refuted(
 
     Evidence goes when its rim voxel changed (a new measurement, proven again or not by the scan's
     own rays), or when its unseen column was measured (a ``dirty`` row is in it) and that column's
-    lowest confirmed voxel lies too high for the proven fall (:func:`_refuted`). A measured column
+    lowest measurement (confirmed, not cleared) lies too high for the proven fall (:func:`_refuted`). A measured column
     that is still low (the face of the drop, the foot of a wall) confirms the drop, and it stays.
     """
     s = store
@@ -269,7 +282,7 @@ def record_drops(
     if len(rows) == 0:
         return np.zeros(0, dtype=np.int64)
     rows_in = s.rows_in_columns(np.unique(dip))
-    measured = np.isin(dip, column_keys(s.keys[rows_in[s.confirmed[rows_in]]]))
+    measured = np.isin(dip, column_keys(s.keys[rows_in[_measurements(s, rows_in)]]))
     if measured.any():
         keep = ~measured
         keep[measured] = ~_refuted(s, rows[measured], dip[measured], min_drop_m=min_drop_m, gradient=gradient)

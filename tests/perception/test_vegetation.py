@@ -367,15 +367,6 @@ def test_clearing_does_not_undo_a_proven_drop():
     assert ana._store.cleared[walker].all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="two causes: (1) the lowest voxel of the object's face, level with the rim (z 0.03-0.07), "
-    "is never missed: the rays into the ditch pass its column only 0-5 cm lower, within ray_margin_m; "
-    "(2) _drops._refuted and record_drops take the column's lowest *confirmed* voxel as its "
-    "measurement and do not leave out cleared ones (VoxelStore.cleared), so even the cleared voxels "
-    "of the object measure the unseen column beyond the rim and refute every new proof there; with "
-    "ray_margin_m 0.01 and both look-ups leaving cleared rows out, the rim is proven again",
-)
 def test_an_object_that_stood_beyond_a_rim_does_not_hide_the_drop_after_it_left():
     """A crate stood in the ditch against its near wall, 0.2 m above the rim; it is taken away. Once
     it is cleared the rim is proven a drop where a fresh analysis of the empty ditch proves one."""
