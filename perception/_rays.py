@@ -83,6 +83,8 @@ class RayCeiling:
     def at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Ceiling of world columns (i, j); +inf outside the window. (N,) int -> (N,) float32."""
         flat, inside = self._pix(i, j)
+        if self.ceiling.size == 0:  # no window (no evidence): every column is outside it
+            return np.full(np.shape(flat), np.inf, dtype=np.float32)
         return np.where(inside, self.ceiling.ravel()[flat], np.inf).astype(np.float32)
 
     def below_in_voxel(self, i: np.ndarray, j: np.ndarray, z: np.ndarray, margin_m: float) -> np.ndarray:

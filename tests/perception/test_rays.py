@@ -98,13 +98,6 @@ def test_at_outside_the_window_is_no_evidence():
     assert np.all(out == np.inf) and out.dtype == np.float32
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=IndexError,
-    reason="RayCeiling.at on RayCeiling.none() (a (0, 0) window) indexes the empty ceiling with pixel 0 "
-    "(_pix maps outside columns to 0) and raises IndexError instead of returning +inf as documented; "
-    "the analyser never calls it on an empty window (it returns first), so only direct callers see it",
-)
 def test_at_on_no_evidence_is_inf():
     out = RayCeiling.none().at(np.array([1, -3]), np.array([1, 2]))
     np.testing.assert_array_equal(out, [np.inf, np.inf])
