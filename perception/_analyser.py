@@ -24,7 +24,7 @@ from ._footprint import body_returns, ground_fill
 from ._fusion import column_keys, fuse, unpack_keys, voxelise
 from ._ground import class_solidity
 from ._params import AnalysisParams
-from ._rays import ray_ceiling
+from ._rays import attached, free_below, ray_ceiling
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
@@ -37,6 +37,10 @@ __all__ = ["TraversabilityAnalyser"]
 _EMPTY = np.zeros(0, dtype=np.int64)
 # How far above its sensor a scanning vehicle's own parts may reach (mounts, antennas, a camera mast).
 _ABOVE_SENSOR_M = 0.3
+# How far apart (horizontally) the points of one object may lie for the ray evidence to join them: a
+# hanging point goes with the missed points it is joined to (the beam rings on a box's top lie
+# 0.3 m apart 3.5 m from a sensor 0.5 m above the top).
+_HOLD_REACH_M = 0.5
 
 
 def _finite_rows(pts: np.ndarray) -> np.ndarray:
@@ -505,16 +509,19 @@ class TraversabilityAnalyser:
     def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
-        Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point) or
-        through its voxel below it (a transparent one): a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
-        the analysis, ``layer`` 0).
-        Returns the sorted rows newly transparent (to be checked) and the rows cleared (their columns
-        changed).
+        Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point
+        standing on what is below it) or through its voxel below it (a transparent one): a miss; a
+        solid point over a free gap (``gap_min_m`` down to the next voxel of its column) has a miss
+        only where it joins a point missed in the same scan (what held it has gone). After ``clear_misses`` misses in a row the
+        voxel is cleared (left out of the analysis, ``layer`` 0). Returns the sorted rows newly
+        transparent (to be checked) and the rows cleared (their columns changed).
         """
         s, p = self._store, self.params
         if p.ray_reach_m <= 0 or len(vox) == 0:
             return _EMPTY, _EMPTY
         trusted = s.confirmed[fu.index]
+        hit = np.zeros(s.n, dtype=bool)
+        hit[fu.index] = True
         ceil = ray_ceiling(
             vox.keys[trusted],
             vox.means[trusted],
@@ -530,28 +537,42 @@ class TraversabilityAnalyser:
         rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
         i, j, _ = unpack_keys(s.keys[rows])
         z = s.xyz[rows, 2]
-        under = z > ceil.at(i, j) + p.ray_margin_m
+        low = ceil.at(i, j)
+        under = z > low + p.ray_margin_m
         through = ceil.below_in_voxel(i, j, z, p.ray_margin_m)
-        hit = np.zeros(s.n, dtype=bool)
-        hit[fu.index] = True
         seen = rows[under & hit[rows]]
         newly = seen[~s.transparent[seen]]
         # a solid point is gone when a ray passes below it (nothing stands under it any more); a
         # permeable one (rays passed below it while it stood) only when a ray passes through its own
         # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
         transparent = s.transparent[rows]
-        miss = ~hit[rows] & np.where(transparent, through, under)
+        hanging = np.zeros(len(rows), dtype=bool)
+        below = ~hit[rows] & ~transparent & under
+        if below.any():
+            # hanging: a free gap down to the next voxel of its column (a cleared one counts: what
+            # stood there held what is above it, and goes first)
+            crows = s.rows_in_columns(np.unique(column_keys(s.keys[rows[below]])))
+            crows = crows[s.confirmed[crows]]
+            hung = crows[free_below(s.keys[crows], s.xyz[crows, 2], p.gap_min_m)]
+            hanging[below] = np.isin(rows[below], hung)
+        miss = ~hit[rows] & np.where(transparent, through, under & ~hanging)
         # the lowest voxel of a face, level with the ground beyond it, is crossed at its foot, less
-        # than the margin below its mean: once the voxel above it is missed or gone, a ray below
-        # its mean (and no hit) counts; the object above it has left
-        foot = ~hit[rows] & ~transparent & ~miss & (z > ceil.at(i, j))
+        # than the margin below its mean: once the voxel above it is missed, a ray below its mean
+        # (and no hit) counts; the object above it has left
+        foot = ~hit[rows] & ~transparent & ~under & (z > low)
         if foot.any():
             up = s.lookup(s.keys[rows[foot]] + 1)
             gone = np.zeros(s.n, dtype=bool)
             gone[rows[miss]] = True
-            gone[s.cleared[: s.n] & ~hit] = True
             foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
             miss |= foot
+        # a ray below a hanging point (a table top, a branch) is no evidence it has gone; it goes
+        # with what it is joined to (the body under a person's torso, the legs of a table)
+        swing = below & hanging
+        if swing.any():
+            miss[swing] = attached(
+                s.xyz[rows[swing]], s.xyz[rows[miss]], reach_m=_HOLD_REACH_M, rise_m=1.5 * p.voxel_m
+            )
         missed = rows[miss]
         s.transparent[newly] = True
         cleared = _EMPTY

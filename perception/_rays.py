@@ -32,10 +32,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
-from ._fusion import unpack_keys
+from ._fusion import column_keys, unpack_keys
 
-__all__ = ["MAX_WINDOW_PX", "RayCeiling", "ray_ceiling"]
+__all__ = ["MAX_WINDOW_PX", "RayCeiling", "attached", "free_below", "ray_ceiling"]
 
 #: Largest half-width of the traced window, columns: returns farther from the sensor (horizontally)
 #: are not traced (1024 columns: 102 m at 0.1 m voxels), so a tiny voxel cannot ask for a huge image.
@@ -186,3 +189,62 @@ def ray_ceiling(
     ceiling = np.full(a * b, np.inf, dtype=np.float32)
     np.minimum.at(ceiling, flat, z)
     return RayCeiling(i0, j0, ceiling.reshape(a, b), flat, z, voxel_m)
+
+
+def free_below(keys: np.ndarray, z: np.ndarray, gap_min_m: float) -> np.ndarray:
+    """Whether each voxel hangs: somewhere below it in its column a free gap of ``gap_min_m`` or
+    more lies between two voxels (Eq. 1's gap; a body standing on the ground has none under it).
+
+    Parameters
+    ----------
+    keys : (M,) int64 ndarray
+        Voxel keys in key order (a column's voxels contiguous, lowest first).
+    z : (M,) float ndarray, m
+        Their heights.
+    gap_min_m : float, m
+        The smallest free gap (Eq. 1's ``gap_min_m``).
+
+    Returns
+    -------
+    (M,) bool ndarray
+        False for a column's lowest voxel (nothing seen below it).
+    """
+    n = len(keys)
+    if n < 2:
+        return np.zeros(n, dtype=bool)
+    col = column_keys(keys)
+    z = np.asarray(z)
+    start = np.r_[True, col[1:] != col[:-1]]
+    gap = np.r_[False, ~start[1:] & (z[1:] - z[:-1] >= gap_min_m)]
+    count = np.cumsum(gap)
+    return count > count[np.flatnonzero(start)][np.cumsum(start) - 1]
+
+
+def attached(candidates: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_m: float) -> np.ndarray:
+    """Whether each candidate point is joined to a seed point through candidates, each link at most
+    ``reach_m`` apart horizontally and ``rise_m`` vertically (an ellipsoid: the beam rings on a
+    box's top lie apart, its points at one height).
+
+    Parameters
+    ----------
+    candidates, seeds : (C, 3), (S, 3) float ndarray, m
+    reach_m, rise_m : float, m
+
+    Returns
+    -------
+    (C,) bool ndarray
+    """
+    nc = len(candidates)
+    out = np.zeros(nc, dtype=bool)
+    if nc == 0 or len(seeds) == 0:
+        return out
+    pts = np.concatenate([candidates, seeds]).astype(np.float64)
+    pts[:, 2] *= reach_m / rise_m
+    pairs = cKDTree(pts).query_pairs(reach_m, output_type="ndarray")
+    pairs = pairs[(pairs[:, 0] < nc) | (pairs[:, 1] < nc)]  # a link between two seeds joins nothing
+    n = len(pts)
+    graph = sp.coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    seeded = np.zeros(label.max() + 1, dtype=bool)
+    seeded[label[nc:]] = True
+    return seeded[label[:nc]]

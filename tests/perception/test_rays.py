@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perception._fusion import pack_keys
-from perception._rays import RayCeiling, ray_ceiling
+from perception._rays import RayCeiling, attached, free_below, ray_ceiling
 
 V = 0.1  # voxel edge, m
 
@@ -216,3 +216,29 @@ def test_rays_onto_flat_ground_never_pass_below_it(ground, oz, seed):
     assert not np.any(z > c.at(i, j) + 0.05)
     assert not c.below_in_voxel(i, j, z, 0.05).any()
     assert np.all(c.sample_z >= ground - 1e-5)
+
+
+def test_free_below_marks_what_stands_over_a_free_gap():
+    """Two columns: a 1 m box face (contiguous from the ground) and a plate 1.2 m over the ground
+    with two voxels at its height; only the plate hangs, and a column's lowest voxel never does."""
+    face = [(3, 0, k) for k in range(10)]
+    plate = [(4, 0, 0), (4, 0, 12), (4, 0, 13)]
+    ijk = np.array(face + plate)
+    z = ijk[:, 2] * V + 0.05
+    order = np.argsort(pack_keys(ijk))
+    got = free_below(pack_keys(ijk)[order], z[order], 0.5)
+    want = np.zeros(len(ijk), dtype=bool)
+    want[[11, 12]] = True
+    np.testing.assert_array_equal(got, want[order])
+    assert not free_below(pack_keys(ijk[:1]), z[:1], 0.5).any()
+
+
+def test_attached_follows_links_within_reach_to_a_seed():
+    """A chain of points 0.3 m apart joins a seed 0.3 m from its end; a point 0.8 m away, or one
+    a voxel and a half higher than the chain, does not."""
+    chain = np.array([[x, 0.0, 1.0] for x in (0.0, 0.3, 0.6, 0.9)])
+    far = np.array([[2.5, 0.0, 1.0], [0.3, 0.0, 1.2]])
+    seed = np.array([[-0.3, 0.0, 1.0]])
+    got = attached(np.r_[chain, far], seed, reach_m=0.5, rise_m=0.15)
+    np.testing.assert_array_equal(got, [True, True, True, True, False, False])
+    assert not attached(chain, seed[:0], reach_m=0.5, rise_m=0.15).any()

@@ -513,16 +513,6 @@ def test_overhead_points_are_not_cleared_by_rays_passing_below_them():
     assert np.all(c.traversability[under] > 0.9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="_analyser._rays counts a miss for every solid surface point a ray passes below "
-    "(np.where(transparent, through, under)); a point with a free gap beneath it (region's 'hanging', "
-    "gap >= gap_min_m) never stood on the ground, so a ray below it is no evidence it is gone, yet after "
-    "clear_misses such scans the plate the tall vehicle cannot pass under is cleared and the ground under "
-    "it reads T = 1 (it was never made transparent: the scan that saw it from above had no ray below "
-    "it); note the box rule relies on the same miss to clear a box's upper voxels once its lower ones "
-    "are gone, so 'hanging' must be taken from when the point was seen, not from what is left",
-)
 def test_a_hanging_obstacle_in_the_vehicles_way_is_not_cleared_by_rays_passing_below_it():
     """For the tall vehicle (2 m) the same plate is in its way; rays that pass below it without
     hitting it do not prove it gone."""
