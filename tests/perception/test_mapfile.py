@@ -34,9 +34,12 @@ CLASSES = (np.arange(len(WORLD)) % 7).astype(np.int16)
 
 
 def _scan(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Scan ``k``: the world within 6 m of a sensor moving along x, noisy, with per-point classes."""
+    """Scan ``k``: the world within 6 m of a sensor moving along x, noisy, with per-point classes;
+    the low ground the rim at x = 6 hides from the sensor is left out (a ray to it would pass
+    through the rim)."""
     origin = np.array([0.5 + 1.2 * k, 2.0, 1.0])
-    near = np.flatnonzero(np.hypot(*(WORLD[:, :2] - origin[:2]).T) < 6.0)
+    hidden = (WORLD[:, 0] >= 7.5) & (WORLD[:, 0] < 12.0 - origin[0])
+    near = np.flatnonzero((np.hypot(*(WORLD[:, :2] - origin[:2]).T) < 6.0) & ~hidden)
     pick = near[RNG.random(len(near)) < 0.6]
     pts = WORLD[pick] + RNG.normal(0.0, 0.005, (len(pick), 3))
     base = np.eye(4)
