@@ -24,7 +24,7 @@ from ._footprint import body_returns, ground_fill
 from ._fusion import column_keys, fuse, unpack_keys, voxelise
 from ._ground import class_solidity
 from ._params import AnalysisParams
-from ._rays import attached, free_below, ray_ceiling
+from ._rays import attached, beside, free_below, ray_ceiling
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
@@ -572,6 +572,15 @@ class TraversabilityAnalyser:
         if swing.any():
             miss[swing] = attached(
                 s.xyz[rows[swing]], s.xyz[rows[miss]], reach_m=_HOLD_REACH_M, rise_m=1.5 * p.voxel_m
+            )
+        # a transparent point that rays pass below (as they did while it stood) goes with the solid
+        # points missed beside it: the edge of a body whose column holds free space beside it (the
+        # rays beside a person's legs pass below the body's points in that column)
+        edge = ~hit[rows] & transparent & ~miss & under
+        gone = miss & ~transparent
+        if edge.any() and gone.any():
+            miss[edge] = beside(
+                s.xyz[rows[edge]], s.xyz[rows[gone]], reach_m=_HOLD_REACH_M, rise_m=1.5 * p.voxel_m
             )
         missed = rows[miss]
         s.transparent[newly] = True

@@ -38,7 +38,7 @@ from scipy.spatial import cKDTree
 
 from ._fusion import column_keys, unpack_keys
 
-__all__ = ["MAX_WINDOW_PX", "RayCeiling", "attached", "free_below", "ray_ceiling"]
+__all__ = ["MAX_WINDOW_PX", "RayCeiling", "attached", "beside", "free_below", "ray_ceiling"]
 
 #: Largest half-width of the traced window, columns: returns farther from the sensor (horizontally)
 #: are not traced (1024 columns: 102 m at 0.1 m voxels), so a tiny voxel cannot ask for a huge image.
@@ -248,3 +248,25 @@ def attached(candidates: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_
     seeded = np.zeros(label.max() + 1, dtype=bool)
     seeded[label[nc:]] = True
     return seeded[label[:nc]]
+
+
+def beside(points: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_m: float) -> np.ndarray:
+    """Whether each point has a seed point within ``reach_m`` horizontally and ``rise_m`` vertically
+    (the ellipsoid of :func:`attached`, one link: no chain).
+
+    Parameters
+    ----------
+    points, seeds : (P, 3), (S, 3) float ndarray, m
+    reach_m, rise_m : float, m
+
+    Returns
+    -------
+    (P,) bool ndarray
+    """
+    if len(points) == 0 or len(seeds) == 0:
+        return np.zeros(len(points), dtype=bool)
+    scale = np.array([1.0, 1.0, reach_m / rise_m])
+    d, _ = cKDTree(np.asarray(seeds, dtype=np.float64) * scale).query(
+        np.asarray(points, dtype=np.float64) * scale, distance_upper_bound=reach_m * (1 + 1e-9)
+    )
+    return np.isfinite(d)

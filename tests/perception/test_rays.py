@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perception._fusion import pack_keys
-from perception._rays import RayCeiling, attached, free_below, ray_ceiling
+from perception._rays import RayCeiling, attached, beside, free_below, ray_ceiling
 
 V = 0.1  # voxel edge, m
 
@@ -242,3 +242,11 @@ def test_attached_follows_links_within_reach_to_a_seed():
     got = attached(np.r_[chain, far], seed, reach_m=0.5, rise_m=0.15)
     np.testing.assert_array_equal(got, [True, True, True, True, False, False])
     assert not attached(chain, seed[:0], reach_m=0.5, rise_m=0.15).any()
+
+
+def test_beside_takes_one_link_only():
+    """Unlike ``attached``, a point 0.3 m beyond another candidate is not reached through it."""
+    pts = np.array([[0.3, 0.0, 1.0], [0.6, 0.0, 1.0], [0.3, 0.0, 1.3]])
+    seed = np.array([[0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(beside(pts, seed, reach_m=0.4, rise_m=0.15), [True, False, False])
+    np.testing.assert_array_equal(attached(pts, seed, reach_m=0.4, rise_m=0.15), [True, True, False])

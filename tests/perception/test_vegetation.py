@@ -447,18 +447,6 @@ def test_a_transparent_point_is_cleared_only_by_rays_through_its_own_voxel():
     np.testing.assert_array_equal(ana._store.misses[tips], 0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="(1) the columns a person's edges straddle hold free space beside the body, and the rays "
-    "through that free space (beside and between the legs, to the ground behind) pass below the "
-    "body's points in the same column, so 68 of its 102 voxels are made transparent as if they were "
-    "foliage; (2) a transparent point is only missed by a ray through its own voxel at least "
-    "ray_margin_m below it (RayCeiling.below_in_voxel), a window [k v, z - margin) that is empty "
-    "for a point in the lower half of its voxel (v 0.1 m, margin 0.05 m: a voxel its returns fill "
-    "has its mean mid-voxel), so those voxels are never cleared: after 8 scans of the empty place "
-    "from other origins they stand there, lethal (as vegetation taller than vegetation_max_m), "
-    "for the rover and the tall vehicle alike (mown grass stays for the same reason)",
-)
 @pytest.mark.parametrize("vehicle", ["rover", "tall"])
 def test_a_person_who_walked_past_leaves_no_wall(vehicle):
     x = 3.00123
