@@ -331,14 +331,15 @@ class TraversabilityAnalyser:
             dirty = np.union1d(dirty, confirmed)
         clock.lap("support")
 
-        recheck = _EMPTY
+        recheck = lapsed = _EMPTY
         if origin is not None:
-            newly, cleared = self._rays(fu, vox, org)
-            dirty = np.union1d(dirty, cleared)
+            newly, cleared, remeasured = self._rays(fu, vox, org)
+            dirty = np.union1d(dirty, np.union1d(cleared, remeasured))
             recheck = newly
+            lapsed = np.union1d(newly, remeasured)
         clock.lap("rays")
 
-        dropped = self._drops(fu, vox, org if origin is not None else None, dirty, recheck)
+        dropped = self._drops(fu, vox, org if origin is not None else None, dirty, lapsed)
         clock.lap("drops")
 
         relabelled, resolid = self._fuse_classes(fu, vox, ids)
@@ -385,16 +386,14 @@ class TraversabilityAnalyser:
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
 
-    def _drops(
-        self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray, permeable: np.ndarray
-    ) -> np.ndarray:
-        """The drop rule (``_drops.py``): clear the evidence this scan refutes (and that of rims
-        its rays showed ``permeable``: no rim), add the rims this scan proves steep on their unseen
-        side (only with a sensor ``origin``); returns the sorted rows whose evidence changed (their
-        T must be assessed again)."""
+    def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray, lapsed: np.ndarray) -> np.ndarray:
+        """The drop rule (``_drops.py``): clear the evidence this scan refutes (and that of the
+        ``lapsed`` rims: shown permeable by its rays, no rim, or measured again), add the rims this
+        scan proves steep on their unseen side (only with a sensor ``origin``); returns the sorted
+        rows whose evidence changed (their T must be assessed again)."""
         s, p = self._store, self.params
         gradient = float(np.tan(np.radians(min(p.drop_slope_deg, self.vehicle.theta_max_deg))))
-        gone = np.union1d(fu.changed, permeable) if len(permeable) else fu.changed
+        gone = np.union1d(fu.changed, lapsed) if len(lapsed) else fu.changed
         cleared = clear_refuted(s, gone, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
         if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
             return cleared
@@ -506,7 +505,7 @@ class TraversabilityAnalyser:
         s.last_seen[fu.index] = scan_index
         return np.union1d(added, back)
 
-    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
         Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point
@@ -514,11 +513,12 @@ class TraversabilityAnalyser:
         solid point over a free gap (``gap_min_m`` down to the next voxel of its column) has a miss
         only where it joins a point missed in the same scan (what held it has gone). After ``clear_misses`` misses in a row the
         voxel is cleared (left out of the analysis, ``layer`` 0). Returns the sorted rows newly
-        transparent (to be checked) and the rows cleared (their columns changed).
+        transparent (to be checked), the rows cleared (their columns changed) and the voxels under
+        them that took this scan's mean (:meth:`_remeasure_feet`; their columns changed).
         """
         s, p = self._store, self.params
         if p.ray_reach_m <= 0 or len(vox) == 0:
-            return _EMPTY, _EMPTY
+            return _EMPTY, _EMPTY, _EMPTY
         trusted = s.confirmed[fu.index]
         hit = np.zeros(s.n, dtype=bool)
         hit[fu.index] = True
@@ -532,7 +532,7 @@ class TraversabilityAnalyser:
         )
         a, b = ceil.ceiling.shape
         if a == 0:
-            return _EMPTY, _EMPTY
+            return _EMPTY, _EMPTY, _EMPTY
         rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
         rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
         i, j, _ = unpack_keys(s.keys[rows])
@@ -585,12 +585,34 @@ class TraversabilityAnalyser:
         missed = rows[miss]
         s.transparent[newly] = True
         cleared = _EMPTY
+        remeasured = _EMPTY
         if p.clear_misses > 0 and len(missed):
             s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
             cleared = missed[s.misses[missed] >= p.clear_misses]
             if len(cleared):
                 self._clear_rows(cleared)
-        return newly, cleared
+                remeasured = self._remeasure_feet(fu, vox, cleared)
+        return newly, cleared, remeasured
+
+    def _remeasure_feet(self, fu, vox, cleared: np.ndarray) -> np.ndarray:
+        """The voxel under each cleared one, where this scan hit it but fusion kept its stored point
+        (a ground voxel that held an object's lowest face points, within ``change_threshold_m`` of
+        the ground's): the object has gone, so the stored point is the object's, not the ground's;
+        it takes this scan's mean (a new measurement: its ray evidence starts again). Returns those
+        rows (sorted)."""
+        s = self._store
+        feet = s.lookup(s.keys[cleared] - 1)
+        feet = np.unique(feet[feet >= 0])
+        if len(feet) == 0:
+            return _EMPTY
+        at = np.full(s.n, -1, dtype=np.int64)
+        at[fu.index[~fu.moved]] = np.flatnonzero(~fu.moved)  # the scan's same voxels
+        feet = feet[(at[feet] >= 0) & ~s.cleared[feet] & ~s.synthetic[feet]]
+        feet = feet[np.any(s.xyz[feet] != vox.means[at[feet]], axis=1)]
+        if len(feet):
+            s.xyz[feet] = vox.means[at[feet]]
+            s.transparent[feet] = False
+        return feet
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).

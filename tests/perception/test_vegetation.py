@@ -308,15 +308,6 @@ def test_an_object_that_leaves_is_cleared_after_clear_misses_scans():
     assert np.isin(back, res.analysed).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the lowest voxel of the box's face (z 0-0.1, its mean 4-5 cm up) is the voxel of the "
-    "ground the later scans measure there; the ground's mean lies within change_threshold_m (0.1 m) "
-    "of it, so fusion calls it 'same' and keeps the face's point, and a voxel hit every scan is never "
-    "missed: a row of 5 cm bumps is left where the face stood, and the slopes fitted over them "
-    "(5-7 degrees) give T 0.87-0.95 there against 1.0 on the ground around (with change_threshold_m "
-    "0.04 the place reads 1.0)",
-)
 def test_where_an_object_stood_is_as_traversable_as_the_ground_around():
     ana, _ = _box_scanned_then_gone(4)
     c = ana.cloud
