@@ -59,19 +59,13 @@ def class_solidity(class_id: np.ndarray) -> np.ndarray:
 
 
 def _opening(img: np.ndarray, r: int) -> np.ndarray:
-    """Grey opening of an image with NaN holes by a (2r + 1)^2 square; NaN stays NaN.
-
-    A hole may be as high as the known pixels in a window with it: the erosion takes the lowest
-    known pixel of each window, wherever the window is centred (also on a hole), so a support as
-    wide as the square, whose far side is unseen (the top of a box behind its face), is kept; a
-    window with no known pixel counts for nothing.
-    """
+    """Grey opening of an image with NaN holes (ignored) by a (2r + 1)^2 square; NaN stays NaN."""
     known = np.isfinite(img)
     k = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
     ero = cv2.erode(
         np.where(known, img, np.inf).astype(np.float32), k, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf
     )
-    ero = np.where(np.isfinite(ero), ero, -np.inf).astype(np.float32)
+    ero = np.where(known, ero, -np.inf).astype(np.float32)
     out = cv2.dilate(ero, k, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
     return np.where(known, out, np.nan).astype(np.float32)
 

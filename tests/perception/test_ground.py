@@ -183,7 +183,7 @@ def test_without_peak_px_no_tuft_is_opened():
     assert support[4, 4] == pytest.approx(0.2) and veg[4, 4] == 0
 
 
-def test_the_opening_reads_unknown_columns_as_possibly_high():
+def test_the_opening_ignores_unknown_columns():
     """A tuft beside a hole: the hole stays unknown, the tuft is opened against the known ground."""
     top = _flat()
     top[4, 4] = 0.2
@@ -191,20 +191,12 @@ def test_the_opening_reads_unknown_columns_as_possibly_high():
     support, veg = support_surface(top, top.copy(), **_TUFT)
     assert support[4, 4] == pytest.approx(0.0)
     assert np.isnan(support[4, 5]) and np.isnan(veg[4, 5])
-    # on the rim of unseen ground (the columns beyond it unknown): one column wide, with known
-    # ground beside it, it is a tuft; a strip as wide as the opening is not known to be narrow (the
-    # face and near edge of a box whose top is unseen): kept
-    rim = _flat()
-    rim[:, 5:] = NAN
-    tuft = rim.copy()
-    tuft[4, 4] = 0.2
-    s_t, v_t = support_surface(tuft, tuft.copy(), **_TUFT)
-    assert s_t[4, 4] == pytest.approx(0.0) and v_t[4, 4] == pytest.approx(0.2)
-    strip = rim.copy()
-    strip[3:6, 4] = 0.2
-    s_s, v_s = support_surface(strip, strip.copy(), **_TUFT)
-    assert s_s[4, 4] == pytest.approx(0.2) and v_s[4, 4] == 0
-    assert np.isnan(s_s[:, 5:]).all()
+    # a tuft on the rim of unseen ground (a row of columns, the ones beyond it unknown): the holes
+    # lend the opening nothing, not even the tuft's own height
+    row = np.array([[0.0, 0.0, 0.0, 0.0, 0.2, NAN, NAN, NAN]], dtype=np.float32)
+    s_row, v_row = support_surface(row, row.copy(), **_TUFT)
+    assert s_row[0, 4] == pytest.approx(0.0) and v_row[0, 4] == pytest.approx(0.2)
+    assert np.isnan(s_row[0, 5:]).all()
 
 
 # -- the 3 x 3 canopy rule --------------------------------------------------------------------------
