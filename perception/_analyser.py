@@ -439,6 +439,8 @@ class TraversabilityAnalyser:
         """Take rows out of the analysis (cleared: gone, or synthetic ground that real data replaced)."""
         s = self._store
         s.cleared[rows] = True
+        s.drop_m[rows] = np.nan  # a rim that has gone proves nothing
+        s.drop_col[rows] = -1
         s.layer[rows] = UNCONFIRMED_LAYER
         s.surface[rows] = False
         for name in (

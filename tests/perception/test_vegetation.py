@@ -362,6 +362,24 @@ def test_clearing_does_not_undo_a_proven_drop():
     assert ana._store.cleared[walker].all()
 
 
+def test_a_rim_that_leaves_takes_its_proof_with_it():
+    """A 0.5 m crate seen from 1.5 m up: the rays over its top into its shadow prove its far edge a
+    drop. Once the crate is cleared, no proof is left on its rows."""
+    crate = (3.00123, 3.60123, -0.49877, 0.50123, 0.0, 0.50123)
+    ana = TraversabilityAnalyser("tall")
+    ana.update(_lidar(HIGH, [GROUND, crate]), origin=HIGH)
+    c = ana.cloud
+    rows = np.flatnonzero(_inside(c, crate[:4], pad=0.01) & (c.xyz[:, 2] > 0.1))
+    rims, _ = ana.drops()
+    assert np.isin(rims, rows).sum() >= 5
+    for o in EMPTY_FROM:
+        ana.update(_lidar(o, [GROUND]), origin=o)
+    assert ana._store.cleared[rows].all()
+    rims, _ = ana.drops()
+    assert not np.isin(rims, rows).any()
+    assert np.isnan(ana._store.drop_m[rows]).all()
+
+
 def test_an_object_that_stood_beyond_a_rim_does_not_hide_the_drop_after_it_left():
     """A crate stood in the ditch against its near wall, 0.2 m above the rim; it is taken away. Once
     it is cleared the rim is proven a drop where a fresh analysis of the empty ditch proves one."""
