@@ -19,7 +19,10 @@ column between the ground and the ceiling, or the ray would have ended on it. Tw
   a miss and no hit it is cleared: an object that stood on the ground there is gone (a box carried
   off, a person who walked past; its lower voxels go first, then the upper ones, now floating).
   Overhead points (the underside of a canopy, branches) are never cleared by rays passing below
-  them, and vegetation (transparent) only by rays passing through it.
+  them, and vegetation (transparent) only by rays passing through it. A point over a free gap in
+  its column (:func:`free_below`: a table top) and a transparent one beside a solid point that has
+  gone (the edge of a body) go only with the missed points they are joined to (:func:`attached`,
+  :func:`beside`; ``docs/method.md``, Section 3b).
 
 Only the part of each ray within ``reach_m`` (horizontally) of its return is followed, and only
 returns within ``range_m`` of the sensor: low rays near their returns are the ones that pass under
