@@ -24,7 +24,7 @@ from ._footprint import body_returns, ground_fill
 from ._fusion import column_keys, fuse, unpack_keys, voxelise
 from ._ground import class_solidity
 from ._params import AnalysisParams
-from ._rays import attached, beside, free_below, ray_ceiling
+from ._rays import ray_ceiling, remeasure_feet, scan_misses
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
@@ -37,10 +37,6 @@ __all__ = ["TraversabilityAnalyser"]
 _EMPTY = np.zeros(0, dtype=np.int64)
 # How far above its sensor a scanning vehicle's own parts may reach (mounts, antennas, a camera mast).
 _ABOVE_SENSOR_M = 0.3
-# How far apart (horizontally) the points of one object may lie for the ray evidence to join them: a
-# hanging point goes with the missed points it is joined to (the beam rings on a box's top lie
-# 0.3 m apart 3.5 m from a sensor 0.5 m above the top).
-_HOLD_REACH_M = 0.5
 
 
 def _finite_rows(pts: np.ndarray) -> np.ndarray:
@@ -510,13 +506,11 @@ class TraversabilityAnalyser:
     def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
-        Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point
-        standing on what is below it) or through its voxel below it (a transparent one): a miss; a
-        solid point over a free gap (``gap_min_m`` down to the next voxel of its column) has a miss
-        only where it joins a point missed in the same scan (what held it has gone). After ``clear_misses`` misses in a row the
-        voxel is cleared (left out of the analysis, ``layer`` 0). Returns the sorted rows newly
+        Hit and passed below: transparent (permeable); not hit: a miss, as ``_rays.scan_misses``
+        judges. After ``clear_misses`` misses in a row the voxel is cleared (left out of the
+        analysis, ``layer`` 0). Returns the sorted rows newly
         transparent (to be checked), the rows cleared (their columns changed) and the voxels under
-        them that took this scan's mean (:meth:`_remeasure_feet`; their columns changed).
+        them that took this scan's mean (``_rays.remeasure_feet``; their columns changed).
         """
         s, p = self._store, self.params
         if p.ray_reach_m <= 0 or len(vox) == 0:
@@ -537,54 +531,9 @@ class TraversabilityAnalyser:
             return _EMPTY, _EMPTY, _EMPTY
         rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
         rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
-        i, j, _ = unpack_keys(s.keys[rows])
-        z = s.xyz[rows, 2]
-        low = ceil.at(i, j)
-        under = z > low + p.ray_margin_m
-        through = ceil.below_in_voxel(i, j, z, p.ray_margin_m)
-        seen = rows[under & hit[rows]]
-        newly = seen[~s.transparent[seen]]
-        # a solid point is gone when a ray passes below it (nothing stands under it any more); a
-        # permeable one (rays passed below it while it stood) only when a ray passes through its own
-        # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
-        transparent = s.transparent[rows]
-        hanging = np.zeros(len(rows), dtype=bool)
-        below = ~hit[rows] & ~transparent & under
-        if below.any():
-            # hanging: a free gap down to the next voxel of its column (a cleared one counts: what
-            # stood there held what is above it, and goes first)
-            crows = s.rows_in_columns(np.unique(column_keys(s.keys[rows[below]])))
-            crows = crows[s.confirmed[crows]]
-            hung = crows[free_below(s.keys[crows], s.xyz[crows, 2], p.gap_min_m)]
-            hanging[below] = np.isin(rows[below], hung)
-        miss = ~hit[rows] & np.where(transparent, through, under & ~hanging)
-        # the lowest voxel of a face, level with the ground beyond it, is crossed at its foot, less
-        # than the margin below its mean: once the voxel above it is missed, a ray below its mean
-        # (and no hit) counts; the object above it has left
-        foot = ~hit[rows] & ~transparent & ~under & (z > low)
-        if foot.any():
-            up = s.lookup(s.keys[rows[foot]] + 1)
-            gone = np.zeros(s.n, dtype=bool)
-            gone[rows[miss]] = True
-            foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
-            miss |= foot
-        # a ray below a hanging point (a table top, a branch) is no evidence it has gone; it goes
-        # with what it is joined to (the body under a person's torso, the legs of a table)
-        swing = below & hanging
-        if swing.any():
-            miss[swing] = attached(
-                s.xyz[rows[swing]], s.xyz[rows[miss]], reach_m=_HOLD_REACH_M, rise_m=1.5 * p.voxel_m
-            )
-        # a transparent point that rays pass below (as they did while it stood) goes with the solid
-        # points missed beside it: the edge of a body whose column holds free space beside it (the
-        # rays beside a person's legs pass below the body's points in that column)
-        edge = ~hit[rows] & transparent & ~miss & under
-        gone = miss & ~transparent
-        if edge.any() and gone.any():
-            miss[edge] = beside(
-                s.xyz[rows[edge]], s.xyz[rows[gone]], reach_m=_HOLD_REACH_M, rise_m=1.5 * p.voxel_m
-            )
-        missed = rows[miss]
+        newly, missed = scan_misses(
+            s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
+        )
         s.transparent[newly] = True
         cleared = _EMPTY
         remeasured = _EMPTY
@@ -593,28 +542,8 @@ class TraversabilityAnalyser:
             cleared = missed[s.misses[missed] >= p.clear_misses]
             if len(cleared):
                 self._clear_rows(cleared)
-                remeasured = self._remeasure_feet(fu, vox, cleared)
+                remeasured = remeasure_feet(s, fu, vox, cleared)
         return newly, cleared, remeasured
-
-    def _remeasure_feet(self, fu, vox, cleared: np.ndarray) -> np.ndarray:
-        """The voxel under each cleared one, where this scan hit it but fusion kept its stored point
-        (a ground voxel that held an object's lowest face points, within ``change_threshold_m`` of
-        the ground's): the object has gone, so the stored point is the object's, not the ground's;
-        it takes this scan's mean (a new measurement: its ray evidence starts again). Returns those
-        rows (sorted)."""
-        s = self._store
-        feet = s.lookup(s.keys[cleared] - 1)
-        feet = np.unique(feet[feet >= 0])
-        if len(feet) == 0:
-            return _EMPTY
-        at = np.full(s.n, -1, dtype=np.int64)
-        at[fu.index[~fu.moved]] = np.flatnonzero(~fu.moved)  # the scan's same voxels
-        feet = feet[(at[feet] >= 0) & ~s.cleared[feet] & ~s.synthetic[feet]]
-        feet = feet[np.any(s.xyz[feet] != vox.means[at[feet]], axis=1)]
-        if len(feet):
-            s.xyz[feet] = vox.means[at[feet]]
-            s.transparent[feet] = False
-        return feet
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage: confirm the scan voxels this scan supports (``_support.py``).

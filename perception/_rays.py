@@ -40,8 +40,23 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ._fusion import column_keys, unpack_keys
+from ._store import VoxelStore
 
-__all__ = ["MAX_WINDOW_PX", "RayCeiling", "attached", "beside", "free_below", "ray_ceiling"]
+__all__ = [
+    "MAX_WINDOW_PX",
+    "RayCeiling",
+    "attached",
+    "beside",
+    "free_below",
+    "ray_ceiling",
+    "remeasure_feet",
+    "scan_misses",
+]
+
+# How far apart (horizontally) the points of one object may lie for the ray evidence to join them: a
+# hanging point goes with the missed points it is joined to (the beam rings on a box's top lie
+# 0.3 m apart 3.5 m from a sensor 0.5 m above the top).
+_HOLD_REACH_M = 0.5
 
 #: Largest half-width of the traced window, columns: returns farther from the sensor (horizontally)
 #: are not traced (1024 columns: 102 m at 0.1 m voxels), so a tiny voxel cannot ask for a huge image.
@@ -273,3 +288,127 @@ def beside(points: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_m: flo
         np.asarray(points, dtype=np.float64) * scale, distance_upper_bound=reach_m * (1 + 1e-9)
     )
     return np.isfinite(d)
+
+
+def scan_misses(
+    store: VoxelStore,
+    rows: np.ndarray,
+    hit: np.ndarray,
+    ceil: RayCeiling,
+    *,
+    margin_m: float,
+    gap_min_m: float,
+    voxel_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What one scan's rays say about the database's surface points (``docs/method.md``, 3b).
+
+    Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point
+    standing on what is below it) or through its voxel below it (a transparent one): a miss. A
+    solid point over a free gap (:func:`free_below`) has a miss only where it joins a point missed
+    in the same scan (:func:`attached`); a transparent one that rays pass below, only beside a solid
+    point missed (:func:`beside`); the lowest voxel of a face, a ray below its mean once the voxel
+    above it is missed.
+
+    Parameters
+    ----------
+    store : VoxelStore
+        The database (read only).
+    rows : (R,) int64 ndarray
+        Rows to judge: surface, confirmed, not cleared, not synthetic, in the ceiling's window.
+    hit : (store.n,) bool ndarray
+        Rows the scan hit.
+    ceil : RayCeiling
+        The scan's rays.
+    margin_m, gap_min_m, voxel_m : float, m
+        ``ray_margin_m``, Eq. 1's ``gap_min_m`` and the voxel edge.
+
+    Returns
+    -------
+    newly : (K,) int64 ndarray
+        Rows hit and passed below that were not transparent yet.
+    missed : (L,) int64 ndarray
+        Rows with a miss in this scan.
+    """
+    s = store
+    i, j, _ = unpack_keys(s.keys[rows])
+    z = s.xyz[rows, 2]
+    low = ceil.at(i, j)
+    under = z > low + margin_m
+    through = ceil.below_in_voxel(i, j, z, margin_m)
+    seen = rows[under & hit[rows]]
+    newly = seen[~s.transparent[seen]]
+    # a solid point is gone when a ray passes below it (nothing stands under it any more); a
+    # permeable one (rays passed below it while it stood) only when a ray passes through its own
+    # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
+    transparent = s.transparent[rows]
+    hanging = np.zeros(len(rows), dtype=bool)
+    below = ~hit[rows] & ~transparent & under
+    if below.any():
+        # hanging: a free gap down to the next voxel of its column (a cleared one counts: what
+        # stood there held what is above it, and goes first)
+        crows = s.rows_in_columns(np.unique(column_keys(s.keys[rows[below]])))
+        crows = crows[s.confirmed[crows]]
+        hung = crows[free_below(s.keys[crows], s.xyz[crows, 2], gap_min_m)]
+        hanging[below] = np.isin(rows[below], hung)
+    miss = ~hit[rows] & np.where(transparent, through, under & ~hanging)
+    # the lowest voxel of a face, level with the ground beyond it, is crossed at its foot, less
+    # than the margin below its mean: once the voxel above it is missed, a ray below its mean
+    # (and no hit) counts; the object above it has left
+    foot = ~hit[rows] & ~transparent & ~under & (z > low)
+    if foot.any():
+        up = s.lookup(s.keys[rows[foot]] + 1)
+        gone = np.zeros(s.n, dtype=bool)
+        gone[rows[miss]] = True
+        foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
+        miss |= foot
+    # a ray below a hanging point (a table top, a branch) is no evidence it has gone; it goes
+    # with what it is joined to (the body under a person's torso, the legs of a table)
+    swing = below & hanging
+    if swing.any():
+        miss[swing] = attached(
+            s.xyz[rows[swing]], s.xyz[rows[miss]], reach_m=_HOLD_REACH_M, rise_m=1.5 * voxel_m
+        )
+    # a transparent point that rays pass below (as they did while it stood) goes with the solid
+    # points missed beside it: the edge of a body whose column holds free space beside it (the
+    # rays beside a person's legs pass below the body's points in that column)
+    edge = ~hit[rows] & transparent & ~miss & under
+    gone = miss & ~transparent
+    if edge.any() and gone.any():
+        miss[edge] = beside(s.xyz[rows[edge]], s.xyz[rows[gone]], reach_m=_HOLD_REACH_M, rise_m=1.5 * voxel_m)
+    return newly, rows[miss]
+
+
+def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> np.ndarray:
+    """The voxel under each cleared one, where this scan hit it but fusion kept its stored point
+    (a ground voxel that held an object's lowest face points, within ``change_threshold_m`` of
+    the ground's): the object has gone, so the stored point is the object's, not the ground's;
+    it takes this scan's mean (a new measurement: its ray evidence starts again), in place.
+
+    Parameters
+    ----------
+    store : VoxelStore
+    fu : FusionResult
+        The scan's fusion (``_fusion.fuse``).
+    vox : VoxelScan
+        The scan's voxels.
+    cleared : (C,) int64 ndarray
+        Rows the scan cleared.
+
+    Returns
+    -------
+    (F,) int64 ndarray
+        The rows that took the scan's mean, sorted.
+    """
+    s = store
+    feet = s.lookup(s.keys[cleared] - 1)
+    feet = np.unique(feet[feet >= 0])
+    if len(feet) == 0:
+        return feet
+    at = np.full(s.n, -1, dtype=np.int64)
+    at[fu.index[~fu.moved]] = np.flatnonzero(~fu.moved)  # the scan's same voxels
+    feet = feet[(at[feet] >= 0) & ~s.cleared[feet] & ~s.synthetic[feet]]
+    feet = feet[np.any(s.xyz[feet] != vox.means[at[feet]], axis=1)]
+    if len(feet):
+        s.xyz[feet] = vox.means[at[feet]]
+        s.transparent[feet] = False
+    return feet
