@@ -22,6 +22,7 @@ segment's).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -88,49 +89,74 @@ def _offset_costs(
     cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
 ) -> Iterator[np.ndarray]:
     """For each offset, the (H, W) cost, cell units, of the edge from every cell along it (inf where it
-    is not usable; with a footprint also where the body is not clear along it at its heading)."""
+    is not usable; with a footprint also where the body is not clear along it at its heading). The
+    arrays yielded are one buffer, overwritten by the next offset: copy what is kept."""
     h, w = cost.shape
     pad = 4
     cp = np.full((h + 2 * pad, w + 2 * pad), np.inf)
     cp[pad:-pad, pad:-pad] = np.where(np.isnan(cost), np.inf, cost)
-    if footprint is not None:
-        sub = footprint.subcells
-        fpad = pad * sub
-        masks = np.zeros((sub * h + 2 * fpad, sub * w + 2 * fpad), np.uint64)
-        masks[fpad:-fpad, fpad:-fpad] = footprint.grid()
-    centre = np.array([[0.5, 0.5]])
-    for di, dj in offsets:
-        tr = traverse(centre, centre + np.array([[dj, di]]))
-        total = np.zeros((h, w))
-        for r, c, length in zip(tr.row, tr.col, tr.length, strict=True):
-            total += length * cp[pad + r : pad + r + h, pad + c : pad + c + w]
-        for r, c in zip(tr.touch_row, tr.touch_col, strict=True):
-            total[~np.isfinite(cp[pad + r : pad + r + h, pad + c : pad + c + w])] = np.inf
+    bad = ~np.isfinite(cp)
+    total, piece = np.empty((h, w)), np.empty((h, w))
+    acc, blocked = np.empty((h, w), np.uint64), np.empty((h, w), bool)
+    for di, dj in offsets.tolist():
+        pieces, touches = _edge_pieces(di, dj)
+        for k, (r, c, length) in enumerate(pieces):  # the sum in the order of the pieces along the edge
+            np.multiply(
+                cp[pad + r : pad + r + h, pad + c : pad + c + w], length, out=total if k == 0 else piece
+            )
+            if k:
+                total += piece
+        for r, c in touches:
+            np.copyto(total, np.inf, where=bad[pad + r : pad + r + h, pad + c : pad + c + w])
         if footprint is not None:
-            # the sub-cells the edge crosses, relative to its source cell's corner (sub-cell units)
-            bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
-            ftr = traverse(centre * sub, (centre + np.array([[dj, di]])) * sub)
-            for r, c in zip(ftr.row, ftr.col, strict=True):
-                r0, c0 = fpad + r, fpad + c
-                total[(masks[r0 : r0 + sub * h : sub, c0 : c0 + sub * w : sub] & bit) != 0] = np.inf
+            # edges whose target is off the grid cost inf already (the padding): only the others
+            i0, i1, j0, j1 = max(0, -di), min(h, h - di), max(0, -dj), min(w, w - dj)
+            region = (slice(0, i1 - i0), slice(0, j1 - j0))
+            _body_blocked(footprint, di, dj, acc[region], blocked[region])
+            np.copyto(total[i0:i1, j0:j1], np.inf, where=blocked[region])
         yield total
 
 
-def _edge_costs(
-    cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """All usable edges: (source flat cell, target flat cell, cost in cell units, offset index); with a
-    footprint, only edges clear for the body at their heading."""
-    h, w = cost.shape
-    src_all = np.arange(h * w).reshape(h, w)
-    srcs, dsts, vals, dirs = [], [], [], []
-    for k, ((di, dj), total) in enumerate(zip(offsets, _offset_costs(cost, offsets, footprint), strict=True)):
-        ok = np.isfinite(total)
-        srcs.append(src_all[ok])
-        dsts.append(src_all[ok] + di * w + dj)
-        vals.append(total[ok])
-        dirs.append(np.full(int(ok.sum()), k))
-    return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(vals), np.concatenate(dirs)
+@functools.lru_cache(maxsize=512)
+def _edge_pieces(di: int, dj: int) -> tuple[tuple[tuple[int, int, float], ...], tuple[tuple[int, int], ...]]:
+    """The edge from a cell's centre by (di, dj) cells: its pieces (row, col relative to the source
+    cell, length in cell units) in order along it, and the cells it only touches (row, col)."""
+    centre = np.array([[0.5, 0.5]])
+    tr = traverse(centre, centre + np.array([[dj, di]]))
+    pieces = tuple(zip(tr.row.tolist(), tr.col.tolist(), tr.length.tolist(), strict=True))
+    return pieces, tuple(zip(tr.touch_row.tolist(), tr.touch_col.tolist(), strict=True))
+
+
+@functools.lru_cache(maxsize=512)
+def _body_pieces(di: int, dj: int, sub: int) -> tuple[tuple[int, int, int, int], ...]:
+    """The sub-cells the edge from a cell's centre by (di, dj) cells crosses, relative to its source
+    cell's corner: (position row, position col, cell rows away, cell cols away) each (sub-cell
+    (r, c) is position (r mod S, c mod S) of the cell (r div S, c div S) away)."""
+    centre = np.array([[0.5, 0.5]]) * sub
+    ftr = traverse(centre, centre + np.array([[dj, di]]) * sub)
+    return tuple(
+        (r % sub, c % sub, r // sub, c // sub)
+        for r, c in zip(ftr.row.tolist(), ftr.col.tolist(), strict=True)
+    )
+
+
+def _body_blocked(footprint: FootprintMasks, di: int, dj: int, acc: np.ndarray, out: np.ndarray) -> None:
+    """Into ``out`` (H', W') bool: the body is not clear along the edge from each cell's centre by
+    (di, dj) cells at its heading (a sub-cell the edge crosses is blocked in the heading's bin), over
+    the cells whose target lies on the grid, ``[max(0, -di), min(H, H - di)) x [max(0, -dj), min(W, W -
+    dj))`` (every sub-cell such an edge crosses lies in the box of its source and target cells);
+    ``acc`` (H', W') uint64 is scratch."""
+    h, w = footprint.shape
+    bit = footprint.bits[footprint.bin_of(math.atan2(di, dj))]
+    i0, i1, j0, j1 = max(0, -di), min(h, h - di), max(0, -dj), min(w, w - dj)
+    for k, (pr, pc, oi, oj) in enumerate(_body_pieces(di, dj, footprint.subcells)):
+        plane = footprint.planes[pr, pc, i0 + oi : i1 + oi, j0 + oj : j1 + oj]
+        if k == 0:
+            np.copyto(acc, plane)
+        else:
+            np.bitwise_or(acc, plane, out=acc)
+    np.bitwise_and(acc, bit, out=acc)
+    np.not_equal(acc, 0, out=out)
 
 
 def _cell_graph(cost: np.ndarray, offsets: np.ndarray) -> csr_matrix:
@@ -148,6 +174,75 @@ def _cell_graph(cost: np.ndarray, offsets: np.ndarray) -> csr_matrix:
     return csr_matrix((data.ravel(), nbr.ravel(), np.arange(0, n * d + 1, d)), shape=(n, n))
 
 
+def _body_graph(
+    cost: np.ndarray, offsets: np.ndarray, footprint: FootprintMasks, usable: np.ndarray
+) -> tuple[csr_matrix, np.ndarray, np.ndarray]:
+    """The graph of the turn groups (module text).
+
+    Parameters
+    ----------
+    cost : (H, W) float64 ndarray
+        Cost per cell unit, inf lethal, NaN not traversable.
+    offsets : (D, 2) int64 ndarray, (d_row, d_col)
+    footprint : FootprintMasks
+    usable : (H, W) bool ndarray
+        Cells split into turn groups (:func:`_turn_groups`).
+
+    Returns
+    -------
+    graph : (M, M) csr_matrix
+        Edge costs between nodes, cell units; only usable edges.
+    first : (H * W,) int64 ndarray
+        Each cell's first node (its groups are the nodes ``first .. first + count - 1``).
+
+    Notes
+    -----
+    An edge leaves its source in the group of its heading and arrives at its target in it. The rows
+    are built in place, each node's edges in the order of ``offsets`` (so sorted by target, as a
+    conversion from triplets would give them), without a conversion from triplets.
+    """
+    h, w = cost.shape
+    n, d = h * w, len(offsets)
+    group, count = _turn_groups(footprint, offsets, usable)
+    first = np.cumsum(count) - count
+    n_nodes = int(first[-1] + count[-1])
+    index = np.int32 if n_nodes < 2**31 else np.int64  # scipy's own index type when it fits
+    first_i = first.astype(index)
+    # entry (cell, direction): the edge's cost and the node it arrives at, the target's node for the
+    # same heading (targets of usable edges lie on the grid, so the flat shift is their cell)
+    # (written by direction, contiguously; read by cell through the transposed views)
+    val_by_dir = np.empty((d, n))
+    dst_by_dir = np.zeros((d, n), index)
+    for k, ((di, dj), total) in enumerate(
+        zip(offsets.tolist(), _offset_costs(cost, offsets, footprint), strict=True)
+    ):
+        val_by_dir[k] = total.ravel()
+        step = di * w + dj
+        lo, hi = max(0, -step), min(n, n - step)
+        np.add(first_i[lo + step : hi + step], group[k, lo + step : hi + step], out=dst_by_dir[k, lo:hi])
+    val, dst = val_by_dir.T, dst_by_dir.T
+    # the rows in the order of the nodes: a split cell's edges by group, then in the order of the
+    # offsets; every other cell has one group (0)
+    split = np.flatnonzero(count > 1)
+    if len(split):
+        grp = group[:, split].T.astype(np.int64)
+        order = np.argsort(grp * d + np.arange(d), axis=1)
+        val[split] = np.take_along_axis(val[split], order, axis=1)
+        dst[split] = np.take_along_axis(dst[split], order, axis=1)
+    ok = np.isfinite(val)
+    per_cell = np.count_nonzero(ok, axis=1)
+    per_node = np.zeros(n_nodes, np.int64)
+    per_node[first] = per_cell
+    if len(split):  # a split cell's edges by node
+        per_node[first[split]] = 0
+        nodes = first[split][:, None] + np.take_along_axis(grp, order, axis=1)
+        per_node += np.bincount(nodes[ok[split]], minlength=n_nodes)
+    indptr = np.zeros(n_nodes + 1, index)
+    np.cumsum(per_node, out=indptr[1:])
+    graph = csr_matrix((val[ok], dst[ok], indptr), shape=(n_nodes, n_nodes))
+    return graph, first
+
+
 def _turn_groups(
     footprint: FootprintMasks, offsets: np.ndarray, usable: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -162,7 +257,7 @@ def _turn_groups(
 
     Returns
     -------
-    group : (D, H * W) int64 ndarray
+    group : (D, H * W) int8 ndarray
         The group of direction ``offsets[k]`` at each flat cell.
     count : (H * W,) int64 ndarray
         Groups per cell (>= 1).
@@ -171,25 +266,32 @@ def _turn_groups(
     n = len(offsets)
     ang = np.arctan2(offsets[:, 0], offsets[:, 1]).astype(np.float64)
     order = np.argsort(ang)
-    rows, cols = np.nonzero(usable)
-    uv = np.column_stack([cols + 0.5, rows + 0.5])
+    # the sub-cells whose closed squares hold a cell's centre (points_free's rule): the 2 x 2 round
+    # the sub-cell corner at the centre for an even S, the middle one for an odd S
+    sub = footprint.subcells
+    pos = (sub // 2 - 1, sub // 2) if sub % 2 == 0 else (sub // 2,)
+    planes = [footprint.planes[a, b].ravel() for a in pos for b in pos]
     # a cell where every heading is free turns freely; only the others need the steps
-    some = ~footprint.points_free(uv, footprint.full)
-    uv, idx = uv[some], (rows * w + cols)[some]
-    # step k: from the k-th direction (circular order) to the next (the rule of points_free)
-    cover = footprint.covering_masks(uv)
-    step = np.ones((n, h * w), bool)
+    free_all = np.zeros(h * w, bool)
+    for p in planes:
+        free_all |= p == 0
+    idx = np.flatnonzero(usable.ravel() & ~free_all)
+    cover = np.stack([p[idx] for p in planes])
+    # step k: from the k-th direction (circular order) to the next (the rule of points_free); the
+    # other cells take every step: one group
+    brk = np.empty((n, len(idx)), bool)  # brk[k]: no step from direction k - 1 to k
     for k in range(n):
-        a0, a1 = ang[order[k]], ang[order[(k + 1) % n]]
+        a0, a1 = ang[order[k - 1]], ang[order[k]]
         mask = footprint.sweep_masks(np.array([a0]), np.array([a1]), _TURN_WIDEN)[0]
-        step[k, idx] = np.any((cover & mask) == 0, axis=0)
-    brk = ~np.roll(step, 1, axis=0)  # brk[k]: no step from direction k - 1 to k
+        brk[k] = np.all((cover & mask) != 0, axis=0)
     breaks = brk.sum(axis=0)
     run = np.cumsum(brk, axis=0)
     sorted_group = np.where(run == breaks, 0, run)  # the run after the last break wraps round to 0
-    group = np.empty_like(sorted_group)
-    group[order] = sorted_group
-    return group, np.maximum(breaks, 1)
+    group = np.zeros((n, h * w), np.int8)  # at most 32 directions
+    group[:, idx] = sorted_group[np.argsort(order)]
+    count = np.ones(h * w, np.int64)
+    count[idx] = np.maximum(breaks, 1)
+    return group, count
 
 
 def grid_optimum(
@@ -215,7 +317,8 @@ def grid_optimum(
     footprint : Footprint or FootprintMasks, optional
         The body (module text: turns on the spot at the cell centres, split by turn group); a
         Footprint is checked against the grid's obstacle cells (:func:`planner.obstacle_cells`, masks
-        memoised by :func:`planner.footprint_masks`). None (default): the centre line only.
+        memoised by :func:`planner.footprint_masks`) and kept on the grid unless ``unknown_cost`` is
+        given (as by :func:`planner.plan`). None (default): the centre line only.
 
     Returns
     -------
@@ -227,12 +330,13 @@ def grid_optimum(
     cost = np.asarray(grid.cost, dtype=np.float64)
     if unknown_cost is not None:
         cost = np.where(np.isnan(cost), float(unknown_cost), cost)
-    h, w = cost.shape
+    w = cost.shape[1]
     uv = grid.world_to_units(np.array([start, goal], dtype=np.float64).reshape(2, 2))
     cells = np.floor(uv).astype(np.int64)
     fp = footprint
     if isinstance(fp, Footprint):
-        fp = footprint_masks(obstacle_cells(grid), fp, res)  # memoised: plan() builds the same
+        # memoised: plan() builds the same (the space beyond the grid free only with an unknown cost)
+        fp = footprint_masks(obstacle_cells(grid), fp, res, outside_free=unknown_cost is not None)
     cc = CellCosts(cost)
     for name, p in (("start", uv[0]), ("goal", uv[1])):
         if not cc.point_valid(p[None])[0]:
@@ -242,20 +346,12 @@ def grid_optimum(
     s_cell = int(cells[0, 1] * w + cells[0, 0])
     g_cell = int(cells[1, 1] * w + cells[1, 0])
     if fp is None:
-        graph, node_cell, s, g = _cell_graph(cost, offsets), None, s_cell, g_cell
+        graph, first, s, g = _cell_graph(cost, offsets), None, s_cell, g_cell
     else:
-        src, dst, val, k = _edge_costs(cost, offsets, fp)
         usable = np.isfinite(np.where(np.isnan(cost), np.inf, cost))
         usable.ravel()[[s_cell, g_cell]] = False  # one node each: no turn at the ends
-        group, count = _turn_groups(fp, offsets, usable)
-        first = np.cumsum(count) - count  # each cell's first node
-        n_nodes = int(count.sum())
-        # an edge leaves its source in the group of its heading and arrives at its target in it
-        src_node = first[src] + group[k, src]
-        dst_node = first[dst] + group[k, dst]
-        node_cell = np.repeat(np.arange(h * w), count)
+        graph, first = _body_graph(cost, offsets, fp, usable)
         s, g = int(first[s_cell]), int(first[g_cell])
-        graph = csr_matrix((val, (src_node, dst_node)), shape=(n_nodes, n_nodes))
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return GridPath(cost=math.inf, length_m=math.inf, xy=np.zeros((0, 2)), connectivity=connectivity)
@@ -263,8 +359,8 @@ def grid_optimum(
     while nodes[-1] != s:
         nodes.append(int(pred[nodes[-1]]))
     nodes = np.array(nodes[::-1])
-    if node_cell is not None:
-        nodes = node_cell[nodes]
+    if first is not None:  # the cell of each node
+        nodes = np.searchsorted(first, nodes, side="right") - 1
     centres = np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1)
     ends, _ = cc.segments(np.array([uv[0], centres[-1]]), np.array([centres[0], uv[1]]))
     path_uv = np.vstack([uv[0], centres, uv[1]])
