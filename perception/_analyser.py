@@ -24,7 +24,7 @@ from ._footprint import body_returns, ground_fill
 from ._fusion import column_keys, fuse, unpack_keys, voxelise
 from ._ground import class_solidity
 from ._params import AnalysisParams
-from ._rays import ray_ceiling
+from ._rays import ray_ceiling, remeasure_feet, scan_misses
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
 from ._store import VoxelStore
@@ -328,14 +328,15 @@ class TraversabilityAnalyser:
             dirty = np.union1d(dirty, confirmed)
         clock.lap("support")
 
-        recheck = _EMPTY
+        recheck = lapsed = _EMPTY
         if origin is not None:
-            newly, cleared = self._rays(fu, vox, org)
-            dirty = np.union1d(dirty, cleared)
+            newly, cleared, remeasured = self._rays(fu, vox, org)
+            dirty = np.union1d(dirty, np.union1d(cleared, remeasured))
             recheck = newly
+            lapsed = np.union1d(newly, remeasured)
         clock.lap("rays")
 
-        dropped = self._drops(fu, vox, org if origin is not None else None, dirty)
+        dropped = self._drops(fu, vox, org if origin is not None else None, dirty, lapsed)
         clock.lap("drops")
 
         relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids)
@@ -382,13 +383,15 @@ class TraversabilityAnalyser:
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
 
-    def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray) -> np.ndarray:
-        """The drop rule (``_drops.py``): clear the evidence this scan refutes, add the rims this scan
-        proves steep on their unseen side (only with a sensor ``origin``); returns the sorted rows
-        whose evidence changed (their T must be assessed again)."""
+    def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray, lapsed: np.ndarray) -> np.ndarray:
+        """The drop rule (``_drops.py``): clear the evidence this scan refutes (and that of the
+        ``lapsed`` rims: shown permeable by its rays, no rim, or measured again), add the rims this
+        scan proves steep on their unseen side (only with a sensor ``origin``); returns the sorted
+        rows whose evidence changed (their T must be assessed again)."""
         s, p = self._store, self.params
         gradient = float(np.tan(np.radians(min(p.drop_slope_deg, self.vehicle.theta_max_deg))))
-        cleared = clear_refuted(s, fu.changed, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
+        gone = np.union1d(fu.changed, lapsed) if len(lapsed) else fu.changed
+        cleared = clear_refuted(s, gone, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
         if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
             return cleared
         # a scan that repeats the last traced one (no new or changed voxel, the same place within
@@ -408,6 +411,7 @@ class TraversabilityAnalyser:
             vox.means,
             s.confirmed[fu.index],
             origin,
+            solid=~s.transparent[fu.index],  # a point the rays showed permeable is no rim
             voxel_m=p.voxel_m,
             max_gradient=gradient,
             min_drop_m=p.drop_min_m,
@@ -432,6 +436,8 @@ class TraversabilityAnalyser:
         """Take rows out of the analysis (cleared: gone, or synthetic ground that real data replaced)."""
         s = self._store
         s.cleared[rows] = True
+        s.drop_m[rows] = np.nan  # a rim that has gone proves nothing
+        s.drop_col[rows] = -1
         s.layer[rows] = UNCONFIRMED_LAYER
         s.surface[rows] = False
         for name in (
@@ -498,19 +504,21 @@ class TraversabilityAnalyser:
         s.last_seen[fu.index] = scan_index
         return np.union1d(added, back)
 
-    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
 
-        Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point) or
-        through its voxel below it (a transparent one): a miss; after ``clear_misses`` misses in a row the voxel is cleared (left out of
-        the analysis, ``layer`` 0).
-        Returns the sorted rows newly transparent (to be checked) and the rows cleared (their columns
-        changed).
+        Hit and passed below: transparent (permeable); not hit: a miss, as ``_rays.scan_misses``
+        judges. After ``clear_misses`` misses in a row the voxel is cleared (left out of the
+        analysis, ``layer`` 0). Returns the sorted rows newly
+        transparent (to be checked), the rows cleared (their columns changed) and the voxels under
+        them that took this scan's mean (``_rays.remeasure_feet``; their columns changed).
         """
         s, p = self._store, self.params
         if p.ray_reach_m <= 0 or len(vox) == 0:
-            return _EMPTY, _EMPTY
+            return _EMPTY, _EMPTY, _EMPTY
         trusted = s.confirmed[fu.index]
+        hit = np.zeros(s.n, dtype=bool)
+        hit[fu.index] = True
         ceil = ray_ceiling(
             vox.keys[trusted],
             vox.means[trusted],
@@ -521,30 +529,22 @@ class TraversabilityAnalyser:
         )
         a, b = ceil.ceiling.shape
         if a == 0:
-            return _EMPTY, _EMPTY
+            return _EMPTY, _EMPTY, _EMPTY
         rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
         rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
-        i, j, _ = unpack_keys(s.keys[rows])
-        z = s.xyz[rows, 2]
-        under = z > ceil.at(i, j) + p.ray_margin_m
-        through = ceil.below_in_voxel(i, j, z, p.ray_margin_m)
-        hit = np.zeros(s.n, dtype=bool)
-        hit[fu.index] = True
-        seen = rows[under & hit[rows]]
-        newly = seen[~s.transparent[seen]]
-        # a solid point is gone when a ray passes below it (nothing stands under it any more); a
-        # permeable one (rays passed below it while it stood) only when a ray passes through its own
-        # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
-        transparent = s.transparent[rows]
-        missed = rows[~hit[rows] & np.where(transparent, through, under)]
+        newly, missed = scan_misses(
+            s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
+        )
         s.transparent[newly] = True
         cleared = _EMPTY
+        remeasured = _EMPTY
         if p.clear_misses > 0 and len(missed):
             s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
             cleared = missed[s.misses[missed] >= p.clear_misses]
             if len(cleared):
                 self._clear_rows(cleared)
-        return newly, cleared
+                remeasured = remeasure_feet(s, fu, vox, cleared)
+        return newly, cleared, remeasured
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage (``_support.confirm_scan``); keeps the held-back count."""
