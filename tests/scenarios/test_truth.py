@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from perception import load_vehicle
@@ -113,6 +113,9 @@ def test_object_top_is_the_support():
 @settings(max_examples=8, deadline=None)
 @given(angle=st.floats(2.0, 40.0), yaw=st.floats(0.0, 360.0))
 def test_any_ramp_any_direction_has_its_angle(angle, yaw):
+    # at the tall vehicle's theta_max itself (30 deg) the computed slope is 30 +- 1e-6 and lethal
+    # either way: the boundary is float rounding, not a rule
+    assume(abs(angle - 30.0) > 1e-4)
     ramp = Ramp((4.0, 4.0), 5.0, 5.0, angle, yaw_deg=yaw)
     w = build_world(WorldSpec(size_m=(8.0, 8.0), resolution_m=0.05, terrain=(ramp,)), seed=0)
     t = compute_truth(w, load_vehicle("tall"), origin_xy_m=(3.0, 3.0), shape=(20, 20))
