@@ -41,7 +41,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import AnalysisParams, TraversabilityAnalyser  # noqa: E402
+from perception import AnalysisParams, TraversabilityAnalyser, retain_freed_memory  # noqa: E402
 from perception.io import read_cloud  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -297,11 +297,20 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--move-step", type=float, default=0.2, help="distance between the moving scans, m (0.2)")
     ap.add_argument("--real", action="store_true", help="also the robustness stage on every monoforce scan")
     ap.add_argument("--no-scans", action="store_true", help="skip the issue-2 runs on --scans")
+    ap.add_argument(
+        "--release-memory",
+        action="store_true",
+        help="leave glibc's malloc thresholds as they are (the library's default; trav raises them)",
+    )
     args = ap.parse_args(argv)
+    retained = False if args.release_memory else retain_freed_memory()
     if args.repeats < 5:
         ap.error("--repeats must be >= 5")
     params = AnalysisParams(voxel_m=0.1)
-    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {params}")
+    print(
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; freed memory retained "
+        f"(as trav does): {retained}; {params}"
+    )
     if args.slope_methods:
         bench_slope_methods(args.scans[0], args.repeats, params)
     if args.change_rates:

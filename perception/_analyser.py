@@ -18,17 +18,18 @@ import numpy as np
 
 from ._classes import NUM_CLASSES
 from ._cloud import FIELDS, AnalysedCloud
-from ._drops import clear_refuted, record_drops, scan_drops
+from ._drops import drop_stage
 from ._errors import InputError
-from ._footprint import body_returns, ground_fill
-from ._fusion import column_keys, fuse, unpack_keys, voxelise
+from ._footprint import body_returns, fill_ground, replace_synthetic
+from ._fusion import fuse, unpack_keys, voxelise
 from ._ground import class_solidity
 from ._params import AnalysisParams
-from ._rays import ray_ceiling, remeasure_feet, scan_misses
+from ._rays import ray_stage
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
+from ._sets import union_sorted
 from ._store import VoxelStore
-from ._support import UNCONFIRMED_LAYER, confirm_scan
+from ._support import confirm_scan
 from ._vehicle import Vehicle, load_vehicle
 from ._votes import fuse_scan_votes, reassess, relabel, scatter_votes
 from .io._tf import as_rigid
@@ -315,37 +316,48 @@ class TraversabilityAnalyser:
         revived = fu.index[s.cleared[fu.index]]
         s.cleared[revived] = False
         s.misses[fu.index] = 0
-        replaced = self._replace_synthetic(fu, revived)
+        replaced = replace_synthetic(s, fu, revived)
         s.synthetic[fu.index] = False
         clock.lap("fuse")
 
         confirmed = self._confirm(fu, vox, org)
         dirty = np.concatenate([fu.changed, fu.new])  # both sorted; new rows come after all others
         if len(revived):
-            dirty = np.union1d(dirty, revived)
+            dirty = union_sorted(dirty, revived)
         dirty = dirty[s.confirmed[dirty]]  # held-back voxels are not analysed
         if len(confirmed):
-            dirty = np.union1d(dirty, confirmed)
+            dirty = union_sorted(dirty, confirmed)
         clock.lap("support")
 
         recheck = lapsed = _EMPTY
         if origin is not None:
-            newly, cleared, remeasured = self._rays(fu, vox, org)
-            dirty = np.union1d(dirty, np.union1d(cleared, remeasured))
+            newly, cleared, remeasured = ray_stage(s, fu, vox, org, self.params)
+            dirty = union_sorted(dirty, union_sorted(cleared, remeasured))
             recheck = newly
-            lapsed = np.union1d(newly, remeasured)
+            lapsed = union_sorted(newly, remeasured)
         clock.lap("rays")
 
-        dropped = self._drops(fu, vox, org if origin is not None else None, dirty, lapsed)
+        dropped, self._traced_from = drop_stage(
+            s,
+            fu,
+            vox,
+            org if origin is not None else None,
+            dirty,
+            lapsed,
+            self.params,
+            theta_max_deg=self.vehicle.theta_max_deg,
+            traced_from=self._traced_from,
+        )
         clock.lap("drops")
 
         relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids)
         if len(resolid):
-            recheck = np.union1d(recheck, resolid)
+            recheck = union_sorted(recheck, resolid)
         if len(replaced):
-            dirty = np.union1d(dirty, replaced)
+            dirty = union_sorted(dirty, replaced)
         if base is not None:
-            dirty = np.union1d(dirty, self._fill_ground(base, fp, scan_index))
+            filled = fill_ground(s, base, fp, scan_index, self.params, slope_deg=self.vehicle.theta_max_deg)
+            dirty = union_sorted(dirty, filled)
         clock.lap("classes")
 
         analysed = _EMPTY
@@ -353,9 +365,9 @@ class TraversabilityAnalyser:
             analysed = analyse_region(
                 s, dirty, self.vehicle, self.params, self._g_table, lap=clock.lap, recheck=recheck
             )
-            analysed = np.union1d(analysed, dirty[s.cleared[dirty]])  # cleared: written, not analysed
+            analysed = union_sorted(analysed, dirty[s.cleared[dirty]])  # cleared: written, not analysed
         # points whose only change is their class or drop: T re-assessed from the stored slope and step
-        relabelled = np.union1d(relabelled, dropped)
+        relabelled = union_sorted(relabelled, dropped)
         if len(relabelled):
             only = _not_in_sorted(relabelled, analysed)
             self._reassess(only)
@@ -383,45 +395,6 @@ class TraversabilityAnalyser:
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
 
-    def _drops(self, fu, vox, origin: np.ndarray | None, dirty: np.ndarray, lapsed: np.ndarray) -> np.ndarray:
-        """The drop rule (``_drops.py``): clear the evidence this scan refutes (and that of the
-        ``lapsed`` rims: shown permeable by its rays, no rim, or measured again), add the rims this
-        scan proves steep on their unseen side (only with a sensor ``origin``); returns the sorted
-        rows whose evidence changed (their T must be assessed again)."""
-        s, p = self._store, self.params
-        gradient = float(np.tan(np.radians(min(p.drop_slope_deg, self.vehicle.theta_max_deg))))
-        gone = np.union1d(fu.changed, lapsed) if len(lapsed) else fu.changed
-        cleared = clear_refuted(s, gone, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
-        if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
-            return cleared
-        # a scan that repeats the last traced one (no new or changed voxel, the same place within
-        # the change threshold) brings no new ray: nothing to trace
-        last = self._traced_from
-        if (
-            len(dirty) == 0
-            and len(fu.new) == 0
-            and len(fu.changed) == 0
-            and last is not None
-            and float(np.linalg.norm(origin - last)) <= p.change_threshold_m
-        ):
-            return cleared
-        self._traced_from = origin.copy()
-        ev = scan_drops(
-            vox.keys,
-            vox.means,
-            s.confirmed[fu.index],
-            origin,
-            solid=~s.transparent[fu.index],  # a point the rays showed permeable is no rim
-            voxel_m=p.voxel_m,
-            max_gradient=gradient,
-            min_drop_m=p.drop_min_m,
-            window_m=p.drop_window_m,
-            reach_m=p.drop_reach_m,
-            range_m=p.drop_range_m,
-        )
-        added = record_drops(s, fu.index[ev.voxels], ev, min_drop_m=p.drop_min_m, gradient=gradient)
-        return np.union1d(cleared, added)
-
     def _check_footprint(self, footprint_m) -> tuple[float, float]:
         if footprint_m is None:
             return float(self.vehicle.length), float(self.vehicle.width)
@@ -431,120 +404,6 @@ class TraversabilityAnalyser:
                 f"footprint_m must be the vehicle's length and width (two numbers > 0), got {footprint_m!r}"
             )
         return float(f[0]), float(f[1])
-
-    def _clear_rows(self, rows: np.ndarray) -> None:
-        """Take rows out of the analysis (cleared: gone, or synthetic ground that real data replaced)."""
-        s = self._store
-        s.cleared[rows] = True
-        s.drop_m[rows] = np.nan  # a rim that has gone proves nothing
-        s.drop_col[rows] = -1
-        s.layer[rows] = UNCONFIRMED_LAYER
-        s.surface[rows] = False
-        for name in (
-            "traversability",
-            "slope_deg",
-            "roughness",
-            "step_m",
-            "vegetation_m",
-            "ground_m",
-            "gap_m",
-        ):
-            getattr(s, name)[rows] = np.nan
-
-    def _replace_synthetic(self, fu, revived: np.ndarray) -> np.ndarray:
-        """Synthetic ground (``_footprint.py``) in the columns of real new, moved or revived voxels
-        gives way to them: cleared; returns those rows (sorted)."""
-        s = self._store
-        if not s.synthetic[: s.n].any():
-            return _EMPTY
-        real = np.concatenate([fu.new, fu.changed, revived])
-        cols = np.unique(column_keys(s.keys[real]))
-        rows = s.rows_in_columns(cols)
-        rows = np.sort(rows[s.synthetic[rows] & ~s.cleared[rows]])
-        rows = rows[~np.isin(rows, fu.index)]
-        if len(rows):
-            self._clear_rows(rows)
-        return rows
-
-    def _fill_ground(self, base: np.ndarray, fp: tuple[float, float], scan_index: int) -> np.ndarray:
-        """The ground under the scanning vehicle, and on the first scan its blind zone, where no real
-        return is: synthetic voxels (``_footprint.py``). Later scans fill the footprint alone: by then
-        the ground around the vehicle was seen from farther away, and a ditch the vehicle drives up
-        to must not be filled. Returns the rows added or moved (sorted)."""
-        s, p = self._store, self.params
-        v = p.voxel_m
-        reach = 0.5 * np.hypot(*fp) + p.blind_fill_m + 1.0  # the footprint's ring of real returns too
-        ci, cj = np.floor((base[:2, 3][:, None] + reach * np.array([-1.0, 1.0])) / v).astype(np.int64)
-        rows = s.rows_in_rect(ci[0], ci[1], cj[0], cj[1])
-        rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
-        ri, rj, _ = unpack_keys(s.keys[rows])
-        col = (ri - ci[0]) * (cj[1] - cj[0] + 1) + (rj - cj[0])
-        order = np.lexsort((s.xyz[rows, 2], col))
-        first = order[np.r_[True, col[order][1:] != col[order][:-1]]] if len(order) else order
-        ij, z = ground_fill(
-            base,
-            length_m=fp[0],
-            width_m=fp[1],
-            fill_m=p.blind_fill_m if scan_index == 0 else 0.0,
-            voxel_m=v,
-            real_ij=np.stack([ri[first], rj[first]], axis=1),
-            real_z=s.xyz[rows[first], 2],
-            slope_deg=self.vehicle.theta_max_deg,
-        )
-        if len(ij) == 0:
-            return _EMPTY
-        means = np.column_stack([(ij + 0.5) * v, z])
-        fvox = voxelise(means, v, inverse=False)
-        fu = fuse(s, fvox, p.change_threshold_m)
-        added = np.union1d(fu.new, fu.changed)
-        back = fu.index[s.cleared[fu.index]]  # synthetic ground cleared earlier, needed again
-        s.cleared[back] = False
-        s.synthetic[fu.index] = True
-        s.confirmed[fu.index] = True
-        s.last_seen[fu.index] = scan_index
-        return np.union1d(added, back)
-
-    def _rays(self, fu, vox, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The ray evidence of this scan (``_rays.py``): surface points its rays passed below.
-
-        Hit and passed below: transparent (permeable); not hit: a miss, as ``_rays.scan_misses``
-        judges. After ``clear_misses`` misses in a row the voxel is cleared (left out of the
-        analysis, ``layer`` 0). Returns the sorted rows newly
-        transparent (to be checked), the rows cleared (their columns changed) and the voxels under
-        them that took this scan's mean (``_rays.remeasure_feet``; their columns changed).
-        """
-        s, p = self._store, self.params
-        if p.ray_reach_m <= 0 or len(vox) == 0:
-            return _EMPTY, _EMPTY, _EMPTY
-        trusted = s.confirmed[fu.index]
-        hit = np.zeros(s.n, dtype=bool)
-        hit[fu.index] = True
-        ceil = ray_ceiling(
-            vox.keys[trusted],
-            vox.means[trusted],
-            origin,
-            voxel_m=p.voxel_m,
-            reach_m=p.ray_reach_m,
-            range_m=p.ray_range_m,
-        )
-        a, b = ceil.ceiling.shape
-        if a == 0:
-            return _EMPTY, _EMPTY, _EMPTY
-        rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
-        rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
-        newly, missed = scan_misses(
-            s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
-        )
-        s.transparent[newly] = True
-        cleared = _EMPTY
-        remeasured = _EMPTY
-        if p.clear_misses > 0 and len(missed):
-            s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
-            cleared = missed[s.misses[missed] >= p.clear_misses]
-            if len(cleared):
-                self._clear_rows(cleared)
-                remeasured = remeasure_feet(s, fu, vox, cleared)
-        return newly, cleared, remeasured
 
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage (``_support.confirm_scan``); keeps the held-back count."""
@@ -618,7 +477,7 @@ class TraversabilityAnalyser:
             self._reassess(only)
             touched = _merge_sorted(analysed, only)
             s.updated[touched] = True
-            self._prev_updated = np.union1d(self._prev_updated, touched)
+            self._prev_updated = union_sorted(self._prev_updated, touched)
         return changed
 
     def _bbox(self, rows: np.ndarray) -> np.ndarray | None:

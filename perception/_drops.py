@@ -35,9 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._fusion import KEY_BITS, KEY_OFFSET, column_keys
+from ._params import AnalysisParams
+from ._sets import union_sorted
 from ._store import VoxelStore
 
-__all__ = ["DropEvidence", "clear_refuted", "record_drops", "scan_drops"]
+__all__ = ["DropEvidence", "clear_refuted", "drop_stage", "record_drops", "scan_drops"]
 
 
 @dataclass(frozen=True)
@@ -291,3 +293,54 @@ def record_drops(
     s.drop_m[rows] = np.fmax(s.drop_m[rows], drop)
     s.drop_col[rows[new]] = dip[new]
     return np.sort(rows[new])
+
+
+def drop_stage(
+    store: VoxelStore,
+    fu,
+    vox,
+    origin: np.ndarray | None,
+    dirty: np.ndarray,
+    lapsed: np.ndarray,
+    params: AnalysisParams,
+    *,
+    theta_max_deg: float,
+    traced_from: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The drop rule on the store: clear the evidence this scan refutes (and that of the
+    ``lapsed`` rims: shown permeable by its rays, no rim, or measured again), add the rims this
+    scan proves steep on their unseen side (only with a sensor ``origin``); returns the sorted
+    rows whose evidence changed (their T must be assessed again) and the origin of the last
+    scan traced (``traced_from``: a scan that repeats it from the same place traces nothing)."""
+    s, p = store, params
+    gradient = float(np.tan(np.radians(min(p.drop_slope_deg, theta_max_deg))))
+    gone = union_sorted(fu.changed, lapsed) if len(lapsed) else fu.changed
+    cleared = clear_refuted(s, gone, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
+    if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
+        return cleared, traced_from
+    # a scan that repeats the last traced one (no new or changed voxel, the same place within
+    # the change threshold) brings no new ray: nothing to trace
+    last = traced_from
+    if (
+        len(dirty) == 0
+        and len(fu.new) == 0
+        and len(fu.changed) == 0
+        and last is not None
+        and float(np.linalg.norm(origin - last)) <= p.change_threshold_m
+    ):
+        return cleared, traced_from
+    ev = scan_drops(
+        vox.keys,
+        vox.means,
+        s.confirmed[fu.index],
+        origin,
+        solid=~s.transparent[fu.index],  # a point the rays showed permeable is no rim
+        voxel_m=p.voxel_m,
+        max_gradient=gradient,
+        min_drop_m=p.drop_min_m,
+        window_m=p.drop_window_m,
+        reach_m=p.drop_reach_m,
+        range_m=p.drop_range_m,
+    )
+    added = record_drops(s, fu.index[ev.voxels], ev, min_drop_m=p.drop_min_m, gradient=gradient)
+    return union_sorted(cleared, added), origin.copy()

@@ -22,8 +22,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["body_returns", "ground_fill", "ground_fill_points"]
+from ._fusion import column_keys, fuse, unpack_keys, voxelise
+from ._params import AnalysisParams
+from ._sets import union_sorted
+from ._store import VoxelStore
 
+__all__ = ["body_returns", "fill_ground", "ground_fill", "ground_fill_points", "replace_synthetic"]
+
+_EMPTY = np.zeros(0, dtype=np.int64)
 _RELAX_STEPS = 60  # Jacobi sweeps of the membrane: enough for a blind ring ~10 columns wide
 
 
@@ -194,3 +200,68 @@ def ground_fill(
         rest = empty & ~under
         z[rest] = est[fi[rest], fj[rest]]
     return ij[empty], z[empty]
+
+
+def replace_synthetic(store: VoxelStore, fu, revived: np.ndarray) -> np.ndarray:
+    """Synthetic ground (:func:`ground_fill`) in the columns of real new, moved or revived voxels
+    gives way to them: cleared; returns those rows (sorted)."""
+    s = store
+    if not s.synthetic[: s.n].any():
+        return _EMPTY
+    real = np.concatenate([fu.new, fu.changed, revived])
+    cols = np.unique(column_keys(s.keys[real]))
+    rows = s.rows_in_columns(cols)
+    rows = np.sort(rows[s.synthetic[rows] & ~s.cleared[rows]])
+    rows = rows[~np.isin(rows, fu.index)]
+    if len(rows):
+        s.clear_rows(rows)
+    return rows
+
+
+def fill_ground(
+    store: VoxelStore,
+    base: np.ndarray,
+    footprint_m: tuple[float, float],
+    scan_index: int,
+    params: AnalysisParams,
+    *,
+    slope_deg: float,
+) -> np.ndarray:
+    """The ground under the scanning vehicle, and on the first scan its blind zone, where no real
+    return is: synthetic voxels (:func:`ground_fill`); ``base`` is the (4, 4) pose of the vehicle's
+    ground-contact frame in the store's frame, ``slope_deg`` the steepest ground the fill may join (the
+    vehicle's ``theta_max_deg``). Later scans fill the footprint alone: by then
+    the ground around the vehicle was seen from farther away, and a ditch the vehicle drives up
+    to must not be filled. Returns the rows added or moved (sorted)."""
+    s, p, fp = store, params, footprint_m
+    v = p.voxel_m
+    reach = 0.5 * np.hypot(*fp) + p.blind_fill_m + 1.0  # the footprint's ring of real returns too
+    ci, cj = np.floor((base[:2, 3][:, None] + reach * np.array([-1.0, 1.0])) / v).astype(np.int64)
+    rows = s.rows_in_rect(ci[0], ci[1], cj[0], cj[1])
+    rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
+    ri, rj, _ = unpack_keys(s.keys[rows])
+    col = (ri - ci[0]) * (cj[1] - cj[0] + 1) + (rj - cj[0])
+    order = np.lexsort((s.xyz[rows, 2], col))
+    first = order[np.r_[True, col[order][1:] != col[order][:-1]]] if len(order) else order
+    ij, z = ground_fill(
+        base,
+        length_m=fp[0],
+        width_m=fp[1],
+        fill_m=p.blind_fill_m if scan_index == 0 else 0.0,
+        voxel_m=v,
+        real_ij=np.stack([ri[first], rj[first]], axis=1),
+        real_z=s.xyz[rows[first], 2],
+        slope_deg=slope_deg,
+    )
+    if len(ij) == 0:
+        return _EMPTY
+    means = np.column_stack([(ij + 0.5) * v, z])
+    fvox = voxelise(means, v, inverse=False)
+    fu = fuse(s, fvox, p.change_threshold_m)
+    added = union_sorted(fu.new, fu.changed)
+    back = fu.index[s.cleared[fu.index]]  # synthetic ground cleared earlier, needed again
+    s.cleared[back] = False
+    s.synthetic[fu.index] = True
+    s.confirmed[fu.index] = True
+    s.last_seen[fu.index] = scan_index
+    return union_sorted(added, back)

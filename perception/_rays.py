@@ -40,7 +40,10 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ._fusion import column_keys, unpack_keys
+from ._params import AnalysisParams
 from ._store import VoxelStore
+
+_EMPTY = np.zeros(0, dtype=np.int64)
 
 __all__ = [
     "MAX_WINDOW_PX",
@@ -49,6 +52,7 @@ __all__ = [
     "beside",
     "free_below",
     "ray_ceiling",
+    "ray_stage",
     "remeasure_feet",
     "scan_misses",
 ]
@@ -61,6 +65,8 @@ _HOLD_REACH_M = 0.5
 #: Largest half-width of the traced window, columns: returns farther from the sensor (horizontally)
 #: are not traced (1024 columns: 102 m at 0.1 m voxels), so a tiny voxel cannot ask for a huge image.
 MAX_WINDOW_PX = 1024
+_RETURNS = 2048  # returns per pass of ray_ceiling
+_SAMPLES = 1 << 16  # ray samples per pass of below_in_voxel
 
 
 @dataclass(frozen=True)
@@ -127,9 +133,9 @@ class RayCeiling:
         if len(q) == 0:
             return out
         a, b = self.ceiling.shape
-        col_id = np.full(a * b, -1, dtype=np.int64)
+        col_id = np.full(a * b, -1, dtype=np.int32)
         ucols, cinv = np.unique(flat[q], return_inverse=True)
-        col_id[ucols] = np.arange(len(ucols))
+        col_id[ucols] = np.arange(len(ucols), dtype=np.int32)
         kmin = np.full(len(ucols), np.iinfo(np.int64).max)
         kmax = np.full(len(ucols), np.iinfo(np.int64).min)
         np.minimum.at(kmin, cinv, k[q])
@@ -137,12 +143,15 @@ class RayCeiling:
         span = kmax - kmin + 1
         base = np.concatenate([[0], np.cumsum(span)[:-1]])
         low = np.full(int(span.sum()), np.inf, dtype=np.float32)
-        sc = col_id[self.sample_pix]
-        has = sc >= 0
-        sc, sz = sc[has], self.sample_z[has]
-        sk = np.floor(sz / np.float32(v)).astype(np.int64)
-        ok = (sk >= kmin[sc]) & (sk <= kmax[sc])
-        np.minimum.at(low, base[sc[ok]] + sk[ok] - kmin[sc[ok]], sz[ok])
+        # samples in chunks: the temporaries stay in the cache
+        for s in range(0, len(self.sample_z), _SAMPLES):
+            sc = np.take(col_id, self.sample_pix[s : s + _SAMPLES])
+            has = np.flatnonzero(sc >= 0)
+            sc, sz = sc[has], self.sample_z[s : s + _SAMPLES][has]
+            sk = np.floor(sz / np.float32(v)).astype(np.int64)
+            lo_k = kmin[sc]
+            ok = np.flatnonzero((sk >= lo_k) & (sk <= kmax[sc]))
+            np.minimum.at(low, base[sc[ok]] + sk[ok] - lo_k[ok], sz[ok])
         slot = base[cinv] + k[q] - kmin[cinv]
         out[q] = low[slot] < np.asarray(z)[q] - margin_m
         return out
@@ -185,25 +194,34 @@ def ray_ceiling(
     take = (dh >= 2 * voxel_m) & (dh <= min(range_m, MAX_WINDOW_PX * voxel_m))
     if not take.any():
         return RayCeiling.none()
-    d, dh, keys, p = d[take], dh[take], keys[take], means[take]
-    ui, uj, _ = unpack_keys(keys)
+    d, dh, p = d[take], dh[take], means[take]
+    ui, uj, _ = unpack_keys(keys[take])
     k_max = int(np.floor(reach_m / voxel_m + 1e-9))
     # steps back from the return, at most to one voxel short of the sensor
     steps = np.arange(1, k_max + 1, dtype=np.float32) * np.float32(voxel_m)  # (K,)
-    back = steps[None, :] / dh.astype(np.float32)[:, None]  # fraction of the ray, (M, K)
-    valid = back < 1.0 - voxel_m / np.maximum(dh, voxel_m)[:, None]
-    x = (p[:, 0, None] - back * d[:, 0, None]).astype(np.float32)
-    y = (p[:, 1, None] - back * d[:, 1, None]).astype(np.float32)
-    z = (p[:, 2, None] - back * d[:, 2, None]).astype(np.float32)
-    ci = np.floor(x / np.float32(voxel_m)).astype(np.int64)
-    cj = np.floor(y / np.float32(voxel_m)).astype(np.int64)
-    valid &= (ci != ui[:, None]) | (cj != uj[:, None])  # not the return's own column
-    ci, cj, z = ci[valid], cj[valid], z[valid]
+    v32 = np.float32(voxel_m)
+    parts_i, parts_j, parts_z = [], [], []
+    # returns in chunks: the (returns, K) temporaries stay in the cache
+    for s in range(0, len(dh), _RETURNS):
+        e = slice(s, s + _RETURNS)
+        dc, dhc, pc = d[e], dh[e], p[e]
+        back = steps[None, :] / dhc.astype(np.float32)[:, None]  # fraction of the ray, (M, K)
+        valid = back < 1.0 - voxel_m / np.maximum(dhc, voxel_m)[:, None]
+        x = (pc[:, 0, None] - back * dc[:, 0, None]).astype(np.float32)
+        ci = np.floor(x / v32).astype(np.int32)
+        y = (pc[:, 1, None] - back * dc[:, 1, None]).astype(np.float32)
+        cj = np.floor(y / v32).astype(np.int32)
+        valid &= (ci != ui[e, None]) | (cj != uj[e, None])  # not the return's own column
+        z = (pc[:, 2, None] - back * dc[:, 2, None]).astype(np.float32)
+        parts_i.append(ci[valid])
+        parts_j.append(cj[valid])
+        parts_z.append(z[valid])
+    ci, cj, z = np.concatenate(parts_i), np.concatenate(parts_j), np.concatenate(parts_z)
     if len(z) == 0:
         return RayCeiling.none()
     i0, j0 = int(ci.min()), int(cj.min())
     a, b = int(ci.max()) - i0 + 1, int(cj.max()) - j0 + 1
-    flat = (ci - i0) * b + (cj - j0)
+    flat = (ci - i0).astype(np.int64) * b + (cj - j0)
     ceiling = np.full(a * b, np.inf, dtype=np.float32)
     np.minimum.at(ceiling, flat, z)
     return RayCeiling(i0, j0, ceiling.reshape(a, b), flat, z, voxel_m)
@@ -412,3 +430,48 @@ def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> np.ndarra
         s.xyz[feet] = vox.means[at[feet]]
         s.transparent[feet] = False
     return feet
+
+
+def ray_stage(
+    store: VoxelStore, fu, vox, origin: np.ndarray, params: AnalysisParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ray evidence of one scan on the store: the surface points its rays passed below.
+
+    Hit and passed below: transparent (permeable); not hit: a miss, as :func:`scan_misses`
+    judges. After ``clear_misses`` misses in a row the voxel is cleared (left out of the
+    analysis, ``layer`` 0). Returns the sorted rows newly
+    transparent (to be checked), the rows cleared (their columns changed) and the voxels under
+    them that took this scan's mean (:func:`remeasure_feet`; their columns changed).
+    """
+    s, p = store, params
+    if p.ray_reach_m <= 0 or len(vox) == 0:
+        return _EMPTY, _EMPTY, _EMPTY
+    trusted = s.confirmed[fu.index]
+    hit = np.zeros(s.n, dtype=bool)
+    hit[fu.index] = True
+    ceil = ray_ceiling(
+        vox.keys[trusted],
+        vox.means[trusted],
+        origin,
+        voxel_m=p.voxel_m,
+        reach_m=p.ray_reach_m,
+        range_m=p.ray_range_m,
+    )
+    a, b = ceil.ceiling.shape
+    if a == 0:
+        return _EMPTY, _EMPTY, _EMPTY
+    rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
+    rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
+    newly, missed = scan_misses(
+        s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
+    )
+    s.transparent[newly] = True
+    cleared = _EMPTY
+    remeasured = _EMPTY
+    if p.clear_misses > 0 and len(missed):
+        s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
+        cleared = missed[s.misses[missed] >= p.clear_misses]
+        if len(cleared):
+            s.clear_rows(cleared)
+            remeasured = remeasure_feet(s, fu, vox, cleared)
+    return newly, cleared, remeasured

@@ -210,3 +210,22 @@ class VoxelStore:
     def view(self, name: str) -> np.ndarray:
         """The first ``n`` rows of a field (a view, not a copy)."""
         return getattr(self, name)[: self.n]
+
+    def clear_rows(self, rows: np.ndarray) -> None:
+        """Take rows out of the analysis (cleared: gone, or synthetic ground that real data replaced)."""
+        s = self
+        s.cleared[rows] = True
+        s.drop_m[rows] = np.nan  # a rim that has gone proves nothing
+        s.drop_col[rows] = -1
+        s.layer[rows] = 0  # UNCONFIRMED_LAYER (``_support.py``)
+        s.surface[rows] = False
+        for name in (
+            "traversability",
+            "slope_deg",
+            "roughness",
+            "step_m",
+            "vegetation_m",
+            "ground_m",
+            "gap_m",
+        ):
+            getattr(s, name)[rows] = np.nan

@@ -14,6 +14,7 @@ import numpy as np
 from ._assess import assess
 from ._classes import NUM_CLASSES
 from ._ground import class_solidity
+from ._sets import union_sorted
 from ._store import VoxelStore
 from ._vehicle import Vehicle
 
@@ -84,7 +85,7 @@ def fuse_scan_votes(store: VoxelStore, fu, vox, ids: np.ndarray | None) -> tuple
         labelled = ids >= 0
         urows = scatter_votes(votes, fu.index[vox.inverse[labelled]], ids[labelled])
         if len(urows):
-            touched = np.union1d(touched, urows)
+            touched = union_sorted(touched, urows)
     if len(touched) == 0:
         return _EMPTY, _EMPTY
     before = class_solidity(store.class_id[touched])

@@ -180,7 +180,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            from perception import TravStackError
+            from perception import TravStackError, retain_freed_memory
+
+            retain_freed_memory()  # the analysis' freed temporaries stay mapped (perception/_malloc.py)
 
             try:
                 _sweep_outputs(args)
