@@ -313,8 +313,11 @@ class TraversabilityAnalyser:
         # a moved voxel is a new measurement: its ray evidence starts again; a cleared voxel that a
         # scan hits again is back
         s.transparent[fu.changed] = False
-        revived = fu.index[s.cleared[fu.index]]
+        back = np.flatnonzero(s.cleared[fu.index])
+        revived = fu.index[back]
         s.cleared[revived] = False
+        s.xyz[revived] = vox.means[back]  # what stood there left: this scan measures anew
+        s.transparent[revived] = False
         s.misses[fu.index] = 0
         replaced = replace_synthetic(s, fu, revived)
         s.synthetic[fu.index] = False
@@ -329,9 +332,9 @@ class TraversabilityAnalyser:
             dirty = union_sorted(dirty, confirmed)
         clock.lap("support")
 
-        recheck = lapsed = _EMPTY
+        recheck = lapsed = feet = _EMPTY
         if origin is not None:
-            newly, cleared, remeasured = ray_stage(s, fu, vox, org, self.params)
+            newly, cleared, remeasured, feet = ray_stage(s, fu, vox, org, self.params)
             dirty = union_sorted(dirty, union_sorted(cleared, remeasured))
             recheck = newly
             lapsed = union_sorted(newly, remeasured)
@@ -350,7 +353,7 @@ class TraversabilityAnalyser:
         )
         clock.lap("drops")
 
-        relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids)
+        relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids, reset=union_sorted(feet, revived))
         if len(resolid):
             recheck = union_sorted(recheck, resolid)
         if len(replaced):

@@ -41,6 +41,7 @@ from scipy.spatial import cKDTree
 
 from ._fusion import column_keys, unpack_keys
 from ._params import AnalysisParams
+from ._sets import union_sorted
 from ._store import VoxelStore
 
 _EMPTY = np.zeros(0, dtype=np.int64)
@@ -396,11 +397,12 @@ def scan_misses(
     return newly, rows[miss]
 
 
-def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> np.ndarray:
-    """The voxel under each cleared one, where this scan hit it but fusion kept its stored point
-    (a ground voxel that held an object's lowest face points, within ``change_threshold_m`` of
-    the ground's): the object has gone, so the stored point is the object's, not the ground's;
-    it takes this scan's mean (a new measurement: its ray evidence starts again), in place.
+def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The voxels under the cleared ones (the *feet*: a ground voxel that held an object's lowest
+    face points, within ``change_threshold_m`` of the ground's). The object has gone, so what the
+    foot holds is the object's, not the ground's: where this scan hit it but fusion kept its stored
+    point, it takes this scan's mean (a new measurement: its ray evidence starts again), in place;
+    its class votes were the object's whether hit or not (the caller resets them).
 
     Parameters
     ----------
@@ -414,38 +416,49 @@ def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> np.ndarra
 
     Returns
     -------
-    (F,) int64 ndarray
+    remeasured : (F,) int64 ndarray
         The rows that took the scan's mean, sorted.
+    feet : (G,) int64 ndarray
+        Every foot of the cleared rows that is itself neither cleared nor synthetic, sorted
+        (``remeasured`` is a part of it).
     """
     s = store
     feet = s.lookup(s.keys[cleared] - 1)
     feet = np.unique(feet[feet >= 0])
+    feet = feet[~s.cleared[feet] & ~s.synthetic[feet]]
     if len(feet) == 0:
-        return feet
+        return feet, feet
     at = np.full(s.n, -1, dtype=np.int64)
     at[fu.index[~fu.moved]] = np.flatnonzero(~fu.moved)  # the scan's same voxels
-    feet = feet[(at[feet] >= 0) & ~s.cleared[feet] & ~s.synthetic[feet]]
-    feet = feet[np.any(s.xyz[feet] != vox.means[at[feet]], axis=1)]
-    if len(feet):
-        s.xyz[feet] = vox.means[at[feet]]
-        s.transparent[feet] = False
-    return feet
+    seen = at[feet] >= 0
+    hit = feet[seen]
+    hit = hit[np.any(s.xyz[hit] != vox.means[at[hit]], axis=1)]
+    if len(hit):
+        s.xyz[hit] = vox.means[at[hit]]
+        s.transparent[hit] = False
+    # a foot this scan did not see holds only the object's point: it goes with it, and the next scan
+    # that hits it measures it anew (a cleared voxel hit again takes that scan's mean)
+    unseen = feet[~seen]
+    if len(unseen):
+        s.clear_rows(unseen)
+    return hit, feet
 
 
 def ray_stage(
     store: VoxelStore, fu, vox, origin: np.ndarray, params: AnalysisParams
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The ray evidence of one scan on the store: the surface points its rays passed below.
 
     Hit and passed below: transparent (permeable); not hit: a miss, as :func:`scan_misses`
     judges. After ``clear_misses`` misses in a row the voxel is cleared (left out of the
     analysis, ``layer`` 0). Returns the sorted rows newly
-    transparent (to be checked), the rows cleared (their columns changed) and the voxels under
-    them that took this scan's mean (:func:`remeasure_feet`; their columns changed).
+    transparent (to be checked), the rows cleared (their columns changed; with the feet of cleared
+    rows that the scan did not see), the voxels under them that took this scan's mean (:func:`remeasure_feet`; their columns changed) and all those
+    feet (their class votes were the object's).
     """
     s, p = store, params
     if p.ray_reach_m <= 0 or len(vox) == 0:
-        return _EMPTY, _EMPTY, _EMPTY
+        return _EMPTY, _EMPTY, _EMPTY, _EMPTY
     trusted = s.confirmed[fu.index]
     hit = np.zeros(s.n, dtype=bool)
     hit[fu.index] = True
@@ -459,19 +472,19 @@ def ray_stage(
     )
     a, b = ceil.ceiling.shape
     if a == 0:
-        return _EMPTY, _EMPTY, _EMPTY
+        return _EMPTY, _EMPTY, _EMPTY, _EMPTY
     rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
     rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
     newly, missed = scan_misses(
         s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
     )
     s.transparent[newly] = True
-    cleared = _EMPTY
-    remeasured = _EMPTY
+    cleared = remeasured = feet = _EMPTY
     if p.clear_misses > 0 and len(missed):
         s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
         cleared = missed[s.misses[missed] >= p.clear_misses]
         if len(cleared):
             s.clear_rows(cleared)
-            remeasured = remeasure_feet(s, fu, vox, cleared)
-    return newly, cleared, remeasured
+            remeasured, feet = remeasure_feet(s, fu, vox, cleared)
+            cleared = union_sorted(cleared, feet[s.cleared[feet]])  # and the feet it did not see
+    return newly, cleared, remeasured, feet

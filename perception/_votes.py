@@ -57,8 +57,11 @@ def relabel(store: VoxelStore, rows: np.ndarray) -> np.ndarray:
     return np.sort(rows[diff])
 
 
-def fuse_scan_votes(store: VoxelStore, fu, vox, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """A scan's votes: reset the votes of its changed voxels, add one vote per labelled return.
+def fuse_scan_votes(
+    store: VoxelStore, fu, vox, ids: np.ndarray | None, *, reset: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A scan's votes: reset the votes of its changed voxels (and of ``reset``), add one vote per
+    labelled return.
 
     Parameters
     ----------
@@ -66,21 +69,25 @@ def fuse_scan_votes(store: VoxelStore, fu, vox, ids: np.ndarray | None) -> tuple
     fu : fusion result of the scan (``_fusion.fuse``): ``index``, ``changed``, ``same``
     vox : the scan's voxels (``_fusion.voxelise`` with ``inverse``)
     ids : (P,) int ndarray of the scan's returns' classes (-1 unlabelled), or None
+    reset : (R,) int ndarray, optional
+        Further sorted rows whose votes are stale although fusion kept them: the feet of a cleared
+        object (``_rays.remeasure_feet``: their old votes were the object's) and cleared voxels
+        this scan hits again (what stood there left).
 
     Returns
     -------
     relabelled : (K,) int64 ndarray
-        Sorted rows of *same* voxels whose class changed (their T must be re-assessed; new and
-        changed voxels are analysed anyway).
+        Sorted rows of *same* voxels and of ``reset`` whose class changed (their T must be
+        re-assessed; new and changed voxels are analysed anyway).
     resolid : (L,) int64 ndarray
         Sorted confirmed, uncleared rows whose class changed their solidity (``_ground.py``: their
         column's support must be found again).
     """
+    touched = fu.changed if reset is None or len(reset) == 0 else union_sorted(fu.changed, reset)
     if store.votes is None and ids is None:
         return _EMPTY, _EMPTY
     votes = store.ensure_votes()
-    votes[fu.changed] = 0.0
-    touched = fu.changed
+    votes[touched] = 0.0
     if ids is not None:
         labelled = ids >= 0
         urows = scatter_votes(votes, fu.index[vox.inverse[labelled]], ids[labelled])
@@ -92,7 +99,8 @@ def fuse_scan_votes(store: VoxelStore, fu, vox, ids: np.ndarray | None) -> tuple
     changed_class = relabel(store, touched)
     resolid = touched[class_solidity(store.class_id[touched]) != before]
     resolid = resolid[store.confirmed[resolid] & ~store.cleared[resolid]]
-    return np.intersect1d(changed_class, fu.same), np.sort(resolid)
+    kept = fu.same if reset is None or len(reset) == 0 else union_sorted(fu.same, reset)
+    return np.intersect1d(changed_class, kept), np.sort(resolid)
 
 
 def reassess(store: VoxelStore, rows: np.ndarray, vehicle: Vehicle, g_table: np.ndarray) -> None:

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from perception import AnalysisParams, TraversabilityAnalyser, load_vehicle
+from perception import AnalysisParams, TraversabilityAnalyser, class_id, load_vehicle
 from perception._fusion import voxelise
 from perception._rays import ray_ceiling
 
@@ -522,3 +522,33 @@ def test_a_hanging_obstacle_in_the_vehicles_way_is_not_cleared_by_rays_passing_b
     assert not s.cleared[rows].any()
     under = _inside(c, plate[:4]) & c.surface & (c.layer > 0)
     assert np.all(c.traversability[under] == 0)
+
+
+def test_the_feet_of_an_object_that_left_lose_its_class_and_its_points():
+    """The voxels under a cleared object (its face's lowest points, level with the ground) held the
+    object's class votes and points: once it has left they take the ground's class and the later
+    scans' points, whether or not the clearing scan saw them."""
+    gravel, crate = class_id("gravel"), class_id("container/generic-object")
+
+    def labelled(pts):
+        x, y = pts[:, 0], pts[:, 1]
+        on_box = (x >= BOX[0] - 0.01) & (x < BOX[1] + 0.01) & (y >= BOX[2] - 0.01) & (y < BOX[3] + 0.01)
+        on_box &= pts[:, 2] > 0.005
+        return np.where(on_box, crate, gravel).astype(np.int16)
+
+    ana = TraversabilityAnalyser("tall")
+    scan = _lidar(HIGH, [GROUND, BOX])
+    ana.update(scan, class_ids=labelled(scan), origin=HIGH)
+    c = ana.cloud
+    feet = np.flatnonzero(_inside(c, BOX[:4], pad=0.01) & (c.xyz[:, 2] <= 0.1) & (c.class_id == crate))
+    assert len(feet) > 5
+    for o in (*EMPTY_FROM, *EMPTY_FROM):
+        scan = _lidar(o, [GROUND])
+        ana.update(scan, class_ids=labelled(scan), origin=o)
+    c = ana.cloud
+    kept = feet[c.layer[feet] > 0]  # seen again since: back in the analysis
+    assert len(kept) > 0.5 * len(feet)
+    np.testing.assert_array_equal(c.class_id[kept], gravel)
+    np.testing.assert_array_equal(ana._store.votes[kept, crate], 0.0)  # the object's votes went with it
+    assert np.all(np.abs(c.xyz[kept, 2]) < 0.03)  # the ground's points, not the face's 0-0.1 m
+    assert np.all(c.traversability[kept] > 0.5)

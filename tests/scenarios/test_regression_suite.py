@@ -24,27 +24,18 @@ _DROP_ON_VEGETATION = (
     "drop_range_m = 0 the case plans"
 )
 _SPARSE_UNDERGROWTH = (
-    "perception (support, perception/_ground.py): 128 of 3895 cells missed (recall 0.967): undergrowth "
+    "perception (support, perception/_ground.py): about 136 of 3895 cells missed (recall 0.965): undergrowth "
     "0.67-0.89 m tall, 2.5-4.5 m beside the trail, with 1-4 points per cell; the lowest is taken as the "
     "ground the plant grows from, so the cost grid's vegetation height reads 0.05-0.28 m (T 0.07-0.15)"
-)
-_BOX_STAYS = (
-    "perception (ray-cast clearing, perception/_rays.py): after the six scans of the empty gap the box's "
-    "side faces keep their voxels (transparent points, cleared only by rays through their own voxel "
-    "ray_margin_m below them) and its ground-level face voxels keep the box's class votes; see "
-    "tests/scenarios/test_vegetation_scenarios.py"
 )
 
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
-    ("forest_litter", "rover", "truth"): {
-        "path_exists": _DROP_ON_VEGETATION.format(where="12 points on the trail, inflated, wall it off"),
-        "lethal_recall_min": _SPARSE_UNDERGROWTH,
-    },
+    ("forest_litter", "rover", "truth"): {"lethal_recall_min": _SPARSE_UNDERGROWTH},
     ("forest_litter", "tall", "truth"): {
         "path_exists": _DROP_ON_VEGETATION.format(where="points on the trail, inflated, wall it off"),
         "lethal_recall_min": (
-            "perception: 2 of 53 cells missed (recall 0.962): the 0.36 m log at (22-23, 1.6-2.2) lies in "
+            "perception: 8 of 53 cells missed (recall 0.849); two of them: the 0.36 m log at (22-23, 1.6-2.2) lies in "
             "0.65-0.75 m undergrowth; its cells hold 3 points and read step 0, vegetation 0.23-0.26 m"
         ),
     },
@@ -53,8 +44,6 @@ KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
             where="two grass points at (2.3, 5.2) and (3.0, 5.1) make the start (3, 4.5) lethal"
         )
     },
-    ("box_leaves", "rover", "truth"): {"path_exists": _BOX_STAYS},
-    ("box_leaves", "tall", "truth"): {"path_exists": _BOX_STAYS},
 }
 
 

@@ -29,11 +29,11 @@ def _grids_after_each_pass(name: str, vehicle: str, *, labels: bool = True):
     for p in range(len(sc.passes)):
         for fr in (f for f in frames if f.pass_index == p):
             analyser.update(
-                fr.scan.points,
-                class_ids=fr.scan.labels if labels else None,
-                origin=fr.scan.origin,
-                base_pose=fr.world_from_base,
-                footprint_m=sc.passes[p].trajectory.footprint_m,
+                fr.points,
+                class_ids=fr.class_ids if labels else None,
+                origin=fr.origin,
+                base_pose=fr.T_world_from_base,
+                footprint_m=fr.footprint_m,
             )
         grids.append(
             build_costmap(
@@ -56,33 +56,10 @@ def _square(grid, center, size, yaw_deg, grow=0.0):
     return (np.abs(u) <= half) & (np.abs(v) <= half)
 
 
-_SIDES = (
-    "perception: the box's side faces (about parallel to the scans' rays) keep whole stacks of voxels "
-    "(z 0-1 m) in 4-5 cells after the six scans of the empty place: in the first pass rays passed "
-    "below them, so they are transparent, and transparent points only take misses from rays through "
-    "their own voxel at least ray_margin_m (0.05 m) below them, which never comes"
-)
-_VOTES = (
-    f"{_SIDES}; with classes also the face's ground-level voxels (z 0-0.1 m): no ray passes below "
-    "them and the ground returns of the second pass land in them without outvoting the box's class "
-    "votes of the first (container/generic-object, g = 1, T = 0); 11 cells of the footprint lethal"
-)
-_PEAK = (
-    "perception: without classes the box is not lethal for the tall vehicle while it stands: its top is "
-    "unseen (sensor at 1 m), its faces are one-column ridges of the support image, and the tuft "
-    "opening (peak_px) takes them for vegetation 0.9-0.95 m tall, below the tall vehicle's 1.0 m "
-    "vegetation_max_m (T 0.5); the test's precondition fails"
-)
-
-
 @pytest.mark.parametrize(
     ("vehicle", "labels"),
-    [
-        pytest.param("rover", True, marks=pytest.mark.xfail(strict=True, reason=_VOTES), id="rover-truth"),
-        pytest.param("tall", True, marks=pytest.mark.xfail(strict=True, reason=_VOTES), id="tall-truth"),
-        pytest.param("rover", False, marks=pytest.mark.xfail(strict=True, reason=_SIDES), id="rover-none"),
-        pytest.param("tall", False, marks=pytest.mark.xfail(strict=True, reason=_PEAK), id="tall-none"),
-    ],
+    [("rover", True), ("tall", True), ("rover", False), ("tall", False)],
+    ids=["rover-truth", "tall-truth", "rover-none", "tall-none"],
 )
 def test_a_box_that_leaves_is_cleared(vehicle, labels):
     """Issue 12, item 6: a 1 m box scanned from six poses, then gone and scanned from the same six:
