@@ -1,16 +1,17 @@
-"""Benchmark of the ground-type segmentation (issue 6): ms per 344 x 275 frame, and the model's mIoU.
+"""Benchmark of the ground-type segmentation (issues 6 and 13): ms per 344 x 275 frame, and the scores.
 
-1. ``frame``: ``Segmenter.predict`` on one 344 x 275 RGB frame (a RUGD validation frame at half size),
+1. ``frame``: ``Segmenter.predict`` on one 344 x 275 RGB frame (a held-out RUGD frame at half size),
    end to end (resize to the model input, onnxruntime with ``--threads`` threads, logits back to the
-   frame and arg-max), median over ``--repeats`` (>= 20) runs after 3 warm-ups; also the parts
-   (pre-processing, the onnxruntime call, post-processing) and the same with per-pixel confidence.
-   Target: <= 40 ms with 2 threads.
+   frame and arg-max, the calibrated confidence and its threshold), median over ``--repeats``
+   (>= 20) runs after 3 warm-ups; also the parts (pre-processing, the onnxruntime call,
+   post-processing). Target: <= 40 ms with 2 threads. The load average is printed before and after.
 2. ``projection``: ``project_labels`` of a real 131k-row Ouster scan (monoforce marv) into one
-   688 x 550 camera with a synthetic pose (the scan's own camera calibration is the real-data
-   issue's), median over the repeats.
-3. ``mIoU``: per-class IoU and mIoU of the model on the held-out RUGD frames (full 688 x 550 and at
-   344 x 275) and, when the simulator is available, on held-out renders (the seed that
-   ``trav train-segmentation`` holds out).
+   688 x 550 camera with a synthetic pose, median over the repeats.
+3. ``scores``: per-class IoU, mIoU and the most frequent confusions of the model on its held-out
+   frames (the ones named in its metadata, else the rules of ``perception.training``): RUGD
+   (25 classes, full 688 x 550 and 344 x 275, and coarse), YCOR's test stretches (six coarse
+   classes), held-out renders (the seed ``trav train-segmentation`` holds out); and per set the
+   share of pixels that keep a class under the calibrated threshold and their accuracy.
 
 Usage: ``python bench/segmentation.py [--model MODEL.onnx] [--threads 2] [--repeats 30] [--sim 16]``
 """
@@ -31,7 +32,17 @@ import numpy as np  # noqa: E402
 
 from perception import CameraModel, Segmenter, project_labels  # noqa: E402
 from perception._segmentation import _softmax_max, upsampled_argmax  # noqa: E402
-from perception.training import RUGD_VALIDATION_FRAMES, Sample, evaluate_segmenter, read_rugd  # noqa: E402
+from perception.training import (  # noqa: E402
+    Sample,
+    evaluate_segmenter,
+    read_rugd,
+    read_ycor,
+    rugd_holdout,
+    rugd_names,
+    score_confidence,
+    ycor_names,
+    ycor_split,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("TRAV_SHARED_DATA", ROOT.parent / "shared" / "data"))
@@ -62,10 +73,11 @@ def bench_frame(seg: Segmenter, frame: np.ndarray, repeats: int) -> dict[str, fl
     return {
         "predict": _median_ms(lambda: seg.predict(frame), repeats),
         "predict+confidence": _median_ms(lambda: seg.predict(frame, confidence=True), repeats),
+        "predict, no threshold": _median_ms(lambda: seg.predict(frame, abstain=False), repeats),
         "  preprocess": _median_ms(lambda: seg.preprocess(frame), repeats),
         "  onnxruntime": _median_ms(lambda: seg.run(x), repeats),
         "  logits->labels": _median_ms(lambda: upsampled_argmax(logits, size), repeats),
-        "  confidence": _median_ms(lambda: _softmax_max(logits), repeats),
+        "  confidence": _median_ms(lambda: _softmax_max(logits, seg.info.temperature), repeats),
     }
 
 
@@ -97,20 +109,30 @@ def main() -> None:
     repeats = max(20, args.repeats)
 
     seg = Segmenter(args.model, threads=args.threads)
-    print(f"{seg!r}\nload average before: {os.getloadavg()[0]:.2f}  (2-core machine, shared)")
-    val = read_rugd(DATA / "rugd", RUGD_VALIDATION_FRAMES)
+    print(f"{seg!r}\nload average before: {os.getloadavg()}  (2-core machine, shared)")
+    data = seg.info.training.get("data", {})
+    print(
+        f"calibration: temperature {seg.info.temperature:.3f}, min_confidence {seg.info.min_confidence:.3f}"
+    )
+    held = data.get("rugd_validation") or rugd_holdout(rugd_names(DATA / "rugd"))
+    val = read_rugd(DATA / "rugd", held)
     half = [_half(s) for s in val]
 
     print(f"\n## ms per {FRAME_WH[0]} x {FRAME_WH[1]} frame, {args.threads} threads, median of {repeats}")
     for name, ms in bench_frame(seg, half[0].rgb, repeats).items():
-        print(f"{name:22s} {ms:7.1f}")
+        print(f"{name:24s} {ms:7.1f}")
+    print(f"load average: {os.getloadavg()}")
     proj = bench_projection(repeats)
     if proj is not None:
         print(
             f"\n## project_labels: {proj[1]} points, 688 x 550 camera: {proj[0]:.1f} ms median ({proj[2]} votes)"
         )
 
-    sets = {"rugd (688x550)": val, f"rugd ({FRAME_WH[0]}x{FRAME_WH[1]})": half}
+    sets = {"rugd (688x550)": (val, "rugd"), f"rugd ({FRAME_WH[0]}x{FRAME_WH[1]})": (half, "rugd")}
+    sets["rugd coarse (688x550)"] = (val, "coarse")
+    if (DATA / "ycor").is_dir():
+        test = data.get("ycor_test") or ycor_split(ycor_names(DATA / "ycor")).test
+        sets[f"ycor test, coarse ({len(test)} frames, 512x272)"] = (read_ycor(DATA / "ycor", test), "coarse")
     if args.sim:
         try:
             from scenarios import render_training_views
@@ -118,17 +140,24 @@ def main() -> None:
         except ImportError:
             print("\n(simulator not available: no held-out renders scored)")
         else:
-            seed = seg.info.training.get("data", {}).get("sim_validation_seed", SIM_VALIDATION_SEED_OFFSET)
+            seed = data.get("sim_validation_seed", SIM_VALIDATION_SEED_OFFSET)
             views = render_training_views(args.sim, seed=int(seed), width=SIM_SIZE[0], height=SIM_SIZE[1])
-            sets[f"sim held-out (seed {seed})"] = [
-                Sample(f"sim{i}", r, m, "sim") for i, (r, m) in enumerate(views)
-            ]
-    for name, samples in sets.items():
-        s = evaluate_segmenter(seg, samples)
+            sets[f"sim held-out (seed {seed})"] = (
+                [Sample(f"sim{i}", r, m, "sim") for i, (r, m) in enumerate(views)],
+                "rugd",
+            )
+    for name, (samples, classes) in sets.items():
+        s = evaluate_segmenter(seg, samples, classes=classes)
+        c = score_confidence(seg, samples)
         print(
             f"\n## {name}: mIoU {s.miou:.3f}, pixel accuracy {s.pixel_accuracy:.3f}, {s.frames} frames\n{s.table()}"
         )
-    print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+        print(
+            f"confidence threshold: {100 * c.coverage:.1f} % of the pixels keep a class, "
+            f"{100 * c.kept_accuracy:.1f} % of them right (all pixels: {100 * c.accuracy:.1f} %; "
+            "right = in the label's group)"
+        )
+    print(f"\nload average after: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

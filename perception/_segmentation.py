@@ -1,33 +1,33 @@
-"""Ground types from camera images: a UNet in ONNX, run with onnxruntime.
+"""Ground types from camera images: a segmentation network in ONNX, run with onnxruntime.
 
 The only module that imports onnxruntime. A model is self-describing: its ``metadata_props`` hold
-the class names, the input size, the normalisation, the colour order, a version and a training
-summary (see :class:`ModelInfo`), so inference needs no side file. The shipped model is
-``perception/models/unet_rugd.onnx``; ``docs/segmentation.md`` says how it was trained and how well
+the class names, the input size, the normalisation, the colour order, a version, the calibration
+of its confidence and a training summary (see :class:`ModelInfo`), so inference needs no side file. The shipped model is
+``perception/models/ground_types.onnx``; ``docs/segmentation.md`` says how it was trained and how well
 it does.
 
 Inference resizes each image to the model's input, runs the batch, and brings the logits back to
 each image's own size by bilinear interpolation before the arg-max (done exactly and cheaply: where
 the four low-resolution neighbours agree, a convex combination of logits keeps their arg-max, so only
-pixels near class boundaries are interpolated).
+pixels near class boundaries are interpolated). The confidence of a pixel is the maximum of
+``softmax(logits / temperature)``; pixels whose confidence is below the model's ``min_confidence``
+get no class (-1), so the vehicle's ``ground.unknown`` factor applies there instead of a guess.
 """
 
 from __future__ import annotations
 
-import json
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from types import MappingProxyType
-from typing import Any
 
 import cv2
 import numpy as np
 
 from ._atomic import atomic_path
-from ._classes import CLASS_NAMES, NUM_CLASSES, ids_to_colors
+from ._classes import NUM_CLASSES, UNKNOWN_CLASS, ids_to_colors
 from ._errors import InputError, ModelError
+from ._model_info import MODEL_FORMAT, ModelInfo
 
 __all__ = [
     "MODEL_FORMAT",
@@ -40,112 +40,11 @@ __all__ = [
     "shipped_model_path",
 ]
 
-#: Value of the ``format`` metadata key of every trav-stack segmentation model.
-MODEL_FORMAT = "trav-stack-segmentation/1"
-_REQUIRED = ("format", "class_names", "input_height", "input_width", "mean", "std", "color_order", "version")
-
 
 def shipped_model_path() -> Path:
-    """Path of the model shipped inside the package (``perception/models/unet_rugd.onnx``)."""
-    ref = resources.files("perception") / "models" / "unet_rugd.onnx"
+    """Path of the model shipped inside the package (``perception/models/ground_types.onnx``)."""
+    ref = resources.files("perception") / "models" / "ground_types.onnx"
     return Path(str(ref))
-
-
-@dataclass(frozen=True)
-class ModelInfo:
-    """What a segmentation model says about itself (its ONNX ``metadata_props``).
-
-    Attributes
-    ----------
-    class_names : tuple of str
-        Output channel names; must be RUGD's 25 classes in id order.
-    input_hw : (int, int)
-        Model input height and width, pixels.
-    mean, std : (3,) tuple of float
-        Normalisation per channel of ``pixel / 255``: ``x = (pixel / 255 - mean) / std``, in
-        ``color_order``.
-    color_order : str
-        ``"RGB"`` or ``"BGR"``: channel order the model expects.
-    version : str
-        Model version string.
-    training : Mapping
-        Training summary (data, epochs, seed, validation IoU, time); free-form JSON.
-    """
-
-    class_names: tuple[str, ...]
-    input_hw: tuple[int, int]
-    mean: tuple[float, float, float]
-    std: tuple[float, float, float]
-    color_order: str = "RGB"
-    version: str = ""
-    training: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
-
-    def to_metadata(self) -> dict[str, str]:
-        """The ``metadata_props`` strings that :meth:`from_metadata` reads back."""
-        return {
-            "format": MODEL_FORMAT,
-            "class_names": json.dumps(list(self.class_names)),
-            "input_height": str(self.input_hw[0]),
-            "input_width": str(self.input_hw[1]),
-            "mean": json.dumps(list(self.mean)),
-            "std": json.dumps(list(self.std)),
-            "color_order": self.color_order,
-            "version": self.version,
-            "training": json.dumps(dict(self.training)),
-        }
-
-    @classmethod
-    def from_metadata(cls, props: Mapping[str, str], *, source: str = "model") -> ModelInfo:
-        """Parse and check metadata; :class:`ModelError` names the missing or bad key."""
-        missing = [k for k in _REQUIRED if k not in props]
-        if missing:
-            raise ModelError(
-                f"{source}: metadata lacks {', '.join(missing)} (not a trav-stack segmentation model; "
-                "export it with perception.training.export_onnx)"
-            )
-        if props["format"] != MODEL_FORMAT:
-            raise ModelError(f"{source}: metadata format is {props['format']!r}, expected {MODEL_FORMAT!r}")
-
-        def parse(key: str) -> Any:
-            try:
-                return json.loads(props[key])
-            except json.JSONDecodeError:
-                raise ModelError(f"{source}: metadata {key!r} is not JSON: {props[key]!r}") from None
-
-        names = parse("class_names")
-        if not isinstance(names, list) or tuple(names) != CLASS_NAMES:
-            n = len(names) if isinstance(names, list) else "?"
-            raise ModelError(
-                f"{source}: metadata class_names ({n} names) must be RUGD's {NUM_CLASSES} classes in id order "
-                f"({CLASS_NAMES[0]}, {CLASS_NAMES[1]}, ...)"
-            )
-        try:
-            hw = (int(props["input_height"]), int(props["input_width"]))
-        except ValueError:
-            raise ModelError(
-                f"{source}: metadata input_height/input_width must be integers, "
-                f"got {props['input_height']!r} x {props['input_width']!r}"
-            ) from None
-        mean, std = parse("mean"), parse("std")
-        for key, v in (("mean", mean), ("std", std)):
-            if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, int | float) for x in v)):
-                raise ModelError(f"{source}: metadata {key!r} must be 3 numbers, got {props[key]!r}")
-        if min(std) <= 0:
-            raise ModelError(f"{source}: metadata 'std' must be positive, got {std}")
-        if props["color_order"] not in ("RGB", "BGR"):
-            raise ModelError(
-                f"{source}: metadata color_order must be RGB or BGR, got {props['color_order']!r}"
-            )
-        training = parse("training") if "training" in props else {}
-        return cls(
-            class_names=tuple(names),
-            input_hw=hw,
-            mean=tuple(float(x) for x in mean),  # type: ignore[arg-type]
-            std=tuple(float(x) for x in std),  # type: ignore[arg-type]
-            color_order=props["color_order"],
-            version=props["version"],
-            training=MappingProxyType(training if isinstance(training, dict) else {}),
-        )
 
 
 @dataclass(frozen=True)
@@ -155,9 +54,10 @@ class Segmentation:
     Attributes
     ----------
     class_id : (H, W) int16 ndarray
-        RUGD class id per pixel (0-24), at the image's own size.
+        RUGD class id per pixel (0-24), at the image's own size; -1 (``UNKNOWN_CLASS``) where the
+        confidence is below the model's ``min_confidence``.
     confidence : (H, W) float32 ndarray or None
-        Softmax maximum per pixel in (0, 1] (computed at the model's output resolution and
+        Tempered softmax maximum per pixel in (0, 1] (computed at the model's output resolution and
         interpolated bilinearly); None unless asked for.
     """
 
@@ -313,7 +213,7 @@ class Segmenter:
         return np.concatenate(outs).astype(np.float32, copy=False)
 
     def predict(
-        self, images: np.ndarray | Sequence[np.ndarray], *, confidence: bool = False
+        self, images: np.ndarray | Sequence[np.ndarray], *, confidence: bool = False, abstain: bool = True
     ) -> list[Segmentation]:
         """Segment images.
 
@@ -322,7 +222,10 @@ class Segmenter:
         images : (H, W, 3) uint8 ndarray or sequence of them
             RGB images, each of any size; a single image gives a list of one.
         confidence : bool
-            Also return the per-pixel softmax maximum.
+            Also return the per-pixel confidence (tempered softmax maximum).
+        abstain : bool
+            Give pixels below the model's ``min_confidence`` class -1 (False: every pixel its
+            arg-max class, e.g. for IoU scores).
 
         Returns
         -------
@@ -330,16 +233,19 @@ class Segmenter:
             One per image, at that image's size.
         """
         imgs = _check_images(images)
+        threshold = self.info.min_confidence if abstain else 0.0
         out = []
         for im, lg in zip(imgs, self.logits(imgs), strict=True):
             size = im.shape[:2]
             labels = upsampled_argmax(lg, size)
             conf = None
-            if confidence:
-                conf = _softmax_max(lg)
+            if confidence or threshold > 0:
+                conf = _softmax_max(lg, self.info.temperature)
                 if conf.shape != size:
                     conf = cv2.resize(conf, (size[1], size[0]), interpolation=cv2.INTER_LINEAR)
-            out.append(Segmentation(labels, conf))
+                if threshold > 0:
+                    labels[conf < threshold] = UNKNOWN_CLASS
+            out.append(Segmentation(labels, conf if confidence else None))
         return out
 
 
@@ -357,10 +263,10 @@ def _check_images(images: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]
     return imgs
 
 
-def _softmax_max(logits: np.ndarray) -> np.ndarray:
-    """(C, h, w) logits -> (h, w) float32 softmax maximum."""
+def _softmax_max(logits: np.ndarray, temperature: float = 1.0) -> np.ndarray:
+    """(C, h, w) logits -> (h, w) float32 maximum of ``softmax(logits / temperature)``."""
     m = logits.max(axis=0)
-    return (1.0 / np.exp(logits - m).sum(axis=0)).astype(np.float32)
+    return (1.0 / np.exp((logits - m) * (1.0 / temperature)).sum(axis=0)).astype(np.float32)
 
 
 def _bilinear_taps(n_out: int, n_in: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

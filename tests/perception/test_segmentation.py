@@ -108,6 +108,26 @@ def test_fixed_batch_model(tmp_path):
     assert len(seg.predict([_red_blue(), _red_blue(20, 20)])) == 2
 
 
+def test_pixels_below_the_calibrated_confidence_get_no_class(tmp_path):
+    """Grey pixels give every class the same logit: confidence 1/25, below any threshold; red stays."""
+    img = _red_blue(30, 40)
+    img[10:20] = 0
+    plain = Segmenter(_tiny(tmp_path / "a.onnx")).predict(img, confidence=True)[0]
+    meta = _info(temperature=2.0, min_confidence=0.5).to_metadata()
+    seg = Segmenter(_tiny(tmp_path / "b.onnx", metadata=meta))
+    assert seg.info.temperature == 2.0 and seg.info.min_confidence == 0.5
+    out = seg.predict(img, confidence=True)[0]
+    assert np.all(out.class_id[10:20] == -1) and np.all(out.class_id[:8, :18] == RED)
+    assert np.all(out.class_id[:8, 22:] == BLUE)
+    # the temperature softens the confidence (logit 5 against -5: 0.998 at T = 1, 0.86 at T = 2)
+    assert out.confidence[0, 0] == pytest.approx(1 / (1 + 24 * np.exp(-5)), rel=1e-4)
+    assert plain.confidence[0, 0] == pytest.approx(1 / (1 + 24 * np.exp(-10)), rel=1e-4)
+    np.testing.assert_allclose(out.confidence[12, 5], 1 / 25, rtol=1e-4)
+    # abstain=False: every pixel its arg-max class, as the IoU scores want
+    assert seg.predict(img, abstain=False)[0].class_id.min() >= 0
+    np.testing.assert_array_equal(seg.predict(img, abstain=False)[0].class_id, plain.class_id)
+
+
 def test_upsampled_argmax_is_exact_bilinear():
     rng = np.random.default_rng(2)
     lg = cv2.GaussianBlur(rng.standard_normal((32, 40, 25)).astype(np.float32), (0, 0), 3).transpose(2, 0, 1)
@@ -148,6 +168,10 @@ def test_metadata_problems(tmp_path):
         Segmenter(_tiny(tmp_path / "c.onnx", metadata=_info().to_metadata() | {"mean": "[0.5]"}))
     with pytest.raises(ModelError, match="color_order"):
         Segmenter(_tiny(tmp_path / "d.onnx", metadata=_info().to_metadata() | {"color_order": "HSV"}))
+    with pytest.raises(ModelError, match="'temperature' must be a number > 0"):
+        Segmenter(_tiny(tmp_path / "e.onnx", metadata=_info().to_metadata() | {"temperature": "-1"}))
+    with pytest.raises(ModelError, match=r"'min_confidence' must be a number in \[0, 1\]"):
+        Segmenter(_tiny(tmp_path / "f.onnx", metadata=_info().to_metadata() | {"min_confidence": "x"}))
 
 
 def test_not_a_model_and_missing_file(tmp_path):
@@ -168,9 +192,12 @@ def test_bad_images(tmp_path):
 
 
 def test_metadata_round_trip():
-    info = _info(version="9.test", training={"epochs": 3})
+    info = _info(version="9.test", training={"epochs": 3}, temperature=1.37, min_confidence=0.62)
     back = ModelInfo.from_metadata(info.to_metadata())
     assert back.input_hw == (16, 20) and back.version == "9.test" and dict(back.training) == {"epochs": 3}
+    assert (back.temperature, back.min_confidence) == (1.37, 0.62)
+    old = {k: v for k, v in info.to_metadata().items() if k not in ("temperature", "min_confidence")}
+    assert (ModelInfo.from_metadata(old).temperature, ModelInfo.from_metadata(old).min_confidence) == (1.0, 0.0)
 
 
 # ---- the shipped model ------------------------------------------------------------------------
