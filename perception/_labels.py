@@ -15,6 +15,9 @@ Per camera, vectorised over the points (no loop per point):
 3. A point takes its pixel's class only if its depth is within ``depth_tolerance_m +
    depth_tolerance_rel * z_near`` of that buffer's nearest depth ``z_near``; points behind another
    surface get no label.
+4. Pixels without a class (-1: below the model's confidence threshold) and pixels of a class a
+   LiDAR return cannot be (``ignore_classes``, default ``sky``: a sky pixel on a point is the
+   blur of a boundary, e.g. the far edge of the ground against the horizon) give no vote.
 
 Fusion rule (across the cameras of a scan and across scans): every observation is a vote for its
 pixel's class with weight ``w = confidence * 1 / (1 + (depth / range_scale_m)**2)`` (softmax
@@ -33,7 +36,7 @@ import cv2
 import numpy as np
 
 from ._camera import CameraModel
-from ._classes import NUM_CLASSES, UNKNOWN_CLASS
+from ._classes import CLASS_NAMES, NUM_CLASSES, UNKNOWN_CLASS
 from ._errors import ConfigError, InputError
 
 __all__ = [
@@ -69,6 +72,8 @@ class ProjectionParams:
         Pixels whose confidence is below this give no vote.
     range_scale_m : float
         Depth at which a vote's weight is halved, m (``inf``: no range weighting).
+    ignore_classes : tuple of str
+        RUGD classes whose pixels give no vote: what a LiDAR return cannot be (default ``sky``).
     """
 
     depth_tolerance_m: float = 0.25
@@ -78,6 +83,7 @@ class ProjectionParams:
     max_depth_m: float = 50.0
     min_confidence: float = 0.0
     range_scale_m: float = 15.0
+    ignore_classes: tuple[str, ...] = ("sky",)
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad field."""
@@ -95,6 +101,11 @@ class ProjectionParams:
                 raise ConfigError(f"ProjectionParams.{name} must be > 0 (inf allowed), got {v!r}")
         if self.min_confidence > 1:
             raise ConfigError(f"ProjectionParams.min_confidence must be <= 1, got {self.min_confidence}")
+        unknown = [c for c in self.ignore_classes if c not in CLASS_NAMES]
+        if isinstance(self.ignore_classes, str) or unknown:
+            raise ConfigError(
+                f"ProjectionParams.ignore_classes must be a tuple of RUGD class names, got {self.ignore_classes!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -216,8 +227,8 @@ def project_labels(
     cameras : sequence of CameraModel
         One per image, at the image's size, extrinsic into the points' frame.
     segmentations : sequence of Segmentation or (H, W) int ndarray
-        Class ids per pixel (-1 gives no vote); a :class:`perception.Segmentation` with
-        ``confidence`` weights its votes by it.
+        Class ids per pixel (-1 and ``params.ignore_classes`` give no vote); a
+        :class:`perception.Segmentation` with ``confidence`` weights its votes by it.
     params : ProjectionParams
 
     Returns
@@ -235,6 +246,8 @@ def project_labels(
     if len(cameras) != len(segmentations):
         raise InputError(f"got {len(cameras)} cameras but {len(segmentations)} segmentations; one per camera")
     params.validate()
+    voting = np.ones(NUM_CLASSES, dtype=bool)
+    voting[[CLASS_NAMES.index(c) for c in params.ignore_classes]] = False
     parts = []
     for i, (cam, seg) in enumerate(zip(cameras, segmentations, strict=True)):
         if not isinstance(cam, CameraModel):
@@ -246,6 +259,7 @@ def project_labels(
         if math.isfinite(params.range_scale_m):
             w = w / (1.0 + (z / params.range_scale_m) ** 2)
         ok = (cls >= 0) & (cls < NUM_CLASSES) & (w > 0)
+        ok[ok] &= voting[cls[ok]]
         if conf is not None:
             ok &= conf[rows, cols] >= params.min_confidence
         parts.append((idx[ok], cls[ok], w[ok].astype(np.float32), np.full(int(ok.sum()), i, np.int16)))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from perception import (
+    CLASS_NAMES,
     CameraModel,
     ClassVotes,
     ConfigError,
@@ -171,6 +172,22 @@ def test_several_cameras_and_confidence_weights():
     # unknown pixels vote nothing
     unk = project_labels(pts, [left], [np.full((H, W), -1, np.int16)])
     assert len(unk) == 0
+
+
+def test_sky_pixels_give_no_vote():
+    """A LiDAR return is never sky: a sky pixel on a point (a blurred horizon) votes nothing."""
+    sky, gravel = CLASS_NAMES.index("sky"), CLASS_NAMES.index("gravel")
+    cam = _cam(_looking_along_x([0.0, 0.0, 1.0]))
+    pts = np.array([[6.0, 0.0, 1.0], [6.0, 0.0, 0.2]])  # on the optical axis, and lower in the image
+    mask = np.full((H, W), gravel, np.int16)
+    mask[: H // 2 + 2] = sky
+    votes = project_labels(pts, [cam], [mask])
+    np.testing.assert_array_equal(votes.indices, [1])
+    np.testing.assert_array_equal(votes.class_ids, [gravel])
+    both = project_labels(pts, [cam], [mask], params=ProjectionParams(ignore_classes=()))
+    np.testing.assert_array_equal(both.class_ids, [sky, gravel])
+    with pytest.raises(ConfigError, match="ignore_classes"):
+        ProjectionParams(ignore_classes=("clouds",)).validate()
 
 
 def test_fusion_is_a_weighted_majority():

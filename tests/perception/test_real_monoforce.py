@@ -105,14 +105,6 @@ def test_tradr_2022_bank_is_steep_and_lethal_the_grass_before_it_is_not(tradr_20
     assert np.nanmedian(T[bank]) < np.nanmedian(T[near]) - 0.3
 
 
-_GRASS_AS_TREE = (
-    "segmentation model: the shipped UNet (trained with simulator renders, docs/segmentation.md) labels "
-    "the grass in front of tradr_2022 tree (40 %) and bush (60 %), 0 % grass; the RUGD-only model of "
-    "commit 33e4379 labelled it 85 % grass but failed on the simulator and on husky's sky"
-)
-
-
-@pytest.mark.xfail(reason=_GRASS_AS_TREE, strict=True)
 def test_tradr_2022_camera_keeps_the_grass_before_the_bank_traversable(tradr_2022):
     """The camera part: the labels (g) may slow the near grass down but not make it lethal."""
     cloud, x, y = tradr_2022
@@ -132,7 +124,6 @@ def test_tradr_2022_camera_labels_the_ground_ahead(tradr_2022):
     assert np.all(x[labelled] > 0.3) and np.all(np.abs(y[labelled]) < 1.05 * x[labelled])
 
 
-@pytest.mark.xfail(reason=_GRASS_AS_TREE, strict=True)
 def test_tradr_2022_camera_labels_the_near_ground_grass(tradr_2022):
     cloud, x, y = tradr_2022
     labelled = cloud.class_id >= 0

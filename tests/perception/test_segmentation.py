@@ -197,7 +197,10 @@ def test_metadata_round_trip():
     assert back.input_hw == (16, 20) and back.version == "9.test" and dict(back.training) == {"epochs": 3}
     assert (back.temperature, back.min_confidence) == (1.37, 0.62)
     old = {k: v for k, v in info.to_metadata().items() if k not in ("temperature", "min_confidence")}
-    assert (ModelInfo.from_metadata(old).temperature, ModelInfo.from_metadata(old).min_confidence) == (1.0, 0.0)
+    assert (ModelInfo.from_metadata(old).temperature, ModelInfo.from_metadata(old).min_confidence) == (
+        1.0,
+        0.0,
+    )
 
 
 # ---- the shipped model ------------------------------------------------------------------------
@@ -214,7 +217,13 @@ def test_shipped_model_loads_and_fits_the_package(shipped):
     assert shipped.info.class_names == CLASS_NAMES
     h, w = shipped.info.input_hw
     assert h % 32 == 0 and w % 32 == 0
-    assert "rugd_validation" in shipped.info.training["data"]
+    training = shipped.info.training
+    assert "rugd_validation" in training["data"] and len(training["data"]["ycor_test"]) == 100
+    # calibrated: the metadata's temperature and threshold are the ones fitted and recorded
+    assert shipped.info.temperature == pytest.approx(training["calibration"]["temperature"], abs=1e-4)
+    assert (
+        0 < shipped.info.min_confidence == pytest.approx(training["calibration"]["min_confidence"], abs=1e-4)
+    )
 
 
 def test_shipped_model_on_the_fixture(shipped):
@@ -222,19 +231,25 @@ def test_shipped_model_on_the_fixture(shipped):
     truth = colors_to_ids(np.asarray(Image.open(MASK).convert("RGB")))
     out = shipped.predict(rgb, confidence=True)[0]
     assert out.class_id.shape == rgb.shape[:2]
-    assert out.class_id.min() >= 0 and out.class_id.max() < NUM_CLASSES
+    assert out.class_id.min() >= -1 and out.class_id.max() < NUM_CLASSES
     assert np.all((out.confidence > 0) & (out.confidence <= 1))
-    # a held-out frame (trail-9 was not trained on): most pixels right, and sky and tree found
-    scores = scores_from_confusion(confusion_matrix(out.class_id, truth))
-    assert scores.pixel_accuracy > 0.6
-    assert scores.per_class()["sky"] > 0.5 and scores.per_class()["tree"] > 0.5
+    unsure = out.confidence < shipped.info.min_confidence
+    np.testing.assert_array_equal(out.class_id < 0, unsure)
+    # trail-9 (a gravel trail between grass and trees) is a training frame now; the scores of
+    # held-out frames are bench/segmentation.py's. Most pixels right, sky, tree and grass found.
+    full = shipped.predict(rgb, abstain=False)[0].class_id
+    np.testing.assert_array_equal(full[~unsure], out.class_id[~unsure])
+    scores = scores_from_confusion(confusion_matrix(full, truth))
+    assert scores.pixel_accuracy > 0.7
+    assert min(scores.per_class()[c] for c in ("sky", "tree", "grass")) > 0.5
 
 
 def test_segment_file_and_cli(tmp_path, shipped):
     mask_path, over_path = segment_file(IMAGE, tmp_path / "out" / "m.png", model=shipped)
     ids = colors_to_ids(np.asarray(Image.open(mask_path).convert("RGB")))
     rgb = np.asarray(Image.open(IMAGE).convert("RGB"))
-    np.testing.assert_array_equal(ids, shipped.predict(rgb)[0].class_id)
+    expected = shipped.predict(rgb)[0].class_id
+    np.testing.assert_array_equal(ids, np.where(expected < 0, 0, expected))  # no class is black, as void
     assert over_path.name == "m_overlay.png" and np.asarray(Image.open(over_path)).shape == rgb.shape
     assert main(["segment", str(IMAGE), "-o", str(tmp_path / "cli.png")]) == 0
     assert (tmp_path / "cli_overlay.png").is_file()
