@@ -21,6 +21,14 @@ Ruckig's velocity-interface profile from ``(v, a)`` to ``(w_k, 0)`` (closed form
 as a zone of limit 0. Only zones within ``d_stop + v a_max / j_max`` can bind (braking to a speed above 0 can take
 longer than stopping, by at most the final jerk phase). A move must also respect the
 limit of every zone it enters during the cycle (checked at each entry and on sub-samples).
+
+**Cruising.** At the zone's limit with no acceleration, ``(v, a) = (w_c, 0)``, a cycle is a plain
+cruise step ``s + w_c dt`` as long as it lands inside the zone (an acceleration would exceed ``w_c``
+on the first sub-sample, still in the zone) and at a safe point: not beyond ``b_k - d(w_c -> w_k)``
+for any lower zone ahead, nor ``L - d(w_c -> 0)``. :meth:`_Loop.cruise` counts those cycles in
+closed form and the loop emits them at once instead of asking Ruckig cycle by cycle: the same samples
+up to rounding (tested), at a cost that no longer grows with long uniform stretches (a street at top
+speed, unknown ground at creep speed).
 """
 
 from __future__ import annotations
@@ -30,12 +38,14 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Ruckig, RuckigError, Trajectory
 
 from perception import InputError
+
+if TYPE_CHECKING:
+    from ruckig import Trajectory
 
 __all__ = ["ProfileCase", "RuckigProfile", "brake_distance", "ruckig_profile"]
 
@@ -104,7 +114,7 @@ class ProfileCase:
         return self.limit_mps[np.clip(k, 0, len(self.limit_mps) - 1)]
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class RuckigProfile:
     """The jerk-limited profile, one sample per control cycle (the last at the exact stop).
 
@@ -163,23 +173,28 @@ def brake_distance(v: float, a: float, v_target: float, a_max: float, j_max: flo
     -------
     float, m
     """
+    # (conditional expressions instead of max(): this runs a few times per control cycle)
     j = j_max
     rel = v - v_target
-    if a < 0 and rel < a * a / (2 * j):
-        tau = (-a - math.sqrt(max(a * a - 2 * j * rel, 0.0))) / j
-        return v * tau + a * tau**2 / 2 + j * tau**3 / 6
-    ap = -math.sqrt(max((a * a + 2 * j * rel) / 2, 0.0))
+    aa = a * a
+    if a < 0 and rel < aa / (2 * j):
+        q = aa - 2 * j * rel
+        tau = (-a - math.sqrt(q if q > 0.0 else 0.0)) / j
+        return tau * (v + tau * (a / 2 + j * tau / 6))
+    q = (aa + 2 * j * rel) / 2
+    ap = -math.sqrt(q if q > 0.0 else 0.0)
     t2 = 0.0
     if ap < -a_max:
-        t2 = max(((a * a - 2 * a_max * a_max) / (2 * j) + rel) / a_max, 0.0)
+        t2 = ((aa - 2 * a_max * a_max) / (2 * j) + rel) / a_max
+        t2 = t2 if t2 > 0.0 else 0.0
         ap = -a_max
-    t1 = max((a - ap) / j, 0.0)
+    t1 = (a - ap) / j
+    t1 = t1 if t1 > 0.0 else 0.0
     t3 = -ap / j
-    d1 = v * t1 + a * t1**2 / 2 - j * t1**3 / 6
-    v1 = v + a * t1 - j * t1**2 / 2
-    d2 = v1 * t2 + ap * t2**2 / 2
+    d1 = t1 * (v + t1 * (a / 2 - j * t1 / 6))
+    v1 = v + t1 * (a - j * t1 / 2)
     v2 = v1 + ap * t2
-    return d1 + d2 + v2 * t3 + ap * t3**2 / 2 + j * t3**3 / 6
+    return d1 + t2 * (v1 + ap * t2 / 2) + t3 * (v2 + t3 * (ap / 2 + j * t3 / 6))
 
 
 def _next_lower(w: list[float]) -> list[int]:
@@ -200,17 +215,22 @@ class _Loop:
         self.b = case.boundaries_m.tolist()
         self.w = case.limit_mps.tolist()
         self.nxt = _next_lower(self.w)
+        self.last_zone = len(self.w) - 1
         self.length = self.b[-1]
         self.a_max = case.a_max_mps2
         self.j_max = case.j_max_mps3
         self.dt = case.dt_s
-        self.otg = Ruckig(1)
-        self.inp = InputParameter(1)
+        import ruckig  # on first use: importing planner does not load it
+
+        self._rk = ruckig
+        self.otg = ruckig.Ruckig(1)
+        self.inp = ruckig.InputParameter(1)
         self.inp.max_acceleration = [self.a_max]
         self.inp.max_jerk = [self.j_max]
 
     def zone(self, s: float) -> int:
-        return min(bisect.bisect_right(self.b, s) - 1, len(self.w) - 1)
+        k = bisect.bisect_right(self.b, s) - 1
+        return k if k < self.last_zone else self.last_zone
 
     def _horizon(self, v: float, a: float) -> tuple[float, float]:
         """(peak speed, distance beyond which no zone can bind) from (v, a)."""
@@ -246,9 +266,43 @@ class _Loop:
             slacks.append(self.length - s - brake_distance(v, a, 0.0, self.a_max, self.j_max))
         return self.w[c] - peak, slacks, limits
 
+    def cruise(self, s: float, v: float, a: float) -> int:
+        """How many cycles from (s, v, a) are plain cruise steps at the zone's limit (module text);
+        0 unless ``v`` is that limit and ``a`` is 0."""
+        c = self.zone(s)
+        w = self.w[c]
+        if abs(a) > 1e-12 or abs(v - w) > 1e-12 or w <= 0.0:
+            return 0
+        stop = brake_distance(w, 0.0, 0.0, self.a_max, self.j_max)
+        last = self.length - stop  # the latest safe point (every binding zone below)
+        reach = stop + w * self.a_max / self.j_max  # no braking to a lower speed takes longer
+        for k in self._chain(c, math.inf):
+            if self.b[k] - reach > last:
+                break  # this zone and those after it cannot bind before ``last``
+            last = min(last, self.b[k] - brake_distance(w, 0.0, self.w[k], self.a_max, self.j_max))
+        end = min(self.b[c + 1] - 1e-9, last - 1e-9)  # strictly inside the zone, safe with a margin
+        return max(0, math.ceil((end - s) / (w * self.dt)) - 1)
+
     def safe(self, s: float, v: float, a: float) -> bool:
-        now, slacks, _ = self.slack(s, v, a)
-        return now >= -_TOL and min(slacks, default=0.0) >= -_TOL
+        """Every slack of :meth:`slack` is >= -tolerance (the same test, stopping at the first one
+        that fails: the loop's hottest call)."""
+        c = self.zone(s)
+        j, a_max, w = self.j_max, self.a_max, self.w
+        peak = v + a * a / (2 * j) if a > 0 else v
+        if w[c] - peak < -_TOL:
+            return False
+        d_stop = brake_distance(v, a, 0.0, a_max, j) if peak > 0 else 0.0
+        horizon = d_stop + max(v, 0.0) * a_max / j + _TOL
+        if peak > 0 and self.length - s <= horizon and self.length - s - d_stop < -_TOL:
+            return False
+        b, nxt, n = self.b, self.nxt, len(w)
+        s_max = s + horizon
+        k = nxt[c]
+        while k < n and b[k] <= s_max:
+            if w[k] < peak and b[k] - s - brake_distance(v, a, w[k], a_max, j) < -_TOL:
+                return False
+            k = nxt[k]
+        return True
 
     def _calc(
         self, s: float, v: float, a: float, target: tuple[float, float] | None, v_top: float
@@ -260,23 +314,23 @@ class _Loop:
         inp.max_velocity = [max(v_top, v)]
         inp.target_acceleration = [0.0]
         if target is None:  # velocity interface to v_top
-            inp.control_interface = ControlInterface.Velocity
+            inp.control_interface = self._rk.ControlInterface.Velocity
             inp.target_velocity = [v_top]
         else:
-            inp.control_interface = ControlInterface.Position
+            inp.control_interface = self._rk.ControlInterface.Position
             inp.min_velocity = [0.0]
             inp.target_position = [target[0]]
             inp.target_velocity = [target[1]]
-        traj = Trajectory(1)
+        traj = self._rk.Trajectory(1)
         try:
             self.otg.calculate(inp, traj)
-        except RuckigError:
+        except self._rk.RuckigError:
             return None
         return traj
 
-    def in_step_ok(self, traj: Trajectory, s: float, tau: float) -> bool:
-        """The move respects the limits of the zones it enters within ``tau`` (entries, sub-samples)."""
-        s_end = traj.at_time(tau)[0][0]
+    def in_step_ok(self, traj: Trajectory, s: float, tau: float, s_end: float) -> bool:
+        """The move respects the limits of the zones it enters within ``tau`` (entries, sub-samples);
+        ``s_end`` is its position at ``tau``."""
         for k in range(self.zone(s) + 1, self.zone(s_end) + 1):
             t_in = traj.get_first_time_at_position(0, self.b[k])
             if t_in is not None and traj.at_time(t_in)[1][0] - self.w[k] > _TOL:
@@ -319,10 +373,16 @@ class _Loop:
             if traj is None:
                 continue
             last = (kind, traj, tau)
-            p, vv, aa = (x[0] for x in traj.at_time(tau))
+            pos, vel, acc = traj.at_time(tau)
+            p = reached = pos[0]
+            vv, aa = vel[0], acc[0]
             if land is not None and tau >= traj.duration:
                 p = land  # landed on the zone border: snap to it exactly
-            if p > self.length + _TOL or not self.safe(p, vv, aa) or not self.in_step_ok(traj, s, tau):
+            if (
+                p > self.length + _TOL
+                or not self.safe(p, vv, aa)
+                or not self.in_step_ok(traj, s, tau, reached)
+            ):
                 continue
             if kind == "go":
                 return kind, tau, p, vv, aa  # the fastest move: take it when it is safe
@@ -335,12 +395,15 @@ class _Loop:
         return best
 
 
-def ruckig_profile(case: ProfileCase) -> RuckigProfile:
+def ruckig_profile(case: ProfileCase, *, skip_cruise: bool = True) -> RuckigProfile:
     """Jerk-limited, time-efficient profile from rest to rest under the zone limits.
 
     Parameters
     ----------
     case : ProfileCase
+    skip_cruise : bool
+        Emit the cycles of steady cruising at once (module text: the same samples up to rounding);
+        False asks Ruckig every cycle (for checks).
 
     Returns
     -------
@@ -355,19 +418,35 @@ def ruckig_profile(case: ProfileCase) -> RuckigProfile:
     out = [(0.0, 0.0, 0.0, 0.0)]
     moves = {"go": 0, "brake_into_zone": 0, "brake": 0}
     cycle_us: list[float] = []
+    cruises: list[np.ndarray] = []  # blocks of cruise samples, emitted at once (inserted below)
+    at: list[int] = []  # where each block goes: after this many samples of ``out``
+    cruised = 0
     max_cycles = int(20 * length / (0.05 * float(np.min(case.limit_mps))) / dt) + 10_000
-    for _ in range(max_cycles):
+    cycles = 0
+    while cycles < max_cycles:
+        m = loop.cruise(s, v, a) if skip_cruise else 0
+        if m > 0:
+            k = np.arange(1, m + 1, dtype=np.float64)
+            cruises.append(np.column_stack([t + k * dt, s + k * (v * dt), np.full(m, v), np.zeros(m)]))
+            at.append(len(out))
+            t, s, a = t + m * dt, s + m * (v * dt), 0.0
+            cycles += m
+            cruised += m
+            moves["go"] += m
         tick = time.perf_counter()
         kind, tau, s, v, a = loop.step(s, v, a)
         moves[kind] += 1
         t += tau
         out.append((t, s, v, a))
         cycle_us.append((time.perf_counter() - tick) * 1e6)
+        cycles += 1
         if s >= length - 1e-9 and abs(v) <= 1e-9:
             break
     else:
         raise InputError(f"speed profile did not reach the end within {max_cycles} cycles: {case!r}")
     arr = np.array(out)
+    if cruises:
+        arr = np.insert(arr, np.repeat(at, [len(c) for c in cruises]), np.vstack(cruises), axis=0)
     if abs(arr[-1, 1] - length) > 1e-6 or abs(arr[-1, 2]) > 1e-6:
         raise InputError(f"speed profile ended at s = {arr[-1, 1]}, v = {arr[-1, 2]}: {case!r}")
     arr[-1, 1:] = (length, 0.0, 0.0)  # the last move lands on the end up to rounding
@@ -383,7 +462,8 @@ def ruckig_profile(case: ProfileCase) -> RuckigProfile:
         time_s=float(arr[-1, 0]),
         max_overspeed_mps=over,
         statistics={
-            "cycles": len(cycle_us),
+            "cycles": cycles,
+            "cruise_cycles": cruised,
             "median_cycle_us": float(np.median(cycle_us)) if cycle_us else 0.0,
             "moves": moves,
         },

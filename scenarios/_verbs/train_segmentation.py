@@ -11,6 +11,10 @@ import argparse
 
 NAME = "train-segmentation"
 HELP = "train the ground-type segmentation model (needs the train extra) and export it to ONNX"
+EXAMPLES = """
+trav train-segmentation --rugd ../shared/data/rugd --ycor ../shared/data/ycor --sim 256 -o perception/models/ground_types.onnx
+trav train-segmentation --ycor my_ycor_layout --epochs 5 --float32 --report scores.json -o model.onnx
+"""
 
 SIM_SIZE = (344, 275)  # width, height of the simulator renders, pixels (half a RUGD frame)
 SIM_VALIDATION_SEED_OFFSET = 1_000_003  # held-out renders come from a seed the training never sees
@@ -92,6 +96,7 @@ def _renders(n: int, seed: int, prefix: str, cache: str | None) -> list:
 
 def run(args: argparse.Namespace) -> int:
     import os
+    import sys
     import time
     from dataclasses import replace
 
@@ -99,7 +104,11 @@ def run(args: argparse.Namespace) -> int:
     # core its partner needs (measured: 3-6x the CPU time per step at load 7). Set before torch loads.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-    from perception import InputError, TravStackError, write_json_atomic
+    from perception import InputError, TravStackError, check_outputs, write_json_atomic
+
+    from .._console import say
+
+    check_outputs([args.output, args.report], [args.rugd, args.ycor, args.cache])
     from perception.training import train_segmentation_model
 
     try:
@@ -130,16 +139,16 @@ def run(args: argparse.Namespace) -> int:
             "sim_validation_seed": seed_val,
             "sim_calibration_seed": seed_cal,
         }
-    print(
-        f"renders ready in {time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.2f}",
-        flush=True,
-    )
+    say(args, f"renders ready in {time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.2f}")
 
     def progress(epoch: int, loss: float, seconds: float) -> None:
-        print(
-            f"epoch {epoch:3d}/{config.epochs}  loss {loss:.4f}  {seconds:6.0f} s  load {os.getloadavg()[0]:.1f}",
-            flush=True,
-        )
+        if not args.quiet:
+            print(
+                f"epoch {epoch:3d}/{config.epochs}  loss {loss:.4f}  {seconds:6.0f} s  "
+                f"load {os.getloadavg()[0]:.1f}",
+                file=sys.stderr,
+                flush=True,
+            )
 
     hold_out = None if args.hold_out is None else [n for n in args.hold_out.split(",") if n]
     report = train_segmentation_model(
@@ -157,22 +166,24 @@ def run(args: argparse.Namespace) -> int:
         progress=progress,
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    print(
+    say(
+        args,
         f"wrote {report.path} ({report.path.stat().st_size / 1e6:.1f} MB, {report.parameters} parameters, "
         f"version {report.info.version})\ntraining {report.seconds:.0f} s wall, {report.cpu_seconds:.0f} s CPU; "
-        f"whole command {wall:.0f} s wall, {cpu:.0f} s CPU; load average {os.getloadavg()}"
+        f"whole command {wall:.0f} s wall, {cpu:.0f} s CPU; load average {os.getloadavg()}",
     )
     if report.calibration is not None:
         c = report.calibration
-        print(
+        say(
+            args,
             f"calibration: temperature {c.temperature:.3f}, min_confidence {c.min_confidence:.3f} "
-            f"(target accuracy {c.target_accuracy}: keeps {100 * c.coverage:.1f} % at {100 * c.kept_accuracy:.1f} %)"
+            f"(target accuracy {c.target_accuracy}: keeps {100 * c.coverage:.1f} % at {100 * c.kept_accuracy:.1f} %)",
         )
     for name, s in report.scores.items():
-        print(f"\nheld-out {name}:\n{s.table()}")
+        say(args, f"\nheld-out {name}:\n{s.table()}")
     for name, c in report.confidence.items():
         kept = f"keeps {100 * c.coverage:.1f} % of the pixels, {100 * c.kept_accuracy:.1f} % right"
-        print(f"{name}: {kept} (all pixels {100 * c.accuracy:.1f} %)")
+        say(args, f"{name}: {kept} (all pixels {100 * c.accuracy:.1f} %)")
     if args.report:
         write_json_atomic(
             args.report,
