@@ -112,6 +112,7 @@ def augment(
     crop_hw: tuple[int, int],
     params: AugmentParams = AugmentParams(),
     label_stride: int = 1,
+    focus: tuple[int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One random training crop of a frame.
 
@@ -129,6 +130,10 @@ def augment(
     params : AugmentParams
     label_stride : int
         Down-sampling of the returned labels (1: the crop's size); must divide ``crop_hw``.
+    focus : (row, col) of int, optional
+        A source pixel the crop must contain, at least a quarter of the crop's size from its
+        edges where the frame allows (a pixel of a rare class, see :class:`TrainConfig`); the
+        crop's position is drawn uniformly among those that do.
 
     Returns
     -------
@@ -145,8 +150,9 @@ def augment(
     sx = input_hw[1] / W * zoom * a
     sy = input_hw[0] / H * zoom / a
     # Top-left of the crop in the scaled frame; a frame smaller than the crop is centred at random.
-    x0 = rng.uniform(min(0.0, W * sx - cw), max(0.0, W * sx - cw))
-    y0 = rng.uniform(min(0.0, H * sy - ch), max(0.0, H * sy - ch))
+    fy, fx = (None, None) if focus is None else focus
+    x0 = rng.uniform(*_crop_range(W * sx, cw, None if fx is None else sx * (fx + 0.5) - 0.5))
+    y0 = rng.uniform(*_crop_range(H * sy, ch, None if fy is None else sy * (fy + 0.5) - 0.5))
     flip = rng.random() < params.flip_prob
     # pixel centres: out = s * (in + 0.5) - 0.5 - offset
     M = np.array([[sx, 0.0, 0.5 * sx - 0.5 - x0], [0.0, sy, 0.5 * sy - 0.5 - y0]])
@@ -168,6 +174,18 @@ def augment(
         borderValue=-1,
     )
     return _weather(_jitter(img, rng, params), rng, params), lab
+
+
+def _crop_range(size: float, crop: int, focus: float | None) -> tuple[float, float]:
+    """Range of a crop's start along one axis of the scaled frame (``size`` long), containing ``focus``."""
+    lo, hi = min(0.0, size - crop), max(0.0, size - crop)
+    if focus is None:
+        return lo, hi
+    margin = crop / 4
+    flo, fhi = max(lo, focus - crop + margin), min(hi, focus - margin)
+    if flo > fhi:  # the focus is nearer the frame's edge than the margin: the crop nearest to it
+        flo = fhi = float(np.clip(focus - crop / 2, lo, hi))
+    return flo, fhi
 
 
 def _jitter(img: np.ndarray, rng: np.random.Generator, p: AugmentParams) -> np.ndarray:

@@ -25,7 +25,7 @@ from ._augment import AugmentParams, augment, resize_to_input
 from ._data import Sample
 from ._litenet import LiteSeg, LiteSegConfig
 from ._metrics import SegmentationScores, confusion_matrix, scores_from_confusion
-from ._targets import NUM_TARGETS, group_matrix
+from ._targets import COARSE_NAMES, NUM_TARGETS, coarse_of_target, group_matrix
 from ._unet import UNet, UNetConfig
 
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "TrainConfig", "TrainResult", "build_model", "train_model"]
@@ -61,7 +61,12 @@ class TrainConfig:
         Learning rate of the pretrained encoder relative to ``lr``.
     weight_decay : float
     class_weight_power : float
-        Target weight = (frequency / median frequency) ** -power, clipped to [0.2, 5]; 0 for no weights.
+        Target weight = ``(f_t / median f) ** -power * (F_c / median F) ** -power``, clipped to
+        [0.1, 10]: ``f_t`` the expected share of target t among the labelled pixels of a drawn frame,
+        ``F_c`` that of its coarse class (:data:`COARSE_NAMES`, the classes every label set can
+        say). The second factor keeps a class rare in every set (a puddle: 0.6 % of the pixels)
+        from being outweighed by the common ones however many fine classes share its rarity;
+        0 for no weights.
     source_mix : tuple of (str, float)
         Share of the crops drawn from each source present in the training set (renormalised over
         the sources present; a source not listed is never drawn).
@@ -69,6 +74,10 @@ class TrainConfig:
         Rare-class repeat factor (Gupta et al. 2019, LVIS): within a source, a frame is drawn with
         weight ``max(1, max over its targets c of sqrt(repeat_threshold / f_c))``, ``f_c`` the share
         of that source's frames showing c (YCOR's 25 frames with a puddle: 2.7x); 0 draws uniformly.
+    rare_crop_prob : float
+        Probability that the crop of a frame showing a rare target (one that fewer than
+        ``repeat_threshold`` of its source's frames show) is placed around a random pixel of one of
+        them (chosen uniformly), so that a small puddle or log is not cropped away.
     seed : int
     threads : int
         torch intra-op threads.
@@ -81,7 +90,7 @@ class TrainConfig:
     crop_hw: tuple[int, int] = (192, 256)
     loss_stride: int = 2
     model: LiteSegConfig | UNetConfig = field(default_factory=LiteSegConfig)
-    epochs: int = 60
+    epochs: int = 20
     steps_per_epoch: int = 50
     batch_size: int = 8
     lr: float = 2e-3
@@ -90,6 +99,7 @@ class TrainConfig:
     class_weight_power: float = 0.5
     source_mix: tuple[tuple[str, float], ...] = (("ycor", 0.45), ("rugd", 0.2), ("sim", 0.35))
     repeat_threshold: float = 0.3
+    rare_crop_prob: float = 0.5
     seed: int = 0
     threads: int = 2
     mean: tuple[float, float, float] = IMAGENET_MEAN
@@ -127,6 +137,8 @@ class TrainConfig:
             raise ConfigError(f"TrainConfig.std must be positive, got {self.std}")
         if not 0 <= self.repeat_threshold <= 1:
             raise ConfigError(f"TrainConfig.repeat_threshold must be in [0, 1], got {self.repeat_threshold}")
+        if not 0 <= self.rare_crop_prob <= 1:
+            raise ConfigError(f"TrainConfig.rare_crop_prob must be in [0, 1], got {self.rare_crop_prob}")
 
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)
@@ -168,16 +180,37 @@ def build_model(config: LiteSegConfig | UNetConfig) -> nn.Module:
     raise ConfigError(f"TrainConfig.model must be a LiteSegConfig or UNetConfig, got {type(config).__name__}")
 
 
+def _frame_shares(samples: Sequence[Sample]) -> tuple[np.ndarray, np.ndarray]:
+    """Which targets each frame shows, (N, NUM_TARGETS) bool, and the share of frames showing each."""
+    shows = np.zeros((len(samples), NUM_TARGETS), dtype=bool)
+    for i, s in enumerate(samples):
+        shows[i, np.unique(s.label[s.label >= 0])] = True
+    return shows, shows.mean(axis=0) if len(samples) else np.zeros(NUM_TARGETS)
+
+
 def _repeat_factors(samples: Sequence[Sample], threshold: float) -> np.ndarray:
     """Per frame ``max(1, max_c sqrt(threshold / f_c))``, f_c the share of the frames showing target c."""
     if threshold <= 0 or not len(samples):
         return np.ones(len(samples))
-    shows = np.zeros((len(samples), NUM_TARGETS), dtype=bool)
-    for i, s in enumerate(samples):
-        shows[i, np.unique(s.label[s.label >= 0])] = True
-    f = shows.mean(axis=0)
+    shows, f = _frame_shares(samples)
     r = np.where(f > 0, np.sqrt(threshold / np.maximum(f, 1e-12)), 1.0)
     return np.maximum(1.0, np.where(shows, r[None], 1.0).max(axis=1))
+
+
+def _rare_pixels(samples: Sequence[Sample], threshold: float) -> list[list[np.ndarray]]:
+    """Per frame, the flat pixel indices of each rare target it shows (rare within its source)."""
+    out: list[list[np.ndarray]] = [[] for _ in samples]
+    if threshold <= 0:
+        return out
+    sources = np.array([s.source for s in samples])
+    for src in sorted(set(sources.tolist())):
+        idx = np.flatnonzero(sources == src)
+        shows, f = _frame_shares([samples[i] for i in idx])
+        rare = (f > 0) & (f < threshold)
+        for row, i in enumerate(idx):
+            flat = samples[i].label.ravel()
+            out[i] = [np.flatnonzero(flat == t).astype(np.int32) for t in np.flatnonzero(rare & shows[row])]
+    return out
 
 
 def _draw_probabilities(
@@ -201,15 +234,35 @@ def _draw_probabilities(
 
 
 def _target_weights(samples: Sequence[Sample], probs: np.ndarray, power: float) -> torch.Tensor:
+    """Per target ``(f_t / median f) ** -power * (F_c / median F) ** -power`` (see :class:`TrainConfig`)."""
     freq = np.zeros(NUM_TARGETS)
     for s, p in zip(samples, probs, strict=True):
         lab = s.label[s.label >= 0]
         freq += p * np.bincount(lab, minlength=NUM_TARGETS)[:NUM_TARGETS] / max(1, lab.size)
     w = np.ones(NUM_TARGETS)
     present = freq > 0
-    if power > 0 and present.any():
-        w[present] = np.clip((freq[present] / np.median(freq[present])) ** -power, 0.2, 5.0)
+    if power <= 0 or not present.any():
+        return torch.as_tensor(w, dtype=torch.float32)
+    coarse = coarse_of_target(np.arange(NUM_TARGETS))
+    cfreq = np.bincount(coarse[coarse >= 0], weights=freq[coarse >= 0], minlength=len(COARSE_NAMES))
+    ratio = np.ones(NUM_TARGETS)
+    has = coarse >= 0
+    ratio[has] = cfreq[coarse[has]] / np.median(cfreq[cfreq > 0])
+    w[present] = np.clip(
+        (freq[present] / np.median(freq[present])) ** -power * ratio[present] ** -power, 0.1, 10.0
+    )
     return torch.as_tensor(w, dtype=torch.float32)
+
+
+def _focus(
+    sample: Sample, rare: Sequence[np.ndarray], rng: np.random.Generator, prob: float
+) -> tuple[int, int] | None:
+    """(row, col) of a random pixel of a random rare target of the frame, with probability ``prob``."""
+    if not rare or rng.random() >= prob:
+        return None
+    pixels = rare[int(rng.integers(len(rare)))]
+    r, c = divmod(int(pixels[rng.integers(len(pixels))]), sample.label.shape[1])
+    return r, c
 
 
 def group_loss(logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -301,6 +354,7 @@ def train_model(
 
     probs = _draw_probabilities(train, config.source_mix, config.repeat_threshold)
     weights = _target_weights(train, probs, config.class_weight_power)
+    rare = _rare_pixels(train, config.repeat_threshold) if config.rare_crop_prob > 0 else [[]] * len(train)
     mean, std = np.asarray(config.mean, np.float32), np.asarray(config.std, np.float32)
 
     model = build_model(config.model)
@@ -322,6 +376,7 @@ def train_model(
                     crop_hw=config.crop_hw,
                     params=config.augment,
                     label_stride=config.loss_stride,
+                    focus=_focus(train[i], rare[i], rng, config.rare_crop_prob),
                 )
                 for i in picks
             ]

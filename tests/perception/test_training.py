@@ -267,6 +267,60 @@ def test_sources_are_drawn_by_their_share():
         _draw_probabilities(sim, (("rugd", 1.0),))
 
 
+def _puddle_frames(n=20, with_puddle=(0,), h=40, w=60):
+    """Grass frames under sky; the frames in ``with_puddle`` have a 3 x 3 puddle in a corner."""
+    grass, sky, water = (CLASS_NAMES.index(c) for c in ("grass", "sky", "water"))
+    out = []
+    for i in range(n):
+        lab = np.full((h, w), grass, np.int16)
+        lab[: h // 3] = sky
+        if i in with_puddle:
+            lab[h - 4 : h - 1, w - 4 : w - 1] = water
+        out.append((CLASS_COLORS[lab].astype(np.uint8), lab))
+    return samples_from_arrays(out, source="ycor")
+
+
+def test_a_focused_crop_holds_its_pixel():
+    (s,) = _puddle_frames(1)
+    water = CLASS_NAMES.index("water")
+    rng = np.random.default_rng(0)
+    args = dict(input_hw=(40, 60), crop_hw=(16, 24), params=AugmentParams(scale_range=(1.5, 2.0)))
+    free = [(augment(s.rgb, s.label, rng, **args)[1] == water).any() for _ in range(60)]
+    held = [(augment(s.rgb, s.label, rng, focus=(37, 57), **args)[1] == water).any() for _ in range(60)]
+    assert all(held)  # the puddle at the frame's corner is in every focused crop
+    assert np.mean(free) < 0.5  # and in few of the free ones
+
+
+def test_rare_targets_are_found_per_source_and_focused_on():
+    from perception.training._train import _focus, _rare_pixels
+
+    frames = _puddle_frames(20, with_puddle=(3,))
+    rare = _rare_pixels(frames, 0.3)
+    water = CLASS_NAMES.index("water")
+    assert [len(r) for r in rare] == [1 if i == 3 else 0 for i in range(20)]  # grass and sky are in all
+    assert set(frames[3].label.ravel()[rare[3][0]].tolist()) == {water} and len(rare[3][0]) == 9
+    rng = np.random.default_rng(0)
+    picks = [_focus(frames[3], rare[3], rng, 0.5) for _ in range(200)]
+    assert 60 < sum(p is None for p in picks) < 140
+    assert all(frames[3].label[p] == water for p in picks if p is not None)
+    assert _focus(frames[0], rare[0], rng, 1.0) is None
+    assert all(not r for r in _rare_pixels(frames, 0.0))
+
+
+def test_target_weights_balance_the_coarse_classes():
+    from perception.training._train import _target_weights
+
+    frames = _puddle_frames(20, with_puddle=range(20))
+    w = _target_weights(frames, np.full(20, 1 / 20), 0.5).numpy()
+    grass, sky, water = (CLASS_NAMES.index(c) for c in ("grass", "sky", "water"))
+    # water: 9 of 2400 pixels; grass 1611, sky 780: the rarer, the heavier
+    assert w[water] > w[sky] > w[grass]
+    f = np.array([1611, 780, 9]) / 2400
+    expected = (f / np.median(f)) ** -0.5 * (f / np.median(f)) ** -0.5  # each is its own coarse class
+    np.testing.assert_allclose(w[[grass, sky, water]], np.clip(expected, 0.1, 10), rtol=1e-5)
+    np.testing.assert_array_equal(_target_weights(frames, np.full(20, 1 / 20), 0.0).numpy(), 1.0)
+
+
 def test_quantised_export_agrees_with_the_float_model(tmp_path):
     samples = _colour_samples(6)
     cfg = _tiny_config(
