@@ -49,14 +49,14 @@ DATA = Path(os.environ.get("TRAV_SHARED_DATA", ROOT.parent / "shared" / "data"))
 FRAME_WH = (344, 275)
 
 
-def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+def _median_ms(fn, repeats: int, warmup: int = 3, clock=time.perf_counter) -> float:
     for _ in range(warmup):
         fn()
     ts = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(clock() - t)
     return 1e3 * float(np.median(ts))
 
 
@@ -72,6 +72,8 @@ def bench_frame(seg: Segmenter, frame: np.ndarray, repeats: int) -> dict[str, fl
     logits = seg.run(x)[0]
     return {
         "predict": _median_ms(lambda: seg.predict(frame), repeats),
+        # CPU time of the process (both threads): what the call costs whatever the other jobs do
+        "predict, CPU time": _median_ms(lambda: seg.predict(frame), repeats, clock=time.process_time),
         "predict+confidence": _median_ms(lambda: seg.predict(frame, confidence=True), repeats),
         "predict, no threshold": _median_ms(lambda: seg.predict(frame, abstain=False), repeats),
         "  preprocess": _median_ms(lambda: seg.preprocess(frame), repeats),
