@@ -9,6 +9,7 @@ grid_map_msgs/GridMap (:func:`save_grid_map_bag`), PNG (:func:`save_png`). See `
 
 from ._api import costmap_from_file
 from ._builder import FULL_REBUILD_FRACTION, MAX_CELLS, CostmapBuilder, build_costmap
+from ._config import PARAM_TABLES, ParamTables, StackParams, load_params, param_tables
 from ._grid import (
     LAYERS,
     LETHAL,
@@ -19,6 +20,7 @@ from ._grid import (
     load_grid,
     save_grid,
     world_to_cell,
+    world_to_units,
 )
 from ._gridmap import GRID_MAP_MSGTYPE, GRID_MAP_TOPIC, grid_map_layers, load_grid_map_bag, save_grid_map_bag
 from ._nav2 import (
@@ -40,6 +42,7 @@ from ._rules import (
     RULES,
     combine,
     compose,
+    fill_unseen,
     footprint_disk,
     height_gap_lethal,
     inflation_decay,
@@ -63,6 +66,7 @@ __all__ = [
     "NAV2_OCCUPANCY_INSCRIBED",
     "NAV2_PARAMETERS",
     "NAV2_UNKNOWN",
+    "PARAM_TABLES",
     "RESOLUTION_RANGE_M",
     "ROS_MODES",
     "RULES",
@@ -74,13 +78,16 @@ __all__ = [
     "CostmapParams",
     "CostmapUpdate",
     "LethalReason",
+    "ParamTables",
     "RosMap",
+    "StackParams",
     "UnknownPolicy",
     "build_costmap",
     "cell_stats",
     "combine",
     "compose",
     "costmap_from_file",
+    "fill_unseen",
     "footprint_disk",
     "grid_map_layers",
     "height_gap_lethal",
@@ -88,6 +95,7 @@ __all__ = [
     "inflation_lethal",
     "load_grid",
     "load_grid_map_bag",
+    "load_params",
     "load_ros_map",
     "max_height_limit",
     "nav2_costs",
@@ -95,6 +103,7 @@ __all__ = [
     "nav2_params_text",
     "obstacle_distance",
     "occupancy_from_cost",
+    "param_tables",
     "save_grid",
     "save_grid_map_bag",
     "save_png",
@@ -103,4 +112,5 @@ __all__ = [
     "traversability_cost",
     "unknown_cost",
     "world_to_cell",
+    "world_to_units",
 ]

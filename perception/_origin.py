@@ -89,7 +89,8 @@ def resolve_origin(spec: str | Sequence[float] | None, points: np.ndarray) -> np
 
 
 def shift_frame(frame: Frame, origin: np.ndarray) -> Frame:
-    """``frame`` in the frame moved by ``-origin``: points, sensor pose and camera extrinsics (float64).
+    """``frame`` in the frame moved by ``-origin``: points, sensor and vehicle poses and camera extrinsics
+    (float64).
 
     Parameters
     ----------
@@ -113,4 +114,8 @@ def shift_frame(frame: Frame, origin: np.ndarray) -> Frame:
         for ci in frame.images
     )
     points = np.asarray(frame.points, dtype=np.float64) - origin
-    return replace(frame, points=points, T_world_from_sensor=pose, images=images)
+    base = None
+    if frame.T_world_from_base is not None:
+        base = np.array(frame.T_world_from_base, dtype=np.float64)
+        base[:3, 3] -= origin
+    return replace(frame, points=points, T_world_from_sensor=pose, images=images, T_world_from_base=base)

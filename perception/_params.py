@@ -45,6 +45,11 @@ class AnalysisParams:
         layers is a thin slab of clutter that passes for a plane); the layers
         (``floor(slope_radius_m / voxel_m)`` above and below) stay the same, so clutter higher up
         does not join the ground's neighbourhood. The grown radius is at most 32 voxels.
+    slope_radius_far_m : float
+        The last, widest slope disc, m: where neither disc above holds a plane (sparse far rings,
+        a few returns between obstacles) this one is tried, summed over blocks of
+        ``round(slope_radius_far_m / slope_radius_m)`` columns; 0 (or not wider than the grown disc):
+        none. At most 32 voxels.
     min_neighbours : int
         Fewest neighbours (the query included when it is a neighbour candidate) for a PCA slope;
         fewer: no plane at this radius.
@@ -89,6 +94,12 @@ class AnalysisParams:
     edge_min_step_m : float
         Canny edges whose step height (slope-compensated, see ``docs/method.md``) is below this are
         dropped: they are slopes or noise, not steps, m.
+    rise_radius_m : float
+        The coarse step rule (``docs/method.md``, Section 3): a column of the support that rises
+        above the lowest known column within this distance (a square) by more than the vehicle's
+        ``h_max`` plus what its steepest slope (``theta_max_deg``) explains over the square's
+        half-diagonal stands on a step the vehicle cannot climb, even where holes in the image leave
+        Canny nothing to find (sparse far rings), m; 0 turns it off.
     hole_fill_m : float
         Unknown pixels of the max-height image within this distance of known ones are filled by a
         normalised box average, for the gradients only (never as edges, never as step samples), m.
@@ -106,6 +117,13 @@ class AnalysisParams:
     support_radius_max_m : float
         Largest support radius, m (at most 32 voxels); also how far (in columns) new evidence in a
         scan makes it test a held-back voxel again.
+    support_density_max_m : float
+        Sparse data (``_support.density_radius_px``): the support ball grows to what a surface as
+        dense as the scan's own points around the voxel needs (its points per m^2 over 3 x 3 cells
+        of ``support_density_cell_m``), up to this radius, m (at most 32 voxels); 0: the range rule
+        alone.
+    support_density_cell_m : float
+        Edge of the cells that density is counted in (at least one voxel), m.
     support_near_m : float
         Within this range of the sensor origin only a voxel's own points count (its support ball
         is the voxel alone): spurious returns crowd around the sensor, real surfaces there are
@@ -126,12 +144,50 @@ class AnalysisParams:
     drop_reach_m : float
         How far back from its return a ray is followed (the widest unseen stretch a proof can
         span; under two voxels nothing is traced), m.
+    ray_reach_m : float
+        Ray evidence (beyond the paper, ``perception/_rays.py``): how far back from its return
+        (horizontally) each ray of a scan is followed to find where it passed below measured points
+        (permeable vegetation; objects that have left), m. Needs the scan's ``origin``; 0 turns the
+        ray evidence off (every point is then solid and nothing is cleared).
+    ray_range_m : float
+        Returns farther than this (horizontally) from the sensor are not followed back, m.
+    ray_margin_m : float
+        A ray passes *below* a point only when it is at least this much lower in the point's
+        column (noise, and the ground's own tilt within a column), m.
+    clear_misses : int
+        Scans in a row whose rays pass through a surface point's voxel (or below it, for a point not
+        shown permeable) without hitting it before it is cleared (gone: left out of the analysis
+        until a scan hits it again); 0 never clears.
+    peak_width_m : float
+        The lowest consistent returns (``_ground.py``): a support narrower than this square (a grey
+        opening removes it) standing more than half the vehicle's ``h_max`` (at least
+        ``edge_min_step_m``: less is noise) above the surface around it is a tuft of grass or litter:
+        its rise is vegetation, not a step (a rigid class from the camera keeps it solid), m; at most
+        0.1 m keeps every support.
+    peak_height_max_m : float
+        The tallest such tuft (and never more than the vehicle's ``vegetation_max_m``): a narrower
+        thing standing higher is a post, a pole or a stem, and stays a step, m.
+    body_margin_m : float
+        Given the scanning vehicle's pose (``update(..., base_pose=...)``), returns within this
+        margin of its body box are its own and dropped, m.
+    blind_fill_m : float
+        Given that pose, the ground the vehicle stands on is filled where no real return is, and on
+        the analyser's first scan also its blind zone up to this far beyond its footprint
+        (``_footprint.py``), m; 0: the footprint alone.
+    ground_fill_m : float
+        A column whose surface points are all permeable takes the mean support of the columns with
+        a solid point within this distance (a square), m; 0: none.
+    ground_low_m : float
+        Where there is none that close, the lowest support within this distance (a square): the
+        deepest its ground can be, so that the vegetation height (a body floating over ground seen
+        beside it) is not underestimated, m; 0: none (its ground is unknown).
     """
 
     voxel_m: float = 0.1
     change_threshold_m: float = 0.1
     slope_radius_m: float = 0.25
     slope_radius_growth: float = 4.0
+    slope_radius_far_m: float = 2.0
     min_neighbours: int = 5
     min_spread_m: float = 0.03
     plane_aspect_min: float = 0.1
@@ -143,16 +199,29 @@ class AnalysisParams:
     edge_high_m: float = 0.05
     edge_min_step_m: float = 0.03
     hole_fill_m: float = 0.1
+    rise_radius_m: float = 1.0
     support_min_points: int = 3
     support_radius_m: float = 0.1
     support_radius_per_m: float = 0.05
     support_radius_max_m: float = 0.8
     support_near_m: float = 1.0
+    support_density_max_m: float = 3.0
+    support_density_cell_m: float = 1.0
     drop_range_m: float = 20.0
     drop_slope_deg: float = 10.0
     drop_min_m: float = 0.05
     drop_window_m: float = 1.0
     drop_reach_m: float = 4.0
+    ray_reach_m: float = 3.0
+    ray_range_m: float = 30.0
+    ray_margin_m: float = 0.05
+    clear_misses: int = 4
+    ground_fill_m: float = 0.2
+    ground_low_m: float = 0.5
+    peak_width_m: float = 0.3
+    peak_height_max_m: float = 0.3
+    body_margin_m: float = 0.1
+    blind_fill_m: float = 1.0
 
     def validate(self) -> AnalysisParams:
         """Check every field; return ``self``.
@@ -179,11 +248,21 @@ class AnalysisParams:
             "min_spread_m",
             "edge_min_step_m",
             "hole_fill_m",
+            "rise_radius_m",
             "overhead_radius_m",
             "support_radius_per_m",
             "support_near_m",
             "drop_range_m",
             "drop_min_m",
+            "ray_reach_m",
+            "ray_range_m",
+            "ray_margin_m",
+            "ground_fill_m",
+            "ground_low_m",
+            "body_margin_m",
+            "blind_fill_m",
+            "peak_width_m",
+            "peak_height_max_m",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
@@ -191,6 +270,11 @@ class AnalysisParams:
             raise ConfigError(
                 "analysis parameter 'slope_radius_growth' must be >= 1 and keep the largest slope radius "
                 f"within 32 voxels ({32 * self.voxel_m:g} m), got {self.slope_radius_growth!r}"
+            )
+        if not 0 <= self.slope_radius_far_m <= 32 * self.voxel_m:
+            raise ConfigError(
+                "analysis parameter 'slope_radius_far_m' must be in [0, 32 voxels] "
+                f"([0, {32 * self.voxel_m:g}] m), got {self.slope_radius_far_m!r}"
             )
         if not 0 <= self.plane_aspect_min <= 1:
             raise ConfigError(
@@ -229,6 +313,15 @@ class AnalysisParams:
                 f"analysis parameter 'overhead_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
                 f"got {self.overhead_radius_m!r}"
             )
+        if not 0 <= self.support_density_max_m <= 32 * self.voxel_m:
+            raise ConfigError(
+                "analysis parameter 'support_density_max_m' must be in [0, 32 voxels] "
+                f"([0, {32 * self.voxel_m:g}] m), got {self.support_density_max_m!r}"
+            )
+        if self.support_density_cell_m <= 0:
+            raise ConfigError(
+                f"analysis parameter 'support_density_cell_m' must be > 0, got {self.support_density_cell_m!r}"
+            )
         if self.support_radius_max_m > 32 * self.voxel_m:
             raise ConfigError(
                 f"analysis parameter 'support_radius_max_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
@@ -246,6 +339,26 @@ class AnalysisParams:
                 f"analysis parameter 'drop_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
                 f"got {self.drop_reach_m!r}"
             )
+        if not isinstance(self.clear_misses, int) or self.clear_misses < 0:
+            raise ConfigError(
+                f"analysis parameter 'clear_misses' must be an integer >= 0 (0: never clear), got {self.clear_misses!r}"
+            )
+        if self.ray_reach_m > 100 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'ray_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
+                f"got {self.ray_reach_m!r}"
+            )
+        if self.rise_radius_m > 32 * self.voxel_m:
+            raise ConfigError(
+                f"analysis parameter 'rise_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
+                f"got {self.rise_radius_m!r}"
+            )
+        for name in ("ground_fill_m", "ground_low_m"):
+            if getattr(self, name) > 10 * self.voxel_m:
+                raise ConfigError(
+                    f"analysis parameter '{name}' must be <= 10 voxels ({10 * self.voxel_m:g} m), "
+                    f"got {getattr(self, name)!r}"
+                )
         return self
 
     # Derived sizes in voxels/pixels ------------------------------------------------------------
@@ -257,20 +370,30 @@ class AnalysisParams:
 
     @property
     def slope_radii_px(self) -> tuple[float, ...]:
-        """Slope neighbourhood radii in columns (not rounded): the first and, with growth, the grown one."""
+        """Slope neighbourhood radii in columns (not rounded): the first, the grown one (with growth)
+        and the far one (when wider)."""
         r = self.slope_radius_m / self.voxel_m
-        return (r,) if self.slope_radius_growth <= 1 else (r, r * self.slope_radius_growth)
+        radii = (r,) if self.slope_radius_growth <= 1 else (r, r * self.slope_radius_growth)
+        far = self.slope_radius_far_m / self.voxel_m
+        return (*radii, far) if far > radii[-1] else radii
+
+    @property
+    def slope_level_reach_px(self) -> tuple[int, ...]:
+        """Per slope disc (:attr:`slope_radii_px`): columns (along either axis) from a query to the
+        farthest column that disc reads, at least 1; a grown disc is summed over blocks of ``f``
+        columns (``_slope.adaptive_pca``)."""
+        radii = self.slope_radii_px
+        out = [max(1, math.floor(radii[0] + 1e-9))]
+        for r in radii[1:]:
+            f = max(1, round(r / radii[0]))
+            out.append(max(out[-1], math.floor(r / f + 1e-9) * f + f - 1))
+        return tuple(out)
 
     @property
     def slope_reach_px(self) -> int:
         """Columns (along either axis) from a query to the farthest column any of its slope discs
-        reads, at least 1: a grown disc is summed over blocks of ``f`` columns (``_slope.adaptive_pca``)."""
-        radii = self.slope_radii_px
-        reach = math.floor(radii[0] + 1e-9)
-        for r in radii[1:]:
-            f = max(1, round(r / radii[0]))
-            reach = max(reach, math.floor(r / f + 1e-9) * f + f - 1)
-        return max(1, reach)
+        reads, at least 1."""
+        return self.slope_level_reach_px[-1]
 
     @property
     def overhead_radius_px(self) -> int:
@@ -291,6 +414,50 @@ class AnalysisParams:
     def hole_fill_px(self) -> int:
         """Hole filling reach in pixels (0 = no filling)."""
         return round(self.hole_fill_m / self.voxel_m)
+
+    @property
+    def peak_px(self) -> int:
+        """Half-width of the tuft opening's square, pixels (0: none)."""
+        return max(0, round((self.peak_width_m / self.voxel_m - 1) / 2))
+
+    @property
+    def rise_radius_px(self) -> int:
+        """Half-width of the coarse step rule's square, pixels (0: off)."""
+        return round(self.rise_radius_m / self.voxel_m)
+
+    @property
+    def ground_low_px(self) -> int:
+        """Reach of the lowest-support fill of all-permeable columns, pixels (0: none)."""
+        return round(self.ground_low_m / self.voxel_m)
+
+    @property
+    def ground_fill_px(self) -> int:
+        """Reach of the ground fill of all-permeable columns, pixels (0: none)."""
+        return round(self.ground_fill_m / self.voxel_m)
+
+    @property
+    def support_reach_px(self) -> int:
+        """Pixels around a changed column whose layers, support or vegetation height can change
+        (``_region.py``): the overhead-only radius, the ground fills, the tuft opening and the 3 x 3
+        canopy of the vegetation height, one after the other."""
+        fill = max(self.ground_fill_px, self.ground_low_px) + 2 * self.peak_px + 1
+        return self.overhead_radius_px + fill
+
+    @property
+    def analysis_reach_px(self) -> int:
+        """Pixels around a changed support whose step, slope or T can change: the edge stencil and a
+        step handed to its top sample, or those and the widest slope disc (columns on a lethal step
+        are no slope neighbours), or the coarse step rule's square."""
+        return max(
+            self.edge_reach_px + self.step_sample_px,
+            self.edge_reach_px + self.step_sample_px + self.slope_reach_px,
+            self.rise_radius_px,
+        )
+
+    @property
+    def zone_px(self) -> int:
+        """Pixels around a changed column whose analysis can change at most (``_region.py``)."""
+        return self.support_reach_px + self.analysis_reach_px
 
     @property
     def edge_reach_px(self) -> int:

@@ -9,6 +9,7 @@ A vehicle is a TOML file or the name of a built-in preset (``perception/vehicles
     h_max = 0.25          # highest step it can climb, m
     w_theta = 0.5         # weights of slope and step in T; they must sum to 1
     w_h = 0.5
+    vegetation_max_m = 0.6  # tallest permeable vegetation it pushes through, m (default 0.3)
     [ground]              # RUGD class name -> g in [0, 1] (1 bad ground, 0 perfect)
     unknown = 0.0         # g of unlabelled points, and of classes the table does not list
 
@@ -56,6 +57,10 @@ class Vehicle:
     w_theta: float  # weight of the slope term of Eq. 2
     w_h: float  # weight of the step term of Eq. 2
     ground: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({"unknown": 0.0}))
+    # permeable vegetation (beyond the paper, docs/method.md): the tallest the vehicle pushes through,
+    # and how much T it costs at that height (T x (1 - w_vegetation v / vegetation_max_m))
+    vegetation_max_m: float = 0.3  # m; taller permeable vegetation is lethal
+    w_vegetation: float = 0.5  # T falls by this share at vegetation_max_m
     # footprint
     length: float = 1.0  # m
     width: float = 0.8  # m
@@ -151,6 +156,8 @@ LIMITS: dict[str, tuple[float, float, bool, bool]] = {
     "a_lat_max": (0.0, 20.0, True, True),  # m/s^2
     "v_creep": (0.0, 50.0, True, False),  # m/s, and < v_max
     "min_turning_radius": (0.0, 100.0, True, True),  # m
+    "vegetation_max_m": (0.0, 20.0, True, True),  # m
+    "w_vegetation": (0.0, 1.0, True, True),
 }
 
 

@@ -21,8 +21,16 @@ from typing import Any
 # stays light: ``trav --help`` must not pay for numpy, open3d and the planner (bench/cli_startup.py).
 _LAZY: dict[str, tuple[str, ...]] = {
     "._console": ("print_run_summary",),
-    "._eval": ("EvalReport", "VehicleEval", "evaluate", "print_report"),
+    "._eval": ("EvalReport", "VehicleEval", "evaluate", "evaluate_vehicle", "print_report"),
     "._expect": ("Check", "check_expectations"),
+    "._labelled": (
+        "KITTI_GROUND",
+        "KITTI_OBSTACLE",
+        "LabelledScores",
+        "read_semantickitti",
+        "read_semantickitti_poses",
+        "score_labelled_grid",
+    ),
     "._regress": ("TOLERANCES", "Comparison", "RegressionReport", "Tolerance", "compare_reports", "regress"),
     "._run": ("LABEL_SOURCES", "RunParams", "RunResult", "run_scenario", "simulate_frames"),
     "._safety": ("PathSafety", "path_safety"),
@@ -31,7 +39,6 @@ _LAZY: dict[str, tuple[str, ...]] = {
     ".sim": (
         "LIDAR_PRESETS",
         "TRUTH_LAYERS",
-        "Frame",
         "LidarSpec",
         "RenderStyle",
         "Scan",
@@ -70,6 +77,8 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "BACKENDS",
+    "KITTI_GROUND",
+    "KITTI_OBSTACLE",
     "LABEL_SOURCES",
     "LIDAR_PRESETS",
     "TOLERANCES",
@@ -77,7 +86,7 @@ __all__ = [
     "Check",
     "Comparison",
     "EvalReport",
-    "Frame",
+    "LabelledScores",
     "LidarSpec",
     "PathSafety",
     "RegressionReport",
@@ -100,6 +109,7 @@ __all__ = [
     "compare_reports",
     "compute_truth",
     "evaluate",
+    "evaluate_vehicle",
     "iter_frames",
     "load_scenario",
     "observed_mask",
@@ -108,6 +118,8 @@ __all__ = [
     "print_report",
     "print_run_summary",
     "random_world",
+    "read_semantickitti",
+    "read_semantickitti_poses",
     "regress",
     "render_training_views",
     "render_view",
@@ -115,6 +127,7 @@ __all__ = [
     "run_study",
     "scenario_names",
     "score_grids",
+    "score_labelled_grid",
     "score_maps",
     "simulate",
     "simulate_frames",

@@ -96,11 +96,12 @@ class RunRecorder:
         """Log one frame: its scan, the base pose and the camera images (and their segmentation)."""
         rr, rec = self._rr, self.rec
         rec.set_time("scan", sequence=int(frame.index))
-        rec.set_time("sim_time", duration=float(frame.stamp))
-        rec.log("world/scan", rr.Points3D(frame.scan.points, colors=(150, 150, 220), radii=0.02))
-        T = np.asarray(frame.world_from_base)
+        rec.set_time("sim_time", duration=frame.stamp_s)
+        rec.log("world/scan", rr.Points3D(frame.points, colors=(150, 150, 220), radii=0.02))
+        T = np.asarray(frame.T_world_from_base)
         rec.log("world/sensor", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-        for k, (cam, rgb, _mask) in enumerate(frame.images):
+        for k, shot in enumerate(frame.images):
+            cam = shot.camera
             path = f"world/camera/{cam.name}"
             world_from_cam = invert_rigid(cam.T_cam_from_ref)
             rec.log(path, rr.Transform3D(translation=world_from_cam[:3, 3], mat3x3=world_from_cam[:3, :3]))
@@ -112,7 +113,7 @@ class RunRecorder:
                     camera_xyz=rr.ViewCoordinates.RDF,
                 ),
             )
-            rec.log(path, rr.Image(rgb))
+            rec.log(path, rr.Image(shot.image))
             if segmentations is not None and k < len(segmentations):
                 rec.log(f"{path}/segmentation", rr.SegmentationImage(segmentations[k].class_id))
 

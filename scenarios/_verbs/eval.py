@@ -30,12 +30,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--outliers", type=float, metavar="RATE", help="override the LiDAR's outlier rate (0-1)"
     )
+    parser.add_argument(
+        "--params", metavar="FILE.toml", help="[analysis] and [costmap] keys over the scenario's"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
     from pathlib import Path
 
+    from costmap import load_params
     from perception import InputError, check_outputs, write_json_atomic
     from scenarios import evaluate, load_scenario, print_report
 
@@ -53,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
         lidar = replace(lidar, range_noise_m=noise, outlier_rate=rate)
     out = args.output or f"{sc.name}.eval.json"
     check_outputs([out], [args.scenario if Path(args.scenario).is_file() else None])
-    report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes)
+    tables = load_params(args.params) if args.params else None
+    report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes, params=tables)
     print_report(report, console=err_console(args))
     write_json_atomic(out, report.to_dict())
     say(args, f"scores written to {out}")

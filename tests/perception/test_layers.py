@@ -141,8 +141,9 @@ def test_canopy_over_unseen_ground_is_overhead_not_a_step(vehicle):
             gap = c.gap_m[canopy_unseen]
             assert np.all((gap >= ana.vehicle.height_min) & (gap <= 2.425)) and np.all(gap > 2.0)
             assert np.all(c.step_m[beside] < 0.1) and np.all(c.traversability[beside] > 0.5)
-        else:  # read as a driving surface the canopy is a 2.4 m step beside the ground
-            assert c.surface[canopy_unseen].all() and np.any(c.traversability[beside] == 0)
+        else:  # read as a driving surface the canopy is a 2.4 m step beside the ground (on its side)
+            assert c.surface[canopy_unseen].all() and np.any(c.traversability[canopy_unseen] == 0)
+            assert np.any(c.step_m[canopy_unseen] > 2.0)
 
 
 @pytest.mark.parametrize("vehicle", ["rover", "tall"])
@@ -150,8 +151,13 @@ def test_a_box_and_a_wall_that_reach_the_ground_stay_lethal(vehicle):
     # a 1 m box and a 2.5 m wall 0.2 m thick; their top faces float above the ground 0.3 m away for the
     # rover (0.6 m), but their sides reach down to it in their own columns
     holes = [(1.0, 2.0, 1.0, 2.0), (3.5, 3.7, 0.5, 3.5)]
-    pts = np.concatenate([ground_without(0, 5, 0, 4, holes), box(1.0, 2.0, 1.0, 2.0, 0.0, 1.0),
-                          box(3.5, 3.7, 0.5, 3.5, 0.0, 2.5)])  # fmt: skip
+    pts = np.concatenate(
+        [
+            ground_without(0, 5, 0, 4, holes),
+            box(1.0, 2.0, 1.0, 2.0, 0.0, 1.0),
+            box(3.5, 3.7, 0.5, 3.5, 0.0, 2.5),
+        ]
+    )
     ana = TraversabilityAnalyser(vehicle)
     ana.update(pts)
     c = ana.cloud

@@ -19,15 +19,8 @@ from scenarios import RunParams, load_scenario, run_scenario, scenario_names, si
 
 _MISLABEL = (
     "segmentation model: the UNet labels patches of the gravel track mulch, bush or building (g 0.2, "
-    "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones, 12.8 m in 8.9 s "
-    "(10.2 m in 6.3 s with the true labels)"
-)
-
-
-_OVER_TRUE = (
-    "segmentation model: the UNet's classes on the gravel track give the rover a higher T than the true "
-    "ground (g of the class it sees is lower than gravel's), so it plans up to 0.28 m/s faster than the true "
-    "terrain allows over 1.5 m (0.004 m/s with the true classes)"
+    "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones and takes 8.6 s "
+    "(the limit of 8.5 s holds with the true labels)"
 )
 _EDGE = (
     "scenario and planner: the {where} puts the {veh}'s {length} m body {reach} the world's edge, and the "
@@ -35,9 +28,26 @@ _EDGE = (
     "the known world"
 )
 
+_DROP_ON_VEGETATION = (
+    "perception (drop rule, perception/_drops.py): where litter, low plants or grass hide the ground, "
+    "the lowest voxel of a column is a return in the vegetation, and behind it the rays 'prove' falls "
+    "of 0.05-0.10 m (above drop_min_m 0.05) that are lethal whatever h_max: {where}; with "
+    "drop_range_m = 0 the case plans"
+)
+_SPARSE_UNDERGROWTH = (
+    "perception (support, perception/_ground.py): 128 of 3895 cells missed (recall 0.967): undergrowth "
+    "0.67-0.89 m tall, 2.5-4.5 m beside the trail, with 1-4 points per cell; the lowest is taken as the "
+    "ground the plant grows from, so the cost grid's vegetation height reads 0.05-0.28 m (T 0.07-0.15)"
+)
+_BOX_STAYS = (
+    "perception (ray-cast clearing, perception/_rays.py): after the six scans of the empty gap the box's "
+    "side faces keep their voxels (transparent points, cleared only by rays through their own voxel "
+    "ray_margin_m below them) and its ground-level face voxels keep the box's class votes; see "
+    "tests/scenarios/test_vegetation_scenarios.py"
+)
+
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
-    ("small", "rover", "model"): {"max_over_true_limit_mps": _OVER_TRUE},
     ("small", "tall", "model"): {
         "max_traversal_time_s": _MISLABEL,
         "body_in_world": _EDGE.format(
@@ -82,6 +92,24 @@ KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
             "beyond the world's east edge (x = 28 m); the planner's body check treats cells outside its grid as free"
         )
     },
+    ("forest_litter", "rover", "truth"): {
+        "path_exists": _DROP_ON_VEGETATION.format(where="12 points on the trail, inflated, wall it off"),
+        "lethal_recall_min": _SPARSE_UNDERGROWTH,
+    },
+    ("forest_litter", "tall", "truth"): {
+        "path_exists": _DROP_ON_VEGETATION.format(where="points on the trail, inflated, wall it off"),
+        "lethal_recall_min": (
+            "perception: 2 of 53 cells missed (recall 0.962): the 0.36 m log at (22-23, 1.6-2.2) lies in "
+            "0.65-0.75 m undergrowth; its cells hold 3 points and read step 0, vegetation 0.23-0.26 m"
+        ),
+    },
+    ("grass_slope", "tall", "truth"): {
+        "path_exists": _DROP_ON_VEGETATION.format(
+            where="two grass points at (2.3, 5.2) and (3.0, 5.1) make the start (3, 4.5) lethal"
+        )
+    },
+    ("box_leaves", "rover", "truth"): {"path_exists": _BOX_STAYS},
+    ("box_leaves", "tall", "truth"): {"path_exists": _BOX_STAYS},
 }
 
 
