@@ -136,6 +136,5 @@ def test_tradr_2022_camera_labels_the_near_ground_grass(tradr_2022):
     cloud, x, y = tradr_2022
     labelled = cloud.class_id >= 0
     near = cloud.surface & labelled & (x > 0.5) & (x < 3) & (np.abs(y) < x)
-    assert (
-        np.mean(cloud.class_id[near] == CLASS_NAMES.index("grass")) > 0.6
-    )  # measured 0.998 (0.85 at 33e4379)
+    # measured 0.998 with the shipped model (0.85 at commit 33e4379)
+    assert np.mean(cloud.class_id[near] == CLASS_NAMES.index("grass")) > 0.6
