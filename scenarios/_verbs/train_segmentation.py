@@ -1,8 +1,8 @@
 """``trav train-segmentation``: train the ground-type model on RUGD, YCOR and simulator frames, export ONNX.
 
 ``trav train-segmentation --rugd ../shared/data/rugd --ycor ../shared/data/ycor --sim 256
--o perception/models/ground_types.onnx`` reproduces the shipped model (the exact command is in
-docs/segmentation.md). Needs the ``train`` extra.
+-o ground_types.onnx`` trains the default recipe (docs/segmentation.md: its scores, and which model
+is shipped and how it was made). Needs the ``train`` extra.
 """
 
 from __future__ import annotations
