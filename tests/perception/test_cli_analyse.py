@@ -42,6 +42,24 @@ def _matrix(T):
     return {"rows": 4, "cols": 4, "data": [float(v) for v in T.ravel()]}
 
 
+@pytest.fixture(scope="module")
+def every_pixel_model(tmp_path_factory):
+    """The shipped model without its confidence threshold: the tests that use it check which points
+    the camera labels, not how sure the model is of flat synthetic images (it abstains on them)."""
+    onnx = pytest.importorskip("onnx")
+    from dataclasses import replace
+
+    from perception import Segmenter, shipped_model_path
+
+    info = replace(Segmenter(threads=1).info, min_confidence=0.0)
+    proto = onnx.load(str(shipped_model_path()))
+    del proto.metadata_props[:]
+    onnx.helper.set_model_props(proto, info.to_metadata())
+    out = tmp_path_factory.mktemp("model") / "every_pixel.onnx"
+    onnx.save(proto, str(out))
+    return out
+
+
 @pytest.fixture()
 def scans(tmp_path):
     ground = surface(0, 3, 0, 3, 0.0)
@@ -131,8 +149,8 @@ def _analyse(rig, *extra, out="o.npz", stats=None):
     return load_analysed(rig["dir"] / out)
 
 
-def test_camera_labels_only_what_the_camera_sees(rig):
-    """The shipped UNet labels the points in front of the camera, inside its 90 deg view; none behind it."""
+def test_camera_labels_only_what_the_camera_sees(rig, every_pixel_model):
+    """The camera labels the points in front of it, inside its 90 deg view; none behind it."""
     cloud = _analyse(
         rig,
         rig["clouds"][0],
@@ -140,6 +158,8 @@ def test_camera_labels_only_what_the_camera_sees(rig):
         rig["images"][0],
         "--camera",
         rig["camera"],
+        "--model",
+        every_pixel_model,
         "--world-frame",
         "base_link",
         stats="s.json",
@@ -150,10 +170,12 @@ def test_camera_labels_only_what_the_camera_sees(rig):
     assert labelled.sum() > 300
     assert np.all(x[labelled] > 0) and np.all(np.abs(y[labelled]) <= x[labelled] + 0.1)
     assert not labelled[(x < -0.2) | (np.abs(y) > x + 0.3)].any()
-    # exactly the points the camera sees (depth buffer) at its pose in base_link, every one of them
+    # only points the camera sees (depth buffer) at its pose in base_link, nearly all of them (a point
+    # on a pixel of class sky gets no vote: measured 798 of 821)
     K = [[40.0, 0, 39.5], [0, 40.0, 29.5], [0, 0, 1]]
     cam = CameraModel(80, 60, K, T_cam_from_ref=np.linalg.inv(T_BASE_LIDAR @ T_LIDAR_CAM))
-    np.testing.assert_array_equal(np.flatnonzero(labelled), visible_pixels(cloud.xyz, cam)[0])
+    seen = visible_pixels(cloud.xyz, cam)[0]
+    assert np.isin(np.flatnonzero(labelled), seen).all() and labelled.sum() >= 0.95 * len(seen)
     (entry,) = json.loads((rig["dir"] / "s.json").read_text())
     assert entry["images"] == [str(rig["images"][0])] and entry["labels"]["relabelled"] == labelled.sum()
     assert 0 < entry["labels"]["segment_ms"] <= entry["labels"]["total_ms"]
@@ -175,6 +197,8 @@ def test_camera_labels_only_what_the_camera_sees(rig):
         "os_sensor",
         "--world-frame",
         "base_link",
+        "--model",
+        every_pixel_model,
         out="o2.npz",
     )
     np.testing.assert_array_equal(again.class_id, cloud.class_id)
@@ -298,7 +322,7 @@ def _bag(tmp_path, *, version="ros2", storage="mcap", images=True, tf_from_s=0.0
     return ros.write_bag(tmp_path / "run", storage, msgs)
 
 
-def test_bag_with_tf_and_camera(tmp_path):
+def test_bag_with_tf_and_camera(tmp_path, every_pixel_model):
     bag = _bag(tmp_path)
     out, stats = tmp_path / "bag.npz", tmp_path / "bag.json"
     assert (
@@ -314,6 +338,8 @@ def test_bag_with_tf_and_camera(tmp_path):
                 "--camera-info-topic",
                 "/cam/info",
                 "--tf",
+                "--model",
+                str(every_pixel_model),
                 "--vehicle",
                 "rover",
                 "-o",

@@ -17,11 +17,6 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_MISLABEL = (
-    "segmentation model: the UNet labels patches of the gravel track mulch, bush or building (g 0.2, "
-    "0.7, 1 for the tall vehicle); the path detours round the poor and lethal ones and takes 8.6 s "
-    "(the limit of 8.5 s holds with the true labels)"
-)
 _EDGE = (
     "scenario and planner: the {where} puts the {veh}'s {length} m body {reach} the world's edge, and the "
     "planner's body check treats cells outside its grid as free, so the swept body reaches {out} m beyond "
@@ -49,7 +44,6 @@ _BOX_STAYS = (
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("small", "tall", "model"): {
-        "max_traversal_time_s": _MISLABEL,
         "body_in_world": _EDGE.format(
             where="start x = 1 m", veh="tall vehicle", length=3, reach="0.5 m past", out=0.59
         ),
