@@ -22,7 +22,9 @@ evidence until the unseen column is measured, ``_analyser.py``).
 
 Only confirmed voxels (``_support.py``) are used, as returns and as rims, and of each column only the
 lowest (its ray is the lowest over the ground before it); a ray must pass over the rim's lowest
-voxel (not under it, as under a canopy), and the rim is that lowest voxel.
+voxel (not under it, as under a canopy), and the rim is that lowest voxel. A rim must stand on
+something: a voxel the same or an earlier scan's rays passed below (transparent, ``_rays.py``: a
+grass tip in a column whose ground no ray reached) is no rim, and the ray proves nothing.
 """
 
 from __future__ import annotations
@@ -33,9 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._fusion import KEY_BITS, KEY_OFFSET, column_keys
+from ._params import AnalysisParams
+from ._sets import union_sorted
 from ._store import VoxelStore
 
-__all__ = ["DropEvidence", "clear_refuted", "record_drops", "scan_drops"]
+__all__ = ["DropEvidence", "clear_refuted", "drop_stage", "record_drops", "scan_drops"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,7 @@ def scan_drops(
     usable: np.ndarray,
     origin: np.ndarray,
     *,
+    solid: np.ndarray | None = None,
     voxel_m: float,
     max_gradient: float,
     min_drop_m: float,
@@ -92,6 +97,10 @@ def scan_drops(
         Voxels that may serve as returns and rims (the confirmed ones).
     origin : (3,) float64 ndarray
         The sensor's position during the scan, m.
+    solid : (N,) bool ndarray, optional
+        Voxels that may be a rim (default all): a rim's height is the ground's only if it stands on
+        something, so a voxel the rays showed permeable (a grass tip, ``_rays.py``) is none; a ray
+        whose first column back holds one proves nothing.
     voxel_m : float
         Voxel edge, m; rays are sampled every voxel edge.
     max_gradient : float
@@ -111,6 +120,7 @@ def scan_drops(
     """
     v = float(voxel_m)
     k_max = math.floor(reach_m / v + 1e-9)
+    rim_ok = np.ones(len(keys), dtype=bool) if solid is None else np.asarray(solid, dtype=bool)
     sel = np.flatnonzero(usable)
     if len(sel) == 0 or range_m <= 0 or k_max < 2:
         return DropEvidence.none()
@@ -179,7 +189,7 @@ def scan_drops(
         beyond &= dist <= window_m
         fall = z_rim[:, None] - z
         proof = beyond & (fall >= min_drop_m) & (fall > max_gradient * np.maximum(dist, 1e-6))
-        ok = np.flatnonzero(proof.any(axis=1))
+        ok = np.flatnonzero(proof.any(axis=1) & rim_ok[rim])
         drop = np.where(proof[ok], fall[ok], -np.inf).max(axis=1).astype(np.float32)
         # the unseen column right beyond the rim: the last unseen sample before it
         nearest = np.where(beyond[ok], np.arange(k)[None, :], -1).max(axis=1)
@@ -209,18 +219,31 @@ def scan_drops(
 def _refuted(
     store: VoxelStore, rims: np.ndarray, cols: np.ndarray, *, min_drop_m: float, gradient: float
 ) -> np.ndarray:
-    """Whether the measured column beside each rim refutes its drop: the column's lowest confirmed
-    voxel lies less than ``max(min_drop_m, d * gradient)`` below the rim, ``d`` apart (every column
-    in ``cols`` has a confirmed voxel)."""
+    """Whether the measured column beside each rim refutes its drop: the column's lowest
+    measurement (:func:`_measurements`) lies less than ``max(min_drop_m, d * gradient)`` below the
+    rim, ``d`` apart; a column with none refutes nothing."""
     s = store
     uniq, inv = np.unique(cols, return_inverse=True)
     rows = s.rows_in_columns(uniq)  # key order: by column, lowest first
-    rows = rows[s.confirmed[rows]]
+    rows = rows[_measurements(s, rows)]
+    out = np.zeros(len(rims), dtype=bool)
+    if len(rows) == 0:
+        return out
     rc = column_keys(s.keys[rows])
-    low = rows[np.r_[True, rc[1:] != rc[:-1]]][inv]
-    d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims, :2]).T)
-    fall = s.xyz[rims, 2] - s.xyz[low, 2]
-    return fall < np.maximum(min_drop_m, gradient * d)
+    first = np.r_[True, rc[1:] != rc[:-1]]
+    at = np.searchsorted(rc[first], uniq[inv])
+    has = rc[first][np.minimum(at, len(rc[first]) - 1)] == uniq[inv]
+    low = rows[first][np.minimum(at, len(rc[first]) - 1)][has]
+    d = np.hypot(*(s.xyz[low, :2] - s.xyz[rims[has], :2]).T)
+    fall = s.xyz[rims[has], 2] - s.xyz[low, 2]
+    out[has] = fall < np.maximum(min_drop_m, gradient * d)
+    return out
+
+
+def _measurements(store: VoxelStore, rows: np.ndarray) -> np.ndarray:
+    """Which ``rows`` measure their column for the drop rule: confirmed, and not cleared (a voxel
+    the rays showed gone measures nothing); (M,) -> (M,) bool."""
+    return store.confirmed[rows] & ~store.cleared[rows]
 
 
 def clear_refuted(
@@ -230,7 +253,7 @@ def clear_refuted(
 
     Evidence goes when its rim voxel changed (a new measurement, proven again or not by the scan's
     own rays), or when its unseen column was measured (a ``dirty`` row is in it) and that column's
-    lowest confirmed voxel lies too high for the proven fall (:func:`_refuted`). A measured column
+    lowest measurement (confirmed, not cleared) lies too high for the proven fall (:func:`_refuted`). A measured column
     that is still low (the face of the drop, the foot of a wall) confirms the drop, and it stays.
     """
     s = store
@@ -261,7 +284,7 @@ def record_drops(
     if len(rows) == 0:
         return np.zeros(0, dtype=np.int64)
     rows_in = s.rows_in_columns(np.unique(dip))
-    measured = np.isin(dip, column_keys(s.keys[rows_in[s.confirmed[rows_in]]]))
+    measured = np.isin(dip, column_keys(s.keys[rows_in[_measurements(s, rows_in)]]))
     if measured.any():
         keep = ~measured
         keep[measured] = ~_refuted(s, rows[measured], dip[measured], min_drop_m=min_drop_m, gradient=gradient)
@@ -270,3 +293,54 @@ def record_drops(
     s.drop_m[rows] = np.fmax(s.drop_m[rows], drop)
     s.drop_col[rows[new]] = dip[new]
     return np.sort(rows[new])
+
+
+def drop_stage(
+    store: VoxelStore,
+    fu,
+    vox,
+    origin: np.ndarray | None,
+    dirty: np.ndarray,
+    lapsed: np.ndarray,
+    params: AnalysisParams,
+    *,
+    theta_max_deg: float,
+    traced_from: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The drop rule on the store: clear the evidence this scan refutes (and that of the
+    ``lapsed`` rims: shown permeable by its rays, no rim, or measured again), add the rims this
+    scan proves steep on their unseen side (only with a sensor ``origin``); returns the sorted
+    rows whose evidence changed (their T must be assessed again) and the origin of the last
+    scan traced (``traced_from``: a scan that repeats it from the same place traces nothing)."""
+    s, p = store, params
+    gradient = float(np.tan(np.radians(min(p.drop_slope_deg, theta_max_deg))))
+    gone = union_sorted(fu.changed, lapsed) if len(lapsed) else fu.changed
+    cleared = clear_refuted(s, gone, dirty, min_drop_m=p.drop_min_m, gradient=gradient)
+    if origin is None or p.drop_range_m <= 0 or len(vox) == 0:
+        return cleared, traced_from
+    # a scan that repeats the last traced one (no new or changed voxel, the same place within
+    # the change threshold) brings no new ray: nothing to trace
+    last = traced_from
+    if (
+        len(dirty) == 0
+        and len(fu.new) == 0
+        and len(fu.changed) == 0
+        and last is not None
+        and float(np.linalg.norm(origin - last)) <= p.change_threshold_m
+    ):
+        return cleared, traced_from
+    ev = scan_drops(
+        vox.keys,
+        vox.means,
+        s.confirmed[fu.index],
+        origin,
+        solid=~s.transparent[fu.index],  # a point the rays showed permeable is no rim
+        voxel_m=p.voxel_m,
+        max_gradient=gradient,
+        min_drop_m=p.drop_min_m,
+        window_m=p.drop_window_m,
+        reach_m=p.drop_reach_m,
+        range_m=p.drop_range_m,
+    )
+    added = record_drops(s, fu.index[ev.voxels], ev, min_drop_m=p.drop_min_m, gradient=gradient)
+    return union_sorted(cleared, added), origin.copy()

@@ -19,7 +19,10 @@ column between the ground and the ceiling, or the ray would have ended on it. Tw
   a miss and no hit it is cleared: an object that stood on the ground there is gone (a box carried
   off, a person who walked past; its lower voxels go first, then the upper ones, now floating).
   Overhead points (the underside of a canopy, branches) are never cleared by rays passing below
-  them, and vegetation (transparent) only by rays passing through it.
+  them, and vegetation (transparent) only by rays passing through it. A point over a free gap in
+  its column (:func:`free_below`: a table top) and a transparent one beside a solid point that has
+  gone (the edge of a body) go only with the missed points they are joined to (:func:`attached`,
+  :func:`beside`; ``docs/method.md``, Section 3b).
 
 Only the part of each ray within ``reach_m`` (horizontally) of its return is followed, and only
 returns within ``range_m`` of the sensor: low rays near their returns are the ones that pass under
@@ -32,14 +35,38 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
-from ._fusion import unpack_keys
+from ._fusion import column_keys, unpack_keys
+from ._params import AnalysisParams
+from ._store import VoxelStore
 
-__all__ = ["MAX_WINDOW_PX", "RayCeiling", "ray_ceiling"]
+_EMPTY = np.zeros(0, dtype=np.int64)
+
+__all__ = [
+    "MAX_WINDOW_PX",
+    "RayCeiling",
+    "attached",
+    "beside",
+    "free_below",
+    "ray_ceiling",
+    "ray_stage",
+    "remeasure_feet",
+    "scan_misses",
+]
+
+# How far apart (horizontally) the points of one object may lie for the ray evidence to join them: a
+# hanging point goes with the missed points it is joined to (the beam rings on a box's top lie
+# 0.3 m apart 3.5 m from a sensor 0.5 m above the top).
+_HOLD_REACH_M = 0.5
 
 #: Largest half-width of the traced window, columns: returns farther from the sensor (horizontally)
 #: are not traced (1024 columns: 102 m at 0.1 m voxels), so a tiny voxel cannot ask for a huge image.
 MAX_WINDOW_PX = 1024
+_RETURNS = 2048  # returns per pass of ray_ceiling
+_SAMPLES = 1 << 16  # ray samples per pass of below_in_voxel
 
 
 @dataclass(frozen=True)
@@ -83,6 +110,8 @@ class RayCeiling:
     def at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Ceiling of world columns (i, j); +inf outside the window. (N,) int -> (N,) float32."""
         flat, inside = self._pix(i, j)
+        if self.ceiling.size == 0:  # no window (no evidence): every column is outside it
+            return np.full(np.shape(flat), np.inf, dtype=np.float32)
         return np.where(inside, self.ceiling.ravel()[flat], np.inf).astype(np.float32)
 
     def below_in_voxel(self, i: np.ndarray, j: np.ndarray, z: np.ndarray, margin_m: float) -> np.ndarray:
@@ -104,9 +133,9 @@ class RayCeiling:
         if len(q) == 0:
             return out
         a, b = self.ceiling.shape
-        col_id = np.full(a * b, -1, dtype=np.int64)
+        col_id = np.full(a * b, -1, dtype=np.int32)
         ucols, cinv = np.unique(flat[q], return_inverse=True)
-        col_id[ucols] = np.arange(len(ucols))
+        col_id[ucols] = np.arange(len(ucols), dtype=np.int32)
         kmin = np.full(len(ucols), np.iinfo(np.int64).max)
         kmax = np.full(len(ucols), np.iinfo(np.int64).min)
         np.minimum.at(kmin, cinv, k[q])
@@ -114,12 +143,15 @@ class RayCeiling:
         span = kmax - kmin + 1
         base = np.concatenate([[0], np.cumsum(span)[:-1]])
         low = np.full(int(span.sum()), np.inf, dtype=np.float32)
-        sc = col_id[self.sample_pix]
-        has = sc >= 0
-        sc, sz = sc[has], self.sample_z[has]
-        sk = np.floor(sz / np.float32(v)).astype(np.int64)
-        ok = (sk >= kmin[sc]) & (sk <= kmax[sc])
-        np.minimum.at(low, base[sc[ok]] + sk[ok] - kmin[sc[ok]], sz[ok])
+        # samples in chunks: the temporaries stay in the cache
+        for s in range(0, len(self.sample_z), _SAMPLES):
+            sc = np.take(col_id, self.sample_pix[s : s + _SAMPLES])
+            has = np.flatnonzero(sc >= 0)
+            sc, sz = sc[has], self.sample_z[s : s + _SAMPLES][has]
+            sk = np.floor(sz / np.float32(v)).astype(np.int64)
+            lo_k = kmin[sc]
+            ok = np.flatnonzero((sk >= lo_k) & (sk <= kmax[sc]))
+            np.minimum.at(low, base[sc[ok]] + sk[ok] - lo_k[ok], sz[ok])
         slot = base[cinv] + k[q] - kmin[cinv]
         out[q] = low[slot] < np.asarray(z)[q] - margin_m
         return out
@@ -162,25 +194,284 @@ def ray_ceiling(
     take = (dh >= 2 * voxel_m) & (dh <= min(range_m, MAX_WINDOW_PX * voxel_m))
     if not take.any():
         return RayCeiling.none()
-    d, dh, keys, p = d[take], dh[take], keys[take], means[take]
-    ui, uj, _ = unpack_keys(keys)
+    d, dh, p = d[take], dh[take], means[take]
+    ui, uj, _ = unpack_keys(keys[take])
     k_max = int(np.floor(reach_m / voxel_m + 1e-9))
     # steps back from the return, at most to one voxel short of the sensor
     steps = np.arange(1, k_max + 1, dtype=np.float32) * np.float32(voxel_m)  # (K,)
-    back = steps[None, :] / dh.astype(np.float32)[:, None]  # fraction of the ray, (M, K)
-    valid = back < 1.0 - voxel_m / np.maximum(dh, voxel_m)[:, None]
-    x = (p[:, 0, None] - back * d[:, 0, None]).astype(np.float32)
-    y = (p[:, 1, None] - back * d[:, 1, None]).astype(np.float32)
-    z = (p[:, 2, None] - back * d[:, 2, None]).astype(np.float32)
-    ci = np.floor(x / np.float32(voxel_m)).astype(np.int64)
-    cj = np.floor(y / np.float32(voxel_m)).astype(np.int64)
-    valid &= (ci != ui[:, None]) | (cj != uj[:, None])  # not the return's own column
-    ci, cj, z = ci[valid], cj[valid], z[valid]
+    v32 = np.float32(voxel_m)
+    parts_i, parts_j, parts_z = [], [], []
+    # returns in chunks: the (returns, K) temporaries stay in the cache
+    for s in range(0, len(dh), _RETURNS):
+        e = slice(s, s + _RETURNS)
+        dc, dhc, pc = d[e], dh[e], p[e]
+        back = steps[None, :] / dhc.astype(np.float32)[:, None]  # fraction of the ray, (M, K)
+        valid = back < 1.0 - voxel_m / np.maximum(dhc, voxel_m)[:, None]
+        x = (pc[:, 0, None] - back * dc[:, 0, None]).astype(np.float32)
+        ci = np.floor(x / v32).astype(np.int32)
+        y = (pc[:, 1, None] - back * dc[:, 1, None]).astype(np.float32)
+        cj = np.floor(y / v32).astype(np.int32)
+        valid &= (ci != ui[e, None]) | (cj != uj[e, None])  # not the return's own column
+        z = (pc[:, 2, None] - back * dc[:, 2, None]).astype(np.float32)
+        parts_i.append(ci[valid])
+        parts_j.append(cj[valid])
+        parts_z.append(z[valid])
+    ci, cj, z = np.concatenate(parts_i), np.concatenate(parts_j), np.concatenate(parts_z)
     if len(z) == 0:
         return RayCeiling.none()
     i0, j0 = int(ci.min()), int(cj.min())
     a, b = int(ci.max()) - i0 + 1, int(cj.max()) - j0 + 1
-    flat = (ci - i0) * b + (cj - j0)
+    flat = (ci - i0).astype(np.int64) * b + (cj - j0)
     ceiling = np.full(a * b, np.inf, dtype=np.float32)
     np.minimum.at(ceiling, flat, z)
     return RayCeiling(i0, j0, ceiling.reshape(a, b), flat, z, voxel_m)
+
+
+def free_below(keys: np.ndarray, z: np.ndarray, gap_min_m: float) -> np.ndarray:
+    """Whether each voxel hangs: somewhere below it in its column a free gap of ``gap_min_m`` or
+    more lies between two voxels (Eq. 1's gap; a body standing on the ground has none under it).
+
+    Parameters
+    ----------
+    keys : (M,) int64 ndarray
+        Voxel keys in key order (a column's voxels contiguous, lowest first).
+    z : (M,) float ndarray, m
+        Their heights.
+    gap_min_m : float, m
+        The smallest free gap (Eq. 1's ``gap_min_m``).
+
+    Returns
+    -------
+    (M,) bool ndarray
+        False for a column's lowest voxel (nothing seen below it).
+    """
+    n = len(keys)
+    if n < 2:
+        return np.zeros(n, dtype=bool)
+    col = column_keys(keys)
+    z = np.asarray(z)
+    start = np.r_[True, col[1:] != col[:-1]]
+    gap = np.r_[False, ~start[1:] & (z[1:] - z[:-1] >= gap_min_m)]
+    count = np.cumsum(gap)
+    return count > count[np.flatnonzero(start)][np.cumsum(start) - 1]
+
+
+def attached(candidates: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_m: float) -> np.ndarray:
+    """Whether each candidate point is joined to a seed point through candidates, each link at most
+    ``reach_m`` apart horizontally and ``rise_m`` vertically (an ellipsoid: the beam rings on a
+    box's top lie apart, its points at one height).
+
+    Parameters
+    ----------
+    candidates, seeds : (C, 3), (S, 3) float ndarray, m
+    reach_m, rise_m : float, m
+
+    Returns
+    -------
+    (C,) bool ndarray
+    """
+    nc = len(candidates)
+    out = np.zeros(nc, dtype=bool)
+    if nc == 0 or len(seeds) == 0:
+        return out
+    pts = np.concatenate([candidates, seeds]).astype(np.float64)
+    pts[:, 2] *= reach_m / rise_m
+    pairs = cKDTree(pts).query_pairs(reach_m, output_type="ndarray")
+    pairs = pairs[(pairs[:, 0] < nc) | (pairs[:, 1] < nc)]  # a link between two seeds joins nothing
+    n = len(pts)
+    graph = sp.coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    seeded = np.zeros(label.max() + 1, dtype=bool)
+    seeded[label[nc:]] = True
+    return seeded[label[:nc]]
+
+
+def beside(points: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_m: float) -> np.ndarray:
+    """Whether each point has a seed point within ``reach_m`` horizontally and ``rise_m`` vertically
+    (the ellipsoid of :func:`attached`, one link: no chain).
+
+    Parameters
+    ----------
+    points, seeds : (P, 3), (S, 3) float ndarray, m
+    reach_m, rise_m : float, m
+
+    Returns
+    -------
+    (P,) bool ndarray
+    """
+    if len(points) == 0 or len(seeds) == 0:
+        return np.zeros(len(points), dtype=bool)
+    scale = np.array([1.0, 1.0, reach_m / rise_m])
+    d, _ = cKDTree(np.asarray(seeds, dtype=np.float64) * scale).query(
+        np.asarray(points, dtype=np.float64) * scale, distance_upper_bound=reach_m * (1 + 1e-9)
+    )
+    return np.isfinite(d)
+
+
+def scan_misses(
+    store: VoxelStore,
+    rows: np.ndarray,
+    hit: np.ndarray,
+    ceil: RayCeiling,
+    *,
+    margin_m: float,
+    gap_min_m: float,
+    voxel_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What one scan's rays say about the database's surface points (``docs/method.md``, 3b).
+
+    Hit and passed below: transparent (permeable). Not hit, and passed below it (a solid point
+    standing on what is below it) or through its voxel below it (a transparent one): a miss. A
+    solid point over a free gap (:func:`free_below`) has a miss only where it joins a point missed
+    in the same scan (:func:`attached`); a transparent one that rays pass below, only beside a solid
+    point missed (:func:`beside`); the lowest voxel of a face, a ray below its mean once the voxel
+    above it is missed.
+
+    Parameters
+    ----------
+    store : VoxelStore
+        The database (read only).
+    rows : (R,) int64 ndarray
+        Rows to judge: surface, confirmed, not cleared, not synthetic, in the ceiling's window.
+    hit : (store.n,) bool ndarray
+        Rows the scan hit.
+    ceil : RayCeiling
+        The scan's rays.
+    margin_m, gap_min_m, voxel_m : float, m
+        ``ray_margin_m``, Eq. 1's ``gap_min_m`` and the voxel edge.
+
+    Returns
+    -------
+    newly : (K,) int64 ndarray
+        Rows hit and passed below that were not transparent yet.
+    missed : (L,) int64 ndarray
+        Rows with a miss in this scan.
+    """
+    s = store
+    i, j, _ = unpack_keys(s.keys[rows])
+    z = s.xyz[rows, 2]
+    low = ceil.at(i, j)
+    under = z > low + margin_m
+    through = ceil.below_in_voxel(i, j, z, margin_m)
+    seen = rows[under & hit[rows]]
+    newly = seen[~s.transparent[seen]]
+    # a solid point is gone when a ray passes below it (nothing stands under it any more); a
+    # permeable one (rays passed below it while it stood) only when a ray passes through its own
+    # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
+    transparent = s.transparent[rows]
+    hanging = np.zeros(len(rows), dtype=bool)
+    below = ~hit[rows] & ~transparent & under
+    if below.any():
+        # hanging: a free gap down to the next voxel of its column (a cleared one counts: what
+        # stood there held what is above it, and goes first)
+        crows = s.rows_in_columns(np.unique(column_keys(s.keys[rows[below]])))
+        crows = crows[s.confirmed[crows]]
+        hung = crows[free_below(s.keys[crows], s.xyz[crows, 2], gap_min_m)]
+        hanging[below] = np.isin(rows[below], hung)
+    miss = ~hit[rows] & np.where(transparent, through, under & ~hanging)
+    # the lowest voxel of a face, level with the ground beyond it, is crossed at its foot, less
+    # than the margin below its mean: once the voxel above it is missed, a ray below its mean
+    # (and no hit) counts; the object above it has left
+    foot = ~hit[rows] & ~transparent & ~under & (z > low)
+    if foot.any():
+        up = s.lookup(s.keys[rows[foot]] + 1)
+        gone = np.zeros(s.n, dtype=bool)
+        gone[rows[miss]] = True
+        foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
+        miss |= foot
+    # a ray below a hanging point (a table top, a branch) is no evidence it has gone; it goes
+    # with what it is joined to (the body under a person's torso, the legs of a table)
+    swing = below & hanging
+    if swing.any():
+        miss[swing] = attached(
+            s.xyz[rows[swing]], s.xyz[rows[miss]], reach_m=_HOLD_REACH_M, rise_m=1.5 * voxel_m
+        )
+    # a transparent point that rays pass below (as they did while it stood) goes with the solid
+    # points missed beside it: the edge of a body whose column holds free space beside it (the
+    # rays beside a person's legs pass below the body's points in that column)
+    edge = ~hit[rows] & transparent & ~miss & under
+    gone = miss & ~transparent
+    if edge.any() and gone.any():
+        miss[edge] = beside(s.xyz[rows[edge]], s.xyz[rows[gone]], reach_m=_HOLD_REACH_M, rise_m=1.5 * voxel_m)
+    return newly, rows[miss]
+
+
+def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> np.ndarray:
+    """The voxel under each cleared one, where this scan hit it but fusion kept its stored point
+    (a ground voxel that held an object's lowest face points, within ``change_threshold_m`` of
+    the ground's): the object has gone, so the stored point is the object's, not the ground's;
+    it takes this scan's mean (a new measurement: its ray evidence starts again), in place.
+
+    Parameters
+    ----------
+    store : VoxelStore
+    fu : FusionResult
+        The scan's fusion (``_fusion.fuse``).
+    vox : VoxelScan
+        The scan's voxels.
+    cleared : (C,) int64 ndarray
+        Rows the scan cleared.
+
+    Returns
+    -------
+    (F,) int64 ndarray
+        The rows that took the scan's mean, sorted.
+    """
+    s = store
+    feet = s.lookup(s.keys[cleared] - 1)
+    feet = np.unique(feet[feet >= 0])
+    if len(feet) == 0:
+        return feet
+    at = np.full(s.n, -1, dtype=np.int64)
+    at[fu.index[~fu.moved]] = np.flatnonzero(~fu.moved)  # the scan's same voxels
+    feet = feet[(at[feet] >= 0) & ~s.cleared[feet] & ~s.synthetic[feet]]
+    feet = feet[np.any(s.xyz[feet] != vox.means[at[feet]], axis=1)]
+    if len(feet):
+        s.xyz[feet] = vox.means[at[feet]]
+        s.transparent[feet] = False
+    return feet
+
+
+def ray_stage(
+    store: VoxelStore, fu, vox, origin: np.ndarray, params: AnalysisParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ray evidence of one scan on the store: the surface points its rays passed below.
+
+    Hit and passed below: transparent (permeable); not hit: a miss, as :func:`scan_misses`
+    judges. After ``clear_misses`` misses in a row the voxel is cleared (left out of the
+    analysis, ``layer`` 0). Returns the sorted rows newly
+    transparent (to be checked), the rows cleared (their columns changed) and the voxels under
+    them that took this scan's mean (:func:`remeasure_feet`; their columns changed).
+    """
+    s, p = store, params
+    if p.ray_reach_m <= 0 or len(vox) == 0:
+        return _EMPTY, _EMPTY, _EMPTY
+    trusted = s.confirmed[fu.index]
+    hit = np.zeros(s.n, dtype=bool)
+    hit[fu.index] = True
+    ceil = ray_ceiling(
+        vox.keys[trusted],
+        vox.means[trusted],
+        origin,
+        voxel_m=p.voxel_m,
+        reach_m=p.ray_reach_m,
+        range_m=p.ray_range_m,
+    )
+    a, b = ceil.ceiling.shape
+    if a == 0:
+        return _EMPTY, _EMPTY, _EMPTY
+    rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
+    rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
+    newly, missed = scan_misses(
+        s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
+    )
+    s.transparent[newly] = True
+    cleared = _EMPTY
+    remeasured = _EMPTY
+    if p.clear_misses > 0 and len(missed):
+        s.misses[missed] = np.minimum(s.misses[missed].astype(np.int16) + 1, 127).astype(np.int8)
+        cleared = missed[s.misses[missed] >= p.clear_misses]
+        if len(cleared):
+            s.clear_rows(cleared)
+            remeasured = remeasure_feet(s, fu, vox, cleared)
+    return newly, cleared, remeasured
