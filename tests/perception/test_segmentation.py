@@ -108,6 +108,26 @@ def test_fixed_batch_model(tmp_path):
     assert len(seg.predict([_red_blue(), _red_blue(20, 20)])) == 2
 
 
+def test_pixels_below_the_calibrated_confidence_get_no_class(tmp_path):
+    """Grey pixels give every class the same logit: confidence 1/25, below any threshold; red stays."""
+    img = _red_blue(30, 40)
+    img[10:20] = 0
+    plain = Segmenter(_tiny(tmp_path / "a.onnx")).predict(img, confidence=True)[0]
+    meta = _info(temperature=2.0, min_confidence=0.5).to_metadata()
+    seg = Segmenter(_tiny(tmp_path / "b.onnx", metadata=meta))
+    assert seg.info.temperature == 2.0 and seg.info.min_confidence == 0.5
+    out = seg.predict(img, confidence=True)[0]
+    assert np.all(out.class_id[10:20] == -1) and np.all(out.class_id[:8, :18] == RED)
+    assert np.all(out.class_id[:8, 22:] == BLUE)
+    # the temperature softens the confidence (logit 5 against -5: 0.998 at T = 1, 0.86 at T = 2)
+    assert out.confidence[0, 0] == pytest.approx(1 / (1 + 24 * np.exp(-5)), rel=1e-4)
+    assert plain.confidence[0, 0] == pytest.approx(1 / (1 + 24 * np.exp(-10)), rel=1e-4)
+    np.testing.assert_allclose(out.confidence[12, 5], 1 / 25, rtol=1e-4)
+    # abstain=False: every pixel its arg-max class, as the IoU scores want
+    assert seg.predict(img, abstain=False)[0].class_id.min() >= 0
+    np.testing.assert_array_equal(seg.predict(img, abstain=False)[0].class_id, plain.class_id)
+
+
 def test_upsampled_argmax_is_exact_bilinear():
     rng = np.random.default_rng(2)
     lg = cv2.GaussianBlur(rng.standard_normal((32, 40, 25)).astype(np.float32), (0, 0), 3).transpose(2, 0, 1)
@@ -148,6 +168,10 @@ def test_metadata_problems(tmp_path):
         Segmenter(_tiny(tmp_path / "c.onnx", metadata=_info().to_metadata() | {"mean": "[0.5]"}))
     with pytest.raises(ModelError, match="color_order"):
         Segmenter(_tiny(tmp_path / "d.onnx", metadata=_info().to_metadata() | {"color_order": "HSV"}))
+    with pytest.raises(ModelError, match="'temperature' must be a number > 0"):
+        Segmenter(_tiny(tmp_path / "e.onnx", metadata=_info().to_metadata() | {"temperature": "-1"}))
+    with pytest.raises(ModelError, match=r"'min_confidence' must be a number in \[0, 1\]"):
+        Segmenter(_tiny(tmp_path / "f.onnx", metadata=_info().to_metadata() | {"min_confidence": "x"}))
 
 
 def test_not_a_model_and_missing_file(tmp_path):
@@ -168,9 +192,15 @@ def test_bad_images(tmp_path):
 
 
 def test_metadata_round_trip():
-    info = _info(version="9.test", training={"epochs": 3})
+    info = _info(version="9.test", training={"epochs": 3}, temperature=1.37, min_confidence=0.62)
     back = ModelInfo.from_metadata(info.to_metadata())
     assert back.input_hw == (16, 20) and back.version == "9.test" and dict(back.training) == {"epochs": 3}
+    assert (back.temperature, back.min_confidence) == (1.37, 0.62)
+    old = {k: v for k, v in info.to_metadata().items() if k not in ("temperature", "min_confidence")}
+    assert (ModelInfo.from_metadata(old).temperature, ModelInfo.from_metadata(old).min_confidence) == (
+        1.0,
+        0.0,
+    )
 
 
 # ---- the shipped model ------------------------------------------------------------------------
@@ -187,7 +217,13 @@ def test_shipped_model_loads_and_fits_the_package(shipped):
     assert shipped.info.class_names == CLASS_NAMES
     h, w = shipped.info.input_hw
     assert h % 32 == 0 and w % 32 == 0
-    assert "rugd_validation" in shipped.info.training["data"]
+    training = shipped.info.training
+    assert "rugd_validation" in training["data"] and len(training["data"]["ycor_test"]) == 100
+    # calibrated: the metadata's temperature and threshold are the ones fitted and recorded
+    assert shipped.info.temperature == pytest.approx(training["calibration"]["temperature"], abs=1e-4)
+    assert (
+        0 < shipped.info.min_confidence == pytest.approx(training["calibration"]["min_confidence"], abs=1e-4)
+    )
 
 
 def test_shipped_model_on_the_fixture(shipped):
@@ -195,19 +231,25 @@ def test_shipped_model_on_the_fixture(shipped):
     truth = colors_to_ids(np.asarray(Image.open(MASK).convert("RGB")))
     out = shipped.predict(rgb, confidence=True)[0]
     assert out.class_id.shape == rgb.shape[:2]
-    assert out.class_id.min() >= 0 and out.class_id.max() < NUM_CLASSES
+    assert out.class_id.min() >= -1 and out.class_id.max() < NUM_CLASSES
     assert np.all((out.confidence > 0) & (out.confidence <= 1))
-    # a held-out frame (trail-9 was not trained on): most pixels right, and sky and tree found
-    scores = scores_from_confusion(confusion_matrix(out.class_id, truth))
-    assert scores.pixel_accuracy > 0.6
-    assert scores.per_class()["sky"] > 0.5 and scores.per_class()["tree"] > 0.5
+    unsure = out.confidence < shipped.info.min_confidence
+    np.testing.assert_array_equal(out.class_id < 0, unsure)
+    # trail-9 (a gravel trail between grass and trees) is a training frame now; the scores of
+    # held-out frames are bench/segmentation.py's. Most pixels right, sky, tree and grass found.
+    full = shipped.predict(rgb, abstain=False)[0].class_id
+    np.testing.assert_array_equal(full[~unsure], out.class_id[~unsure])
+    scores = scores_from_confusion(confusion_matrix(full, truth))
+    assert scores.pixel_accuracy > 0.7
+    assert min(scores.per_class()[c] for c in ("sky", "tree", "grass")) > 0.5
 
 
 def test_segment_file_and_cli(tmp_path, shipped):
     mask_path, over_path = segment_file(IMAGE, tmp_path / "out" / "m.png", model=shipped)
     ids = colors_to_ids(np.asarray(Image.open(mask_path).convert("RGB")))
     rgb = np.asarray(Image.open(IMAGE).convert("RGB"))
-    np.testing.assert_array_equal(ids, shipped.predict(rgb)[0].class_id)
+    expected = shipped.predict(rgb)[0].class_id
+    np.testing.assert_array_equal(ids, np.where(expected < 0, 0, expected))  # no class is black, as void
     assert over_path.name == "m_overlay.png" and np.asarray(Image.open(over_path)).shape == rgb.shape
     assert main(["segment", str(IMAGE), "-o", str(tmp_path / "cli.png")]) == 0
     assert (tmp_path / "cli_overlay.png").is_file()
