@@ -286,7 +286,7 @@ def camera_figure(demo: Demo, out: Path, path: Path, model: str | None) -> None:
     axes = fig.subplots(1, 3)
     axes[0].imshow(overlay(small, seg.class_id, alpha=0.55))
     _legend(axes[0], seg.class_id.ravel())
-    axes[0].set_title(f"{demo.robot}: UNet classes on the image")
+    axes[0].set_title(f"{demo.robot}: the segmentation network's classes")
     axes[1].imshow(small)
     axes[1].scatter(cols, rows, s=2, c=_class_rgb(cloud.class_id[idx]))
     axes[1].set_title(f"{len(idx)} analysed points it sees: their class")
@@ -313,7 +313,7 @@ def summary(demo: Demo, out: Path) -> str:
     parts = [
         f"{entry['points_in'] - entry['points_dropped']} returns -> {entry['voxels']} voxels, "
         f"{np.mean(cloud.class_id >= 0):.0%} with a class; analysis {entry['total_ms']:.0f} ms, "
-        f"labels {entry['labels']['total_ms']:.0f} ms (UNet {entry['labels']['segment_ms']:.0f})"
+        f"labels {entry['labels']['total_ms']:.0f} ms (segmentation {entry['labels']['segment_ms']:.0f})"
     ]
     for lo, hi in ((0, 3), (3, 6), (6, 12)):
         t = cloud.traversability[cloud.surface & (d >= lo) & (d < hi)]
