@@ -283,8 +283,10 @@ class _ColumnTable:
         a, b = int(qi.max()) + pad - i0 + 1, int(qj.max()) + pad - j0 + 1
         z0 = int(k.min()) - pad
         if int(k.max()) + pad - z0 >= _LOW:  # 6553 m at 0.1 m voxels
-            raise InputError(f"the scan spans {int(k.max()) - int(k.min()) + 1} voxel layers, more than the "
-                             f"robustness stage takes ({_LOW - 2 * pad}); use larger voxels")  # fmt: skip
+            raise InputError(
+                f"the scan spans {int(k.max()) - int(k.min()) + 1} voxel layers, more than the "
+                f"robustness stage takes ({_LOW - 2 * pad}); use larger voxels"
+            )
         inside = (i >= i0) & (i < i0 + a) & (j >= j0) & (j < j0 + b)
         if inside.all():
             pix, k, n = (i - i0) * b + (j - j0), k - z0, counts
