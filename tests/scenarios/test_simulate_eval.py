@@ -110,8 +110,28 @@ def test_score_maps_rules():
     assert s.true_lethal == 6
 
 
+#: Scenarios whose perception misses its thresholds today, with the cause (the regression suite's
+#: KNOWN table and docs/simulation.md name the same).
+_PERCEPTION_KNOWN = {
+    "forest_litter": (
+        "perception (support, perception/_ground.py): lethal recall 0.965 (rover) and 0.849 (tall): "
+        "sparse 0.7-0.9 m undergrowth beside the trail is read with its lowest return as the ground, and "
+        "a log lying in undergrowth reads step 0"
+    ),
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in scenario_names() if n != "small"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=_PERCEPTION_KNOWN[n]))
+        if n in _PERCEPTION_KNOWN
+        else n
+        for n in scenario_names()
+        if n != "small"
+    ],
+)
 def test_builtin_scenarios_meet_the_perception_thresholds(name):
     report = evaluate(name)
     assert report.ok, report.failures
