@@ -19,7 +19,6 @@ platforms and allocators are left alone.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import sys
 
 __all__ = ["retain_freed_memory"]
@@ -37,7 +36,9 @@ def retain_freed_memory(limit_mb: int = 256) -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
-        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
+        # the process's own symbols hold the C library's: no ctypes.util.find_library, whose import
+        # (tempfile, shutil, ...) and search cost every trav command ~15 ms of start-up
+        mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError):  # no glibc (musl has no mallopt)
         return False
     size = int(limit_mb) << 20
