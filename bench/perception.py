@@ -130,7 +130,7 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
     print(f"moving sensor in {name}: {len(frames)} scans, {step_m:.2f} m apart "
           f"({np.mean([len(f) for f in frames]):.0f} points each), {sc.rig.lidar.name}")  # fmt: skip
     for label, p in (("stage on", params), ("stage off", replace(params, support_min_points=0))):
-        first, last, tail, dbs, held, last_stats = [], [], [], [], [], None
+        first, last, tail, dbs, held, per_voxel, last_stats = [], [], [], [], [], [], None
         for _ in range(repeats):
             ana = TraversabilityAnalyser("tall", p)
             rows = []
@@ -146,6 +146,8 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
             tail.append(_median(rows[-10:]))
             dbs.append(len(ana))
             held.append(last_stats.unconfirmed)
+            # the per-voxel state the database keeps (every per-row array, votes included; issue 14: <= 120 B)
+            per_voxel.append(sum(a.nbytes for a in ana._store.rows().values()) / max(len(ana), 1))
         m1, mn, mt = _median(first), _median(last), _median(tail)
         print(f" {label}:")
         print(_line("seq #1", m1))
@@ -154,7 +156,8 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
         st = last_stats
         print(f"  -> #{len(frames)}/#1 {mn['total'] / m1['total']:.2f} (cpu {mn['cpu'] / m1['cpu']:.2f}); database "
               f"{dbs[-1]} voxels ({held[-1]} held back) after {len(frames)} scans; the last scan: {st.voxels} voxels, "
-              f"{st.new} new, {st.same} same, {st.changed} changed, {st.confirmed} confirmed, {st.analysed} analysed")  # fmt: skip
+              f"{st.new} new, {st.same} same, {st.changed} changed, {st.confirmed} confirmed, {st.analysed} analysed; "
+              f"state {per_voxel[-1]:.0f} B per voxel")  # fmt: skip
 
 
 def bench_real(params: AnalysisParams, n_seq: int, jitter_m: float) -> None:
