@@ -44,6 +44,11 @@ class ModelInfo:
     min_confidence : float
         Pixels whose (tempered) confidence is below this get no class, -1 (key ``min_confidence``;
         0 when absent: every pixel keeps its class).
+    class_offsets : tuple of float
+        Added to the network's logits per class before anything else (key ``class_offsets``, a
+        JSON list of 25 numbers; empty when absent: no offset). Fitted on held-out frames after
+        training (:func:`perception.training.fit_class_offsets`): they move the decision
+        boundaries between classes that the training's class weights shifted (logit adjustment).
     """
 
     class_names: tuple[str, ...]
@@ -55,6 +60,7 @@ class ModelInfo:
     training: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     temperature: float = 1.0
     min_confidence: float = 0.0
+    class_offsets: tuple[float, ...] = ()
 
     def to_metadata(self) -> dict[str, str]:
         """The ``metadata_props`` strings that :meth:`from_metadata` reads back."""
@@ -70,7 +76,11 @@ class ModelInfo:
             "training": json.dumps(dict(self.training)),
             "temperature": repr(float(self.temperature)),
             "min_confidence": repr(float(self.min_confidence)),
-        }
+        } | (
+            {"class_offsets": json.dumps([float(v) for v in self.class_offsets])}
+            if self.class_offsets
+            else {}
+        )
 
     @classmethod
     def from_metadata(cls, props: Mapping[str, str], *, source: str = "model") -> ModelInfo:
@@ -127,6 +137,16 @@ class ModelInfo:
             if not (math.isfinite(value) and ok(value)):
                 raise ModelError(f"{source}: metadata {key!r} must be a number {rule}, got {props[key]!r}")
             calib[key] = value
+        offsets = parse("class_offsets") if "class_offsets" in props else []
+        if not (
+            isinstance(offsets, list)
+            and len(offsets) in (0, NUM_CLASSES)
+            and all(isinstance(v, int | float) and math.isfinite(v) for v in offsets)
+        ):
+            raise ModelError(
+                f"{source}: metadata 'class_offsets' must be {NUM_CLASSES} finite numbers, "
+                f"got {props['class_offsets']!r}"
+            )
         return cls(
             class_names=tuple(names),
             input_hw=hw,
@@ -135,5 +155,6 @@ class ModelInfo:
             color_order=props["color_order"],
             version=props["version"],
             training=MappingProxyType(training if isinstance(training, dict) else {}),
+            class_offsets=tuple(float(v) for v in offsets),
             **calib,
         )

@@ -121,6 +121,11 @@ class Segmenter:
         self.batch_size = self._fixed_batch or int(batch_size)
         self._mean = np.asarray(self.info.mean, dtype=np.float32) * 255.0
         self._inv_std = 1.0 / (np.asarray(self.info.std, dtype=np.float32) * 255.0)
+        self._offsets = (
+            np.asarray(self.info.class_offsets, dtype=np.float32)[None, :, None, None]
+            if any(self.info.class_offsets)
+            else None
+        )
 
     def __repr__(self) -> str:
         h, w = self.info.input_hw
@@ -175,7 +180,8 @@ class Segmenter:
         return x
 
     def logits(self, images: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
-        """Raw logits of the model for images of any size, (N, 25, h, w) float32 at the model's output size."""
+        """Logits of the model (with its class offsets) for images of any size, (N, 25, h, w) float32 at
+        the model's output size."""
         imgs = _check_images(images)
         return self.run(np.stack([self.preprocess(im) for im in imgs]))
 
@@ -190,7 +196,7 @@ class Segmenter:
         Returns
         -------
         (N, 25, h', w') float32 ndarray
-            Logits at the model's output resolution.
+            Logits at the model's output resolution, plus the model's ``class_offsets`` if it has any.
         """
         x = np.asarray(x, dtype=np.float32)
         if x.ndim != 4 or x.shape[1] != 3 or tuple(x.shape[2:]) != self.info.input_hw:
@@ -212,7 +218,10 @@ class Segmenter:
             if not np.isfinite(out[:n]).all():
                 raise ModelError(f"{self.path}: the model gives NaN or inf logits (a broken model or input)")
             outs.append(out[:n])
-        return np.concatenate(outs).astype(np.float32, copy=False)
+        logits = np.concatenate(outs).astype(np.float32, copy=False)
+        if self._offsets is not None:
+            logits += self._offsets
+        return logits
 
     def predict(
         self, images: np.ndarray | Sequence[np.ndarray], *, confidence: bool = False, abstain: bool = True

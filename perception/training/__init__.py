@@ -30,6 +30,7 @@ __all__ = [
     "YCOR_TARGETS",
     "AugmentParams",
     "Calibration",
+    "ClassOffsets",
     "ConfidenceScores",
     "LiteSeg",
     "LiteSegConfig",
@@ -51,6 +52,7 @@ __all__ = [
     "evaluate_segmenter",
     "evaluate_torch",
     "export_onnx",
+    "fit_class_offsets",
     "group_matrix",
     "read_rugd",
     "read_ycor",
@@ -110,6 +112,8 @@ _WHERE = {
     "LiteSeg": "_litenet",  # *
     "LiteSegConfig": "_litenet",  # *
     "Calibration": "_calibrate",
+    "ClassOffsets": "_offsets",
+    "fit_class_offsets": "_offsets",
     "ConfidenceScores": "_calibrate",
     "calibrate": "_calibrate",
     "score_confidence": "_calibrate",

@@ -3,8 +3,9 @@
 1. Data: RUGD frames (minus the :func:`rugd_holdout` frames), YCOR frames (the training stretches of
    :func:`ycor_split`), simulator renders given by the caller.
 2. Train (:func:`train_model`), export to ONNX, quantise to int8 on training frames (optional).
-3. Calibrate the confidence (:func:`calibrate`) on the YCOR calibration stretches and held-out
-   calibration renders, with the model as exported.
+3. On the YCOR calibration stretches and held-out calibration renders, with the model as exported:
+   fit per-class logit offsets (:func:`fit_class_offsets`), then calibrate the confidence
+   (:func:`calibrate`) of the model with its offsets.
 4. Score the exported model on the held-out sets: RUGD frames (25 classes and coarse), YCOR test
    stretches (coarse), held-out renders (25 classes); coverage and accuracy of the kept pixels.
 5. Write the calibration and the scores into the model's metadata.
@@ -28,6 +29,7 @@ from ._augment import resize_to_input
 from ._calibrate import Calibration, ConfidenceScores, calibrate, score_confidence
 from ._data import Sample, read_rugd, read_ycor, rugd_names, ycor_names
 from ._metrics import SegmentationScores, evaluate_segmenter
+from ._offsets import ClassOffsets, fit_class_offsets
 from ._splits import rugd_holdout, ycor_split
 
 __all__ = ["MODEL_VERSION", "TrainReport", "train_segmentation_model"]
@@ -52,6 +54,8 @@ class TrainReport:
     confidence : dict of str -> ConfidenceScores
         Coverage and kept-pixel accuracy of the calibrated threshold on the same sets.
     calibration : Calibration or None
+    offsets : ClassOffsets or None
+        The fitted logit offsets (None when there were no calibration frames or they were not asked).
     loss : (epochs,) float64 ndarray
         Mean training loss per epoch.
     seconds, cpu_seconds : float
@@ -65,6 +69,7 @@ class TrainReport:
     scores: Mapping[str, SegmentationScores]
     confidence: Mapping[str, ConfidenceScores]
     calibration: Calibration | None
+    offsets: ClassOffsets | None
     loss: np.ndarray
     seconds: float
     cpu_seconds: float
@@ -99,6 +104,7 @@ def train_segmentation_model(
     rugd_validation: Sequence[str] | None = None,
     quantize: bool = True,
     target_accuracy: float = 0.9,
+    class_offsets: bool = True,
     data_notes: Mapping[str, Any] | None = None,
     progress: Callable[[int, float, float], None] | None = None,
 ) -> TrainReport:
@@ -121,6 +127,8 @@ def train_segmentation_model(
     target_accuracy : float
         Accuracy the pixels that keep a class must reach on the calibration frames; 0 disables
         the threshold (every pixel keeps its class; the temperature is still fitted).
+    class_offsets : bool
+        Fit per-class logit offsets on the calibration frames (:func:`fit_class_offsets`).
     data_notes : mapping, optional
         Extra JSON-able facts for the training summary (e.g. how the renders were made).
     progress : callable(epoch, loss, seconds), optional
@@ -178,7 +186,12 @@ def train_segmentation_model(
     int8 = _int8_inputs(train, config.input_hw, config.mean, config.std, 32) if quantize else None
     path = export_onnx(result.model, out, base, int8_inputs=int8)
     seg = Segmenter(path, threads=config.threads)
-    calibration = None
+    calibration = offsets = None
+    if calib and class_offsets:
+        offsets = fit_class_offsets(seg, calib)
+        base = replace(base, class_offsets=offsets.offsets)
+        write_metadata(path, base)
+        seg = Segmenter(path, threads=config.threads)
     if calib:
         calibration = calibrate(seg, calib, target_accuracy=target_accuracy if target_accuracy > 0 else 0.5)
         if target_accuracy <= 0:
@@ -205,6 +218,7 @@ def train_segmentation_model(
         "int8": bool(quantize),
         "final_loss": round(float(result.loss[-1]), 4),
         "calibration": calibration.to_dict() if calibration else None,
+        "class_offsets": offsets.to_dict() if offsets else None,
         "validation": {k: v.to_dict() for k, v in scores.items()},
         "confidence": {k: v.to_dict() for k, v in confidence.items()},
     }
@@ -223,6 +237,7 @@ def train_segmentation_model(
         scores,
         confidence,
         calibration,
+        offsets,
         result.loss,
         result.seconds,
         result.cpu_seconds,

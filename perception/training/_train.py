@@ -90,14 +90,14 @@ class TrainConfig:
     crop_hw: tuple[int, int] = (192, 256)
     loss_stride: int = 2
     model: LiteSegConfig | UNetConfig = field(default_factory=LiteSegConfig)
-    epochs: int = 20
+    epochs: int = 40
     steps_per_epoch: int = 50
     batch_size: int = 8
     lr: float = 2e-3
     encoder_lr_scale: float = 0.3
     weight_decay: float = 1e-4
-    class_weight_power: float = 0.5
-    source_mix: tuple[tuple[str, float], ...] = (("ycor", 0.45), ("rugd", 0.2), ("sim", 0.35))
+    class_weight_power: float = 0.35
+    source_mix: tuple[tuple[str, float], ...] = (("ycor", 0.55), ("rugd", 0.2), ("sim", 0.25))
     repeat_threshold: float = 0.3
     rare_crop_prob: float = 0.5
     seed: int = 0

@@ -63,6 +63,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="accuracy of the pixels that keep a class on the calibration frames (default 0.9; 0: keep all)",
     )
     p.add_argument(
+        "--no-offsets",
+        action="store_true",
+        help="do not fit per-class logit offsets on the calibration frames (docs/segmentation.md)",
+    )
+    p.add_argument(
         "--cache", default=None, metavar="DIR", help="keep the simulator renders here between runs"
     )
     p.add_argument("--report", default=None, metavar="JSON", help="also write the scores and timing as JSON")
@@ -162,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         rugd_validation=hold_out,
         quantize=not args.float32,
         target_accuracy=args.target_accuracy,
+        class_offsets=not args.no_offsets,
         data_notes=notes,
         progress=progress,
     )
@@ -179,6 +185,11 @@ def run(args: argparse.Namespace) -> int:
             f"calibration: temperature {c.temperature:.3f}, min_confidence {c.min_confidence:.3f} "
             f"(target accuracy {c.target_accuracy}: keeps {100 * c.coverage:.1f} % at {100 * c.kept_accuracy:.1f} %)",
         )
+    if report.offsets is not None:
+        o = report.offsets
+        shown = ", ".join(f"{k} {v:+.2f}" for k, v in o.coarse.items())
+        gains = ", ".join(f"{k} {o.miou_before[k]:.3f} -> {o.miou_after[k]:.3f}" for k in o.miou_before)
+        say(args, f"class offsets: {shown} (calibration coarse mIoU {gains})")
     for name, s in report.scores.items():
         say(args, f"\nheld-out {name}:\n{s.table()}")
     for name, c in report.confidence.items():
@@ -197,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
                 "load_average_end": list(os.getloadavg()),
                 "loss": report.loss,
                 "calibration": report.calibration.to_dict() if report.calibration else None,
+                "class_offsets": report.offsets.to_dict() if report.offsets else None,
                 "scores": {k: v.to_dict() for k, v in report.scores.items()},
                 "confidence": {k: v.to_dict() for k, v in report.confidence.items()},
             },
