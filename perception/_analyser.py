@@ -18,7 +18,7 @@ import numpy as np
 
 from ._classes import NUM_CLASSES
 from ._cloud import FIELDS, AnalysedCloud
-from ._drops import drop_stage
+from ._drops import drop_stage, refuted_by_class
 from ._errors import InputError
 from ._footprint import body_returns, fill_ground, replace_synthetic
 from ._fusion import fuse, unpack_keys, voxelise
@@ -340,6 +340,15 @@ class TraversabilityAnalyser:
             lapsed = union_sorted(newly, remeasured)
         clock.lap("rays")
 
+        # the scan's classes before the drop rule: a plant's tip may hide the ground it proves a fall from
+        before = class_solidity(s.class_id[fu.index])
+        relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids, reset=union_sorted(feet, revived))
+        if len(resolid):
+            recheck = union_sorted(recheck, resolid)
+        turned = fu.index[(before >= 0) & (class_solidity(s.class_id[fu.index]) < 0)]
+        unproved = refuted_by_class(s, turned, self.params) if len(turned) else _EMPTY
+        clock.lap("classes")
+
         dropped, self._traced_from = drop_stage(
             s,
             fu,
@@ -353,15 +362,14 @@ class TraversabilityAnalyser:
         )
         clock.lap("drops")
 
-        relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids, reset=union_sorted(feet, revived))
-        if len(resolid):
-            recheck = union_sorted(recheck, resolid)
+        if len(unproved):
+            dropped = union_sorted(dropped, unproved)
         if len(replaced):
             dirty = union_sorted(dirty, replaced)
         if base is not None:
             filled = fill_ground(s, base, fp, scan_index, self.params, slope_deg=self.vehicle.theta_max_deg)
             dirty = union_sorted(dirty, filled)
-        clock.lap("classes")
+        clock.lap("footprint")
 
         analysed = _EMPTY
         if len(dirty) or len(recheck):
@@ -466,6 +474,9 @@ class TraversabilityAnalyser:
         before = class_solidity(s.class_id[urows])
         changed = relabel(s, urows)
         if len(changed):
+            # a rim that turned out a plant's tip may hide ground: its proven fall is less
+            now = class_solidity(s.class_id[urows])
+            refuted_by_class(s, urows[(before >= 0) & (now < 0)], self.params)
             # a class that makes a point solid or permeable moves its column's support: re-analyse
             # the columns around it; any other new class only changes g
             resolid = urows[

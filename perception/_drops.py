@@ -24,7 +24,11 @@ Only confirmed voxels (``_support.py``) are used, as returns and as rims, and of
 lowest (its ray is the lowest over the ground before it); a ray must pass over the rim's lowest
 voxel (not under it, as under a canopy), and the rim is that lowest voxel. A rim must stand on
 something: a voxel the same or an earlier scan's rays passed below (transparent, ``_rays.py``: a
-grass tip in a column whose ground no ray reached) is no rim, and the ray proves nothing.
+grass tip in a column whose ground no ray reached) is no rim, and the ray proves nothing. A rim
+whose camera class is permeable (grass, bush) but that no ray passed below is a plant's tip whose
+ground may lie lower, by as much as it stands above the lowest return within 0.2 m, at most
+``drop_permeable_m``: its fall is counted from there (a class that arrives after the proof takes
+the whole allowance off the proven fall, :func:`refuted_by_class`: the scan's returns are gone).
 """
 
 from __future__ import annotations
@@ -32,14 +36,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ._fusion import KEY_BITS, KEY_OFFSET, column_keys
+from ._ground import class_solidity
 from ._params import AnalysisParams
 from ._sets import union_sorted
 from ._store import VoxelStore
 
-__all__ = ["DropEvidence", "clear_refuted", "drop_stage", "record_drops", "scan_drops"]
+__all__ = [
+    "DropEvidence",
+    "clear_refuted",
+    "drop_stage",
+    "permeable_hidden_m",
+    "record_drops",
+    "refuted_by_class",
+    "scan_drops",
+]
 
 
 @dataclass(frozen=True)
@@ -67,6 +81,26 @@ class DropEvidence:
         return cls(e, np.zeros(0, dtype=np.float32), e.copy())
 
 
+def permeable_hidden_m(class_id: np.ndarray, params: AnalysisParams) -> np.ndarray:
+    """Ground a rim of each class may hide, m: ``drop_permeable_m`` for a permeable class (grass,
+    bush), 0 otherwise; (N,) int -> (N,) float64."""
+    return np.where(class_solidity(class_id) < 0, params.drop_permeable_m, 0.0)
+
+
+def refuted_by_class(store: VoxelStore, rows: np.ndarray, params: AnalysisParams) -> np.ndarray:
+    """Clear the evidence of the ``rows`` whose class now says they may hide ground: a rim proved
+    before its class was known keeps its drop only if the fall, less what the rim may hide, is still
+    at least ``drop_min_m`` (its distance is not kept, so the gradient is not tested again); returns
+    the rows cleared (sorted)."""
+    s = store
+    rows = np.asarray(rows, dtype=np.int64)
+    d = s.drop_m[rows]
+    gone = rows[np.isfinite(d) & (d - permeable_hidden_m(s.class_id[rows], params) < params.drop_min_m)]
+    s.drop_m[gone] = np.nan
+    s.drop_col[gone] = -1
+    return np.sort(gone)
+
+
 def _column_keys(i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return ((i + KEY_OFFSET) << KEY_BITS) | (j + KEY_OFFSET)
 
@@ -78,6 +112,7 @@ def scan_drops(
     origin: np.ndarray,
     *,
     solid: np.ndarray | None = None,
+    hidden_m: np.ndarray | None = None,
     voxel_m: float,
     max_gradient: float,
     min_drop_m: float,
@@ -101,6 +136,10 @@ def scan_drops(
         Voxels that may be a rim (default all): a rim's height is the ground's only if it stands on
         something, so a voxel the rays showed permeable (a grass tip, ``_rays.py``) is none; a ray
         whose first column back holds one proves nothing.
+    hidden_m : (N,) float ndarray, optional
+        Ground each voxel may hide as a rim, m (default 0): a rim of a permeable class is a plant's
+        tip, its ground up to this much lower (and no lower than the lowest return within 0.2 m),
+        so the fall it proves is that much less.
     voxel_m : float
         Voxel edge, m; rays are sampled every voxel edge.
     max_gradient : float
@@ -121,6 +160,7 @@ def scan_drops(
     v = float(voxel_m)
     k_max = math.floor(reach_m / v + 1e-9)
     rim_ok = np.ones(len(keys), dtype=bool) if solid is None else np.asarray(solid, dtype=bool)
+    hidden = np.zeros(len(keys)) if hidden_m is None else np.asarray(hidden_m, dtype=np.float64)
     sel = np.flatnonzero(usable)
     if len(sel) == 0 or range_m <= 0 or k_max < 2:
         return DropEvidence.none()
@@ -137,6 +177,12 @@ def scan_drops(
     inside = (li >= 0) & (li < side) & (lj >= 0) & (lj < side)
     low = np.full(side * side, -1, dtype=np.int64)
     low[li[inside] * side + lj[inside]] = sel[inside]
+    # the lowest return within a plant's reach of each column (0.2 m): a plant's tip stands no higher
+    # over its ground than over the lowest return beside it
+    z_low = np.full((side, side), np.inf, dtype=np.float32)
+    z_low.ravel()[li[inside] * side + lj[inside]] = means[sel[inside], 2]
+    reach = max(1, math.ceil(0.2 / v - 1e-9))
+    z_low = cv2.erode(z_low, np.ones((2 * reach + 1, 2 * reach + 1), np.uint8), borderValue=np.inf).ravel()
 
     # descending rays within range, to the lowest return of each column: the lowest ray over the
     # ground before it (a ray to a higher return of the column passes higher over it); a ray much
@@ -187,7 +233,10 @@ def scan_drops(
         beyond = empty & (np.arange(k)[None, :] < j[:, None]) & over_rim[:, None]
         dist = np.hypot(xy[..., 0] - means[rim, 0, None], xy[..., 1] - means[rim, 1, None])
         beyond &= dist <= window_m
-        fall = z_rim[:, None] - z
+        # from the lowest the rim's ground may be: a plant's tip hides at most its rise over the
+        # lowest return beside it, and at most its class's allowance
+        below = np.clip(z_rim - z_low[c[ar, j]], 0.0, hidden[rim])
+        fall = (z_rim - below)[:, None] - z
         proof = beyond & (fall >= min_drop_m) & (fall > max_gradient * np.maximum(dist, 1e-6))
         ok = np.flatnonzero(proof.any(axis=1) & rim_ok[rim])
         drop = np.where(proof[ok], fall[ok], -np.inf).max(axis=1).astype(np.float32)
@@ -335,6 +384,7 @@ def drop_stage(
         s.confirmed[fu.index],
         origin,
         solid=~s.transparent[fu.index],  # a point the rays showed permeable is no rim
+        hidden_m=permeable_hidden_m(s.class_id[fu.index], p),
         voxel_m=p.voxel_m,
         max_gradient=gradient,
         min_drop_m=p.drop_min_m,

@@ -139,6 +139,11 @@ class AnalysisParams:
         the foot of may be a slope the vehicle could drive or a step it could not, and is lethal.
     drop_min_m : float
         Smallest proven fall beyond a rim, m (the noise margin of the proof).
+    drop_permeable_m : float
+        How much ground a rim of a permeable class (grass, bush: its camera class) may hide, m:
+        such a rim is the tip of a plant, the ground it stands on up to this much lower, so its
+        proven fall is this much less (short grass and litter; taller plants that the rays pass
+        below are no rim at all).
     drop_window_m : float
         How far beyond a rim (horizontally) a proof may look, m.
     drop_reach_m : float
@@ -210,6 +215,7 @@ class AnalysisParams:
     drop_range_m: float = 20.0
     drop_slope_deg: float = 10.0
     drop_min_m: float = 0.05
+    drop_permeable_m: float = 0.15
     drop_window_m: float = 1.0
     drop_reach_m: float = 4.0
     ray_reach_m: float = 3.0
@@ -254,6 +260,7 @@ class AnalysisParams:
             "support_near_m",
             "drop_range_m",
             "drop_min_m",
+            "drop_permeable_m",
             "ray_reach_m",
             "ray_range_m",
             "ray_margin_m",

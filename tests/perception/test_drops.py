@@ -9,17 +9,26 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from perception import AnalysisParams, ConfigError, TraversabilityAnalyser, load_vehicle
+from perception import CLASS_NAMES, AnalysisParams, ConfigError, TraversabilityAnalyser, load_vehicle
 
 ORIGIN = np.array([0.0, 0.0, 1.5])
 
 
-def _scan(height, origin=ORIGIN, *, azimuth_deg=(60.0, 120.0), beams=64, columns=240, reach_m=12.0):
+def _scan(
+    height,
+    origin=ORIGIN,
+    *,
+    azimuth_deg=(60.0, 120.0),
+    elevation_deg=(-16.6, 16.6),
+    beams=64,
+    columns=240,
+    reach_m=12.0,
+):
     """Returns of a 64-beam LiDAR (elevations -16.6..16.6 degrees) over a height field ``height(x, y)``.
 
     Each ray is marched in 0.02 m steps and its first step below the ground refined by bisection.
     """
-    el = np.radians(np.linspace(-16.6, 16.6, beams))
+    el = np.radians(np.linspace(*elevation_deg, beams))
     az = np.radians(np.linspace(*azimuth_deg, columns))
     el, az = (a.ravel() for a in np.meshgrid(el, az))
     d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
@@ -179,6 +188,7 @@ def test_a_ray_under_a_canopy_proves_nothing():
         ({"drop_slope_deg": 0.0}, "drop_slope_deg"),
         ({"drop_slope_deg": 95.0}, "drop_slope_deg"),
         ({"drop_min_m": -0.1}, "drop_min_m"),
+        ({"drop_permeable_m": -0.1}, "drop_permeable_m"),
         ({"drop_range_m": -1.0}, "drop_range_m"),
         ({"drop_window_m": 0.0}, "drop_window_m"),
         ({"drop_reach_m": 50.0}, "drop_reach_m"),
@@ -197,3 +207,73 @@ def test_empty_and_tiny_scans_with_an_origin():
     short = _analyser(drop_reach_m=0.1)  # under two voxels: nothing is traced
     short.update(_scan(_ditch), origin=ORIGIN)
     assert len(short.drops()[0]) == 0
+
+
+# -- a rim of a permeable class: a plant's tip, its ground up to drop_permeable_m lower -----------
+
+GRASS, DIRT = (CLASS_NAMES.index(n) for n in ("grass", "dirt"))
+
+
+def _tufts(x, y):
+    """Flat ground with a band of grass tips 0.1 m high from y = 3 to y = 3.3 (no ray gets below)."""
+    return np.where((y >= 3.0) & (y <= 3.3), 0.1, 0.0)
+
+
+def _tufts_then_ditch(x, y):
+    """The grass band, then the 0.8 m ditch right behind it (y = 3.3 to 4.9)."""
+    return np.where((y > 3.3) & (y <= 4.9), -0.8, _tufts(x, y))
+
+
+def _band_ids(pts):
+    return np.where((pts[:, 1] > 2.95) & (pts[:, 1] < 3.35) & (pts[:, 2] > 0.05), GRASS, DIRT)
+
+
+def _band_rims(ana):
+    rows, _ = ana.drops()
+    y = ana.cloud.xyz[rows, 1]
+    return rows[(y > 2.95) & (y < 3.35)]
+
+
+def _steep_scan(height):
+    """Beams down to -45 degrees: the ground from 1.5 m out, rays steep enough to prove falls."""
+    return _scan(height, elevation_deg=(-45.0, 0.0), beams=96)
+
+
+def test_a_grass_tip_proves_no_fall_that_its_own_height_explains():
+    pts = _steep_scan(_tufts)
+    blind = _analyser()
+    blind.update(pts, origin=ORIGIN)
+    assert len(_band_rims(blind)) >= 10  # geometry alone: the shadow behind the tips is a 0.1 m fall
+    seen = _analyser()
+    seen.update(pts, class_ids=_band_ids(pts), origin=ORIGIN)
+    assert len(_band_rims(seen)) == 0
+    # the same with the class arriving after the scan (a camera's votes): the drops go, T comes back
+    rims = _band_rims(blind)
+    blind.add_class_votes(rims, np.full(len(rims), GRASS))
+    assert len(_band_rims(blind)) == 0
+    assert np.all(blind.cloud.traversability[rims] > 0)
+
+
+def test_a_ditch_behind_grass_is_still_a_drop():
+    pts = _steep_scan(_tufts_then_ditch)
+    ana = _analyser()
+    ana.update(pts, class_ids=_band_ids(pts), origin=ORIGIN)
+    rims = _band_rims(ana)
+    assert len(rims) >= 10
+    assert np.all(ana.cloud.traversability[rims] == 0)
+    # the fall is counted from the lowest return within 0.2 m of the rim (here the band's front
+    # face, about 0.07 m up: no lower than the ground, 0.1 m below the tips; the allowance is 0.15 m)
+    blind = _analyser()
+    blind.update(pts, origin=ORIGIN)
+    rows, drop = ana.drops()
+    brows, bdrop = blind.drops()
+    both, i, k = np.intersect1d(rows, brows, return_indices=True)
+    assert len(np.intersect1d(both, rims)) >= 10
+    less = bdrop[k] - drop[i]
+    assert np.all((less > 0.02) & (less <= 0.1 + 1e-3)), less
+    # a class arriving late takes the hidden ground off the fall, but 0.8 m stays proven
+    late = _analyser()
+    late.update(pts, origin=ORIGIN)
+    rims = _band_rims(late)
+    late.add_class_votes(rims, np.full(len(rims), GRASS))
+    assert len(_band_rims(late)) == len(rims)

@@ -301,3 +301,32 @@ def test_camera_labels_into_the_analyser(tmp_path):
     np.testing.assert_allclose(cloud.traversability[asphalt], 1.0)
     np.testing.assert_allclose(cloud.traversability[water], 0.0)
     assert len(changed) == int((cloud.class_id >= 0).sum())
+
+
+def test_class_offsets_move_the_logits_and_the_decisions(tmp_path):
+    """The metadata's class offsets are added to every logit: +11 on grass beats asphalt's 5 on red."""
+    img = _red_blue(30, 40)
+    plain = Segmenter(_tiny(tmp_path / "a.onnx"))
+    offsets = np.zeros(NUM_CLASSES)
+    grass = CLASS_NAMES.index("grass")
+    offsets[grass] = 11.0
+    seg = Segmenter(_tiny(tmp_path / "b.onnx", metadata=_info(class_offsets=tuple(offsets)).to_metadata()))
+    assert seg.info.class_offsets == tuple(offsets)
+    np.testing.assert_allclose(
+        seg.logits(img), plain.logits(img) + offsets[None, :, None, None].astype(np.float32), atol=1e-5
+    )
+    out = seg.predict(img)[0].class_id
+    assert np.all(out[:, :18] == grass) and np.all(out[:, 22:] == grass)  # 6 > 5 on blue as on red
+
+
+def test_class_offsets_round_trip_and_bad_ones_name_the_key(tmp_path):
+    offs = tuple(float(v) for v in np.linspace(-1, 1, NUM_CLASSES))
+    back = ModelInfo.from_metadata(_info(class_offsets=offs).to_metadata())
+    assert back.class_offsets == offs
+    assert "class_offsets" not in _info().to_metadata()  # none: the key is left out
+    assert ModelInfo.from_metadata(_info().to_metadata()).class_offsets == ()
+    for bad in ("[1, 2]", '["a"]' + "", "[NaN]", "{}"):
+        with pytest.raises(ModelError, match="'class_offsets' must be 25 finite numbers"):
+            ModelInfo.from_metadata(_info().to_metadata() | {"class_offsets": bad})
+    with pytest.raises(ModelError, match="'class_offsets' is not JSON"):
+        ModelInfo.from_metadata(_info().to_metadata() | {"class_offsets": "[1,"})
