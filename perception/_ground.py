@@ -80,6 +80,8 @@ def support_surface(
     peak_min_m: float = 0.05,
     peak_max_m: float = np.inf,
     rigid: np.ndarray | None = None,
+    upper_bound: np.ndarray | None = None,
+    bound_px: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The support and the vegetation height of every column.
 
@@ -105,6 +107,12 @@ def support_surface(
         a post, a pole, a stem, kept solid (a step).
     rigid : (A, B) bool ndarray, optional
         Columns whose support point is of a rigid class (a narrow rock, a post): never a tuft.
+    upper_bound : (A, B) bool ndarray, optional
+        Columns whose ``solid_top`` only bounds the ground from above (a bush's lowest return may
+        be a leaf mid-plant): their support is the lower of it and the mean ``solid_top`` of the
+        other columns within ``bound_px`` (the ground seen beside the plant).
+    bound_px : int
+        That reach, pixels (a square); 0: none.
 
     Returns
     -------
@@ -116,6 +124,19 @@ def support_surface(
         support (a thicket's face is no lower than its top); NaN where the support is unknown.
     """
     support = solid_top.astype(np.float32, copy=True)
+    if upper_bound is not None and bound_px > 0 and upper_bound.any():
+        sure = np.isfinite(solid_top) & ~upper_bound
+        k = (2 * bound_px + 1, 2 * bound_px + 1)
+        num = cv2.boxFilter(
+            np.where(sure, solid_top, 0).astype(np.float32),
+            -1,
+            k,
+            normalize=False,
+            borderType=cv2.BORDER_CONSTANT,
+        )
+        den = cv2.boxFilter(sure.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+        lower = upper_bound & (den > 0)
+        support[lower] = np.minimum(support[lower], num[lower] / den[lower])
     missing = np.isfinite(top) & ~np.isfinite(solid_top)
     if fill_px > 0 and missing.any():
         known = np.isfinite(solid_top)

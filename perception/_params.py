@@ -186,6 +186,10 @@ class AnalysisParams:
         Where there is none that close, the lowest support within this distance (a square): the
         deepest its ground can be, so that the vegetation height (a body floating over ground seen
         beside it) is not underestimated, m; 0: none (its ground is unknown).
+    ground_bound_m : float
+        A bush column's lowest return may be a leaf mid-plant, only an upper bound of its ground:
+        its support is the lower of it and the mean support of the other solid columns within this
+        distance (a square), m; 0: the lowest return is the ground.
     """
 
     voxel_m: float = 0.1
@@ -224,6 +228,7 @@ class AnalysisParams:
     clear_misses: int = 4
     ground_fill_m: float = 0.2
     ground_low_m: float = 0.5
+    ground_bound_m: float = 1.0
     peak_width_m: float = 0.3
     peak_height_max_m: float = 0.3
     body_margin_m: float = 0.1
@@ -266,6 +271,7 @@ class AnalysisParams:
             "ray_margin_m",
             "ground_fill_m",
             "ground_low_m",
+            "ground_bound_m",
             "body_margin_m",
             "blind_fill_m",
             "peak_width_m",
@@ -360,10 +366,10 @@ class AnalysisParams:
                 f"analysis parameter 'rise_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
                 f"got {self.rise_radius_m!r}"
             )
-        for name in ("ground_fill_m", "ground_low_m"):
-            if getattr(self, name) > 10 * self.voxel_m:
+        for name, most in (("ground_fill_m", 10), ("ground_low_m", 10), ("ground_bound_m", 20)):
+            if getattr(self, name) > most * self.voxel_m:
                 raise ConfigError(
-                    f"analysis parameter '{name}' must be <= 10 voxels ({10 * self.voxel_m:g} m), "
+                    f"analysis parameter '{name}' must be <= {most} voxels ({most * self.voxel_m:g} m), "
                     f"got {getattr(self, name)!r}"
                 )
         return self
@@ -438,6 +444,11 @@ class AnalysisParams:
         return round(self.ground_low_m / self.voxel_m)
 
     @property
+    def ground_bound_px(self) -> int:
+        """Reach of the ground beside a bush that bounds its support, pixels (0: none)."""
+        return round(self.ground_bound_m / self.voxel_m)
+
+    @property
     def ground_fill_px(self) -> int:
         """Reach of the ground fill of all-permeable columns, pixels (0: none)."""
         return round(self.ground_fill_m / self.voxel_m)
@@ -447,7 +458,7 @@ class AnalysisParams:
         """Pixels around a changed column whose layers, support or vegetation height can change
         (``_region.py``): the overhead-only radius, the ground fills, the tuft opening and the 3 x 3
         canopy of the vegetation height, one after the other."""
-        fill = max(self.ground_fill_px, self.ground_low_px) + 2 * self.peak_px + 1
+        fill = max(self.ground_fill_px, self.ground_low_px, self.ground_bound_px) + 2 * self.peak_px + 1
         return self.overhead_radius_px + fill
 
     @property

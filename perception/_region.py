@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from ._assess import assess
+from ._classes import CLASS_NAMES
 from ._edges import detect_edges, window_rise
 from ._fusion import KEY_BITS, KEY_OFFSET, column_keys, unpack_keys
 from ._ground import class_solidity, support_surface
@@ -52,6 +53,9 @@ _ASSESSED = (
     "vegetation_m",
     "ground_m",
 )
+
+
+BUSH = CLASS_NAMES.index("bush")
 
 
 def _per_pixel_last(values: np.ndarray, pix: np.ndarray, mask: np.ndarray, n_pix: int) -> np.ndarray:
@@ -193,6 +197,9 @@ def analyse_region(
     top = _per_pixel_last(z, pix, surface, n_pix).reshape(a, b)
     solid_top = _per_pixel_last(z, pix, solid, n_pix).reshape(a, b)
     rigid = _per_pixel_last(solidity.astype(np.float32), pix, solid, n_pix).reshape(a, b) > 0
+    # a bush's lowest return may be a leaf mid-plant: only an upper bound of the ground below it
+    bound_row = (lowest & (s.class_id[rows] == BUSH)).astype(np.float32)
+    bound = _per_pixel_last(bound_row, pix, solid, n_pix).reshape(a, b) > 0
     support, vegetation = support_surface(
         top,
         solid_top,
@@ -202,6 +209,8 @@ def analyse_region(
         peak_min_m=max(p.edge_min_step_m, 0.5 * vehicle.h_max),
         peak_max_m=min(p.peak_height_max_m, vehicle.vegetation_max_m),
         rigid=rigid,
+        upper_bound=bound,
+        bound_px=p.ground_bound_px,
     )
     sup, veg = support.ravel(), vegetation.ravel()
     # what changed, against the stored analysis (a column's surface rows all hold its support)

@@ -242,7 +242,8 @@ def _columns(draw):
     top = np.where(state == 3, np.nan, ground + np.where(state == 0, 0, height)).astype(np.float32)
     solid_top = np.where(state <= 1, ground, np.nan).astype(np.float32)
     rigid = draw(hnp.arrays(np.bool_, shape))
-    return top, solid_top, rigid
+    bound = draw(hnp.arrays(np.bool_, shape)) & ~rigid
+    return top, solid_top, rigid, bound
 
 
 @settings(max_examples=150, deadline=None)
@@ -253,12 +254,13 @@ def _columns(draw):
     peak_px=st.integers(0, 2),
     peak_min=st.floats(0.0, 0.2),
     peak_max=st.floats(0.05, 1.0),
+    bound_px=st.integers(0, 3),
 )
-def test_support_and_vegetation_invariants(cols, fill_px, low_px, peak_px, peak_min, peak_max):
+def test_support_and_vegetation_invariants(cols, fill_px, low_px, peak_px, peak_min, peak_max, bound_px):
     """The support is never above the column's top and unknown where the column has no surface
     point; the vegetation is known exactly where the support is, never negative, and at least
     the top's height above the support."""
-    top, solid_top, rigid = cols
+    top, solid_top, rigid, bound = cols
     support, veg = support_surface(
         top,
         solid_top,
@@ -268,6 +270,8 @@ def test_support_and_vegetation_invariants(cols, fill_px, low_px, peak_px, peak_
         peak_min_m=peak_min,
         peak_max_m=peak_max,
         rigid=rigid,
+        upper_bound=bound,
+        bound_px=bound_px,
     )
     assert support.shape == veg.shape == top.shape
     np.testing.assert_array_equal(np.isnan(veg), np.isnan(support))
@@ -281,7 +285,29 @@ def test_support_and_vegetation_invariants(cols, fill_px, low_px, peak_px, peak_
     assert np.all(support[solid] <= solid_top[solid] + 1e-6)
     np.testing.assert_array_equal(support[solid & rigid], solid_top[solid & rigid])
     if peak_px == 0:
-        np.testing.assert_array_equal(support[solid], solid_top[solid])
+        np.testing.assert_array_equal(support[solid & ~bound], solid_top[solid & ~bound])
+        if bound_px == 0:
+            np.testing.assert_array_equal(support[solid], solid_top[solid])
     # with no fill, an all-permeable column has no support
     if fill_px == 0 and low_px == 0:
         assert np.all(np.isnan(support[~solid]))
+
+
+def test_a_bushs_lowest_return_only_bounds_its_ground_from_above():
+    """A bush column whose lowest return is a leaf 0.5 m up, ground seen at 0 beside it: the
+    support is the ground's mean within bound_px, so the bush's vegetation is its full height."""
+    top = np.array([[0.0, 0.0, 0.9, 0.9, 0.0, 0.1]], np.float32)
+    solid = np.array([[0.0, 0.0, 0.5, 0.6, 0.0, 0.1]], np.float32)
+    bound = np.array([[False, False, True, True, False, False]])
+    support, veg = support_surface(top, solid, fill_px=0, upper_bound=bound, bound_px=2)
+    np.testing.assert_allclose(support[0, 2:4], [0.0, 1 / 30], atol=1e-6)  # mean of 0, 0 / 0, 0, 0.1
+    np.testing.assert_allclose(veg[0, 2], 0.9, atol=1e-6)
+    # never above the bush's own lowest return, and nothing changes without ground in reach
+    low = support_surface(
+        top, np.where(bound, -0.2, solid).astype(np.float32), fill_px=0, upper_bound=bound, bound_px=2
+    )[0]
+    np.testing.assert_allclose(low[0, 2:4], -0.2)
+    alone = support_surface(top[:, 2:4], solid[:, 2:4], fill_px=0, upper_bound=bound[:, 2:4], bound_px=2)[0]
+    np.testing.assert_allclose(alone, solid[:, 2:4])
+    off = support_surface(top, solid, fill_px=0, upper_bound=bound, bound_px=0)[0]
+    np.testing.assert_array_equal(off, solid)

@@ -17,32 +17,21 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_DROP_ON_VEGETATION = (
-    "perception (drop rule, perception/_drops.py): where litter, low plants or grass hide the ground, "
-    "the lowest voxel of a column is a return in the vegetation, and behind it the rays 'prove' falls "
-    "of 0.05-0.10 m (above drop_min_m 0.05) that are lethal whatever h_max: {where}; with "
-    "drop_range_m = 0 the case plans"
-)
 _SPARSE_UNDERGROWTH = (
-    "perception (support, perception/_ground.py): about 136 of 3895 cells missed (recall 0.965): undergrowth "
-    "0.67-0.89 m tall, 2.5-4.5 m beside the trail, with 1-4 points per cell; the lowest is taken as the "
-    "ground the plant grows from, so the cost grid's vegetation height reads 0.05-0.28 m (T 0.07-0.15)"
+    "perception (support, perception/_ground.py): about 80 of 3895 cells missed (recall 0.980, 0.97966 "
+    "under the 0.98): undergrowth 0.67-0.89 m tall under the trees at (7-8.5, 0.5-2) with no ground seen "
+    "within ground_bound_m (1 m) of it, so its lowest leaf (0.45-0.55 m up) is taken as its ground"
 )
 
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
 KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
     ("forest_litter", "rover", "truth"): {"lethal_recall_min": _SPARSE_UNDERGROWTH},
     ("forest_litter", "tall", "truth"): {
-        "path_exists": _DROP_ON_VEGETATION.format(where="points on the trail, inflated, wall it off"),
         "lethal_recall_min": (
-            "perception: 8 of 53 cells missed (recall 0.849); two of them: the 0.36 m log at (22-23, 1.6-2.2) lies in "
-            "0.65-0.75 m undergrowth; its cells hold 3 points and read step 0, vegetation 0.23-0.26 m"
+            "perception: 3 of 53 cells missed (recall 0.943), on the 0.36 m log at (22-23, 1.6-2.2) that lies in "
+            "0.65-0.75 m undergrowth: its step is read against the ground beside the bushes (ground_bound_m)"
+            ", which is not everywhere lower than the log's top by the tall vehicle's h_max 0.25 m"
         ),
-    },
-    ("grass_slope", "tall", "truth"): {
-        "path_exists": _DROP_ON_VEGETATION.format(
-            where="two grass points at (2.3, 5.2) and (3.0, 5.1) make the start (3, 4.5) lethal"
-        )
     },
 }
 

@@ -114,9 +114,9 @@ def test_score_maps_rules():
 #: KNOWN table and docs/simulation.md name the same).
 _PERCEPTION_KNOWN = {
     "forest_litter": (
-        "perception (support, perception/_ground.py): lethal recall 0.965 (rover) and 0.849 (tall): "
-        "sparse 0.7-0.9 m undergrowth beside the trail is read with its lowest return as the ground, and "
-        "a log lying in undergrowth reads step 0"
+        "perception (support, perception/_ground.py): lethal recall 0.980 (rover, 0.97966) and 0.943 (tall): "
+        "undergrowth under the trees with no ground seen within ground_bound_m is read with its lowest leaf "
+        "as the ground, and a log lying in undergrowth is measured against that"
     ),
 }
 
