@@ -116,10 +116,10 @@ def test_tradr_2022_camera_keeps_the_grass_before_the_bank_traversable(tradr_202
     cloud, x, y = tradr_2022
     T = cloud.traversability
     near, bank = _near_and_bank(cloud, x, y)
-    # 0.93 with the shipped model (as geometry alone); 0.82 with the model of commit 33e4379, 0.59 with
-    # the one after it (it labelled the near grass tree and bush, g = 1)
+    # 0.935 with the shipped model (0.93 with the one before it and with geometry alone); 0.82 with the
+    # model of commit 33e4379, 0.59 with the one after it (it labelled the near grass tree and bush, g = 1)
     assert np.mean(T[near] > 0) > 0.7
-    # the labels keep the bank as lethal as its geometry (measured 0.61; geometry alone 0.61, since the
+    # the labels keep the bank as lethal as its geometry (measured 0.64; geometry alone 0.61, since the
     # weeds on it count as vegetation over the ground: 0.79 before)
     assert np.mean(T[bank] == 0) > 0.5
 
@@ -127,7 +127,9 @@ def test_tradr_2022_camera_keeps_the_grass_before_the_bank_traversable(tradr_202
 def test_tradr_2022_camera_labels_the_ground_ahead(tradr_2022):
     cloud, x, y = tradr_2022
     labelled = cloud.class_id >= 0
-    assert labelled.sum() > 1000  # measured 1670: unsure pixels and sky give no vote
+    assert (
+        labelled.sum() > 1000
+    )  # measured 2279 (1670 with the model before): unsure pixels and sky give no vote
     # the front camera (~75 deg wide) sees only what is ahead: never a point behind the robot
     assert np.all(x[labelled] > 0.3) and np.all(np.abs(y[labelled]) < 1.05 * x[labelled])
 
@@ -136,5 +138,5 @@ def test_tradr_2022_camera_labels_the_near_ground_grass(tradr_2022):
     cloud, x, y = tradr_2022
     labelled = cloud.class_id >= 0
     near = cloud.surface & labelled & (x > 0.5) & (x < 3) & (np.abs(y) < x)
-    # measured 0.998 with the shipped model (0.85 at commit 33e4379)
+    # measured 0.984 with the shipped model (0.998 with the one before it, 0.85 at commit 33e4379)
     assert np.mean(cloud.class_id[near] == CLASS_NAMES.index("grass")) > 0.6
