@@ -146,8 +146,7 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
             tail.append(_median(rows[-10:]))
             dbs.append(len(ana))
             held.append(last_stats.unconfirmed)
-            # the per-voxel state the database keeps (every per-row array, votes included; issue 14: <= 120 B)
-            per_voxel.append(sum(a.nbytes for a in ana._store.rows().values()) / max(len(ana), 1))
+            per_voxel.append(_bytes_per_voxel(ana))
         m1, mn, mt = _median(first), _median(last), _median(tail)
         print(f" {label}:")
         print(_line("seq #1", m1))
@@ -157,7 +156,20 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
         print(f"  -> #{len(frames)}/#1 {mn['total'] / m1['total']:.2f} (cpu {mn['cpu'] / m1['cpu']:.2f}); database "
               f"{dbs[-1]} voxels ({held[-1]} held back) after {len(frames)} scans; the last scan: {st.voxels} voxels, "
               f"{st.new} new, {st.same} same, {st.changed} changed, {st.confirmed} confirmed, {st.analysed} analysed; "
-              f"state {per_voxel[-1]:.0f} B per voxel")  # fmt: skip
+              f"state {per_voxel[-1][0]:.0f} B per voxel (in memory with the key index "
+              f"{per_voxel[-1][1]:.0f} B, allocated {per_voxel[-1][2]:.0f} B)")  # fmt: skip
+
+
+def _bytes_per_voxel(ana: TraversabilityAnalyser) -> tuple[float, float, float]:
+    """Bytes per database voxel (issue 14: <= 120 B): the state a map saves (every per-row array and
+    the sparse class votes, ``VoxelStore.rows``); that plus the sorted key index (rebuilt on load);
+    and every array as allocated (the capacity grows by doubling)."""
+    s, n = ana._store, max(len(ana), 1)
+    state = sum(a.nbytes for a in s.rows().values())
+    index = s._sorted_keys.nbytes + s._sorted_rows.nbytes
+    votes = 0 if s.votes is None else s.votes.nbytes
+    allocated = sum(a.nbytes for a in vars(s).values() if isinstance(a, np.ndarray)) + votes
+    return state / n, (state + index) / n, allocated / n
 
 
 def bench_real(params: AnalysisParams, n_seq: int, jitter_m: float) -> None:

@@ -16,6 +16,7 @@ from ._classes import NUM_CLASSES
 from ._cloud import FIELDS
 from ._errors import InputError
 from ._fusion import KEY_BITS, KEY_OFFSET
+from ._vote_table import VoteTable
 
 __all__ = ["VoxelStore"]
 
@@ -56,12 +57,27 @@ _ANALYSIS = {"solid": (np.bool_, False)}
 # Every internal per-row array with its dtype and initial value.
 _STATE = {**_FLAGS, **_DROPS, **_RAYS, **_FILL, **_ANALYSIS}
 _CAPACITY = 1 << 17
+# The key index keeps each key's row as int32 (4 B per voxel less than int64; rows handed out are int64).
+_ROW_DTYPE = np.int32
+_MAX_ROWS = np.iinfo(_ROW_DTYPE).max
+# The class votes in a saved store: this sparse table, or one dense array ``votes`` (stores saved
+# before the table).
+_SPARSE = ("vote_codes", "vote_weights")
+
+
+def _check_array(arr: np.ndarray, like: np.ndarray, n: int, name: str, where: str) -> None:
+    """Raise InputError unless ``arr`` has the dtype of ``like`` and its shape with ``n`` rows."""
+    if arr.dtype != like.dtype or arr.shape != (n, *like.shape[1:]):
+        raise InputError(
+            f"{where}: array '{name}' is {arr.dtype} {arr.shape}, expected {like.dtype} {(n, *like.shape[1:])}"
+        )
 
 
 class VoxelStore:
-    """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, class votes, the
-    state of the robustness stage (``confirmed``, ``max_points``), of the drop rule (``drop_m``,
-    ``drop_col``) and of the ray evidence (``transparent``, ``misses``, ``cleared``)."""
+    """Growable per-voxel arrays: the fields of :data:`perception.FIELDS`, keys, the state of the
+    robustness stage (``confirmed``, ``max_points``), of the drop rule (``drop_m``, ``drop_col``) and
+    of the ray evidence (``transparent``, ``misses``, ``cleared``); and the class votes, a sparse
+    :class:`perception._vote_table.VoteTable` made on first use (``votes``, None before)."""
 
     def __init__(self, capacity: int = _CAPACITY) -> None:
         self.n = 0
@@ -73,9 +89,9 @@ class VoxelStore:
                 setattr(self, name, np.full(capacity, _INIT[name], dtype=dtype))
         for name, (dtype, init) in _STATE.items():
             setattr(self, name, np.full(capacity, init, dtype=dtype))
-        self.votes: np.ndarray | None = None  # (capacity, NUM_CLASSES) float32, made on first use
+        self.votes: VoteTable | None = None  # made on first use
         self._sorted_keys = np.zeros(0, dtype=np.int64)
-        self._sorted_rows = np.zeros(0, dtype=np.int64)
+        self._sorted_rows = np.zeros(0, dtype=_ROW_DTYPE)
 
     # -- growth ---------------------------------------------------------------------------------
 
@@ -92,10 +108,6 @@ class VoxelStore:
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)
-        if self.votes is not None:
-            votes = np.zeros((cap, NUM_CLASSES), dtype=np.float32)
-            votes[: self.n] = self.votes[: self.n]
-            self.votes = votes
         self._cap = cap
 
     @staticmethod
@@ -105,55 +117,64 @@ class VoxelStore:
 
     def rows(self) -> dict[str, np.ndarray]:
         """Copies of the first ``n`` rows of every per-row array (:meth:`array_names`) and, once
-        made, of the class votes (``votes``): the whole per-voxel state, for :meth:`from_rows`."""
+        made, of the class votes' table (``vote_codes``, ``vote_weights``): the whole per-voxel
+        state, for :meth:`from_rows`."""
         out = {name: self.view(name).copy() for name in self.array_names()}
         if self.votes is not None:
-            out["votes"] = self.votes[: self.n].copy()
+            out["vote_codes"] = self.votes.codes.copy()
+            out["vote_weights"] = self.votes.weights.copy()
         return out
 
     @classmethod
     def from_rows(cls, rows: Mapping[str, np.ndarray], *, where: str = "store") -> VoxelStore:
         """The store that :meth:`rows` was taken from: same rows, same capacity, key index rebuilt.
 
+        The class votes come as the sparse table (``vote_codes``, ``vote_weights``) or, as stores
+        saved before it have them, as one dense (N, NUM_CLASSES) float32 array ``votes``.
+
         Raises
         ------
         InputError
-            Naming (after ``where``) a missing or unknown array, a wrong dtype or shape, or a key
-            that appears twice.
+            Naming (after ``where``) a missing or unknown array, a wrong dtype or shape, a bad vote
+            table, or a key that appears twice.
         """
         names = cls.array_names()
-        unknown = sorted(set(rows) - set(names) - {"votes"})
-        missing = [k for k in names if k not in rows]
+        sparse = "vote_codes" in rows or "vote_weights" in rows
+        unknown = sorted(set(rows) - set(names) - {"votes", *_SPARSE})
+        unknown += ["votes"] if sparse and "votes" in rows else []  # one layout or the other
+        missing = [k for k in (*names, *(_SPARSE if sparse else ())) if k not in rows]
         if unknown or missing:
             what = f"unknown array '{unknown[0]}'" if unknown else f"no array '{missing[0]}'"
-            raise InputError(f"{where}: {what} (a store has {', '.join(names)} and votes)")
+            raise InputError(
+                f"{where}: {what} (a store has {', '.join(names)} and vote_codes with vote_weights)"
+            )
         n = len(rows["keys"])
         cap = _CAPACITY
         while cap < n:
             cap *= 2
         store = cls(cap)
-        if "votes" in rows:
-            store.ensure_votes()
-        for name in (*names, "votes") if "votes" in rows else names:
+        for name in names:
             arr, like = np.asarray(rows[name]), getattr(store, name)
-            if arr.dtype != like.dtype or arr.shape != (n, *like.shape[1:]):
-                raise InputError(
-                    f"{where}: array '{name}' is {arr.dtype} {arr.shape}, expected {like.dtype} "
-                    f"{(n, *like.shape[1:])}"
-                )
+            _check_array(arr, like, n, name, where)
             like[:n] = arr
+        if sparse:
+            store.votes = VoteTable.checked(rows["vote_codes"], rows["vote_weights"], n, where=where)
+        elif "votes" in rows:
+            dense = np.asarray(rows["votes"])
+            _check_array(dense, np.zeros((0, NUM_CLASSES), dtype=np.float32), n, "votes", where)
+            store.votes = VoteTable.from_dense(dense)
         order = np.argsort(store.keys[:n], kind="stable")
         sorted_keys = store.keys[:n][order]
         if n > 1 and np.any(sorted_keys[1:] == sorted_keys[:-1]):
             raise InputError(f"{where}: a voxel key appears twice")
-        store._sorted_keys, store._sorted_rows = sorted_keys, order.astype(np.int64)
+        store._sorted_keys, store._sorted_rows = sorted_keys, order.astype(_ROW_DTYPE)
         store.n = n
         return store
 
-    def ensure_votes(self) -> np.ndarray:
-        """The class-vote array, (capacity, NUM_CLASSES) float32, made on first use."""
+    def ensure_votes(self) -> VoteTable:
+        """The class votes (sparse, :class:`perception._vote_table.VoteTable`), made on first use."""
         if self.votes is None:
-            self.votes = np.zeros((self._cap, NUM_CLASSES), dtype=np.float32)
+            self.votes = VoteTable()
         return self.votes
 
     def append(self, keys: np.ndarray, xyz: np.ndarray) -> np.ndarray:
@@ -162,6 +183,8 @@ class VoxelStore:
         rows = np.arange(self.n, self.n + m, dtype=np.int64)
         if m == 0:
             return rows
+        if self.n + m > _MAX_ROWS:
+            raise InputError(f"the database would exceed {_MAX_ROWS} voxels")
         self._grow(self.n + m)
         self.keys[self.n : self.n + m] = keys
         self.xyz[self.n : self.n + m] = xyz
@@ -180,7 +203,7 @@ class VoxelStore:
         pos = np.searchsorted(self._sorted_keys, keys)
         pos = np.minimum(pos, self.n - 1)
         found = self._sorted_keys[pos] == keys
-        return np.where(found, self._sorted_rows[pos], -1)
+        return np.where(found, self._sorted_rows[pos].astype(np.int64), -1)
 
     def _ranges(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Rows of the keys in the union of the disjoint, ascending closed ranges ``[lo, hi]``."""
@@ -191,7 +214,7 @@ class VoxelStore:
         if total == 0:
             return np.zeros(0, dtype=np.int64)
         starts = np.repeat(a - (np.cumsum(lengths) - lengths), lengths)
-        return self._sorted_rows[starts + np.arange(total)]
+        return self._sorted_rows[starts + np.arange(total)].astype(np.int64)
 
     def rows_in_columns(self, cols: np.ndarray) -> np.ndarray:
         """Rows of every voxel in the given (sorted, unique) column keys, in key order."""

@@ -1,5 +1,6 @@
-"""Camera class votes on the voxel store (``_store.VoxelStore.votes``): one formula for adding votes,
-the class they make, and T re-assessed where only the class changed.
+"""Camera class votes on the voxel store (``_store.VoxelStore.votes``, a sparse
+``_vote_table.VoteTable``): one formula for adding votes, the class they make, and T re-assessed
+where only the class changed.
 
 A point's class is its most-voted RUGD class (ties to the lower id; -1 without votes). A scan's
 labelled returns vote with weight 1 per return; ``TraversabilityAnalyser.add_class_votes`` adds
@@ -12,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 from ._assess import assess
-from ._classes import NUM_CLASSES
 from ._ground import class_solidity
 from ._sets import union_sorted
 from ._store import VoxelStore
 from ._vehicle import Vehicle
+from ._vote_table import VoteTable
 
 __all__ = ["fuse_scan_votes", "reassess", "relabel", "scatter_votes"]
 
@@ -24,13 +25,13 @@ _EMPTY = np.zeros(0, dtype=np.int64)
 
 
 def scatter_votes(
-    votes: np.ndarray, rows: np.ndarray, class_ids: np.ndarray, weights: np.ndarray | None = None
+    votes: VoteTable, rows: np.ndarray, class_ids: np.ndarray, weights: np.ndarray | None = None
 ) -> np.ndarray:
     """``votes[row, class] += weight`` for every pair (repeats add up), in place.
 
     Parameters
     ----------
-    votes : (N, NUM_CLASSES) float32 ndarray, the store's votes
+    votes : VoteTable, the store's votes
     rows : (M,) int ndarray, database rows
     class_ids : (M,) int ndarray, RUGD ids in [0, NUM_CLASSES)
     weights : (M,) float ndarray, optional (default 1 per vote)
@@ -39,19 +40,13 @@ def scatter_votes(
     -------
     (K,) int64 ndarray: the sorted distinct rows that got votes.
     """
-    if len(rows) == 0:
-        return _EMPTY
-    urows, inv = np.unique(np.asarray(rows, dtype=np.int64), return_inverse=True)
-    add = np.bincount(inv * NUM_CLASSES + class_ids, weights=weights, minlength=len(urows) * NUM_CLASSES)
-    votes[urows] += add.reshape(len(urows), NUM_CLASSES).astype(np.float32)
-    return urows
+    return votes.add(rows, class_ids, weights)
 
 
 def relabel(store: VoxelStore, rows: np.ndarray) -> np.ndarray:
     """Set ``class_id`` = most-voted class (-1 without votes) for ``rows``; the rows whose class
     changed (sorted)."""
-    v = store.votes[rows]
-    new = np.where(v.sum(axis=1) > 0, np.argmax(v, axis=1), -1).astype(np.int16)
+    new = store.ensure_votes().top(rows)
     diff = new != store.class_id[rows]
     store.class_id[rows] = new
     return np.sort(rows[diff])
@@ -87,7 +82,7 @@ def fuse_scan_votes(
     if store.votes is None and ids is None:
         return _EMPTY, _EMPTY
     votes = store.ensure_votes()
-    votes[touched] = 0.0
+    votes.clear(touched)
     if ids is not None:
         labelled = ids >= 0
         urows = scatter_votes(votes, fu.index[vox.inverse[labelled]], ids[labelled])

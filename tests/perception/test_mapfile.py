@@ -108,12 +108,12 @@ def test_every_per_row_array_of_the_store_is_saved(tmp_path):
     _fuse(ana, SCANS[:2], classes=True)
     store = ana._store
     per_row = {k for k, v in vars(store).items() if isinstance(v, np.ndarray) and len(v) == store._cap}
-    assert per_row == {*VoxelStore.array_names(), "votes"}
+    assert per_row == set(VoxelStore.array_names())
     ana.save(tmp_path / "map.npz")
     with np.load(tmp_path / "map.npz", allow_pickle=False) as z:
         saved = {k.removeprefix("store/") for k in z.files if k.startswith("store/")}
         state = {k.removeprefix("state/") for k in z.files if k.startswith("state/")} | set(z["state_none"])
-    assert saved == per_row
+    assert saved == per_row | {"vote_codes", "vote_weights"}  # the sparse class votes (their own table)
     assert state == set(vars(ana)) - {"vehicle", "params", "_store"}
 
 

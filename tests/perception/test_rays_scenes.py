@@ -549,6 +549,7 @@ def test_the_feet_of_an_object_that_left_lose_its_class_and_its_points():
     kept = feet[c.layer[feet] > 0]  # seen again since: back in the analysis
     assert len(kept) > 0.5 * len(feet)
     np.testing.assert_array_equal(c.class_id[kept], gravel)
-    np.testing.assert_array_equal(ana._store.votes[kept, crate], 0.0)  # the object's votes went with it
+    # the object's votes went with it
+    np.testing.assert_array_equal(ana._store.votes.dense(kept)[:, crate], 0.0)
     assert np.all(np.abs(c.xyz[kept, 2]) < 0.03)  # the ground's points, not the face's 0-0.1 m
     assert np.all(c.traversability[kept] > 0.5)
