@@ -21,7 +21,7 @@ from ._cloud import FIELDS, AnalysedCloud
 from ._drops import drop_stage
 from ._errors import InputError
 from ._footprint import body_returns, fill_ground, replace_synthetic
-from ._fusion import fuse, unpack_keys, voxelise
+from ._fusion import fuse, noise_voxels, unpack_keys, voxelise
 from ._ground import class_solidity
 from ._params import AnalysisParams
 from ._rays import ray_stage
@@ -301,6 +301,11 @@ class TraversabilityAnalyser:
             ids = None if ids is None else ids[finite]
         clock.lap("validate")
         vox = voxelise(pts, self.params.voxel_m, inverse=ids is not None)  # may raise: no state changed yet
+        noise = noise_voxels(self._store, vox, self.params.noise_tolerance_m)
+        n_noise = int(np.count_nonzero(noise))
+        if n_noise:  # a known surface's range noise: its returns are left out, like dropouts
+            vox, kept = vox.subset(~noise)
+            ids = None if kept is None else ids[kept]
         clock.lap("voxelise")
 
         scan_index = self._scan
@@ -395,6 +400,7 @@ class TraversabilityAnalyser:
             total_ms=clock.total(),
             confirmed=len(confirmed),
             unconfirmed=self._held,
+            noise=n_noise,
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
 

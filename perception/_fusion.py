@@ -8,6 +8,12 @@ Fusion sorts every scan voxel into one of the paper's four cases: *new* (not in 
 *old* (in the database, not in this scan), *same* (in both, mean points within
 ``change_threshold_m``: the stored point and its analysis are kept) and *changed* (in both, farther
 apart: the new mean point replaces the stored one and is re-analysed).
+
+Before fusion, :func:`noise_voxels` finds the scan voxels that are no new surface but range noise of
+a known one: absent from the database, with a measured, level surface voxel straight above or below
+whose stored point lies within ``AnalysisParams.noise_tolerance_m`` of their mean point's height (a surface near
+a horizontal voxel boundary puts part of its noisy returns across it). The analyser leaves their
+returns out (:meth:`VoxelScan.subset`), as it would a dropout.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ __all__ = [
     "VoxelScan",
     "column_keys",
     "fuse",
+    "noise_voxels",
     "pack_keys",
     "unpack_keys",
     "voxelise",
@@ -33,6 +40,10 @@ __all__ = [
 KEY_BITS = 21
 KEY_OFFSET = 1 << (KEY_BITS - 1)
 _MASK = (1 << KEY_BITS) - 1
+# The steepest known surface whose range noise :func:`noise_voxels` recognises, degrees: a face (a
+# wall, a ditch's side, an obstacle) has voxels above and below that are the face itself, not its
+# noise, so a new one there stays new.
+_LEVEL_DEG = 30.0
 
 
 def pack_keys(ijk: np.ndarray) -> np.ndarray:
@@ -78,6 +89,16 @@ class VoxelScan:
 
     def __len__(self) -> int:
         return len(self.keys)
+
+    def subset(self, keep: np.ndarray) -> tuple[VoxelScan, np.ndarray | None]:
+        """The scan without the voxels where ``keep`` ((M,) bool) is False, and the (N,) bool mask of
+        the points kept (None when ``inverse`` is empty)."""
+        if len(self.inverse) == 0:
+            return VoxelScan(self.keys[keep], self.means[keep], self.counts[keep], self.inverse), None
+        points = keep[self.inverse]
+        new_index = np.cumsum(keep) - 1
+        inverse = new_index[self.inverse[points]]
+        return VoxelScan(self.keys[keep], self.means[keep], self.counts[keep], inverse), points
 
 
 def voxelise(points: np.ndarray, voxel_m: float, *, inverse: bool = True) -> VoxelScan:
@@ -153,6 +174,46 @@ def _sort_points(ijk: list[np.ndarray], lo: list[int], span: list[int]) -> tuple
     keys = pack_keys(np.stack(ijk, axis=1))  # a huge scan: sort the keys themselves
     order = np.argsort(keys)
     return order, keys[order]
+
+
+def noise_voxels(store, scan: VoxelScan, tolerance_m: float) -> np.ndarray:
+    """Scan voxels that are range noise of a known surface, not a new one.
+
+    A scan voxel is noise when it is not in ``store`` (a :class:`perception._store.VoxelStore`) and
+    the voxel straight above or below it is a measured surface (confirmed by some scan, not cleared,
+    not synthetic ground, a driving-surface point with a slope of at most 30 degrees) whose stored
+    point's height is within ``tolerance_m`` of the scan voxel's mean point's. A new surface farther than that from every known one (an object put down, a wall
+    beside the old one) stays new.
+
+    Parameters
+    ----------
+    store : VoxelStore
+    scan : VoxelScan
+    tolerance_m : float
+        The largest height difference, m (0: no voxel is noise).
+
+    Returns
+    -------
+    (M,) bool ndarray, per scan voxel.
+    """
+    noise = np.zeros(len(scan), dtype=bool)
+    if tolerance_m <= 0 or store.n == 0 or len(scan) == 0:
+        return noise
+    absent = np.flatnonzero(store.lookup(scan.keys) < 0)
+    if len(absent) == 0:
+        return noise
+    z, keys = scan.means[absent, 2], scan.keys[absent]
+    for dk in (-1, 1):  # the voxel below, then above (k is the key's lowest bits)
+        k = (keys & _MASK) + dk
+        rows = np.where((k >= 0) & (k <= _MASK), store.lookup(keys + dk), -1)  # not across the grid's end
+        ok = rows >= 0
+        r = rows[ok]
+        known = store.confirmed[r] & ~store.cleared[r] & ~store.synthetic[r] & store.surface[r]
+        with np.errstate(invalid="ignore"):
+            known &= store.slope_deg[r] <= _LEVEL_DEG  # NaN (no slope found) is not level
+        near = np.abs(store.xyz[r, 2] - z[ok]) <= tolerance_m
+        noise[absent[np.flatnonzero(ok)[known & near]]] = True
+    return noise
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,13 @@ class AnalysisParams:
     change_threshold_m : float
         Distance between the stored and the new mean point of a voxel above which the voxel counts
         as *changed* (re-analysed); at or below it the voxel is the *same* (stored point kept), m.
+    noise_tolerance_m : float
+        Range noise a known surface may show, m: a scan voxel not in the database whose mean point
+        lies within this height of the stored point of the measured, level surface voxel straight
+        above or below it is that surface's noise, no new surface, and its returns are left out
+        (``_fusion.noise_voxels``); about three times the sensor's range noise sigma (0.03 for a
+        1 cm sensor); at most half a voxel. Default 0: off (``docs/method.md``, "Range noise of a
+        known surface": on, it costs a regression case).
     slope_radius_m : float
         Radius of the slope neighbourhood, m: voxel columns whose centres lie within this distance
         of the query's column and voxels within ``floor(slope_radius_m / voxel_m)`` layers above or
@@ -185,6 +192,7 @@ class AnalysisParams:
 
     voxel_m: float = 0.1
     change_threshold_m: float = 0.1
+    noise_tolerance_m: float = 0.0
     slope_radius_m: float = 0.25
     slope_radius_growth: float = 4.0
     slope_radius_far_m: float = 2.0
@@ -244,6 +252,11 @@ class AnalysisParams:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ConfigError(f"analysis parameter '{name}' must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.noise_tolerance_m <= 0.5 * self.voxel_m:
+            raise ConfigError(
+                "analysis parameter 'noise_tolerance_m' must be in [0, voxel_m / 2] "
+                f"([0, {0.5 * self.voxel_m:g}] m), got {self.noise_tolerance_m!r}"
+            )
         for name in (
             "min_spread_m",
             "edge_min_step_m",

@@ -59,6 +59,9 @@ class ScanStats:
         ``AnalysisParams.support_min_points``); they are analysed now like new voxels.
     unconfirmed : int
         Database voxels held back after the update (no scan has confirmed them yet; ``layer`` 0).
+    noise : int
+        Scan voxels left out as a known surface's range noise (``AnalysisParams.noise_tolerance_m``);
+        not counted in ``voxels``.
     """
 
     scan_index: int
@@ -76,6 +79,7 @@ class ScanStats:
     confirmed: int = 0
     unconfirmed: int = 0
     points_own: int = 0
+    noise: int = 0
 
     def to_dict(self) -> dict[str, object]:
         """A JSON-ready dict (the ``--stats`` entry of one scan)."""
