@@ -72,8 +72,10 @@ def bench(name: str, poses: int, rounds: int, repeats: int, tolerance: float | N
     vehicle, params = sc.vehicle(), sc.stack_params().analysis
     params = params if tolerance is None else replace(params, noise_tolerance_m=tolerance)
     n_pts = np.mean([len(a["points"]) for a in seqs[0]])
-    print(f"{name}: vehicle {vehicle.name}, {len(seqs[0])} poses x (1 + {rounds}) scans, {n_pts:.0f} points each, "
-          f"{sc.rig.lidar.name} ({sc.rig.lidar.range_noise_m * 100:.1f} cm range noise); {params}")  # fmt: skip
+    print(
+        f"{name}: vehicle {vehicle.name}, {len(seqs[0])} poses x (1 + {rounds}) scans, {n_pts:.0f} points each, "
+        f"{sc.rig.lidar.name} ({sc.rig.lidar.range_noise_m * 100:.1f} cm range noise); noise_tolerance_m {params.noise_tolerance_m}"
+    )
     first_ms, first_cpu, rescan_ms, rescan_cpu, first_rescan_ms = [], [], [], [], []
     for _ in range(repeats):
         ana = TraversabilityAnalyser(vehicle, params)
@@ -81,8 +83,13 @@ def bench(name: str, poses: int, rounds: int, repeats: int, tolerance: float | N
         for seq in seqs:
             for a in seq:
                 c0 = time.process_time()
-                res = ana.update(a["points"], class_ids=a["class_ids"], origin=a["origin"],
-                                 base_pose=a["base_pose"], footprint_m=a["footprint_m"])  # fmt: skip
+                res = ana.update(
+                    a["points"],
+                    class_ids=a["class_ids"],
+                    origin=a["origin"],
+                    base_pose=a["base_pose"],
+                    footprint_m=a["footprint_m"],
+                )
                 stats.append((res.stats, (time.process_time() - c0) * 1e3))
         first, rest = stats[0], stats[len(seqs[0]) :]
         first_ms.append(first[0].total_ms)
@@ -95,16 +102,21 @@ def bench(name: str, poses: int, rounds: int, repeats: int, tolerance: float | N
     med = {k: float(np.median([getattr(s, k) for s, _ in rest])) for k in keys}
     t1, tr = float(np.median(first_ms)), float(np.median(rescan_ms))
     ra, rt = med["analysed"] / max(f.analysed, 1), tr / t1
+    rc = float(np.median(rescan_cpu) / np.median(first_cpu))
     print(
         f"  first scan: {f.voxels} voxels, {f.analysed} analysed, {t1:.1f} ms (cpu {np.median(first_cpu):.1f})"
     )
-    print(f"  re-scans (median of {len(rest)}): {med['voxels']:.0f} voxels, {med['new']:.0f} new "
-          f"({100 * med['new'] / max(med['voxels'], 1):.1f} %), {med['noise']:.0f} left out as noise, {med['changed']:.0f} changed, {med['analysed']:.0f} "
-          f"analysed, {tr:.1f} ms (cpu {np.median(rescan_cpu):.1f}); the first re-scan: {rest[0][0].new} new, "
-          f"{rest[0][0].analysed} analysed, {np.median(first_rescan_ms):.1f} ms")  # fmt: skip
-    print(f"  -> analysed {ra:.3f} of the first scan's (<= 0.3: {'met' if ra <= 0.3 else 'NOT met'}), "
-          f"time {rt:.3f} (<= 0.4: {'met' if rt <= 0.4 else 'NOT met'}); database {len(ana)} voxels")  # fmt: skip
-    return {"analysed": ra, "time": rt}
+    print(
+        f"  re-scans (median of {len(rest)}): {med['voxels']:.0f} voxels, {med['new']:.0f} new "
+        f"({100 * med['new'] / max(med['voxels'], 1):.1f} %), {med['noise']:.0f} left out as noise, {med['changed']:.0f} changed, {med['analysed']:.0f} "
+        f"analysed, {tr:.1f} ms (cpu {np.median(rescan_cpu):.1f}); the first re-scan: {rest[0][0].new} new, "
+        f"{rest[0][0].analysed} analysed, {np.median(first_rescan_ms):.1f} ms"
+    )
+    print(
+        f"  -> analysed {ra:.3f} of the first scan's (<= 0.3: {'met' if ra <= 0.3 else 'NOT met'}), "
+        f"time {rt:.3f} (cpu {rc:.3f}; <= 0.4: {'met' if rt <= 0.4 else 'NOT met'}); database {len(ana)} voxels"
+    )
+    return {"analysed": ra, "time": rt, "cpu": rc}
 
 
 def main(argv: list[str] | None = None) -> None:
