@@ -19,12 +19,15 @@ noise) taken every ``--move-step`` m along the scenario's path in its static wor
 its sensor origin; reports the 1st and the 50th update, the database size and what the 50th update
 measured (new, same, changed voxels, analysed points).
 
+``--camera-votes SCENARIO``: the class votes of the camera path (the segmentation network on the
+scenario's simulated images, all its frames fused): voted classes per voxel and the state per voxel.
+
 ``--real``: the robustness stage on every monoforce scan: voxels held back (by range), and the
 lethal share (T = 0) of the assessed surface points with the stage off and on, after one scan and
 after the 50-scan jittered sequence (re-scans confirm what one scan could not).
 
 Usage: ``python bench/perception.py [--repeats 5] [--scans marv tradr tradr_2022] [--jitter 0.02] [--step 0]
-[--moving forest_trail] [--move-step 0.2] [--real]``
+[--moving forest_trail] [--move-step 0.2] [--camera-votes forest_trail] [--real]``
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import AnalysisParams, TraversabilityAnalyser, retain_freed_memory  # noqa: E402
+from perception import NUM_CLASSES, AnalysisParams, TraversabilityAnalyser, retain_freed_memory  # noqa: E402
 from perception.io import read_cloud  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,6 +173,31 @@ def _bytes_per_voxel(ana: TraversabilityAnalyser) -> tuple[float, float, float]:
     votes = 0 if s.votes is None else s.votes.nbytes
     allocated = sum(a.nbytes for a in vars(s).values() if isinstance(a, np.ndarray)) + votes
     return state / n, (state + index) / n, allocated / n
+
+
+def bench_camera_votes(name: str, params: AnalysisParams) -> None:
+    """Class votes from the camera path (the segmentation network on the simulated images, every
+    frame of the scenario fused as ``trav run --labels model`` does): the vote table's size."""
+    from perception import Segmenter
+    from perception._pipeline import fuse_frames
+    from scenarios import iter_frames, load_scenario
+
+    sc = load_scenario(name)
+    ana = TraversabilityAnalyser(sc.vehicle(), sc.stack_params().analysis)
+    for _ in fuse_frames(ana, iter_frames(sc), classes="camera", segmenter=Segmenter()):
+        pass
+    s = ana._store
+    per = (
+        np.bincount(s.votes.codes // NUM_CLASSES, minlength=s.n)
+        if s.votes is not None
+        else np.zeros(s.n, int)
+    )
+    spread = " / ".join(str(c) for c in np.bincount(np.minimum(per, 3), minlength=4))
+    state, with_index, _ = _bytes_per_voxel(ana)
+    print(
+        f"camera votes in {name}: {s.n} voxels, {per.mean():.2f} voted classes per voxel (0 / 1 / 2 / 3+: "
+        f"{spread}); state {state:.0f} B per voxel ({with_index:.0f} B with the key index)"
+    )
 
 
 def bench_real(params: AnalysisParams, n_seq: int, jitter_m: float) -> None:
@@ -311,6 +339,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--moving", metavar="SCENARIO", help="also a sensor moving through a simulated world")
     ap.add_argument("--move-step", type=float, default=0.2, help="distance between the moving scans, m (0.2)")
     ap.add_argument("--real", action="store_true", help="also the robustness stage on every monoforce scan")
+    ap.add_argument("--camera-votes", metavar="SCENARIO", help="also the vote table of the camera path")
     ap.add_argument("--no-scans", action="store_true", help="skip the issue-2 runs on --scans")
     ap.add_argument(
         "--release-memory",
@@ -332,6 +361,8 @@ def main(argv: list[str] | None = None) -> None:
         bench_change_rates(args.scans[0], params)
     if args.real:
         bench_real(params, args.sequence, args.jitter)
+    if args.camera_votes:
+        bench_camera_votes(args.camera_votes, params)
     if args.moving:
         bench_moving(args.moving, args.repeats, args.move_step, args.sequence, params)
     for name in [] if args.no_scans else args.scans:

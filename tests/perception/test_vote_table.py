@@ -120,3 +120,25 @@ def test_a_dense_votes_array_of_the_wrong_shape_is_refused():
     rows["votes"] = np.zeros((3, NUM_CLASSES), np.float32)
     with pytest.raises(InputError, match="array 'votes' is float32"):
         VoxelStore.from_rows(rows)
+
+
+def test_a_map_saved_with_the_dense_votes_loads_and_fuses_on_like_a_new_one(tmp_path):
+    ana = _fused(classes=True)
+    ana.save(tmp_path / "new.npz")
+    with np.load(tmp_path / "new.npz", allow_pickle=False) as z:
+        members = {k: z[k] for k in z.files}
+    del members["store/vote_codes"], members["store/vote_weights"]
+    members["store/votes"] = ana._store.votes.dense(np.arange(len(ana)))  # the layout before the table
+    np.savez(tmp_path / "old.npz", **members)
+    old, new = (TraversabilityAnalyser.load(tmp_path / f"{k}.npz") for k in ("old", "new"))
+    xy = np.stack(np.meshgrid(np.arange(0.5, 2.5, 0.05), np.arange(0, 2, 0.05)), -1).reshape(-1, 2)
+    pts = np.c_[xy, 0.02 * np.sin(3 * xy[:, 0]) + 0.06 * (xy[:, 1] > 1.2)]  # a step: changed voxels
+    ids = np.where(xy[:, 0] < 1.5, 4, 9)
+    for a in (old, new):
+        a.update(pts, class_ids=ids, origin=np.array([1.0, 1.0, 1.5]))
+        a.add_class_votes(np.arange(0, len(a), 5), np.full(len(range(0, len(a), 5)), 9))
+    for name, arr in new.cloud.arrays().items():
+        assert np.array_equal(arr, old.cloud.arrays()[name], equal_nan=True), name
+    np.testing.assert_array_equal(
+        old._store.votes.dense(np.arange(len(old))), new._store.votes.dense(np.arange(len(new)))
+    )
