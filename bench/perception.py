@@ -161,6 +161,18 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
               f"{st.new} new, {st.same} same, {st.changed} changed, {st.confirmed} confirmed, {st.analysed} analysed; "
               f"state {per_voxel[-1][0]:.0f} B per voxel (in memory with the key index "
               f"{per_voxel[-1][1]:.0f} B, allocated {per_voxel[-1][2]:.0f} B)")  # fmt: skip
+        # the control: the last scan alone into an empty database (its scene may hold more than the first's)
+        alone = []
+        for _ in range(repeats):
+            fresh = TraversabilityAnalyser("tall", p)
+            res = fresh.update(frames[-1].points, class_ids=frames[-1].class_ids, origin=frames[-1].origin)
+            alone.append(res.stats)
+        ms = float(np.median([a.total_ms for a in alone]))
+        print(
+            f"  -> scan #{len(frames)} alone into an empty database: {alone[-1].voxels} voxels, "
+            f"{alone[-1].analysed} analysed, {ms:.1f} ms: in the sequence {mn['total'] / ms:.2f}x its time, "
+            f"{st.analysed / max(alone[-1].analysed, 1):.2f}x its points"
+        )
 
 
 def _bytes_per_voxel(ana: TraversabilityAnalyser) -> tuple[float, float, float]:
