@@ -16,7 +16,7 @@ from ._classes import NUM_CLASSES
 from ._cloud import FIELDS
 from ._errors import InputError
 from ._fusion import KEY_BITS, KEY_OFFSET
-from ._vote_table import VoteTable
+from ._vote_table import VoteTable, spans
 
 __all__ = ["VoxelStore"]
 
@@ -209,12 +209,7 @@ class VoxelStore:
         """Rows of the keys in the union of the disjoint, ascending closed ranges ``[lo, hi]``."""
         a = np.searchsorted(self._sorted_keys, lo, side="left")
         b = np.searchsorted(self._sorted_keys, hi, side="right")
-        lengths = b - a
-        total = int(lengths.sum())
-        if total == 0:
-            return np.zeros(0, dtype=np.int64)
-        starts = np.repeat(a - (np.cumsum(lengths) - lengths), lengths)
-        return self._sorted_rows[starts + np.arange(total)].astype(np.int64)
+        return self._sorted_rows[spans(a, b)].astype(np.int64)
 
     def rows_in_columns(self, cols: np.ndarray) -> np.ndarray:
         """Rows of every voxel in the given (sorted, unique) column keys, in key order."""

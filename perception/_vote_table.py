@@ -15,12 +15,12 @@ import numpy as np
 from ._classes import NUM_CLASSES
 from ._errors import InputError
 
-__all__ = ["VoteTable"]
+__all__ = ["VoteTable", "spans"]
 
 _EMPTY = np.zeros(0, dtype=np.int64)
 
 
-def _spans(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def spans(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The concatenated ranges ``a[i] .. b[i] - 1``; (M,) int64 each -> (sum(b - a),) int64."""
     lengths = b - a
     total = int(lengths.sum())
@@ -93,7 +93,7 @@ class VoteTable:
         """Drop every vote of ``rows`` (sorted, unique): ``votes[rows] = 0``."""
         if len(rows) == 0 or len(self.codes) == 0:
             return
-        drop = _spans(*self._row_spans(rows))
+        drop = spans(*self._row_spans(rows))
         if len(drop):
             self.codes = np.delete(self.codes, drop)
             self.weights = np.delete(self.weights, drop)
@@ -115,7 +115,7 @@ class VoteTable:
         has = np.flatnonzero(lengths > 0)
         if len(has) == 0:
             return out
-        idx = _spans(a[has], b[has])  # each row's entries, in class order
+        idx = spans(a[has], b[has])  # each row's entries, in class order
         w = self.weights[idx]
         starts = np.cumsum(lengths[has]) - lengths[has]
         best = np.maximum.reduceat(w, starts)
@@ -131,7 +131,7 @@ class VoteTable:
         """The votes of ``rows`` as a dense array; (M,) -> (M, NUM_CLASSES) float32."""
         out = np.zeros((len(rows), NUM_CLASSES), dtype=np.float32)
         a, b = self._row_spans(rows)
-        idx = _spans(a, b)
+        idx = spans(a, b)
         if len(idx):
             which = np.repeat(np.arange(len(rows)), b - a)
             out[which, self.codes[idx] % NUM_CLASSES] = self.weights[idx]
