@@ -58,6 +58,17 @@ def class_solidity(class_id: np.ndarray) -> np.ndarray:
     return _TABLE[ids + 1]
 
 
+def _box_mean(img: np.ndarray, mask: np.ndarray, r: int) -> np.ndarray:
+    """Mean of ``img`` over the ``mask`` pixels of each (2r + 1)^2 square; NaN where it holds none."""
+    k = (2 * r + 1, 2 * r + 1)
+    num = cv2.boxFilter(
+        np.where(mask, img, 0).astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
+    den = cv2.boxFilter(mask.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / np.maximum(den, 1), np.nan).astype(np.float32)
+
+
 def _opening(img: np.ndarray, r: int) -> np.ndarray:
     """Grey opening of an image with NaN holes (ignored) by a (2r + 1)^2 square; NaN stays NaN."""
     known = np.isfinite(img)
@@ -125,32 +136,14 @@ def support_surface(
     """
     support = solid_top.astype(np.float32, copy=True)
     if upper_bound is not None and bound_px > 0 and upper_bound.any():
-        sure = np.isfinite(solid_top) & ~upper_bound
-        k = (2 * bound_px + 1, 2 * bound_px + 1)
-        num = cv2.boxFilter(
-            np.where(sure, solid_top, 0).astype(np.float32),
-            -1,
-            k,
-            normalize=False,
-            borderType=cv2.BORDER_CONSTANT,
-        )
-        den = cv2.boxFilter(sure.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
-        lower = upper_bound & (den > 0)
-        support[lower] = np.minimum(support[lower], num[lower] / den[lower])
+        beside = _box_mean(solid_top, np.isfinite(solid_top) & ~upper_bound, bound_px)
+        lower = upper_bound & np.isfinite(beside)
+        support[lower] = np.minimum(support[lower], beside[lower])
     missing = np.isfinite(top) & ~np.isfinite(solid_top)
     if fill_px > 0 and missing.any():
-        known = np.isfinite(solid_top)
-        k = (2 * fill_px + 1, 2 * fill_px + 1)
-        num = cv2.boxFilter(
-            np.where(known, solid_top, 0).astype(np.float32),
-            -1,
-            k,
-            normalize=False,
-            borderType=cv2.BORDER_CONSTANT,
-        )
-        den = cv2.boxFilter(known.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
-        fill = missing & (den > 0)
-        support[fill] = np.minimum(num[fill] / den[fill], top[fill])
+        mean = _box_mean(solid_top, np.isfinite(solid_top), fill_px)
+        fill = missing & np.isfinite(mean)
+        support[fill] = np.minimum(mean[fill], top[fill])
         missing &= ~fill
     if low_px > 0 and missing.any():
         k = np.ones((2 * low_px + 1, 2 * low_px + 1), np.uint8)

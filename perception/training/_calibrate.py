@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import InputError
 from ._data import Sample
-from ._targets import group_matrix
+from ._targets import coarse_of_target, group_matrix
 
 __all__ = ["Calibration", "ConfidenceScores", "calibrate", "score_confidence"]
 
@@ -87,25 +87,32 @@ class ConfidenceScores:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
 
 
-def _pixels(
-    segmenter: object, samples: Sequence[Sample], max_pixels: int, seed: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """(P, 25) logits and (P,) targets of labelled pixels at the model's output size, sub-sampled."""
-    zs, ts = [], []
+def labelled_logits(
+    segmenter: object, samples: Sequence[Sample], max_pixels: int, seed: int, *, coarse: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """The labelled pixels of held-out frames at the model's output size (labels down-sampled by
+    nearest neighbour), a seeded random subset of at most ``max_pixels``: (P, 25) float32 logits,
+    (P,) int64 targets (``coarse``: their coarse classes, pixels of none left out), (P,) int64
+    index of each pixel's source in the sorted source names, and those names."""
+    sources = sorted({s.source for s in samples})
+    zs, ts, ss = [], [], []
     for start in range(0, len(samples), 4):
         chunk = samples[start : start + 4]
         logits = segmenter.logits([s.rgb for s in chunk])  # type: ignore[attr-defined]
         h, w = logits.shape[2:]
         for s, lg in zip(chunk, logits, strict=True):
             t = cv2.resize(s.label, (w, h), interpolation=cv2.INTER_NEAREST).ravel()
+            if coarse:
+                t = coarse_of_target(t)
             keep = t >= 0
             zs.append(lg.reshape(lg.shape[0], -1).T[keep])
             ts.append(t[keep])
-    z, t = np.concatenate(zs), np.concatenate(ts).astype(np.int64)
+            ss.append(np.full(int(keep.sum()), sources.index(s.source), dtype=np.int64))
+    z, t, src = np.concatenate(zs), np.concatenate(ts).astype(np.int64), np.concatenate(ss)
     if len(t) > max_pixels:
         pick = np.sort(np.random.default_rng(seed).choice(len(t), max_pixels, replace=False))
-        z, t = z[pick], t[pick]
-    return z.astype(np.float64), t
+        z, t, src = z[pick], t[pick], src[pick]
+    return np.ascontiguousarray(z, dtype=np.float32), t, src, sources
 
 
 def _log_softmax(z: np.ndarray) -> np.ndarray:
@@ -152,7 +159,8 @@ def calibrate(
         raise InputError(f"target_accuracy must be in (0, 1), got {target_accuracy}")
     if not samples:
         raise InputError("no frames to calibrate on")
-    z, t = _pixels(segmenter, samples, max_pixels, seed)
+    z, t, _, _ = labelled_logits(segmenter, samples, max_pixels, seed)
+    z = z.astype(np.float64)
     if not len(t):
         raise InputError("the calibration frames have no labelled pixel")
     member = group_matrix()[t]

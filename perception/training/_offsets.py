@@ -20,13 +20,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from .._classes import NUM_CLASSES
 from .._errors import InputError
+from ._calibrate import labelled_logits
 from ._data import Sample
-from ._targets import COARSE_NAMES, coarse_of_prediction, coarse_of_target
+from ._targets import COARSE_NAMES, coarse_of_prediction
 
 __all__ = ["ClassOffsets", "fit_class_offsets"]
 
@@ -63,29 +63,6 @@ class ClassOffsets:
             "pixels": self.pixels,
             "frames": self.frames,
         }
-
-
-def _coarse_pixels(
-    segmenter: object, samples: Sequence[Sample], max_pixels: int, seed: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(P, 25) float32 logits, (P,) coarse targets, (P,) source index and the source names."""
-    sources = sorted({s.source for s in samples})
-    zs, ts, ss = [], [], []
-    for start in range(0, len(samples), 4):
-        chunk = samples[start : start + 4]
-        logits = segmenter.logits([s.rgb for s in chunk])  # type: ignore[attr-defined]
-        h, w = logits.shape[2:]
-        for s, lg in zip(chunk, logits, strict=True):
-            t = coarse_of_target(cv2.resize(s.label, (w, h), interpolation=cv2.INTER_NEAREST)).ravel()
-            keep = t >= 0
-            zs.append(lg.reshape(NUM_CLASSES, -1).T[keep])
-            ts.append(t[keep])
-            ss.append(np.full(int(keep.sum()), sources.index(s.source), dtype=np.int64))
-    z, t, src = np.concatenate(zs), np.concatenate(ts).astype(np.int64), np.concatenate(ss)
-    if len(t) > max_pixels:
-        pick = np.sort(np.random.default_rng(seed).choice(len(t), max_pixels, replace=False))
-        z, t, src = z[pick], t[pick], src[pick]
-    return np.ascontiguousarray(z, dtype=np.float32), t, src, sources
 
 
 def _miou_per_source(pred: np.ndarray, t: np.ndarray, src: np.ndarray, n_sources: int) -> np.ndarray:
@@ -134,7 +111,7 @@ def fit_class_offsets(
         raise InputError("no frames to fit class offsets on")
     if not (limit > 0 and 0 < step <= limit and sweeps >= 1):
         raise InputError(f"need limit > 0, 0 < step <= limit and sweeps >= 1, got {limit}, {step}, {sweeps}")
-    z, t, src, sources = _coarse_pixels(segmenter, samples, max_pixels, seed)
+    z, t, src, sources = labelled_logits(segmenter, samples, max_pixels, seed, coarse=True)
     if not len(t):
         raise InputError("the frames to fit class offsets on have no labelled pixel")
     member = coarse_of_prediction(np.arange(NUM_CLASSES))  # coarse class of each RUGD class, -1: void
