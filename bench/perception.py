@@ -79,6 +79,19 @@ def _line(label: str, m: dict[str, float]) -> str:
     )
 
 
+def floor_ms(pts: np.ndarray, voxel_m: float) -> float:
+    """The floor issue 14 compares with: a plain numpy voxelise and per-voxel max height of the
+    scan (finite rows, integer voxel keys, unique with inverse, ``np.maximum.at``), ms wall."""
+    t0 = time.perf_counter()
+    p = pts[np.isfinite(pts).all(axis=1)]
+    ijk = np.floor(p / voxel_m).astype(np.int64)
+    keys = (ijk[:, 0] << 42) ^ (ijk[:, 1] << 21) ^ (ijk[:, 2] & ((1 << 21) - 1))
+    uniq, inv = np.unique(keys, return_inverse=True)
+    top = np.full(len(uniq), -np.inf)
+    np.maximum.at(top, inv, p[:, 2])
+    return (time.perf_counter() - t0) * 1e3
+
+
 def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: int, params: AnalysisParams):
     path = next((DATA / name / "clouds").glob("*.npz"))
     pts = read_cloud(path)
@@ -87,7 +100,9 @@ def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: i
     full, same, first, last, tail = [], [], [], [], []
     sensor = np.zeros(3)  # the scans are in their sensor's frame
     TraversabilityAnalyser("tall", params).update(pts, origin=sensor)  # warm-up (imports, caches)
-    for _ in range(repeats):
+    floors = []
+    for _ in range(repeats):  # interleaved with the analysis: the same machine state
+        floors.append(floor_ms(pts, params.voxel_m))
         ana = TraversabilityAnalyser("tall", params)
         full.append(_timed_update(ana, pts, sensor))
         same.append(_timed_update(ana, pts, sensor))
@@ -109,7 +124,10 @@ def bench_scan(name: str, repeats: int, step_m: float, jitter_m: float, n_seq: i
     print(_line(f"seq #{n_seq}", mn))
     print(_line("seq 41-50", mt))
     print(
-        f"  -> full {mf['total']:.1f} ms (target <= 100: {'met' if mf['total'] <= 100 else 'NOT met'}); "
+        f"  -> full {mf['total']:.1f} ms (target <= 100: {'met' if mf['total'] <= 100 else 'NOT met'}; "
+        f"issue 14's <= 40: {'met' if mf['total'] <= 40 else 'NOT met'}); numpy voxelise + max height "
+        f"{np.median(floors):.1f} ms in the same run, full / floor {mf['total'] / np.median(floors):.1f} "
+        f"(<= 2: {'met' if mf['total'] <= 2 * np.median(floors) else 'NOT met'}); "
         f"same/full {ms['total'] / mf['total']:.3f} (<= 0.2: {'met' if ms['total'] <= 0.2 * mf['total'] else 'NOT met'}); "
         f"#{n_seq}/#1 {mn['total'] / m1['total']:.2f} (<= 1.5: {'met' if mn['total'] <= 1.5 * m1['total'] else 'NOT met'}); "
         f"database after the sequence {db} voxels ({held} held back)"
