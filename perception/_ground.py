@@ -121,7 +121,8 @@ def support_surface(
     upper_bound : (A, B) bool ndarray, optional
         Columns whose ``solid_top`` only bounds the ground from above (a bush's lowest return may
         be a leaf mid-plant): their support is the lower of it and the mean ``solid_top`` of the
-        other columns within ``bound_px`` (the ground seen beside the plant).
+        other columns within ``bound_px`` that are not ``rigid`` (the ground seen beside the plant;
+        the top of a trunk or a log beside it is no ground).
     bound_px : int
         That reach, pixels (a square); 0: none.
 
@@ -136,7 +137,10 @@ def support_surface(
     """
     support = solid_top.astype(np.float32, copy=True)
     if upper_bound is not None and bound_px > 0 and upper_bound.any():
-        beside = _box_mean(solid_top, np.isfinite(solid_top) & ~upper_bound, bound_px)
+        ground = np.isfinite(solid_top) & ~upper_bound
+        if rigid is not None:
+            ground &= ~rigid  # a trunk's or a log's top is no ground
+        beside = _box_mean(solid_top, ground, bound_px)
         lower = upper_bound & np.isfinite(beside)
         support[lower] = np.minimum(support[lower], beside[lower])
     missing = np.isfinite(top) & ~np.isfinite(solid_top)

@@ -311,3 +311,7 @@ def test_a_bushs_lowest_return_only_bounds_its_ground_from_above():
     np.testing.assert_allclose(alone, solid[:, 2:4])
     off = support_surface(top, solid, fill_px=0, upper_bound=bound, bound_px=0)[0]
     np.testing.assert_array_equal(off, solid)
+    # a log's top beside the bush is no ground: only the other columns count
+    log = np.array([[False, False, False, False, False, True]])
+    beside_log = support_surface(top, solid, fill_px=0, upper_bound=bound, bound_px=2, rigid=log)[0]
+    np.testing.assert_allclose(beside_log[0, 2:4], [0.0, 0.0], atol=1e-6)

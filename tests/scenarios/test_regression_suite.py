@@ -17,23 +17,8 @@ import pytest
 
 from scenarios import RunParams, load_scenario, run_scenario, scenario_names, simulate_frames
 
-_SPARSE_UNDERGROWTH = (
-    "perception (support, perception/_ground.py): about 80 of 3895 cells missed (recall 0.980, 0.97966 "
-    "under the 0.98): undergrowth 0.67-0.89 m tall under the trees at (7-8.5, 0.5-2) with no ground seen "
-    "within ground_bound_m (1 m) of it, so its lowest leaf (0.45-0.55 m up) is taken as its ground"
-)
-
 #: (scenario, vehicle, labels) -> {check: why it fails (the layer at fault)}; see docs/running.md.
-KNOWN: dict[tuple[str, str, str], dict[str, str]] = {
-    ("forest_litter", "rover", "truth"): {"lethal_recall_min": _SPARSE_UNDERGROWTH},
-    ("forest_litter", "tall", "truth"): {
-        "lethal_recall_min": (
-            "perception: 3 of 53 cells missed (recall 0.943), on the 0.36 m log at (22-23, 1.6-2.2) that lies in "
-            "0.65-0.75 m undergrowth: its step is read against the ground beside the bushes (ground_bound_m)"
-            ", which is not everywhere lower than the log's top by the tall vehicle's h_max 0.25 m"
-        ),
-    },
-}
+KNOWN: dict[tuple[str, str, str], dict[str, str]] = {}
 
 
 def _cases() -> list:

@@ -112,13 +112,7 @@ def test_score_maps_rules():
 
 #: Scenarios whose perception misses its thresholds today, with the cause (the regression suite's
 #: KNOWN table and docs/simulation.md name the same).
-_PERCEPTION_KNOWN = {
-    "forest_litter": (
-        "perception (support, perception/_ground.py): lethal recall 0.980 (rover, 0.97966) and 0.943 (tall): "
-        "undergrowth under the trees with no ground seen within ground_bound_m is read with its lowest leaf "
-        "as the ground, and a log lying in undergrowth is measured against that"
-    ),
-}
+_PERCEPTION_KNOWN: dict[str, str] = {}
 
 
 @pytest.mark.slow
