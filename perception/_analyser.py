@@ -350,8 +350,7 @@ class TraversabilityAnalyser:
         relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids, reset=union_sorted(feet, revived))
         if len(resolid):
             recheck = union_sorted(recheck, resolid)
-        turned = fu.index[(before >= 0) & (class_solidity(s.class_id[fu.index]) < 0)]
-        unproved = refuted_by_class(s, turned, self.params) if len(turned) else _EMPTY
+        unproved = refuted_by_class(s, fu.index, before, self.params)
         clock.lap("classes")
 
         dropped, self._traced_from = drop_stage(
@@ -480,9 +479,7 @@ class TraversabilityAnalyser:
         before = class_solidity(s.class_id[urows])
         changed = relabel(s, urows)
         if len(changed):
-            # a rim that turned out a plant's tip may hide ground: its proven fall is less
-            now = class_solidity(s.class_id[urows])
-            refuted_by_class(s, urows[(before >= 0) & (now < 0)], self.params)
+            refuted_by_class(s, urows, before, self.params)  # a plant's tip hides ground: less fall
             # a class that makes a point solid or permeable moves its column's support: re-analyse
             # the columns around it; any other new class only changes g
             resolid = urows[

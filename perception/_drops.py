@@ -87,13 +87,17 @@ def permeable_hidden_m(class_id: np.ndarray, params: AnalysisParams) -> np.ndarr
     return np.where(class_solidity(class_id) < 0, params.drop_permeable_m, 0.0)
 
 
-def refuted_by_class(store: VoxelStore, rows: np.ndarray, params: AnalysisParams) -> np.ndarray:
-    """Clear the evidence of the ``rows`` whose class now says they may hide ground: a rim proved
-    before its class was known keeps its drop only if the fall, less what the rim may hide, is still
-    at least ``drop_min_m`` (its distance is not kept, so the gradient is not tested again); returns
-    the rows cleared (sorted)."""
+def refuted_by_class(
+    store: VoxelStore, rows: np.ndarray, solidity_before: np.ndarray, params: AnalysisParams
+) -> np.ndarray:
+    """Clear the evidence of the ``rows`` whose new class says they may hide ground (their class
+    solidity was ``solidity_before`` >= 0 and is now permeable): a rim proved before its class was
+    known keeps its drop only if the fall, less what the rim may hide, is still at least
+    ``drop_min_m`` (its distance is not kept, so the gradient is not tested again); returns the
+    rows cleared (sorted)."""
     s = store
     rows = np.asarray(rows, dtype=np.int64)
+    rows = rows[(np.asarray(solidity_before) >= 0) & (class_solidity(s.class_id[rows]) < 0)]
     d = s.drop_m[rows]
     gone = rows[np.isfinite(d) & (d - permeable_hidden_m(s.class_id[rows], params) < params.drop_min_m)]
     s.drop_m[gone] = np.nan
