@@ -17,8 +17,9 @@ dirty ones and compares them with the stored ones: the **changed** columns are t
 vegetation height or rows' layers changed (the dirty ones among them). Steps and T are re-assessed
 within ``analysis_reach_px`` of a changed column; slopes are recomputed where a changed column lies
 within the reach of the disc that decided the stored slope (a query the first disc decides, and
-whose first disc saw no change, keeps its slope: the wider discs are never read for it). Every
-other row keeps its values bit for bit; the result equals a full re-analysis of the database
+whose first disc saw no change, keeps its slope: the wider discs are never read for it), and a row
+whose slope is recomputed gets its step (the coarse rule included) and T anew. Every other row
+keeps its values bit for bit; the result equals a full re-analysis of the database
 (``tests/perception/test_fusion.py``). Voxels no scan has confirmed (``_support.py``) and voxels
 cleared by later rays (``_rays.py``) are left out.
 """
@@ -291,9 +292,11 @@ def analyse_region(
     lap("slope")
 
     # -- assessment and write-back ------------------------------------------------------------------
-    # steps (and the coarse rule) may change within their stencils' reach of a changed column; T where
-    # a step, a support, a vegetation height or a slope changed
-    reassess = _dilate(changed_img, p.edge_reach_px + p.step_sample_px).ravel()
+    # steps may change within their stencils' reach of a changed column (``redo`` holds it) and T where
+    # a step, a support, a vegetation height or a slope changed: every row given a new slope gets its
+    # step and T anew, and the coarse rule decides on each of them (a slope redone may have found or
+    # lost the plane the rule waits for) and on those within its square of a changed support
+    reassess = redo.copy()
     rp = p.rise_radius_px
     if rp > 0:
         # the coarse rule where the fine one has no answer (no plane at any disc: sparse far rings, a
@@ -316,7 +319,7 @@ def analyse_region(
         gap[write_layers],
     )
     s.solid[lr] = solid[write_layers]
-    sel = surface & (reassess[pix] | redo[pix])
+    sel = surface & reassess[pix]
     sr, sp = rows[sel], pix[sel]
     re = redo[sp]  # these got a new slope (or none: lethal by step)
     s.slope_deg[sr[re]], s.roughness[sr[re]] = slope_px[sp[re]], rough_px[sp[re]]

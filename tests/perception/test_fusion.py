@@ -143,9 +143,7 @@ def _keyed(cloud):
     return np.argsort(pack_keys(np.floor(cloud.xyz / 0.1).astype(np.int64)))
 
 
-# derandomized: a known defect (the strict xfail below) makes some random draws fail, and CI must
-# say the same thing on every run; the examples it draws are fixed and pass
-@settings(max_examples=8, deadline=None, derandomize=True)
+@settings(max_examples=8, deadline=None)
 @given(
     st.lists(
         st.tuples(st.floats(0.3, 4.5), st.floats(0.3, 4.5), st.floats(0.1, 0.6)), min_size=2, max_size=4
@@ -198,16 +196,12 @@ def test_incremental_updates_equal_one_analysis_of_the_final_database(boxes, sta
             np.testing.assert_array_equal(x, y, err_msg=name)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "known defect (found by hypothesis on 2026-12-23, also on the code before that day's changes): a "
-        "lone return at the database's edge, (-0.05, 4.05, 1.15), confirmed by a later scan, keeps step 0 "
-        "and T NaN in the incremental analysis where one analysis of the final database gives step 0.33, "
-        "T 0: the update's region misses the step of a column confirmed outside the changed area"
-    ),
-)
-def test_a_lone_return_confirmed_later_at_the_edge_gets_its_step():
+def test_a_slope_redone_far_from_a_change_keeps_the_coarse_step():
+    """A regression hypothesis found: a lone return at the database's edge, (-0.05, 4.05, 1.15), has
+    no plane, and the coarse step rule gives it step 0.33 and T 0. The third scan changes columns 1.5 m
+    away: within the reach of the wider slope discs (the slope there is redone) but beyond the
+    coarse rule's square. The update wrote the redone row's step without the coarse rule (step 0,
+    T NaN); the coarse rule now decides on every row whose slope is redone."""
     test_incremental_updates_equal_one_analysis_of_the_final_database.hypothesis.inner_test(
         boxes=[(1.0, 1.0, 0.5), (1.0, 1.0, 0.5), (1.0, 2.0, 0.5)], stage=True, seed=432469403
     )
