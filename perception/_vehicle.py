@@ -11,7 +11,7 @@ A vehicle is a TOML file or the name of a built-in preset (``perception/vehicles
     w_h = 0.5
     vegetation_max_m = 0.6  # tallest permeable vegetation it pushes through, m (default 0.3)
     [ground]              # RUGD class name -> g in [0, 1] (1 bad ground, 0 perfect)
-    unknown = 0.0         # g of unlabelled points, and of classes the table does not list
+    unknown = 0.1         # g of unlabelled points and unlisted classes (presets: their typical ground)
 
 Every other key has a default (see :class:`Vehicle`). Loading rejects unknown keys, wrong types and
 values out of range (:data:`LIMITS`) with a :class:`ConfigError` naming the key and the value; so does

@@ -136,7 +136,8 @@ def test_cloud_is_a_snapshot():
     ana.update(_floor())
     c = ana.cloud
     c.traversability[:] = -5
-    assert np.all(ana.cloud.traversability == 1.0)
+    flat = np.float32(1 - ana.vehicle.ground_factor(-1))  # flat, unlabelled ground
+    assert np.all(ana.cloud.traversability == flat)
     assert set(c.arrays()) == set(FIELDS) and c.vehicle == "tall" and c.voxel_m == 0.1
 
 
@@ -201,7 +202,8 @@ def test_voxel_size_changes_the_grid():
     ana = TraversabilityAnalyser("tall", AnalysisParams(voxel_m=0.2, slope_radius_m=0.5))
     ana.update(_floor())
     assert len(ana) == 225 and np.all(
-        ana.cloud.traversability[column_mask(ana.cloud, 0.5, 2.5, 0.5, 2.5)] == 1
+        ana.cloud.traversability[column_mask(ana.cloud, 0.5, 2.5, 0.5, 2.5)]
+        == np.float32(1 - ana.vehicle.ground_factor(-1))
     )
 
 

@@ -19,7 +19,7 @@ import yaml
 from analysis_synth import box, surface
 from scipy.spatial.transform import Rotation
 
-from perception import FIELDS, CameraModel, load_analysed, visible_pixels
+from perception import FIELDS, CameraModel, load_analysed, load_vehicle, visible_pixels
 from perception.io import transform_points
 from scenarios.cli import main
 
@@ -125,7 +125,8 @@ def test_analyse_writes_the_cloud_and_stats(tmp_path, scans, capsys, suffix):
     cloud = load_analysed(out)
     assert len(cloud) > 900 and cloud.vehicle == "tall" and set(cloud.arrays()) == set(FIELDS)
     assert cloud.frame_id == "world"  # no poses, no extrinsics: the clouds are world-frame scans
-    assert np.any(cloud.traversability == 0) and np.any(cloud.traversability == 1)
+    flat = np.float32(1 - load_vehicle("tall").ground_factor(-1))  # unlabelled flat ground
+    assert np.any(cloud.traversability == 0) and np.any(cloud.traversability == flat)
     entries = json.loads(stats.read_text())
     assert [e["scan_index"] for e in entries] == [0, 1]
     assert entries[1]["points_dropped"] == 1 and entries[1]["source"].endswith("b.xyz")

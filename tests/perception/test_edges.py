@@ -95,7 +95,8 @@ def test_steps_through_the_analyser(h):
         t = c.traversability[edge]
         assert np.all(t > 0) and np.all(t <= 1 - ana.vehicle.w_h * h / ana.vehicle.h_max + 1e-6)
     far = inner & (np.abs(c.xyz[:, 0] - 2.0) > 0.6)
-    assert np.all(c.traversability[far] == 1.0) and np.all(c.step_m[far] == 0)
+    flat = np.float32(1 - ana.vehicle.ground_factor(-1))  # unlabelled flat ground
+    assert np.all(c.traversability[far] == flat) and np.all(c.step_m[far] == 0)
 
 
 def test_pothole_is_a_negative_obstacle():

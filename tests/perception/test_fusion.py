@@ -104,7 +104,8 @@ def test_moving_one_box_reanalyses_only_voxels_near_it():
                                   before.xyz[~np.isin(np.arange(n0), res.changed)])  # fmt: skip
     # the new box stands at y = 3.5: lethal edges around it; far ground untouched and free
     far = np.hypot(after.xyz[:, 0] - 5.0, after.xyz[:, 1] - 5.0) < 0.5
-    assert np.all(after.traversability[far] == 1.0) and not after.updated[far].any()
+    flat = np.float32(1 - ana.vehicle.ground_factor(-1))  # unlabelled flat ground
+    assert np.all(after.traversability[far] == flat) and not after.updated[far].any()
 
 
 def test_empty_scan_is_a_no_op_and_bad_rows_are_dropped_and_counted():

@@ -283,7 +283,8 @@ def test_image_classes_reassess_t_in_the_analyser():
     ana = TraversabilityAnalyser("rover")
     ana.update(np.c_[xy, np.zeros(len(xy))])
     before = ana.cloud
-    np.testing.assert_allclose(before.traversability[before.surface], 1.0)  # flat, unknown ground: g = 0
+    # flat, unlabelled ground: g = ground.unknown, the rover's typical ground
+    np.testing.assert_allclose(before.traversability[before.surface], 1 - ana.vehicle.ground_factor(-1))
     cam = _down_camera()
     mask = np.full((64, 64), class_id("asphalt"), np.int16)  # rover: g = 0
     mask[:, 32:] = class_id("sand")  # rover: g = 0.6

@@ -60,7 +60,8 @@ def test_overhang_at_3m_is_a_second_layer_for_a_2m_vehicle():
     assert np.all(np.isnan(c.traversability[slab])) and np.all(np.isnan(c.slope_deg[slab]))
     assert np.all(c.layer[ground] == 1) and c.surface[ground].all()
     np.testing.assert_allclose(c.gap_m[under], 3.0, atol=1e-6)
-    assert np.all(c.traversability[ground] == 1.0)  # drives under it: no edge, flat
+    # drives under it: no edge, flat (unlabelled ground: 1 - ground.unknown)
+    assert np.all(c.traversability[ground] == np.float32(1 - ana.vehicle.ground_factor(-1)))
     assert np.all(np.isnan(c.gap_m[~under]))
 
 
@@ -140,7 +141,9 @@ def test_canopy_over_unseen_ground_is_overhead_not_a_step(vehicle):
             # never above the true 2.425 m, never below the vehicle's height_min (it floats above that)
             gap = c.gap_m[canopy_unseen]
             assert np.all((gap >= ana.vehicle.height_min) & (gap <= 2.425)) and np.all(gap > 2.0)
-            assert np.all(c.step_m[beside] < 0.1) and np.all(c.traversability[beside] > 0.5)
+            assert np.all(c.step_m[beside] < 0.1) and np.all(
+                c.traversability[beside] > 0.5 * (1 - ana.vehicle.ground_factor(-1))
+            )
         else:  # read as a driving surface the canopy is a 2.4 m step beside the ground (on its side)
             assert c.surface[canopy_unseen].all() and np.any(c.traversability[canopy_unseen] == 0)
             assert np.any(c.step_m[canopy_unseen] > 2.0)

@@ -74,7 +74,8 @@ def test_the_vehicle_stands_on_known_traversable_ground():
     c = ana.cloud
     near = (np.hypot(c.xyz[:, 0], c.xyz[:, 1]) < 2.0) & c.surface
     assert near.sum() > 300
-    assert np.all(c.traversability[near] > 0.9), np.sort(c.traversability[near])[:5]
+    flat = 1 - ROVER.ground_factor(-1)  # unlabelled flat ground
+    assert np.all(c.traversability[near] > 0.9 * flat), np.sort(c.traversability[near])[:5]
     assert np.nanmax(c.step_m[near]) < ROVER.h_max
 
 

@@ -246,7 +246,9 @@ def test_vegetation_taller_than_the_vehicle_pushes_through_is_lethal():
     assert np.all(rover.traversability[seen] > 0.4)
     far = (np.abs(rover.xyz[:, 1]) > 1.5) & rover.surface & (rover.xyz[:, 0] > 2.0)
     assert far.sum() > 100
-    assert np.all(fork.traversability[far] > 0.9) and np.all(rover.traversability[far] > 0.9)
+    flat = {n: 1 - out[n].vehicle.ground_factor(-1) for n in out}  # unlabelled flat ground
+    assert np.all(fork.traversability[far] > 0.9 * flat["forklift"])
+    assert np.all(rover.traversability[far] > 0.9 * flat["rover"])
 
 
 def test_grass_makes_no_drop():
@@ -511,7 +513,7 @@ def test_overhead_points_are_not_cleared_by_rays_passing_below_them():
     # the ground under it was seen, and the rover drives under the plate
     under = _inside(c, plate[:4]) & c.surface
     assert under.sum() > 30
-    assert np.all(c.traversability[under] > 0.9)
+    assert np.all(c.traversability[under] > 0.9 * (1 - ana.vehicle.ground_factor(-1)))
 
 
 def test_a_hanging_obstacle_in_the_vehicles_way_is_not_cleared_by_rays_passing_below_it():

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception import CLASS_NAMES
+from perception import CLASS_NAMES, load_vehicle
 from perception._analyse_files import analyse_files
 from perception.io import invert_rigid, iter_file_frames, read_transforms
 
@@ -68,7 +68,7 @@ def tradr_2022(shared_data, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tradr_2022_geometry(shared_data, tmp_path_factory):
-    """Geometry only (g = ground.unknown = 0 everywhere)."""
+    """Geometry only (g = ground.unknown everywhere)."""
     return _tradr_2022(shared_data, tmp_path_factory, camera=False)
 
 
@@ -86,7 +86,9 @@ def test_husky_grass_field_and_track_are_traversable(husky):
     T, s = cloud.traversability, cloud.surface
     field = s & (x < 0) & (y < 0) & (np.hypot(x, y) > 1) & (np.hypot(x, y) < 4)
     assert field.sum() > 500
-    assert np.mean(T[field] > 0) > 0.85 and np.nanmedian(T[field]) > 0.8  # measured 0.93, 0.91
+    # geometry only: T = (1 - ground.unknown) x the geometric factor (measured 0.93, and 0.91 x 0.75)
+    flat = 1 - load_vehicle("rover").ground_factor(-1)
+    assert np.mean(T[field] > 0) > 0.85 and np.nanmedian(T[field]) > 0.8 * flat
     assert np.nanmedian(cloud.slope_deg[field]) < 6  # measured 3.8 deg: base_link is level here
     # farther out the rings are 0.3-0.6 m apart: one ring per 0.25 m disc, the grown (1 m) disc
     # finds the plane (the single radius gave 36 % T > 0, median slope 9.5 deg)
@@ -94,7 +96,8 @@ def test_husky_grass_field_and_track_are_traversable(husky):
     assert far.sum() > 300 and np.mean(T[far] > 0) > 0.85  # measured 0.91
     assert np.nanmedian(cloud.slope_deg[far]) < 6  # measured 4.0 deg
     track = s & (x > 1) & (x < 3) & (np.abs(y) < 1)
-    assert track.sum() > 200 and np.all(T[track] > 0) and np.nanmedian(T[track]) > 0.85  # 1.0, 0.94
+    # measured: all > 0, median 0.94 x 0.75
+    assert track.sum() > 200 and np.all(T[track] > 0) and np.nanmedian(T[track]) > 0.85 * flat
 
 
 def test_tradr_2022_bank_is_steep_and_lethal_the_grass_before_it_is_not(tradr_2022_geometry):

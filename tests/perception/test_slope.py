@@ -75,7 +75,7 @@ def test_tilted_plane_slope_within_one_degree(deg):
     inner = column_mask(c, 0.5, 3.5, 0.5, 3.5) & c.surface
     assert np.all(np.abs(c.slope_deg[inner] - deg) < 1.0)
     v = ana.vehicle
-    expected = 1 - v.w_theta * deg / v.theta_max_deg
+    expected = (1 - v.ground_factor(-1)) * (1 - v.w_theta * deg / v.theta_max_deg)  # unlabelled ground
     flat = inner & (c.step_m == 0)
     assert flat.sum() > 0.95 * inner.sum()
     np.testing.assert_allclose(c.traversability[flat], expected, atol=v.w_theta / v.theta_max_deg)
@@ -112,7 +112,8 @@ def test_a_single_ring_has_no_slope_and_a_pole_is_a_step():
     assert np.all(c.traversability[in_pole] == 0.0) and np.all(np.isnan(c.slope_deg[in_pole]))
     # the ground round it is not the pole: flat and free
     around = column_mask(c, 0.8, 1.3, 0.8, 1.3) & ~column_mask(c, 1.0, 1.1, 1.0, 1.1)
-    assert np.all(c.step_m[around] == 0.0) and np.all(c.traversability[around] == 1.0)
+    flat = np.float32(1 - ana.vehicle.ground_factor(-1))  # unlabelled flat ground
+    assert np.all(c.step_m[around] == 0.0) and np.all(c.traversability[around] == flat)
 
 
 def test_too_few_neighbours_give_nan():
@@ -182,7 +183,7 @@ def test_a_heap_of_clutter_is_ringed_by_lethal_steps():
     rim &= c.xyz[:, 2] > 0.3
     assert rim.sum() > 50 and np.mean(c.traversability[rim] == 0) > 0.9
     far = column_mask(c, 0.3, 0.7, 0.3, 2.7)
-    assert np.all(c.traversability[far] == 1.0)
+    assert np.all(c.traversability[far] == np.float32(1 - ana.vehicle.ground_factor(-1)))
 
 
 def test_adaptive_pca_first_disc_is_local_pca_and_grow_is_respected():

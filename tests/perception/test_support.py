@@ -192,7 +192,9 @@ def test_confirmation_by_a_later_scan_reanalyses_exactly_what_depends_on_it():
     first = ana.update(np.concatenate([floor, p]), origin=origin)
     before = ana.cloud
     (row,) = np.flatnonzero(before.layer == UNCONFIRMED_LAYER)
-    assert first.stats.unconfirmed == 1 and np.all(before.traversability[before.surface] == 1.0)
+    assert first.stats.unconfirmed == 1 and np.all(
+        before.traversability[before.surface] == np.float32(1 - ana.vehicle.ground_factor(-1))
+    )
     # the next scan sees four returns beside it (a thin object): they confirm it; they have
     # one neighbour each (it) and stay held back themselves
     beside = p + np.array([[0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])

@@ -27,6 +27,16 @@ def test_presets_load_and_contrast():
     assert vs["tractor"].drive == "car" and vs["tractor"].min_turning_radius > 0
 
 
+@pytest.mark.parametrize("name", preset_names())
+def test_a_preset_takes_unlabelled_ground_for_typical_ground(name):
+    """docs/method.md, Section 5: ``ground.unknown`` is the median g of the preset's trail-ground and
+    grass classes, so ground no camera labelled is neither better than every class nor worse."""
+    v = load_vehicle(name)
+    ground = ("asphalt", "bridge", "concrete", "dirt", "grass", "gravel", "mulch", "rock-bed", "sand")
+    typical = float(np.median([v.ground_factor(class_id(c)) for c in ground]))
+    assert v.ground_factor(-1) == pytest.approx(typical)
+
+
 def test_issue_example_loads(tmp_path):
     p = tmp_path / "tall.toml"
     p.write_text(
