@@ -16,8 +16,9 @@ Run: ``python bench/real_terrain.py [--vehicles rover tall] [--out build/real_te
    "6 m ahead on the visible trail or slope" by one rule for every scan (:func:`goal_ahead`).
    Reported: whether the plan succeeds, the free area connected to the robot's cell (non-lethal
    known cells, 4-connected, m^2) and its part within 45 deg of straight ahead (the camera's view)
-   with how far it reaches, a sweep of 6 m goals across the view (:func:`sweep_plans`), and the
-   shares of the ground within 3 m / 3-6 m / 6-12 m with T > 0.
+   with how far it reaches, a sweep of 6 m goals across the view (:func:`sweep_plans`), the
+   shares of the ground within 3 m / 3-6 m / 6-12 m with T > 0, and the voxels straight ahead lower
+   than 0.25 m by range (:func:`low_returns_ahead`: is there seen ground where the goal would be).
 3. ``--density``: the share of the voxels the robustness stage holds back with the density rule of
    ``docs/method.md`` (Section 7) off and on.
 
@@ -223,6 +224,21 @@ def ground_shares(cloud) -> dict[str, float]:
     return out
 
 
+#: Range bins straight ahead (m along x of base_footprint) for :func:`low_returns_ahead`.
+AHEAD_BINS_M = ((1.0, 3.0), (3.0, 4.5), (4.5, 6.0), (6.0, 8.0))
+
+
+def low_returns_ahead(cloud, *, half_width_m: float = 1.0, low_m: float = 0.25) -> dict[str, int]:
+    """Voxels straight ahead (``|y| < half_width_m``, base_footprint) lower than ``low_m`` above the
+    robot's contact plane, per range bin of :data:`AHEAD_BINS_M`: whether the scan sees any ground
+    where a goal "6 m ahead on the trail" would lie (on level ground; a slope rises out of it)."""
+    x, y, z = cloud.xyz[:, 0], cloud.xyz[:, 1], cloud.xyz[:, 2]
+    near = (np.abs(y) < half_width_m) & (z < low_m)
+    return {
+        f"low_{lo:g}_{hi:g}": int(np.count_nonzero(near & (x >= lo) & (x < hi))) for lo, hi in AHEAD_BINS_M
+    }
+
+
 def run_monoforce(robot: str, vehicle: str, out: Path) -> dict:
     """The CLI on one monoforce scan in base_footprint: analyse, costmap, plan to :func:`goal_ahead`."""
     from costmap import load_grid
@@ -288,6 +304,7 @@ def run_monoforce(robot: str, vehicle: str, out: Path) -> dict:
         "analyse_s": analyse_s,
         "plan_s": plan_s,
         **ground_shares(cloud),
+        **low_returns_ahead(cloud),
     }
     if plan_code == 0:
         plan = json.loads((d / "plan.json").read_text())
@@ -451,6 +468,14 @@ def main(argv: list[str] | None = None) -> int:
             )
             if a.figures:
                 draw(r, a.figures / f"real_terrain_{robot}_{a.tag}.png", f"{robot} / {r['vehicle']}", 10.0)
+        bins = "  ".join(f"{lo:g}-{hi:g} m" for lo, hi in AHEAD_BINS_M)
+        print(f"\nvoxels straight ahead (|y| < 1 m) lower than 0.25 m, by range: {bins}")
+        for r in rows:
+            if "error" not in r and "low_1_3" in r:
+                print(
+                    f"{r['robot']:11s} "
+                    + "  ".join(f"{r[f'low_{lo:g}_{hi:g}']:7d}" for lo, hi in AHEAD_BINS_M)
+                )
     if a.density:
         print(
             "\nsparse data (Section 7 of docs/method.md): voxels held back, density rule off -> on (vehicle tall)"
