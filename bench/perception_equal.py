@@ -96,7 +96,8 @@ def _max_diff(a: np.ndarray, b: np.ndarray) -> str:
         nan_diff = int(np.count_nonzero(np.isnan(a) != np.isnan(b)))
         both = np.isfinite(a) & np.isfinite(b)
         d = float(np.max(np.abs(a[both].astype(np.float64) - b[both]))) if both.any() else 0.0
-        return f"max |diff| {d:.3g}, {nan_diff} NaN mismatches, {int(np.count_nonzero(a != b) - nan_diff)} differ"
+        differ = int(np.count_nonzero(both & (a != b)))  # NaN against NaN is equal here
+        return f"max |diff| {d:.3g}, {nan_diff} NaN mismatches, {differ} finite values differ"
     return f"{int(np.count_nonzero(a != b))} of {a.size} differ"
 
 

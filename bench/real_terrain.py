@@ -9,7 +9,8 @@ Run: ``python bench/real_terrain.py [--vehicles rover tall] [--out build/real_te
    at 0.2 m (``build_costmap``, the defaults) and scored within 25 m by
    ``scenarios.score_labelled_grid``: ground-only cells lethal by T or height gap and unknown,
    obstacle cells (trunk, pole, fence, building, car, person points 0.25 m to height_max above the
-   labelled ground) lethal after inflation.
+   labelled ground) lethal after inflation. For the fused case, how far its frames' ground heights
+   differ where they overlap (:func:`ground_offsets`: registration).
 2. **monoforce** (``../shared/data/monoforce``): every scan in its robot's ``base_footprint`` (the
    lidar extrinsic of its calibration; geometry only), through the CLI as a user runs it:
    ``trav analyse``, ``trav costmap`` and ``trav plan --start 0,0,0 --goal G`` with the defaults, G
@@ -142,6 +143,38 @@ def kitti_cases() -> list[KittiCase]:
     cases += [KittiCase(f"seq00_{i:06d}", ((f[0], f[1], np.eye(4)),)) for i, f in enumerate(frames)]
     cases.append(KittiCase("seq00_fused", frames))
     return cases
+
+
+def ground_offsets(case: KittiCase, *, cell_m: float = 0.5, min_points: int = 5) -> list[tuple]:
+    """How well the frames of a fused case agree on the ground: for each pair of frames, the 0.5 m
+    cells where both hold >= ``min_points`` ground-labelled points (road, parking, sidewalk, other
+    ground, terrain; world frame), and the median and the share above 5 cm of the difference of their
+    median heights (pose and per-scan errors make the fused ground two surfaces a few cm apart).
+    Returns ``(i, j, cells, median_dz_m, share_above_5cm)`` per pair."""
+    from scenarios import read_semantickitti
+    from scenarios._labelled import KITTI_GROUND
+
+    medians = []
+    for scan, labels, pose in case.frames:
+        pts, sem = read_semantickitti(scan, labels)
+        w = (pts @ pose[:3, :3].T + pose[:3, 3])[np.isin(sem, KITTI_GROUND)]
+        ij = np.floor(w[:, :2] / cell_m).astype(np.int64)
+        key = (ij[:, 0] + (1 << 20)) << 21 | (ij[:, 1] + (1 << 20))
+        order = np.lexsort((w[:, 2], key))
+        key, z = key[order], w[order, 2]
+        cells, start, count = np.unique(key, return_index=True, return_counts=True)
+        lo, hi = start + (count - 1) // 2, start + count // 2  # the middle one or two of each sorted run
+        med = 0.5 * (z[lo] + z[hi])
+        keep = count >= min_points
+        medians.append((cells[keep], med[keep]))
+    out = []
+    for i in range(len(medians)):
+        for j in range(i + 1, len(medians)):
+            _, a_idx, b_idx = np.intersect1d(medians[i][0], medians[j][0], return_indices=True)
+            dz = medians[j][1][b_idx] - medians[i][1][a_idx]
+            if len(dz):
+                out.append((i, j, len(dz), float(np.median(dz)), float(np.mean(np.abs(dz) > 0.05))))
+    return out
 
 
 def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
@@ -443,6 +476,14 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 if a.figures and v == a.vehicles[0] and case.name in ("spvnas_000000", "seq00_fused"):
                     draw(r, a.figures / f"real_terrain_{case.name}_{a.tag}.png", f"{case.name} / {v}", 25.0)
+            if len(case.frames) > 1:
+                pairs = ", ".join(
+                    f"{i}-{j}: {dz * 100:+.1f} cm median ({share:.0%} of {n} cells > 5 cm)"
+                    for i, j, n, dz, share in ground_offsets(case)
+                )
+                print(
+                    f"  {case.name}: ground height between frames where they overlap (0.5 m cells): {pairs}"
+                )
     if a.only != "kitti":
         print(
             f"\nmonoforce in base_footprint (geometry only): trav analyse / costmap / plan --start 0,0,0 --goal "

@@ -84,8 +84,20 @@ def test_every_start_is_on_known_traversable_ground(mono):
     strict=True,
     reason="geometry only: marv's trail runs between plants whose leaves stand 0.5-1 m tall at 2-3 m ahead "
     "(vegetation above the rover's vegetation_max_m 0.5, and dense leaves no ray passes below are solid "
-    "steps); the free area ends 2.8 m out (docs/real-data.md). Its camera has no intrinsics in the data.",
+    "steps); the free area ends 2.8 m out (docs/real-data.md). Its camera has no intrinsics in the data. "
+    "And the scan sees no ground where the goal would be: one voxel lower than 0.25 m within 1 m of "
+    "straight ahead between 4.5 and 8 m (test_marv_sees_no_ground_6_m_ahead).",
 )
 def test_marv_plans_along_the_forest_trail(mono):
     r = mono["marv"]
     assert r["goal"] is not None and r["plan_ok"], r["plan_message"]
+
+
+def test_marv_sees_no_ground_6_m_ahead(mono):
+    """Why marv's 6 m goal cannot exist in its scan (docs/real-data.md): the trail bends behind plants
+    at 4.0-4.4 m, and straight ahead the scan holds almost no ground beyond them (measured: 113 low
+    voxels at 3-4.5 m, 1 at 4.5-6 m, 0 at 6-8 m); husky's field, by contrast, is seen to 8 m."""
+    marv, husky = mono["marv"], mono["husky"]
+    assert marv["low_3_4.5"] > 50
+    assert marv["low_4.5_6"] + marv["low_6_8"] <= 5
+    assert husky["low_4.5_6"] > 50 and husky["low_6_8"] > 10
