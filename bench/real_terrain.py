@@ -123,10 +123,13 @@ class KittiCase:
 
     name: str
     frames: tuple[tuple[Path, Path, np.ndarray], ...]
+    register: bool = False
 
 
 def kitti_cases() -> list[KittiCase]:
-    """spvnas_000000, the three seq00 frames alone, and seq00 fused."""
+    """spvnas_000000, the three seq00 frames alone, seq00 fused with the given poses, and seq00
+    fused with each pose refined against the database (``register_scan``, as ``trav analyse
+    --register`` does)."""
     from scenarios import read_semantickitti_poses
 
     cases = [
@@ -142,6 +145,7 @@ def kitti_cases() -> list[KittiCase]:
     )
     cases += [KittiCase(f"seq00_{i:06d}", ((f[0], f[1], np.eye(4)),)) for i, f in enumerate(frames)]
     cases.append(KittiCase("seq00_fused", frames))
+    cases.append(KittiCase("seq00_registered", frames, register=True))
     return cases
 
 
@@ -180,14 +184,20 @@ def ground_offsets(case: KittiCase, *, cell_m: float = 0.5, min_points: int = 5)
 def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
     """Analyse, rasterise and score one case for one vehicle."""
     from costmap import build_costmap
-    from perception import TraversabilityAnalyser, load_vehicle
+    from perception import TraversabilityAnalyser, load_vehicle, register_scan
     from scenarios import read_semantickitti, score_labelled_grid
 
     veh = load_vehicle(vehicle)
     ana = TraversabilityAnalyser(veh, params)
-    all_pts, all_sem, ms = [], [], []
+    all_pts, all_sem, ms, regs, poses = [], [], [], [], []
     for scan, labels, pose in case.frames:
         pts, sem = read_semantickitti(scan, labels)
+        if case.register and len(ana):
+            t0 = time.perf_counter()
+            reg = register_scan(ana.cloud.xyz, pts @ pose[:3, :3].T + pose[:3, 3], pose[:3, 3])
+            regs.append({**reg.to_dict(), "ms": (time.perf_counter() - t0) * 1e3})
+            pose = reg.correction @ pose
+        poses.append(pose)
         world = pts @ pose[:3, :3].T + pose[:3, 3]
         t0 = time.perf_counter()
         ana.update(world, origin=pose[:3, 3])
@@ -207,6 +217,8 @@ def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
         **scores.as_dict(),
         "analysis_ms": ms,
         "grid_ms": grid_ms,
+        "registration": regs,
+        "_poses": poses,
         "_grid": grid,
         "_cloud": ana.cloud,
     }
@@ -476,10 +488,19 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 if a.figures and v == a.vehicles[0] and case.name in ("spvnas_000000", "seq00_fused"):
                     draw(r, a.figures / f"real_terrain_{case.name}_{a.tag}.png", f"{case.name} / {v}", 25.0)
+                for reg in r["registration"]:
+                    print(
+                        f"  {'accepted' if reg['accepted'] else 'refused: ' + reg['reason']}: "
+                        f"{reg['translation_m'] * 100:.1f} cm, {reg['rotation_deg']:.2f} deg, fitness {reg['fitness']:.2f}, "
+                        f"{reg['ms']:.0f} ms"
+                    )
             if len(case.frames) > 1:
+                fused = KittiCase(
+                    case.name, tuple((f[0], f[1], P) for f, P in zip(case.frames, r["_poses"], strict=True))
+                )
                 pairs = ", ".join(
                     f"{i}-{j}: {dz * 100:+.1f} cm median ({share:.0%} of {n} cells > 5 cm)"
-                    for i, j, n, dz, share in ground_offsets(case)
+                    for i, j, n, dz, share in ground_offsets(fused)
                 )
                 print(
                     f"  {case.name}: ground height between frames where they overlap (0.5 m cells): {pairs}"

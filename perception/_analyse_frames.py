@@ -27,6 +27,7 @@ from ._mapfile import load_map, write_map
 from ._origin import parse_origin, resolve_origin, shift_frame
 from ._params import AnalysisParams
 from ._pipeline import ScanReport, fuse_frames
+from ._register import RegistrationParams
 from ._vehicle import Vehicle, load_vehicle
 
 __all__ = ["OUTPUT_SUFFIXES", "AnalyseOptions", "analyse_frames", "check_suffixes", "segmenter_for"]
@@ -57,6 +58,9 @@ class AnalyseOptions:
     allow_empty : bool
         Take scans without a finite point (else such a scan is an :class:`InputError`, "no finite
         points": an empty or all-NaN file is almost always a broken recording).
+    register : RegistrationParams or None
+        Refine each scan's pose against the database before it is fused (point-to-plane ICP,
+        :func:`perception.register_scan`; ``--register``); None: the poses as given.
     """
 
     pose_tolerance_s: float = 0.1
@@ -66,6 +70,7 @@ class AnalyseOptions:
     threads: int = 2
     projection: ProjectionParams = field(default_factory=ProjectionParams)
     allow_empty: bool = False
+    register: RegistrationParams | None = None
 
     def validate(self) -> AnalyseOptions:
         """Check every field and return ``self``; :class:`ConfigError` names a bad one."""
@@ -80,6 +85,12 @@ class AnalyseOptions:
             if not (isinstance(v, int) and v >= low):
                 raise ConfigError(f"AnalyseOptions.{name} must be an integer >= {low}, got {v!r}")
         self.projection.validate()
+        if self.register is not None:
+            if not isinstance(self.register, RegistrationParams):
+                raise ConfigError(
+                    f"AnalyseOptions.register must be RegistrationParams or None, got {self.register!r}"
+                )
+            self.register.validate()
         return self
 
 
@@ -269,6 +280,7 @@ def analyse_frames(
         label_width_px=opts.label_width_px,
         projection=opts.projection,
         frame_id=frame_id,
+        register=opts.register,
     )
     for frame, report in fused:
         frame_id = frame.frame_id

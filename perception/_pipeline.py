@@ -4,6 +4,8 @@ Every consumer of scans runs it: ``trav analyse`` on cloud files and bags
 (:func:`perception.analyse_frames`), ``trav run`` and ``trav eval`` on simulated scans, and the
 benchmarks. Per :class:`perception.io.Frame`, in order:
 
+0. with ``register``, refine the scan's pose against the database (:func:`perception.register_scan`,
+   point-to-plane ICP; the given pose stands when the match is not trustworthy);
 1. fuse the scan: :meth:`TraversabilityAnalyser.update` with the sensor origin where it is known
    (the rays of the drop rule and the ray evidence), the vehicle's base pose (its own returns, the ground it stands on),
    the scanning vehicle's footprint and, with ``classes="truth"``, the simulator's class per point;
@@ -19,14 +21,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
+import numpy as np
 
 from . import io as pio
 from ._analyser import TraversabilityAnalyser
 from ._errors import InputError
 from ._labels import ProjectionParams, apply_camera_labels
+from ._register import Registration, RegistrationParams, register_scan
 from ._results import ScanStats
 
 __all__ = ["CLASS_SOURCES", "ScanReport", "fuse_frames"]
@@ -54,6 +58,10 @@ class ScanReport:
     read_ms, segment_ms, label_ms : float
         Reading (or simulating) the frame; the UNet alone; segmentation, projection and votes
         together, ms.
+    registration : Registration or None
+        The pose refinement, when asked for and the database held points to match.
+    register_ms : float
+        Its time, ms.
     """
 
     source: str
@@ -65,6 +73,8 @@ class ScanReport:
     read_ms: float = 0.0
     segment_ms: float = 0.0
     label_ms: float = 0.0
+    registration: Registration | None = None
+    register_ms: float = 0.0
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready: source, stamp, frame, the :class:`ScanStats` fields, read time and labels."""
@@ -74,7 +84,7 @@ class ScanReport:
             "project_ms": round(self.label_ms - self.segment_ms, 3),
             "total_ms": round(self.label_ms, 3),
         }
-        return {
+        out = {
             "source": self.source,
             "stamp_ns": self.stamp_ns,
             "frame_id": self.frame_id,
@@ -83,6 +93,29 @@ class ScanReport:
             "images": list(self.images),
             "labels": labels,
         }
+        if self.registration is not None:
+            out["registration"] = {**self.registration.to_dict(), "ms": round(self.register_ms, 3)}
+        return out
+
+
+def corrected_frame(frame: pio.Frame, correction: np.ndarray) -> pio.Frame:
+    """``frame`` moved by a world -> world ``correction``: its points, sensor and base poses and its
+    cameras' extrinsics (so that images still project onto the points they saw)."""
+    T = np.asarray(correction, dtype=np.float64)
+    inv = np.linalg.inv(T)
+    pts = np.asarray(frame.points)
+    moved = (pts.astype(np.float64) @ T[:3, :3].T + T[:3, 3]).astype(pts.dtype)  # NaN rows stay NaN
+    images = tuple(
+        replace(ci, camera=ci.camera.with_extrinsic(ci.camera.T_cam_from_ref @ inv)) for ci in frame.images
+    )
+    base = None if frame.T_world_from_base is None else T @ frame.T_world_from_base
+    return replace(
+        frame,
+        points=moved,
+        T_world_from_sensor=T @ frame.T_world_from_sensor,
+        T_world_from_base=base,
+        images=images,
+    )
 
 
 class _TimedSegmenter:
@@ -123,6 +156,7 @@ def fuse_frames(
     projection: ProjectionParams | None = None,
     frame_id: str | None = None,
     footprint_m: tuple[float, float] | None = None,
+    register: RegistrationParams | None = None,
 ) -> Iterator[tuple[pio.Frame, ScanReport]]:
     """Fuse frames in order into ``analyser`` and label them; yield each frame with its report.
 
@@ -148,6 +182,9 @@ def fuse_frames(
     footprint_m : (2,) float, m, optional
         Length and width of the scanning vehicle for every frame, over the frames' own
         ``footprint_m``; None: each frame's, else the analysed vehicle's.
+    register : RegistrationParams, optional
+        Refine each scan's pose against the database before fusing it (once the database holds
+        points); the yielded frame is the corrected one. None: the poses as given.
 
     Yields
     ------
@@ -179,6 +216,16 @@ def fuse_frames(
                 "give poses for every scan or for none"
             )
         frame_id = frame.frame_id
+        registration, register_ms = None, 0.0
+        if register is not None and len(analyser):
+            t1 = time.perf_counter()
+            # the map is cut around the sensor, or around the scan's middle where no pose placed it
+            pts = np.asarray(frame.points)
+            centre = frame.origin if frame.origin_known else np.nanmedian(pts, axis=0)
+            registration = register_scan(analyser.cloud.xyz, pts, centre, register)
+            if registration.accepted:
+                frame = corrected_frame(frame, registration.correction)
+            register_ms = (time.perf_counter() - t1) * 1e3
         ids = None
         if classes == "truth":
             if frame.class_ids is None:
@@ -211,5 +258,7 @@ def fuse_frames(
             read_ms,
             seg_ms,
             label_ms,
+            registration,
+            register_ms,
         )
         yield frame, report

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--map", metavar="MAP.npz", help="the whole state: fused into when it exists, saved with the scans fused")
     add("--params", metavar="FILE.toml", help="[analysis] parameters (a map keeps its own)")
     add("--allow-empty", action="store_true", help="take scans without a finite point (else an error)")
+    add("--register", action="store_true",
+        help="refine each scan's pose against the map before fusing it (point-to-plane ICP; kept only when trustworthy)")
     add("--voxel", type=float, metavar="M", help="voxel edge, m (0.1; over --params)")
     add("--stats", metavar="STATS.json", help="per-scan counts and timings as JSON")
     add("--origin", default="auto", metavar="auto|none|X,Y,Z",
@@ -65,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from costmap import load_params
-    from perception import AnalyseOptions, InputError, analyse_bag, analyse_files
+    from perception import AnalyseOptions, InputError, RegistrationParams, analyse_bag, analyse_files
     from perception._origin import parse_origin
     from perception.io import parse_stamp
 
@@ -91,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         image_tolerance_s=args.image_tolerance,
         label_width_px=args.label_width or None,
         allow_empty=args.allow_empty,
+        register=RegistrationParams() if args.register else None,
     )
     params = load_params(args.params).apply().analysis if args.params else None
     common = dict(

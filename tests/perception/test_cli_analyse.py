@@ -510,3 +510,25 @@ def test_user_errors_are_one_line_and_exit_2(tmp_path, scans, capsys, case, matc
     assert err.startswith("trav analyse: error:") and "\n" not in err
     assert re.search(match, err)
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_register_aligns_a_shifted_second_scan(tmp_path, capsys):
+    """``--register``: the second world-frame cloud, 12 cm off, is moved onto the first before it is
+    fused (one surface, not two); --stats records the correction."""
+    rng = np.random.default_rng(0)
+    g = rng.uniform([0, 0], [8, 8], (40_000, 2))
+    ground = np.c_[g, 0.1 * np.sin(g[:, 0]) * np.cos(g[:, 1] / 2)]
+    walls = [box(2, 2.5, 2, 5, 0, 1.0), box(5, 7, 5, 5.4, 0, 1.2)]
+    scene = np.concatenate([ground, *walls])
+    a, b = tmp_path / "a.npy", tmp_path / "b.npy"
+    np.save(a, scene)
+    np.save(b, scene[::2] + np.array([0.12, -0.05, 0.03]))
+    out, stats = tmp_path / "out.npz", tmp_path / "stats.json"
+    args = ["analyse", str(a), str(b), "--vehicle", "rover", "--stats", str(stats)]
+    assert main([*args, "--register", "-o", str(out)]) == 0
+    reg = json.loads(stats.read_text())[1]["registration"]
+    assert reg["accepted"] and 0.1 < reg["translation_m"] < 0.2
+    assert main([*args, "-o", str(tmp_path / "plain.npz")]) == 0
+    assert "registration" not in json.loads(stats.read_text())[1]
+    aligned, plain = load_analysed(out), load_analysed(tmp_path / "plain.npz")
+    assert len(aligned) < len(plain)  # the shifted copy adds no second surface

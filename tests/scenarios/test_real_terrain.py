@@ -58,6 +58,27 @@ def test_semantickitti_ground_is_not_lethal_and_obstacles_are(kitti):
         )
 
 
+def test_registration_aligns_the_fused_frames_and_takes_their_ground_to_the_target(bench, kitti):
+    """seq00 fused as given: the frames' ground 1-3 cm apart, rover 2.3 % lethal (above the 2 % of
+    single frames); each pose refined against the database first (``register_scan``): the ground
+    within a millimetre or two, and every target of the single frames met (checked above)."""
+    for vehicle in ("rover", "tall"):
+        regs = kitti["seq00_registered", vehicle]["registration"]
+        assert len(regs) == 2 and all(r["accepted"] for r in regs)
+        assert (
+            kitti["seq00_registered", vehicle]["ground_lethal"]
+            < kitti["seq00_fused", vehicle]["ground_lethal"]
+        )
+    (case,) = [c for c in bench.kitti_cases() if c.name == "seq00_registered"]
+    poses = kitti["seq00_registered", "rover"]["_poses"]
+    aligned = bench.KittiCase(
+        case.name, tuple((f[0], f[1], p) for f, p in zip(case.frames, poses, strict=True))
+    )
+    assert all(abs(dz) < 0.005 and share < 0.05 for *_, dz, share in bench.ground_offsets(aligned))
+    as_given = next(c for c in bench.kitti_cases() if c.name == "seq00_fused")
+    assert max(dz for *_, dz, _ in bench.ground_offsets(as_given)) > 0.02
+
+
 def test_the_grass_slope_and_the_field_plan_to_a_goal_6_m_ahead(mono):
     for robot in ("tradr_2022", "husky"):
         r = mono[robot]
