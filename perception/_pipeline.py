@@ -221,10 +221,12 @@ def fuse_frames(
             t1 = time.perf_counter()
             # the map is cut around the sensor, or around the scan's middle where no pose placed it
             pts = np.asarray(frame.points)
-            centre = frame.origin if frame.origin_known else np.nanmedian(pts, axis=0)
-            registration = register_scan(analyser.cloud.xyz, pts, centre, register)
-            if registration.accepted:
-                frame = corrected_frame(frame, registration.correction)
+            finite = pts[np.isfinite(pts).all(axis=1)]
+            if len(finite):  # an empty scan (allow_empty) has nothing to match
+                centre = frame.origin if frame.origin_known else np.median(finite, axis=0)
+                registration = register_scan(analyser.cloud.xyz, finite, centre, register)
+                if registration.accepted:
+                    frame = corrected_frame(frame, registration.correction)
             register_ms = (time.perf_counter() - t1) * 1e3
         ids = None
         if classes == "truth":
