@@ -51,7 +51,7 @@ class RegistrationParams:
         Share of the scan's downsampled points that must find a map point within
         ``max_distance_m`` after alignment.
     max_translation_m, max_rotation_deg : float
-        Largest correction kept, m and degrees.
+        Largest correction kept: how far it moves the sensor, m, and its angle, degrees.
     min_constraint : float
         Smallest eigenvalue over the largest of the matched normals' scatter matrix: below it the
         geometry leaves a direction unconstrained (a bare plane: 0).
@@ -104,7 +104,8 @@ class Registration:
     rmse_m : float
         RMS distance of the matched pairs, m.
     translation_m, rotation_deg : float
-        Size of the correction ICP found (kept or not).
+        Size of the correction ICP found (kept or not): how far it moves the sensor, m, and its
+        rotation angle, degrees.
     constraint : float
         Smallest over largest eigenvalue of the matched normals' scatter.
     """
@@ -192,7 +193,8 @@ def register_scan(
         reg.ICPConvergenceCriteria(max_iteration=params.max_iterations),
     )
     T = np.asarray(result.transformation, dtype=np.float64)
-    t = float(np.linalg.norm(T[:3, 3]))
+    # the correction's size where the sensor is: a rotation about the world's origin far away moves it
+    t = float(np.linalg.norm(T[:3, :3] @ o + T[:3, 3] - o))
     r = float(np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1.0, 1.0))))
     fit, rmse = float(result.fitness), float(result.inlier_rmse)
     pairs = np.asarray(result.correspondence_set)

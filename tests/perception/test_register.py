@@ -70,6 +70,21 @@ def test_a_pose_error_is_found_and_undone():
     assert again.accepted and again.translation_m < 0.01 and again.rotation_deg < 0.1
 
 
+def test_far_from_the_world_origin_the_correction_is_sized_at_the_sensor():
+    """A yard 2 km from the world's origin (a map in a UTM-sized frame): the same small error about
+    the sensor is found, and its size is how far it moves the sensor, not the world's origin."""
+    rng = np.random.default_rng(5)
+    far = np.array([2000.0, -1500.0, 30.0])
+    map_pts, scan_true = _scene(rng) + far, _scene(rng) + far
+    to, back = _rigid(0.0, far), _rigid(0.0, -far)
+    error = to @ ERROR @ back  # ERROR about the sensor at ``far``
+    reg = register_scan(map_pts, _move(error, scan_true), far)
+    assert reg.accepted, reg.reason
+    assert 0.15 < reg.translation_m < 0.3  # about ERROR's 0.18 m, not its rotation's 35 m at the origin
+    fixed = _move(reg.correction, _move(error, scan_true))
+    assert np.percentile(np.linalg.norm(fixed - scan_true, axis=1), 95) < 0.03
+
+
 def test_a_bare_plane_constrains_no_slide_so_the_pose_stands():
     rng = np.random.default_rng(1)
     flat = _scene(rng, walls=False)
