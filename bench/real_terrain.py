@@ -184,7 +184,7 @@ def ground_offsets(case: KittiCase, *, cell_m: float = 0.5, min_points: int = 5)
 def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
     """Analyse, rasterise and score one case for one vehicle."""
     from costmap import build_costmap
-    from perception import TraversabilityAnalyser, load_vehicle, register_scan
+    from perception import RegistrationParams, TraversabilityAnalyser, load_vehicle, register_scan
     from scenarios import read_semantickitti, score_labelled_grid
 
     veh = load_vehicle(vehicle)
@@ -194,7 +194,8 @@ def run_kitti(case: KittiCase, vehicle: str, params=None) -> dict[str, object]:
         pts, sem = read_semantickitti(scan, labels)
         if case.register and len(ana):
             t0 = time.perf_counter()
-            reg = register_scan(ana.cloud.xyz, pts @ pose[:3, :3].T + pose[:3, 3], pose[:3, 3])
+            near = ana.points_near(pose[:3, 3], RegistrationParams().range_m)
+            reg = register_scan(near, pts @ pose[:3, :3].T + pose[:3, 3], pose[:3, 3])
             regs.append({**reg.to_dict(), "ms": (time.perf_counter() - t0) * 1e3})
             pose = reg.correction @ pose
         poses.append(pose)

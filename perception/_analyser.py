@@ -144,6 +144,17 @@ class TraversabilityAnalyser:
             vehicle=self.vehicle.name,
         )
 
+    def points_near(self, centre: np.ndarray, radius_m: float) -> np.ndarray:
+        """The database's points (as ``cloud.xyz``, every row) within ``radius_m`` of ``centre``, in
+        row order, without a snapshot of the whole database: the key index gives the columns of the
+        square around it; (K, 3) float64, m."""
+        c = np.asarray(centre, dtype=np.float64).reshape(3)
+        v = self.params.voxel_m
+        lo, hi = np.floor((c[:2] - radius_m) / v), np.floor((c[:2] + radius_m) / v)
+        rows = np.sort(self._store.rows_in_rect(lo[0], hi[0], lo[1], hi[1]))
+        xyz = self._store.xyz[rows]
+        return xyz[np.einsum("ij,ij->i", xyz - c, xyz - c) <= radius_m**2]
+
     def save(
         self, path: str | Path, *, frame_id: str = "world", local_origin_m: np.ndarray | None = None
     ) -> Path:

@@ -224,7 +224,8 @@ def fuse_frames(
             finite = pts[np.isfinite(pts).all(axis=1)]
             if len(finite):  # an empty scan (allow_empty) has nothing to match
                 centre = frame.origin if frame.origin_known else np.median(finite, axis=0)
-                registration = register_scan(analyser.cloud.xyz, finite, centre, register)
+                near = analyser.points_near(centre, register.range_m)
+                registration = register_scan(near, finite, centre, register)
                 if registration.accepted:
                     frame = corrected_frame(frame, registration.correction)
             register_ms = (time.perf_counter() - t1) * 1e3

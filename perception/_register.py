@@ -150,7 +150,8 @@ def register_scan(
     Parameters
     ----------
     map_points : (M, 3) float ndarray, m, world frame
-        The database's points (e.g. ``TraversabilityAnalyser.cloud.xyz``).
+        The database's points (e.g. ``TraversabilityAnalyser.points_near(origin, params.range_m)``;
+        farther ones are left out here anyway).
     scan_points : (N, 3) float ndarray, m, world frame
         The scan at its given pose; non-finite rows are ignored.
     origin : (3,) float ndarray, m, world frame

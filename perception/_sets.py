@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["union_sorted", "unique_sorted"]
+__all__ = ["spans", "union_sorted", "unique_sorted"]
 
 
 def _distinct(s: np.ndarray) -> np.ndarray:
@@ -31,3 +31,12 @@ def unique_sorted(values: np.ndarray) -> np.ndarray:
 def union_sorted(*arrays: np.ndarray) -> np.ndarray:
     """``np.union1d`` of 1-D integer arrays: the distinct values of all of them, ascending."""
     return _distinct(np.sort(np.concatenate([np.asarray(a).ravel() for a in arrays])))
+
+
+def spans(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The concatenated ranges ``a[i] .. b[i] - 1``; (M,) int64 each -> (sum(b - a),) int64."""
+    lengths = b - a
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.repeat(a - (np.cumsum(lengths) - lengths), lengths) + np.arange(total)

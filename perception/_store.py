@@ -16,7 +16,8 @@ from ._classes import NUM_CLASSES
 from ._cloud import FIELDS
 from ._errors import InputError
 from ._fusion import KEY_BITS, KEY_OFFSET
-from ._vote_table import VoteTable, spans
+from ._sets import spans
+from ._vote_table import VoteTable
 
 __all__ = ["VoxelStore"]
 

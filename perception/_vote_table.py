@@ -14,19 +14,11 @@ import numpy as np
 
 from ._classes import NUM_CLASSES
 from ._errors import InputError
+from ._sets import spans
 
-__all__ = ["VoteTable", "spans"]
+__all__ = ["VoteTable"]
 
 _EMPTY = np.zeros(0, dtype=np.int64)
-
-
-def spans(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The concatenated ranges ``a[i] .. b[i] - 1``; (M,) int64 each -> (sum(b - a),) int64."""
-    lengths = b - a
-    total = int(lengths.sum())
-    if total == 0:
-        return _EMPTY
-    return np.repeat(a - (np.cumsum(lengths) - lengths), lengths) + np.arange(total)
 
 
 class VoteTable:

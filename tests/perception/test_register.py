@@ -150,3 +150,14 @@ def test_a_corrected_frame_keeps_its_cameras_on_its_points():
     np.testing.assert_array_equal(ok0, ok1)
     np.testing.assert_allclose(uv0[ok0], uv1[ok1], atol=1e-2)
     np.testing.assert_allclose(moved.points, _move(ERROR, pts), atol=1e-4)
+
+
+def test_points_near_are_the_snapshot_cut_to_the_sphere():
+    rng = np.random.default_rng(6)
+    ana = TraversabilityAnalyser("rover")
+    ana.update(_scene(rng, 20_000))
+    xyz = ana.cloud.xyz
+    for centre, r in (([0.0, 0.0, 1.0], 5.0), ([9.0, -9.0, 0.0], 3.0), ([50.0, 0.0, 0.0], 2.0)):
+        c = np.asarray(centre)
+        want = xyz[np.linalg.norm(xyz - c, axis=1) <= r]
+        np.testing.assert_array_equal(ana.points_near(c, r), want)
