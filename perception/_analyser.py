@@ -146,14 +146,21 @@ class TraversabilityAnalyser:
 
     def points_near(self, centre: np.ndarray, radius_m: float) -> np.ndarray:
         """The database's points (as ``cloud.xyz``, every row) within ``radius_m`` of ``centre``, in
-        row order, without a snapshot of the whole database: the key index gives the columns of the
-        square around it; (K, 3) float64, m."""
+        row order, without a snapshot of the whole database; (K, 3) float64, m."""
+        return self.rows_near(centre, radius_m)[1]
+
+    def rows_near(self, centre: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of the database (indices of ``cloud``'s arrays, ascending) whose point lies within
+        ``radius_m`` of ``centre`` ((3,) m, the world frame), and those points, (K,) int64 and (K, 3)
+        float64. The key index gives the columns of the square around ``centre``: the cost follows
+        the points near it, not the size of the map."""
         c = np.asarray(centre, dtype=np.float64).reshape(3)
         v = self.params.voxel_m
         lo, hi = np.floor((c[:2] - radius_m) / v), np.floor((c[:2] + radius_m) / v)
         rows = np.sort(self._store.rows_in_rect(lo[0], hi[0], lo[1], hi[1]))
         xyz = self._store.xyz[rows]
-        return xyz[np.einsum("ij,ij->i", xyz - c, xyz - c) <= radius_m**2]
+        near = np.einsum("ij,ij->i", xyz - c, xyz - c) <= radius_m**2
+        return rows[near], xyz[near]
 
     def save(
         self, path: str | Path, *, frame_id: str = "world", local_origin_m: np.ndarray | None = None

@@ -88,6 +88,14 @@ class CameraModel:
         R, t = self.T_cam_from_ref[:3, :3], self.T_cam_from_ref[:3, 3]
         return -R.T @ t
 
+    def reach_m(self, depth_m: float) -> float:
+        """How far from the camera centre a point can lie that :meth:`project` may find inside the
+        image at a depth of at most ``depth_m``, m: ``depth_m`` times the longest ray of the image's
+        undistorted extent (with the 20 % margin :meth:`project` keeps), so a search for the points a
+        camera can see within a depth may cut the cloud to this sphere first."""
+        lx, ly = self._normalised_limits
+        return float(depth_m * np.sqrt(1.0 + lx * lx + ly * ly))
+
     def with_extrinsic(self, T_cam_from_ref: np.ndarray) -> CameraModel:
         """The same camera with another extrinsic (e.g. after moving the vehicle)."""
         return replace(self, T_cam_from_ref=np.asarray(T_cam_from_ref, dtype=np.float64))

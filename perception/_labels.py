@@ -329,7 +329,9 @@ def apply_camera_labels(
     Parameters
     ----------
     analyser : TraversabilityAnalyser
-        Its ``cloud.xyz`` (world frame) is projected; votes go to ``add_class_votes``, which sets
+        Its points (world frame) within each camera's reach of ``params.max_depth_m``
+        (:meth:`CameraModel.reach_m`, found by ``rows_near``: the cost follows the points near the
+        cameras, not the size of the map) are projected; votes go to ``add_class_votes``, which sets
         g from the vehicle's ``[ground]`` table and re-assesses T for the points whose class changed.
     images : sequence of (H, W, 3) uint8 ndarray
         RGB images, one per camera.
@@ -349,6 +351,11 @@ def apply_camera_labels(
 
         segmenter = Segmenter()
     segs = segmenter.predict(list(images), confidence=True)  # type: ignore[attr-defined]
-    xyz = analyser.cloud.xyz  # type: ignore[attr-defined]
+    # every point a camera may see lies within its reach: the rest of the map is never copied
+    near = [analyser.rows_near(cam.position, cam.reach_m(params.max_depth_m)) for cam in cameras]  # type: ignore[attr-defined]
+    rows, xyz = np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    if near:
+        rows, first = np.unique(np.concatenate([r for r, _ in near]), return_index=True)
+        xyz = np.concatenate([p for _, p in near])[first]
     votes = project_labels(xyz, cameras, segs, params=params)
-    return np.asarray(analyser.add_class_votes(votes.indices, votes.class_ids, votes.weights))  # type: ignore[attr-defined]
+    return np.asarray(analyser.add_class_votes(rows[votes.indices], votes.class_ids, votes.weights))  # type: ignore[attr-defined]

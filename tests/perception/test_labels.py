@@ -302,3 +302,73 @@ def test_image_classes_reassess_t_in_the_analyser():
     # the slope and step, the other inputs of T, did not move
     np.testing.assert_array_equal(after.slope_deg, before.slope_deg)
     np.testing.assert_array_equal(after.step_m, before.step_m)
+
+
+@pytest.mark.parametrize("dist", [[0.0] * 5, [-0.25, 0.08, 0.001, -0.002, 0.0], [0.1, -0.05, 0, 0, 0.01]])
+def test_no_point_the_camera_sees_within_a_depth_lies_beyond_its_reach(dist):
+    """``CameraModel.reach_m(d)`` bounds the distance of every point ``project`` finds inside the image
+    at a depth <= d, so a search may cut the cloud to that sphere first."""
+    rng = np.random.default_rng(5)
+    cam = _cam(_looking_along_x([1.0, -2.0, 1.5]), np.asarray(dist, float))
+    pts = cam.position + rng.uniform(-60, 60, (200_000, 3))
+    _, depth, vis = cam.project(pts)
+    d = 30.0
+    seen = vis & (depth <= d)
+    far = np.linalg.norm(pts[seen] - cam.position, axis=1)
+    assert seen.sum() > 1000 and far.max() <= cam.reach_m(d)
+    assert far.max() > 0.7 * cam.reach_m(d)  # a bound, not a wild one
+
+
+class _FixedSegmenter:
+    """Stands in for :class:`Segmenter`: each image's classes are its red channel, confidence 0.8."""
+
+    def predict(self, images, *, confidence=True):
+        return [
+            Segmentation(
+                class_id=np.asarray(im[..., 0], dtype=np.int16),
+                confidence=np.full(im.shape[:2], 0.8, np.float32),
+            )
+            for im in images
+        ]
+
+
+def test_camera_labels_read_only_the_points_the_cameras_can_reach(monkeypatch):
+    """``apply_camera_labels`` projects the points within the cameras' reach (``rows_near``), not the
+    whole map, with the votes, classes and T of projecting every point."""
+    import perception._labels as labels_module
+    from perception import TraversabilityAnalyser, apply_camera_labels, class_id
+
+    xy = np.stack(np.meshgrid(np.arange(0, 8, 0.05), np.arange(-3, 3, 0.05)), -1).reshape(-1, 2)
+    far = xy + np.array([400.0, 0.0])  # the same ground 400 m on, beyond every camera's reach
+    pts = np.concatenate([np.c_[xy, 0.02 * xy[:, 0]], np.c_[far, np.zeros(len(far))]])
+    cams = [
+        _cam(_looking_along_x([0.0, -1.0, 1.0]), w=64, h=48),
+        _cam(_looking_along_x([1.0, 1.0, 1.2]), w=64, h=48),
+    ]
+    images = []
+    for k in range(2):
+        im = np.zeros((48, 64, 3), np.uint8)
+        im[..., 0] = class_id("grass")
+        im[:, 32 + 8 * k :, 0] = class_id("sand")
+        images.append(im)
+    segs = _FixedSegmenter().predict(images)
+
+    ref = TraversabilityAnalyser("rover")
+    ref.update(pts)
+    votes = project_labels(ref.cloud.xyz, cams, segs)
+    want = ref.add_class_votes(votes.indices, votes.class_ids, votes.weights)
+
+    ana = TraversabilityAnalyser("rover")
+    ana.update(pts)
+    projected = []
+    real = labels_module.project_labels
+    monkeypatch.setattr(
+        labels_module, "project_labels", lambda xyz, *a, **k: projected.append(len(xyz)) or real(xyz, *a, **k)
+    )
+    got = apply_camera_labels(ana, images, cams, segmenter=_FixedSegmenter())
+    assert len(want) > 500
+    np.testing.assert_array_equal(got, want)
+    a, b = ana.cloud, ref.cloud
+    np.testing.assert_array_equal(a.class_id, b.class_id)
+    np.testing.assert_array_equal(a.traversability, b.traversability)
+    assert projected == [len(ana) // 2]  # the near ground's voxels only: the far copy was never read
