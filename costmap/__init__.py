@@ -16,11 +16,12 @@ __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         "._api": ("costmap_from_file",),
-        "._builder": ("FULL_REBUILD_FRACTION", "MAX_CELLS", "CostmapBuilder", "build_costmap"),
+        "._builder": ("FULL_REBUILD_FRACTION", "CostmapBuilder", "build_costmap"),
         "._config": ("PARAM_TABLES", "ParamTables", "StackParams", "load_params", "param_tables"),
         "._grid": (
             "LAYERS",
             "LETHAL",
+            "MAX_CELLS",
             "RESOLUTION_RANGE_M",
             "UNKNOWN",
             "CostGrid",

@@ -13,16 +13,13 @@ import numpy as np
 
 from perception import AnalysedCloud, InputError, Vehicle, load_vehicle
 
-from ._grid import LAYERS, CostGrid, world_to_cell
+from ._grid import LAYERS, MAX_CELLS, CostGrid, world_to_cell
 from ._params import CostmapParams
 from ._raster import STAT_LAYERS, accumulate, empty_stats
 from ._rules import compose, halo_cells
 from ._update import CostmapUpdate, _argsort_ints, _cells_block, _differs, _merge_blocks, _sorted_unique
 
-__all__ = ["FULL_REBUILD_FRACTION", "MAX_CELLS", "CostmapBuilder", "build_costmap"]
-
-#: Largest grid the builder makes (a guard against a stray far-away point), cells.
-MAX_CELLS = 16_000_000
+__all__ = ["FULL_REBUILD_FRACTION", "CostmapBuilder", "build_costmap"]
 
 #: An update that re-analyses more than this fraction of the cloud rebuilds the grid at once.
 FULL_REBUILD_FRACTION = 0.5

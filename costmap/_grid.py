@@ -25,6 +25,7 @@ from perception.io import read_npz
 __all__ = [
     "LAYERS",
     "LETHAL",
+    "MAX_CELLS",
     "RESOLUTION_RANGE_M",
     "UNKNOWN",
     "CostGrid",
@@ -43,6 +44,10 @@ UNKNOWN = float("nan")
 
 #: Cell edges a grid may have, m: from a centimetre map to a 10 m regional one.
 RESOLUTION_RANGE_M = (0.01, 10.0)
+
+#: Largest grid made or read (a guard against a stray far-away point, or a file's headers that ask
+#: for more memory than any map needs), cells.
+MAX_CELLS = 16_000_000
 
 _META = ("vehicle", "cost_rule", "frame_id", "vehicle_toml")
 
@@ -306,8 +311,6 @@ def load_grid(path: str | Path) -> CostGrid:
         2-D array of numbers, or of another shape than the others; more cells than
         :data:`costmap.MAX_CELLS` (checked on the headers, before the layers are read).
     """
-    from ._builder import MAX_CELLS
-
     path = Path(path)
     where = f"grid {path}"
     if not path.is_file():
