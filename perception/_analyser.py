@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ._classes import NUM_CLASSES
 from ._cloud import FIELDS, AnalysedCloud
 from ._drops import drop_stage, refuted_by_class
 from ._errors import InputError
@@ -27,6 +26,7 @@ from ._params import AnalysisParams
 from ._rays import ray_stage
 from ._region import analyse_region
 from ._results import STAGES, ScanStats, UpdateResult
+from ._scan_inputs import check_classes, check_footprint, check_origin, check_points, finite_rows
 from ._sets import union_sorted
 from ._store import VoxelStore
 from ._support import confirm_scan
@@ -39,21 +39,6 @@ __all__ = ["TraversabilityAnalyser"]
 _EMPTY = np.zeros(0, dtype=np.int64)
 # How far above its sensor a scanning vehicle's own parts may reach (mounts, antennas, a camera mast).
 _ABOVE_SENSOR_M = 0.3
-
-
-def _finite_rows(pts: np.ndarray) -> np.ndarray:
-    """Rows without NaN or inf; (N, 3) -> (N,) bool.
-
-    A row sum is NaN when a coordinate is NaN (or +inf and -inf meet), and +-inf when a coordinate
-    is infinite or finite ones overflow; only those rare infinite sums are checked coordinate-wise.
-    """
-    with np.errstate(over="ignore", invalid="ignore"):
-        total = pts[:, 0] + pts[:, 1] + pts[:, 2]
-    ok = np.isfinite(total)
-    suspect = np.flatnonzero(np.isinf(total))
-    if len(suspect):
-        ok[suspect] = np.isfinite(pts[suspect]).all(axis=1)
-    return ok
 
 
 def _not_in_sorted(values: np.ndarray, sorted_rows: np.ndarray) -> np.ndarray:
@@ -202,45 +187,6 @@ class TraversabilityAnalyser:
         rows = np.flatnonzero(np.isfinite(d))
         return rows, d[rows].copy()
 
-    # -- inputs ---------------------------------------------------------------------------------
-
-    @staticmethod
-    def _check_points(points: np.ndarray) -> np.ndarray:
-        arr = np.asarray(points)
-        if arr.size == 0 and arr.ndim <= 2 and (arr.ndim < 2 or arr.shape[1] in (0, 3)):
-            return np.zeros((0, 3))  # an empty scan, however it is spelt
-        if arr.ndim != 2 or arr.shape[1] != 3:
-            raise InputError(f"points must be an (N, 3) array of x, y, z, got shape {arr.shape}")
-        if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-            raise InputError(f"points must be numeric, got dtype {arr.dtype}")
-        return arr.astype(np.float64, copy=False)
-
-    @staticmethod
-    def _check_origin(origin: np.ndarray | None) -> np.ndarray:
-        if origin is None:
-            return np.zeros(3)
-        o = np.asarray(origin)
-        if o.shape != (3,) or not (np.issubdtype(o.dtype, np.floating) or np.issubdtype(o.dtype, np.integer)):
-            raise InputError(
-                f"origin must be the sensor position, a (3,) array of x, y, z, got shape {o.shape}"
-            )
-        o = o.astype(np.float64)
-        if not np.isfinite(o).all():
-            raise InputError(f"origin must be finite, got {o.tolist()}")
-        return o
-
-    @staticmethod
-    def _check_classes(class_ids: np.ndarray, n: int, name: str = "class_ids") -> np.ndarray:
-        ids = np.asarray(class_ids)
-        if ids.shape != (n,):
-            raise InputError(f"{name} must have shape ({n},) like the points, got {ids.shape}")
-        if not np.issubdtype(ids.dtype, np.integer):
-            raise InputError(f"{name} must be integers (RUGD ids, -1 unknown), got dtype {ids.dtype}")
-        if n and (ids.min() < -1 or ids.max() >= NUM_CLASSES):
-            bad = ids[(ids < -1) | (ids >= NUM_CLASSES)][0]
-            raise InputError(f"{name} must be in [-1, {NUM_CLASSES - 1}], got {int(bad)}")
-        return ids.astype(np.int64)
-
     # -- the update -----------------------------------------------------------------------------
 
     def update(
@@ -291,12 +237,12 @@ class TraversabilityAnalyser:
             grid's range.
         """
         clock = _Clock()
-        pts = self._check_points(points)
-        ids = None if class_ids is None else self._check_classes(class_ids, len(pts))
-        org = self._check_origin(origin)
+        pts = check_points(points)
+        ids = None if class_ids is None else check_classes(class_ids, len(pts))
+        org = check_origin(origin)
         base = None if base_pose is None else as_rigid(base_pose, "base_pose")
-        fp = self._check_footprint(footprint_m)
-        finite = _finite_rows(pts)
+        fp = check_footprint(footprint_m, self.vehicle)
+        finite = finite_rows(pts)
         n_own = 0
         if base is not None:  # the vehicle's own body (and what is mounted above its sensor) is no obstacle
             mast = float((org - base[:3, 3]) @ base[:3, 2]) + _ABOVE_SENSOR_M if origin is not None else 0.0
@@ -429,16 +375,6 @@ class TraversabilityAnalyser:
         )
         return UpdateResult(stats, analysed, fu.new, fu.changed, self._bbox(analysed), confirmed)
 
-    def _check_footprint(self, footprint_m) -> tuple[float, float]:
-        if footprint_m is None:
-            return float(self.vehicle.length), float(self.vehicle.width)
-        f = np.asarray(footprint_m, dtype=np.float64) if np.ndim(footprint_m) == 1 else None
-        if f is None or f.shape != (2,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
-            raise InputError(
-                f"footprint_m must be the vehicle's length and width (two numbers > 0), got {footprint_m!r}"
-            )
-        return float(f[0]), float(f[1])
-
     def _confirm(self, fu, vox, origin: np.ndarray) -> np.ndarray:
         """The robustness stage (``_support.confirm_scan``); keeps the held-back count."""
         confirmed, held = confirm_scan(self._store, fu, vox, origin, self.params)
@@ -480,7 +416,7 @@ class TraversabilityAnalyser:
         if n and (idx.min() < 0 or idx.max() >= len(self)):
             bad = idx[(idx < 0) | (idx >= len(self))][0]
             raise InputError(f"indices must be in [0, {len(self)}) (database size), got {int(bad)}")
-        cls = self._check_classes(class_ids, n)
+        cls = check_classes(class_ids, n)
         if weights is None:
             w = np.ones(n)
         else:
