@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ._cloud import FIELDS, AnalysedCloud
-from ._drops import drop_stage, refuted_by_class
+from ._drops import drop_stage, permeable_hidden_m, refuted_by_class
 from ._errors import InputError
 from ._footprint import body_returns, fill_ground, replace_synthetic
 from ._fusion import fuse, noise_voxels, unpack_keys, voxelise
@@ -310,11 +310,11 @@ class TraversabilityAnalyser:
         clock.lap("rays")
 
         # the scan's classes before the drop rule: a plant's tip may hide the ground it proves a fall from
-        before = class_solidity(s.class_id[fu.index])
+        hidden = permeable_hidden_m(s.class_id[fu.index], self.params)
         relabelled, resolid = fuse_scan_votes(self._store, fu, vox, ids, reset=union_sorted(feet, revived))
         if len(resolid):
             recheck = union_sorted(recheck, resolid)
-        unproved = refuted_by_class(s, fu.index, before, self.params)
+        unproved = refuted_by_class(s, fu.index, hidden, self.params)
         clock.lap("classes")
 
         dropped, self._traced_from = drop_stage(
@@ -431,9 +431,10 @@ class TraversabilityAnalyser:
         s = self._store
         urows = scatter_votes(s.ensure_votes(), idx[keep], cls[keep], w[keep])
         before = class_solidity(s.class_id[urows])
+        hidden = permeable_hidden_m(s.class_id[urows], self.params)
         changed = relabel(s, urows)
         if len(changed):
-            refuted_by_class(s, urows, before, self.params)  # a plant's tip hides ground: less fall
+            refuted_by_class(s, urows, hidden, self.params)  # a plant's tip hides ground: less fall
             # a class that makes a point solid or permeable moves its column's support: re-analyse
             # the columns around it; any other new class only changes g
             resolid = urows[

@@ -25,10 +25,11 @@ lowest (its ray is the lowest over the ground before it); a ray must pass over t
 voxel (not under it, as under a canopy), and the rim is that lowest voxel. A rim must stand on
 something: a voxel the same or an earlier scan's rays passed below (transparent, ``_rays.py``: a
 grass tip in a column whose ground no ray reached) is no rim, and the ray proves nothing. A rim
-whose camera class is permeable (grass, bush) but that no ray passed below is a plant's tip whose
-ground may lie lower, by as much as it stands above the lowest return within 0.2 m, at most
-``drop_permeable_m``: its fall is counted from there (a class that arrives after the proof takes
-the whole allowance off the proven fall, :func:`refuted_by_class`: the scan's returns are gone).
+whose camera class is permeable (grass, bush), or that has no class (no camera labelled it), but
+that no ray passed below may be a plant's tip whose ground lies lower, by as much as it stands
+above the lowest return within 0.2 m, at most ``drop_permeable_m``: its fall is counted from there
+(a permeable class that arrives after a proof made with a ground or rigid class takes the whole
+allowance off the proven fall, :func:`refuted_by_class`: the scan's returns are gone).
 """
 
 from __future__ import annotations
@@ -83,23 +84,29 @@ class DropEvidence:
 
 def permeable_hidden_m(class_id: np.ndarray, params: AnalysisParams) -> np.ndarray:
     """Ground a rim of each class may hide, m: ``drop_permeable_m`` for a permeable class (grass,
-    bush), 0 otherwise; (N,) int -> (N,) float64."""
-    return np.where(class_solidity(class_id) < 0, params.drop_permeable_m, 0.0)
+    bush) and for a rim no class is known of (-1: no camera labelled it, and outdoors it may as well
+    be a plant's tip), 0 for the other classes; (N,) int -> (N,) float64."""
+    cid = np.asarray(class_id)
+    return np.where((class_solidity(cid) < 0) | (cid < 0), params.drop_permeable_m, 0.0)
 
 
 def refuted_by_class(
-    store: VoxelStore, rows: np.ndarray, solidity_before: np.ndarray, params: AnalysisParams
+    store: VoxelStore, rows: np.ndarray, hidden_before: np.ndarray, params: AnalysisParams
 ) -> np.ndarray:
-    """Clear the evidence of the ``rows`` whose new class says they may hide ground (their class
-    solidity was ``solidity_before`` >= 0 and is now permeable): a rim proved before its class was
-    known keeps its drop only if the fall, less what the rim may hide, is still at least
-    ``drop_min_m`` (its distance is not kept, so the gradient is not tested again); returns the
-    rows cleared (sorted)."""
+    """Clear the evidence of the ``rows`` whose new class says they may hide more ground than their
+    class did when their fall was proven (``hidden_before``, :func:`permeable_hidden_m` of the class
+    then: a rigid or ground class that became grass): such a rim keeps its drop only if the fall,
+    less the extra it may hide, is still at least ``drop_min_m`` (its distance is not kept, so the
+    gradient is not tested again); returns the rows cleared (sorted). A rim whose new class hides
+    less (no class, then rock) keeps the smaller fall it was proven with: the scan's returns are
+    gone, the next scan's rays prove it anew."""
     s = store
     rows = np.asarray(rows, dtype=np.int64)
-    rows = rows[(np.asarray(solidity_before) >= 0) & (class_solidity(s.class_id[rows]) < 0)]
+    extra = permeable_hidden_m(s.class_id[rows], params) - np.asarray(hidden_before, dtype=np.float64)
+    more = extra > 0
+    rows, extra = rows[more], extra[more]
     d = s.drop_m[rows]
-    gone = rows[np.isfinite(d) & (d - permeable_hidden_m(s.class_id[rows], params) < params.drop_min_m)]
+    gone = rows[np.isfinite(d) & (d - extra < params.drop_min_m)]
     s.drop_m[gone] = np.nan
     s.drop_col[gone] = -1
     return np.sort(gone)

@@ -239,41 +239,61 @@ def _steep_scan(height):
     return _scan(height, elevation_deg=(-45.0, 0.0), beams=96)
 
 
+def _dirt_ids(pts):
+    """Every return a ground class (dirt): the band's tips taken for bare ground."""
+    return np.full(len(pts), DIRT)
+
+
 def test_a_grass_tip_proves_no_fall_that_its_own_height_explains():
     pts = _steep_scan(_tufts)
-    blind = _analyser()
-    blind.update(pts, origin=ORIGIN)
-    assert len(_band_rims(blind)) >= 10  # geometry alone: the shadow behind the tips is a 0.1 m fall
+    solid = _analyser()
+    solid.update(pts, class_ids=_dirt_ids(pts), origin=ORIGIN)
+    assert len(_band_rims(solid)) >= 10  # tips taken for dirt: the shadow behind them is a 0.1 m fall
     seen = _analyser()
     seen.update(pts, class_ids=_band_ids(pts), origin=ORIGIN)
     assert len(_band_rims(seen)) == 0
-    # the same with the class arriving after the scan (a camera's votes): the drops go, T comes back
-    rims = _band_rims(blind)
-    blind.add_class_votes(rims, np.full(len(rims), GRASS))
+    # no class at all (no camera saw the band): a rim that may be a plant's tip, as grass
+    blind = _analyser()
+    blind.update(pts, origin=ORIGIN)
     assert len(_band_rims(blind)) == 0
-    assert np.all(blind.cloud.traversability[rims] > 0)
+    # the grass class arriving after the scan (a camera's votes): the drops go, T comes back
+    rims = _band_rims(solid)
+    solid.add_class_votes(rims, np.full(len(rims), GRASS), np.full(len(rims), 1e3))
+    assert len(_band_rims(solid)) == 0
+    assert np.all(solid.cloud.traversability[rims] > 0)
 
 
 def test_a_ditch_behind_grass_is_still_a_drop():
     pts = _steep_scan(_tufts_then_ditch)
-    ana = _analyser()
-    ana.update(pts, class_ids=_band_ids(pts), origin=ORIGIN)
-    rims = _band_rims(ana)
-    assert len(rims) >= 10
-    assert np.all(ana.cloud.traversability[rims] == 0)
+    for ids in (_band_ids(pts), None):  # grass, or no class at all: the same allowance
+        ana = _analyser()
+        ana.update(pts, class_ids=ids, origin=ORIGIN)
+        rims = _band_rims(ana)
+        assert len(rims) >= 10
+        assert np.all(ana.cloud.traversability[rims] == 0)
     # the fall is counted from the lowest return within 0.2 m of the rim (here the band's front
     # face, about 0.07 m up: no lower than the ground, 0.1 m below the tips; the allowance is 0.15 m)
-    blind = _analyser()
-    blind.update(pts, origin=ORIGIN)
+    solid = _analyser()
+    solid.update(pts, class_ids=_dirt_ids(pts), origin=ORIGIN)
     rows, drop = ana.drops()
-    brows, bdrop = blind.drops()
+    brows, bdrop = solid.drops()
     both, i, k = np.intersect1d(rows, brows, return_indices=True)
     assert len(np.intersect1d(both, rims)) >= 10
     less = bdrop[k] - drop[i]
     assert np.all((less > 0.02) & (less <= 0.1 + 1e-3)), less
     # a class arriving late takes the hidden ground off the fall, but 0.8 m stays proven
     late = _analyser()
-    late.update(pts, origin=ORIGIN)
+    late.update(pts, class_ids=_dirt_ids(pts), origin=ORIGIN)
     rims = _band_rims(late)
-    late.add_class_votes(rims, np.full(len(rims), GRASS))
+    late.add_class_votes(rims, np.full(len(rims), GRASS), np.full(len(rims), 1e3))
     assert len(_band_rims(late)) == len(rims)
+    # proven with no class, the fall already had the allowance taken off: grass arriving later
+    # takes nothing more
+    blind = _analyser()
+    blind.update(pts, origin=ORIGIN)
+    rows0, drop0 = blind.drops()
+    rims = _band_rims(blind)
+    blind.add_class_votes(rims, np.full(len(rims), GRASS), np.full(len(rims), 1e3))
+    rows1, drop1 = blind.drops()
+    np.testing.assert_array_equal(rows1, rows0)
+    np.testing.assert_array_equal(drop1, drop0)
