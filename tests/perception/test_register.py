@@ -152,7 +152,7 @@ def test_a_corrected_frame_keeps_its_cameras_on_its_points():
     np.testing.assert_allclose(moved.points, _move(ERROR, pts), atol=1e-4)
 
 
-def test_points_near_are_the_snapshot_cut_to_the_sphere():
+def test_points_and_rows_near_are_the_snapshot_cut_to_the_sphere():
     rng = np.random.default_rng(6)
     ana = TraversabilityAnalyser("rover")
     ana.update(_scene(rng, 20_000))
@@ -161,3 +161,6 @@ def test_points_near_are_the_snapshot_cut_to_the_sphere():
         c = np.asarray(centre)
         want = xyz[np.linalg.norm(xyz - c, axis=1) <= r]
         np.testing.assert_array_equal(ana.points_near(c, r), want)
+        rows, pts = ana.rows_near(c, r)  # the same points, with their rows of the cloud
+        np.testing.assert_array_equal(rows, np.flatnonzero(np.linalg.norm(xyz - c, axis=1) <= r))
+        np.testing.assert_array_equal(pts, xyz[rows])
