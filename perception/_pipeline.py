@@ -32,6 +32,7 @@ from ._errors import InputError
 from ._labels import ProjectionParams, apply_camera_labels
 from ._register import Registration, RegistrationParams, register_scan
 from ._results import ScanStats
+from ._scan_inputs import finite_rows
 
 __all__ = ["CLASS_SOURCES", "ScanReport", "fuse_frames"]
 
@@ -221,7 +222,7 @@ def fuse_frames(
             t1 = time.perf_counter()
             # the map is cut around the sensor, or around the scan's middle where no pose placed it
             pts = np.asarray(frame.points)
-            finite = pts[np.isfinite(pts).all(axis=1)]
+            finite = pts[finite_rows(pts)]
             if len(finite):  # an empty scan (allow_empty) has nothing to match
                 centre = frame.origin if frame.origin_known else np.median(finite, axis=0)
                 near = analyser.points_near(centre, register.range_m)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._errors import ConfigError, InputError
+from ._scan_inputs import finite_rows
 
 __all__ = ["Registration", "RegistrationParams", "register_scan"]
 
@@ -172,8 +173,8 @@ def register_scan(
         raise InputError(
             f"need (M, 3) map points, (N, 3) scan points and a 3-vector origin, got {mp.shape}, {sp.shape}, {o.shape}"
         )
-    sp = sp[np.isfinite(sp).all(axis=1)]
-    mp = mp[np.isfinite(mp).all(axis=1)]
+    sp = sp[finite_rows(sp)]
+    mp = mp[finite_rows(mp)]
     mp = mp[np.einsum("ij,ij->i", mp - o, mp - o) <= params.range_m**2]
     eye = np.eye(4)
 
