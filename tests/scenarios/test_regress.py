@@ -250,7 +250,8 @@ def test_an_interrupted_regression_keeps_its_finished_cases_and_resumes(tmp_path
     with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as proc:
         try:
             deadline = time.monotonic() + 120
-            while time.monotonic() < deadline and not list(cases.glob("*.json")):
+            # a finished file, not the hidden temporary it is written to (.<name>.trav-...tmp.json)
+            while time.monotonic() < deadline and not list(cases.glob("[!.]*.json")):
                 assert proc.poll() is None, proc.stderr.read()
                 time.sleep(0.1)
             proc.send_signal(signal.SIGTERM)

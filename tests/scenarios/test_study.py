@@ -343,7 +343,8 @@ def test_an_interrupted_study_keeps_what_finished_and_resumes(tmp_path, sig):
     ) as proc:
         try:
             deadline = time.monotonic() + 120
-            while time.monotonic() < deadline and not list(pairs_dir(out).glob("*.json")):
+            # a finished file, not the hidden temporary it is written to (.<name>.trav-...tmp.json)
+            while time.monotonic() < deadline and not list(pairs_dir(out).glob("[!.]*.json")):
                 assert proc.poll() is None, proc.stderr.read()
                 time.sleep(0.1)
             proc.send_signal(sig)
