@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, fields
 
 from ._errors import ConfigError
+from ._slope import level_reach_px
 
 __all__ = ["VOXEL_RANGE_M", "AnalysisParams"]
 
@@ -408,12 +409,7 @@ class AnalysisParams:
         """Per slope disc (:attr:`slope_radii_px`): columns (along either axis) from a query to the
         farthest column that disc reads, at least 1; a grown disc is summed over blocks of ``f``
         columns (``_slope.adaptive_pca``)."""
-        radii = self.slope_radii_px
-        out = [max(1, math.floor(radii[0] + 1e-9))]
-        for r in radii[1:]:
-            f = max(1, round(r / radii[0]))
-            out.append(max(out[-1], math.floor(r / f + 1e-9) * f + f - 1))
-        return tuple(out)
+        return level_reach_px(self.slope_radii_px)
 
     @property
     def slope_reach_px(self) -> int:

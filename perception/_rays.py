@@ -350,16 +350,22 @@ def scan_misses(
     """
     s = store
     i, j, _ = unpack_keys(s.keys[rows])
-    z = s.xyz[rows, 2]
     low = ceil.at(i, j)
+    # a column no ray crossed (ceiling +inf) holds no sample either: nothing below says anything there
+    crossed = np.flatnonzero(np.isfinite(low))
+    if len(crossed) < len(rows):
+        rows, i, j, low = rows[crossed], i[crossed], j[crossed], low[crossed]
+    z = s.xyz[rows, 2]
     under = z > low + margin_m
-    through = ceil.below_in_voxel(i, j, z, margin_m)
     seen = rows[under & hit[rows]]
     newly = seen[~s.transparent[seen]]
     # a solid point is gone when a ray passes below it (nothing stands under it any more); a
     # permeable one (rays passed below it while it stood) only when a ray passes through its own
     # voxel below it (a face's voxel is crossed in front of the face by rays that miss it)
     transparent = s.transparent[rows]
+    through = np.zeros(len(rows), dtype=bool)
+    ask = np.flatnonzero(transparent & ~hit[rows])  # the only rows whose miss reads it
+    through[ask] = ceil.below_in_voxel(i[ask], j[ask], z[ask], margin_m)
     hanging = np.zeros(len(rows), dtype=bool)
     below = ~hit[rows] & ~transparent & under
     if below.any():

@@ -22,6 +22,12 @@ whose slope is recomputed gets its step (the coarse rule included) and T anew. E
 keeps its values bit for bit; the result equals a full re-analysis of the database
 (``tests/perception/test_fusion.py``). Voxels no scan has confirmed (``_support.py``) and voxels
 cleared by later rays (``_rays.py``) are left out.
+
+The slope's neighbours are gathered disc by disc (``_slope.adaptive_pca_from``): for the first disc
+those within its reach of every query, for a grown one those within its reach of the queries the
+smaller discs left undecided (a few hundred), not the whole window that the widest disc's reach
+spans (on a long drive that window holds the map around the view, three times the queries' own
+neighbourhood: ``bench/perception_drive.py``).
 """
 
 from __future__ import annotations
@@ -32,12 +38,12 @@ import numpy as np
 from ._assess import assess
 from ._classes import CLASS_NAMES
 from ._edges import detect_edges, window_rise
-from ._fusion import KEY_BITS, KEY_OFFSET, column_keys, unpack_keys
+from ._fusion import KEY_BITS, KEY_OFFSET, column_keys, pack_keys, unpack_keys
 from ._ground import class_solidity, support_surface
 from ._layers import local_ground, overhead_only_columns, recognise_layers
 from ._params import AnalysisParams
 from ._sets import union_sorted, unique_sorted
-from ._slope import adaptive_pca
+from ._slope import adaptive_pca_from
 from ._store import VoxelStore
 from ._vehicle import Vehicle
 
@@ -269,26 +275,30 @@ def analyse_region(
         pi, pj = np.divmod(query, b)
         q_ij = np.stack([pi + i0, pj + j0], axis=1)
         q_iz = np.floor(sup[query] / v).astype(np.int64)
-        e_ij, e_iz, e_xyz = _support_points(
+        points = _SupportPoints(
             s, rows, pix, z, solid, sup, solid_top.ravel(), step > vehicle.h_max, (i0, j0, b), v
         )
-        if len(e_iz):
-            res = adaptive_pca(
-                e_ij,
-                e_iz,
-                e_xyz,
-                q_ij,
-                q_iz,
-                radii_px=p.slope_radii_px,
-                kz=p.slope_radius_px,
-                min_neighbours=p.min_neighbours,
-                min_spread_m=p.min_spread_m,
-                max_plane_ratio=p.plane_ratio_max,
-                min_plane_aspect=p.plane_aspect_min,
-            )
-            slope_px[query], rough_px[query] = res.slope_deg, res.roughness
-            decided = res.level >= 0
-            level_px[query[decided]] = radii_m[res.level[decided]]
+
+        def candidates(todo: np.ndarray, reach_px: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            # the support points within the disc's reach of the queries still undecided
+            wanted = np.zeros(n_pix, dtype=bool)
+            wanted[query[todo]] = True
+            return points.within(_dilate(wanted.reshape(a, b), reach_px).ravel())
+
+        res = adaptive_pca_from(
+            candidates,
+            q_ij,
+            q_iz,
+            radii_px=p.slope_radii_px,
+            kz=p.slope_radius_px,
+            min_neighbours=p.min_neighbours,
+            min_spread_m=p.min_spread_m,
+            max_plane_ratio=p.plane_ratio_max,
+            min_plane_aspect=p.plane_aspect_min,
+        )
+        slope_px[query], rough_px[query] = res.slope_deg, res.roughness
+        decided = res.level >= 0
+        level_px[query[decided]] = radii_m[res.level[decided]]
     lap("slope")
 
     # -- assessment and write-back ------------------------------------------------------------------
@@ -338,23 +348,59 @@ def analyse_region(
     return union_sorted(lr, sr)
 
 
-def _support_points(s, rows, pix, z, solid, sup, solid_top, on_edge, window, v):
-    """The slope neighbours (sorted by column, then layer): the measured support points, with the
-    solid voxel under each (a slope puts two voxels of ground in a column; one point per column
-    would tilt with the voxel grid), and the filled or opened supports at their columns' centres;
-    no column on a lethal step (``on_edge``: the paper leaves the points its edges made untraversable
-    out; a crossable step is terrain). Returns (E, 2) columns, (E,) layers and (E, 3) points."""
-    i0, j0, b = window
-    known = np.isfinite(sup)
-    with np.errstate(invalid="ignore"):
-        near_top = solid & (z >= sup[pix] - v - 1e-6) & (z <= sup[pix] + 1e-6) & ~on_edge[pix]
-    synth = np.flatnonzero(known & ~on_edge & ~(solid_top == sup))  # not a measured point
-    wr = rows[near_top]
-    ri, rj, rk = unpack_keys(s.keys[wr])
-    si, sj = np.divmod(synth, b)
-    e_ij = np.concatenate([np.stack([ri, rj], axis=1), np.stack([si + i0, sj + j0], axis=1)])
-    e_iz = np.concatenate([rk, np.floor(sup[synth] / v).astype(np.int64)])
-    centre = (np.stack([si + i0, sj + j0], axis=1) + 0.5) * v
-    e_xyz = np.concatenate([s.xyz[wr], np.column_stack([centre, sup[synth]])])
-    order = np.lexsort((e_iz, e_ij[:, 1], e_ij[:, 0]))
-    return e_ij[order], e_iz[order], e_xyz[order]
+class _SupportPoints:
+    """The slope neighbours: the measured support points, with the solid voxel under each (a slope
+    puts two voxels of ground in a column; one point per column would tilt with the voxel grid), and
+    the filled or opened supports at their columns' centres; no column on a lethal step
+    (``on_edge``: the paper leaves the points its edges made untraversable out; a crossable step is
+    terrain). :meth:`within` gives those of some pixels."""
+
+    def __init__(
+        self,
+        s: VoxelStore,
+        rows: np.ndarray,
+        pix: np.ndarray,
+        z: np.ndarray,
+        solid: np.ndarray,
+        sup: np.ndarray,
+        solid_top: np.ndarray,
+        on_edge: np.ndarray,
+        window: tuple[int, int, int],
+        v: float,
+    ) -> None:
+        """``rows`` (R,) in key order with their window pixels ``pix``, heights ``z`` (m) and ``solid``
+        flags; per window pixel (A * B,) the support ``sup`` (m), the highest solid point
+        ``solid_top`` (m) and ``on_edge`` (a lethal step); ``window`` = (i0, j0, B); voxel ``v`` m."""
+        known = np.isfinite(sup)
+        with np.errstate(invalid="ignore"):
+            near_top = solid & (z >= sup[pix] - v - 1e-6) & (z <= sup[pix] + 1e-6) & ~on_edge[pix]
+        self.rows, self.pix = rows[near_top], pix[near_top]  # in key order: by column, then layer
+        self.synth = np.flatnonzero(known & ~on_edge & ~(solid_top == sup))  # not a measured point
+        self.store, self.sup, self.window, self.v = s, sup, window, v
+
+    def within(self, wanted: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(E, 2) columns, (E,) layers and (E, 3) points of the neighbours in the pixels where
+        ``wanted`` ((A * B,) bool) holds, sorted by column, then layer (a measured point before a
+        synthetic one in the same voxel)."""
+        s, v, (i0, j0, b) = self.store, self.v, self.window
+        wr = self.rows[wanted[self.pix]]  # key order
+        synth = self.synth[wanted[self.synth]]  # pixel order, one per column
+        ri, rj, rk = unpack_keys(np.take(s.keys, wr))
+        si, sj = np.divmod(synth, b)
+        si += i0
+        sj += j0
+        sk = np.floor(self.sup[synth] / v).astype(np.int64)
+        # merge the two sorted lists (a synthetic point after a measured one of its voxel)
+        at = np.searchsorted(np.take(s.keys, wr), pack_keys(np.column_stack([si, sj, sk])), side="right")
+        at += np.arange(len(synth))
+        is_synth = np.zeros(len(wr) + len(synth), dtype=bool)
+        is_synth[at] = True
+        measured = np.flatnonzero(~is_synth)
+        e_ij = np.empty((len(is_synth), 2), dtype=np.int64)
+        e_ij[measured, 0], e_ij[measured, 1], e_ij[at, 0], e_ij[at, 1] = ri, rj, si, sj
+        e_iz = np.empty(len(is_synth), dtype=np.int64)
+        e_iz[measured], e_iz[at] = rk, sk
+        e_xyz = np.empty((len(is_synth), 3))
+        e_xyz[measured] = np.take(s.xyz, wr, axis=0)
+        e_xyz[at, 0], e_xyz[at, 1], e_xyz[at, 2] = (si + 0.5) * v, (sj + 0.5) * v, self.sup[synth]
+        return e_ij, e_iz, e_xyz

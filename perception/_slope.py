@@ -24,7 +24,7 @@ its heights. ``docs/method.md`` (Section 4) gives the rules, their thresholds an
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -32,7 +32,20 @@ import cv2
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["SlopeResult", "adaptive_pca", "disc_offsets", "local_pca"]
+__all__ = [
+    "Candidates",
+    "SlopeResult",
+    "adaptive_pca",
+    "adaptive_pca_from",
+    "disc_offsets",
+    "level_reach_px",
+    "local_pca",
+]
+
+#: ``candidates(todo, reach_px) -> (e_ij, e_iz, e_xyz)``: the neighbour candidates (as
+#: :func:`adaptive_pca` takes them, sorted by column then layer) in at least every column within
+#: ``reach_px`` columns along each axis of the queries ``todo`` ((T,) indices into the queries).
+Candidates = Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -192,22 +205,73 @@ def adaptive_pca(
         none decides get slope NaN, level -1, and the first radius's roughness (NaN with too few
         neighbours) and count.
     """
+    return adaptive_pca_from(
+        lambda todo, reach_px: (e_ij, e_iz, e_xyz),
+        q_ij,
+        q_iz,
+        radii_px=radii_px,
+        kz=kz,
+        min_neighbours=min_neighbours,
+        min_spread_m=min_spread_m,
+        max_plane_ratio=max_plane_ratio,
+        min_plane_aspect=min_plane_aspect,
+        grow=grow,
+    )
+
+
+def level_reach_px(radii_px: Sequence[float]) -> tuple[int, ...]:
+    """Per disc of :func:`adaptive_pca`: columns (along either axis) from a query to the farthest
+    column that disc reads, at least 1 (a grown disc reads whole blocks of ``f`` columns)."""
+    radii = [float(r) for r in radii_px]
+    out = [max(1, int(np.floor(radii[0] + 1e-9)))]
+    for r in radii[1:]:
+        f = max(1, round(r / radii[0]))
+        out.append(max(out[-1], int(np.floor(r / f + 1e-9)) * f + f - 1))
+    return tuple(out)
+
+
+def adaptive_pca_from(
+    candidates: Candidates,
+    q_ij: np.ndarray,
+    q_iz: np.ndarray,
+    *,
+    radii_px: Sequence[float],
+    kz: int,
+    min_neighbours: int,
+    min_spread_m: float,
+    max_plane_ratio: float,
+    min_plane_aspect: float = 0.0,
+    grow: np.ndarray | None = None,
+) -> SlopeResult:
+    """:func:`adaptive_pca` with the candidates asked for per disc: only those within the disc's
+    reach (:func:`level_reach_px`) of the queries still undecided, so that the few queries a grown
+    disc serves do not make every query's neighbourhood that wide. A candidate no disc reads
+    changes no sum, so the result is :func:`adaptive_pca`'s over all candidates (up to the
+    rounding of the moments, taken about a point of the first disc's candidates).
+    """
     radii = [float(r) for r in radii_px]
     if not radii or any(b < a for a, b in pairwise(radii)) or radii[0] <= 0:
         raise ValueError(f"adaptive_pca: radii_px must be positive and increasing, got {radii}")
     nq = len(q_iz)
-    if nq == 0 or len(e_iz) == 0:
+    if nq == 0:
         return _undecided(nq)
-    ref = e_xyz[len(e_xyz) // 2]  # any nearby point keeps the moments small (no cancellation)
-    mom = _moments(e_xyz - ref)
+    reach = level_reach_px(radii)
     slope = np.full(nq, np.nan, dtype=np.float32)
     rough = np.full(nq, np.nan, dtype=np.float32)
     count = np.zeros(nq, dtype=np.int64)
     level = np.full(nq, -1, dtype=np.int8)
     todo = np.arange(nq)
+    ref = None  # any nearby point keeps the moments small (no cancellation); one for every disc
     for lv, r in enumerate(radii):
         f = 1 if lv == 0 else max(1, round(r / radii[0]))
-        s = _block_sums(e_ij, e_iz, mom, q_ij[todo], q_iz[todo], f=f, radius=r / f, kz=kz)
+        e_ij, e_iz, e_xyz = candidates(todo, reach[lv])
+        if len(e_iz) == 0:
+            s = np.zeros((len(todo), 10))
+        else:
+            if ref is None:
+                ref = e_xyz[len(e_xyz) // 2]
+            mom = _moments(e_xyz - ref)
+            s = _block_sums(e_ij, e_iz, mom, q_ij[todo], q_iz[todo], f=f, radius=r / f, kz=kz)
         res, decided = _pca_from_moments(
             s,
             min_neighbours=min_neighbours,

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from perception import AnalysisParams, TraversabilityAnalyser
 from perception._fusion import unpack_keys, voxelise
-from perception._slope import adaptive_pca, disc_offsets, local_pca
+from perception._slope import adaptive_pca, adaptive_pca_from, disc_offsets, level_reach_px, local_pca
 
 
 def test_disc_offsets():
@@ -218,6 +218,56 @@ def test_adaptive_pca_first_disc_is_local_pca_and_grow_is_respected():
     assert np.all(held.level[1::2] == -1) and np.all(held.level[::2] == 1)
     with pytest.raises(ValueError, match="increasing"):
         adaptive_pca(ij, k, xyz, ij, k, radii_px=(5.0, 2.5), **kw)
+
+
+def test_level_reach_covers_every_column_a_disc_reads():
+    """A grown disc of radius r sums whole blocks of f columns: the farthest column it reads lies
+    floor(r / f) * f + f - 1 columns from the query, along either axis."""
+    radii = (2.5, 10.0, 20.0)
+    reach = level_reach_px(radii)
+    assert reach == (2, 11, 23) == AnalysisParams().slope_level_reach_px
+    for lv, r in enumerate(radii):
+        f = 1 if lv == 0 else round(r / radii[0])
+        far = 0
+        for q in range(f):  # every query position within its block
+            blocks = disc_offsets(r / f)[:, 0]
+            cols = (q // f + blocks)[:, None] * f + np.arange(f)[None, :]
+            far = max(far, int(np.abs(cols - q).max()))
+        assert far == reach[lv]
+
+
+def test_candidates_asked_per_disc_give_the_result_of_all_candidates():
+    """adaptive_pca_from asks each disc only for the candidates within its reach of the queries still
+    undecided; with a source that gives just those, the result is adaptive_pca's over all of them
+    (the moments' rounding aside), though the far candidates (another patch, trees) are never read."""
+    near = _rings(5.0)  # sparse rings: the grown discs decide them
+    rng = np.random.default_rng(3)
+    far = np.c_[rng.uniform(8, 12, (3000, 2)), rng.uniform(0, 3, 3000)]  # a wood 4 m beyond
+    vox = voxelise(np.concatenate([near, far]), 0.1)
+    i, j, k = unpack_keys(vox.keys)
+    order = np.lexsort((k, j, i))
+    i, j, k, xyz = i[order], j[order], k[order], vox.means[order]
+    ij = np.stack([i, j], 1)
+    q = np.flatnonzero(xyz[:, 0] < 3)  # the queries: the rings
+    kw = {"kz": 2, "min_neighbours": 5, "min_spread_m": 0.03, "max_plane_ratio": 0.1, "min_plane_aspect": 0.1}
+    radii = (2.5, 10.0, 20.0)
+    every = adaptive_pca(ij, k, xyz, ij[q], k[q], radii_px=radii, **kw)
+    asked = []
+
+    def source(todo, reach_px):
+        d = np.abs(ij[:, None, :] - ij[q[todo]][None, :, :]).max(axis=2).min(axis=1)
+        sel = d <= reach_px
+        asked.append((len(todo), reach_px, int(sel.sum())))
+        return ij[sel], k[sel], xyz[sel]
+
+    some = adaptive_pca_from(source, ij[q], k[q], radii_px=radii, **kw)
+    np.testing.assert_array_equal(some.level, every.level)
+    np.testing.assert_array_equal(some.count, every.count)
+    np.testing.assert_allclose(some.slope_deg, every.slope_deg, atol=1e-4, equal_nan=True)
+    np.testing.assert_allclose(some.roughness, every.roughness, atol=1e-6, equal_nan=True)
+    assert np.all(every.level >= 1)  # the grown discs were asked for, each with its reach
+    assert [a[1] for a in asked] == [2, 11]
+    assert asked[0][0] == len(q) and all(a[2] < len(k) for a in asked)
 
 
 def test_a_new_lowest_voxel_gives_the_same_result_as_one_analysis():
