@@ -275,8 +275,15 @@ def attached(candidates: np.ndarray, seeds: np.ndarray, *, reach_m: float, rise_
     out = np.zeros(nc, dtype=bool)
     if nc == 0 or len(seeds) == 0:
         return out
-    pts = np.concatenate([candidates, seeds]).astype(np.float64)
-    pts[:, 2] *= reach_m / rise_m
+    scale = np.array([1.0, 1.0, reach_m / rise_m])
+    cand = np.asarray(candidates, dtype=np.float64) * scale
+    seeds = np.asarray(seeds, dtype=np.float64) * scale
+    # a seed joins nothing unless a candidate lies within reach of it (links between seeds are dropped)
+    d, _ = cKDTree(cand).query(seeds, distance_upper_bound=reach_m * (1 + 1e-9))
+    seeds = seeds[np.isfinite(d)]
+    if len(seeds) == 0:
+        return out
+    pts = np.concatenate([cand, seeds])
     pairs = cKDTree(pts).query_pairs(reach_m, output_type="ndarray")
     pairs = pairs[(pairs[:, 0] < nc) | (pairs[:, 1] < nc)]  # a link between two seeds joins nothing
     n = len(pts)

@@ -244,6 +244,30 @@ def test_attached_follows_links_within_reach_to_a_seed():
     assert not attached(chain, seed[:0], reach_m=0.5, rise_m=0.15).any()
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_attached_equals_the_components_of_every_link(seed):
+    """Against a brute-force graph of every pair within the ellipsoid (seeds joined to nothing but
+    candidates): the same candidates are joined to a seed, whatever the seeds far from them."""
+    rng = np.random.default_rng(seed)
+    cand = rng.uniform([0, 0, 0], [4, 4, 0.6], (rng.integers(1, 60), 3))
+    seeds = rng.uniform([-2, -2, 0], [6, 6, 0.6], (rng.integers(1, 200), 3))
+    reach, rise = 0.5, 0.15
+    pts = np.r_[cand, seeds] * [1.0, 1.0, reach / rise]
+    link = np.linalg.norm(pts[:, None] - pts[None], axis=2) <= reach
+    nc = len(cand)
+    link[nc:, nc:] = False  # a link between two seeds joins nothing
+    joined = np.zeros(len(pts), dtype=bool)
+    joined[nc:] = True
+    while True:  # grow from the seeds through the links
+        more = joined | link[joined].any(axis=0)
+        more[nc:] = True
+        if (more == joined).all():
+            break
+        joined = more
+    np.testing.assert_array_equal(attached(cand, seeds, reach_m=reach, rise_m=rise), joined[:nc])
+
+
 def test_beside_takes_one_link_only():
     """Unlike ``attached``, a point 0.3 m beyond another candidate is not reached through it."""
     pts = np.array([[0.3, 0.0, 1.0], [0.6, 0.0, 1.0], [0.3, 0.0, 1.3]])
