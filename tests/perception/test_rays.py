@@ -1,4 +1,4 @@
-"""Ray evidence of one scan: how low its rays passed over each voxel column (``perception/_rays.py``)."""
+"""Ray evidence of one scan: how low its rays passed over each voxel column (``perception/_ray_ceiling.py``, ``_rays.py``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perception._fusion import pack_keys
-from perception._rays import RayCeiling, attached, beside, free_below, ray_ceiling
+from perception._ray_ceiling import RayCeiling, ray_ceiling
+from perception._rays import attached, beside, free_below
 
 V = 0.1  # voxel edge, m
 

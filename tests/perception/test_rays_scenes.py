@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from perception import AnalysisParams, TraversabilityAnalyser, class_id, load_vehicle
 from perception._fusion import voxelise
-from perception._rays import ray_ceiling
+from perception._ray_ceiling import ray_ceiling
 
 GROUND = (-30.0, 30.0, -30.0, 30.0, -2.0, 0.0)  # the ground: a slab whose top is z = 0
 LOW = np.array([0.0, 0.0, 0.6])  # a low sensor (a small rover's)
