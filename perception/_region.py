@@ -65,27 +65,40 @@ _ASSESSED = (
 BUSH = CLASS_NAMES.index("bush")
 
 
-def _per_pixel_last(values: np.ndarray, pix: np.ndarray, mask: np.ndarray, n_pix: int) -> np.ndarray:
-    """(n_pix,) float32: the value of the last masked row of each pixel (rows in key order, so the
-    highest), NaN where a pixel has none."""
-    out = np.full(n_pix, np.nan, dtype=np.float32)
-    idx = np.flatnonzero(mask)
-    if len(idx):
-        p = pix[idx]
-        last = np.r_[p[1:] != p[:-1], True]
-        out[p[last]] = values[idx[last]]
-    return out
+class _PixelRows:
+    """Per window pixel, the lowest and the highest of the rows where a mask holds (rows in key
+    order, so bottom-up within a pixel), found once for every value read at them.
 
+    ``rows`` (R,) are database rows with their window pixels ``pix`` (R,); ``mask`` (R,) bool. The
+    readers give (n_pix,) float32 images, NaN where a pixel has no masked row.
+    """
 
-def _per_pixel_first(values: np.ndarray, pix: np.ndarray, mask: np.ndarray, n_pix: int) -> np.ndarray:
-    """As :func:`_per_pixel_last` for the first (lowest) masked row."""
-    out = np.full(n_pix, np.nan, dtype=np.float32)
-    idx = np.flatnonzero(mask)
-    if len(idx):
+    def __init__(self, rows: np.ndarray, pix: np.ndarray, mask: np.ndarray, n_pix: int) -> None:
+        idx = np.flatnonzero(mask)
         p = pix[idx]
-        first = np.r_[True, p[1:] != p[:-1]]
-        out[p[first]] = values[idx[first]]
-    return out
+        new = p[1:] != p[:-1]
+        top, low = np.r_[new, True], np.r_[True, new]
+        self.top_at, self.top_pix = idx[top], p[top]
+        self.low_at, self.low_pix = idx[low], p[low]
+        self.rows, self.n_pix = rows, n_pix
+
+    def highest(self, values: np.ndarray) -> np.ndarray:
+        """The highest masked row's value of ``values`` (R,) per pixel."""
+        out = np.full(self.n_pix, np.nan, dtype=np.float32)
+        out[self.top_pix] = values[self.top_at]
+        return out
+
+    def lowest(self, values: np.ndarray) -> np.ndarray:
+        """The lowest masked row's value of ``values`` (R,) per pixel."""
+        out = np.full(self.n_pix, np.nan, dtype=np.float32)
+        out[self.low_pix] = values[self.low_at]
+        return out
+
+    def highest_of(self, field: np.ndarray) -> np.ndarray:
+        """The highest masked row's value of a store field (indexed by database row) per pixel."""
+        out = np.full(self.n_pix, np.nan, dtype=np.float32)
+        out[self.top_pix] = field[self.rows[self.top_at]]
+        return out
 
 
 def _changed(new: np.ndarray, old: np.ndarray) -> np.ndarray:
@@ -170,8 +183,8 @@ def analyse_region(
     surface, gap = lay.surface, lay.gap_m
     if ro > 0:
         kernel = np.ones((2 * ro + 1, 2 * ro + 1), np.uint8)
-        top0 = _per_pixel_last(z, pix, lay.surface, n_pix).reshape(a, b)
-        low0 = _per_pixel_first(z, pix, lay.surface, n_pix).reshape(a, b)
+        at0 = _PixelRows(rows, pix, lay.surface, n_pix)
+        top0, low0 = at0.highest(z).reshape(a, b), at0.lowest(z).reshape(a, b)
         margin = np.sqrt(2) * ro * v * np.tan(np.radians(vehicle.theta_max_deg))
         floating = overhead_only_columns(top0, low0, kernel=kernel, clearance_m=vehicle.height_min + margin)
         floating = floating.ravel()[pix]
@@ -201,12 +214,13 @@ def analyse_region(
         hanging = below >= p.gap_min_m
     permeable = (s.transparent[rows] & ~hanging) | (solidity < 0) & ~lowest
     solid = surface & ((solidity > 0) | ~permeable)
-    top = _per_pixel_last(z, pix, surface, n_pix).reshape(a, b)
-    solid_top = _per_pixel_last(z, pix, solid, n_pix).reshape(a, b)
-    rigid = _per_pixel_last(solidity.astype(np.float32), pix, solid, n_pix).reshape(a, b) > 0
+    top = _PixelRows(rows, pix, surface, n_pix).highest(z).reshape(a, b)
+    at_solid = _PixelRows(rows, pix, solid, n_pix)
+    solid_top = at_solid.highest(z).reshape(a, b)
+    rigid = at_solid.highest(solidity.astype(np.float32)).reshape(a, b) > 0
     # a bush's lowest return may be a leaf mid-plant: only an upper bound of the ground below it
     bound_row = (lowest & (s.class_id[rows] == BUSH)).astype(np.float32)
-    bound = _per_pixel_last(bound_row, pix, solid, n_pix).reshape(a, b) > 0
+    bound = at_solid.highest(bound_row).reshape(a, b) > 0
     support, vegetation = support_surface(
         top,
         solid_top,
@@ -221,8 +235,8 @@ def analyse_region(
     )
     sup, veg = support.ravel(), vegetation.ravel()
     # what changed, against the stored analysis (a column's surface rows all hold its support)
-    old_sup = _per_pixel_last(s.ground_m[rows], pix, s.surface[rows], n_pix)
-    old_veg = _per_pixel_last(s.vegetation_m[rows], pix, s.surface[rows], n_pix)
+    stored = _PixelRows(rows, pix, s.surface[rows], n_pix)  # the stored analysis, per column
+    old_sup, old_veg = stored.highest_of(s.ground_m), stored.highest_of(s.vegetation_m)
     row_changed = (
         (lay.layer != s.layer[rows])
         | (surface != s.surface[rows])
@@ -247,7 +261,7 @@ def analyse_region(
     step = edges.step_m.ravel()
     # a face inside one column (a wall or a ditch's side seen edge-on, its foot in the same column):
     # its solid points reach from below the support by more than the vehicle can step up
-    low_solid = _per_pixel_first(z, pix, solid, n_pix)
+    low_solid = at_solid.lowest(z)
     with np.errstate(invalid="ignore"):
         face = sup - low_solid
         step = np.where(face > vehicle.h_max, np.fmax(step, face), step)
@@ -257,7 +271,7 @@ def analyse_region(
     known = np.isfinite(sup)
     levels = p.slope_level_reach_px
     radii_m = np.asarray(p.slope_radii_px, dtype=np.float32) * np.float32(v)
-    old_level = _per_pixel_last(s.slope_radius_m[rows], pix, s.surface[rows], n_pix)
+    old_level = stored.highest_of(s.slope_radius_m)
     redo = _dilate(changed_img, p.edge_reach_px + p.step_sample_px).ravel()  # a step may have gone
     for k, r in enumerate(levels):
         near_k = _dilate(changed_img, p.edge_reach_px + p.step_sample_px + r).ravel()
@@ -314,7 +328,7 @@ def analyse_region(
         # drivable slope explains plus a step the vehicle can climb
         allowance = np.sqrt(2) * rp * v * np.tan(np.radians(vehicle.theta_max_deg))
         rise = window_rise(support, radius_px=rp).ravel() - allowance
-        stored_slope = _per_pixel_last(s.slope_deg[rows], pix, s.surface[rows], n_pix)
+        stored_slope = stored.highest_of(s.slope_deg)
         no_plane = np.where(redo, np.isnan(slope_px), np.isnan(stored_slope)) & known
         reassess |= _dilate(changed_img, rp).ravel() & no_plane
         with np.errstate(invalid="ignore"):
