@@ -172,7 +172,9 @@ def ray_ceiling(
         ci = np.floor(x / v32).astype(np.int32)
         y = (pc[:, 1, None] - back * dc[:, 1, None]).astype(np.float32)
         cj = np.floor(y / v32).astype(np.int32)
-        valid &= (ci != ui[e, None]) | (cj != uj[e, None])  # not the return's own column
+        # not the return's own column: only the first step back can stay in it (a column's diagonal is
+        # 1.41 voxel edges, the second step lies 2 edges from the return)
+        valid[:, 0] &= (ci[:, 0] != ui[e]) | (cj[:, 0] != uj[e])
         z = (pc[:, 2, None] - back * dc[:, 2, None]).astype(np.float32)
         parts_i.append(ci[valid])
         parts_j.append(cj[valid])
