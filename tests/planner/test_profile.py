@@ -161,6 +161,7 @@ def test_jerk_limited_optimum_matches_the_analytic_time():
 
 
 @pytest.mark.parametrize("kind", ["lp", "nlp"])
+@pytest.mark.usefixtures("ctrl_c")
 def test_a_ctrl_c_during_a_casadi_solve_is_not_swallowed(monkeypatch, kind):
     """CasADi's solvers poll Python's signals and turn a Ctrl-C into a warning and an early stop
     (IPOPT's KeyboardInterruptException, seen as `trav study` ignoring Ctrl-C): the solve is

@@ -319,6 +319,7 @@ def _sigterm_at_once(proc: subprocess.Popen, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+@pytest.mark.usefixtures("ctrl_c")
 def test_an_interrupted_study_keeps_what_finished_and_resumes(tmp_path, sig):
     out = tmp_path / "study"
     args = [
