@@ -29,7 +29,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import TraversabilityAnalyser, retain_freed_memory  # noqa: E402
+from perception import TraversabilityAnalyser, TravStackError, retain_freed_memory  # noqa: E402
 
 
 def _frames(name: str, step_m: float) -> list:
@@ -69,7 +69,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.step <= 0:
         ap.error("--step must be > 0")
     retain_freed_memory()
-    frames = _frames(args.scenario, args.step)
+    try:
+        frames = _frames(args.scenario, args.step)
+        TraversabilityAnalyser(args.vehicle)
+    except TravStackError as e:  # an unknown scenario or vehicle, a broken TOML: the message names it
+        ap.error(str(e))
     if len(frames) < 3 * args.blocks:
         ap.error(
             f"{args.scenario} gives {len(frames)} scans at --step {args.step}: too few for {args.blocks} blocks"
