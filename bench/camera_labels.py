@@ -22,7 +22,13 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import CameraModel, Segmentation, TraversabilityAnalyser, apply_camera_labels  # noqa: E402
+from perception import (  # noqa: E402
+    CameraModel,
+    Segmentation,
+    TraversabilityAnalyser,
+    TravStackError,
+    apply_camera_labels,
+)
 
 
 class _Fixed:
@@ -82,4 +88,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -29,7 +29,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from costmap import CostmapBuilder, CostmapParams, build_costmap  # noqa: E402
-from perception import AnalysedCloud, load_vehicle  # noqa: E402
+from perception import AnalysedCloud, TravStackError, load_vehicle  # noqa: E402
 
 VOXEL = 0.1
 MONOFORCE = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "monoforce"
@@ -275,4 +275,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -32,7 +32,7 @@ import tomllib  # noqa: E402
 import numpy as np  # noqa: E402
 
 from costmap import ParamTables, load_params, param_tables  # noqa: E402
-from perception import write_json_atomic  # noqa: E402
+from perception import TravStackError, write_json_atomic  # noqa: E402
 from scenarios import compute_truth, evaluate_vehicle, iter_frames, load_scenario, scenario_names  # noqa: E402
 
 RECALL_MIN, FALSE_MAX = 0.98, 0.05
@@ -185,4 +185,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -23,6 +23,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
+from perception import TravStackError  # noqa: E402
 from perception.io import iter_bag_frames, pointcloud2_to_fields, read_cloud, read_cloud_fields  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "monoforce"
@@ -128,4 +129,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -24,7 +24,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import TraversabilityAnalyser, fuse_frames  # noqa: E402
+from perception import TraversabilityAnalyser, TravStackError, fuse_frames  # noqa: E402
 from scenarios import iter_frames, load_scenario  # noqa: E402
 
 
@@ -72,4 +72,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

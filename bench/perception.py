@@ -44,7 +44,13 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import NUM_CLASSES, AnalysisParams, TraversabilityAnalyser, retain_freed_memory  # noqa: E402
+from perception import (  # noqa: E402
+    NUM_CLASSES,
+    AnalysisParams,
+    TraversabilityAnalyser,
+    TravStackError,
+    retain_freed_memory,
+)
 from perception.io import read_cloud  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -380,6 +386,9 @@ def main(argv: list[str] | None = None) -> None:
     retained = False if args.release_memory else retain_freed_memory()
     if args.repeats < 5:
         ap.error("--repeats must be >= 5")
+    for name in args.scans:
+        if not any((DATA / name / "clouds").glob("*.npz")):
+            ap.error(f"no monoforce scan {name!r}: {DATA / name / 'clouds'} holds no .npz cloud")
     params = AnalysisParams(voxel_m=0.1)
     print(
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; freed memory retained "
@@ -401,4 +410,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -33,7 +33,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import FIELDS, AnalysisParams, TraversabilityAnalyser  # noqa: E402
+from perception import FIELDS, AnalysisParams, TraversabilityAnalyser, TravStackError  # noqa: E402
 from perception.io import read_cloud  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,4 +130,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -31,7 +31,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from perception import TraversabilityAnalyser, retain_freed_memory  # noqa: E402
+from perception import TraversabilityAnalyser, TravStackError, retain_freed_memory  # noqa: E402
 
 
 def _scans(name: str, poses: int, rounds: int):
@@ -137,4 +137,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

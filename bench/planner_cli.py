@@ -29,6 +29,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirna
 import numpy as np  # noqa: E402
 
 from costmap import save_grid  # noqa: E402
+from perception import TravStackError  # noqa: E402
 from planner import read_movingai_map, read_movingai_scenarios  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -100,4 +101,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

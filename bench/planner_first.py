@@ -18,13 +18,14 @@ import argparse
 import os
 import statistics
 import sys
+from pathlib import Path
 
 # bench/ holds scripts named like packages (bench/perception.py): keep them from shadowing the packages
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))]
 
 import numpy as np  # noqa: E402
 
-from perception import load_vehicle  # noqa: E402
+from perception import TravStackError, load_vehicle  # noqa: E402
 from planner import (  # noqa: E402
     CellCosts,
     Footprint,
@@ -105,4 +106,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

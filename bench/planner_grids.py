@@ -15,12 +15,14 @@ import os
 import statistics
 import sys
 import time
+from pathlib import Path
 
 # bench/ holds scripts named like packages (bench/perception.py): keep them from shadowing the packages
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))]
 
 import numpy as np  # noqa: E402
 
+from perception import TravStackError  # noqa: E402
 from planner import CellCosts, clear_caches, grid_optimum, plan, random_cost_grid  # noqa: E402
 
 
@@ -97,4 +99,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -33,7 +33,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirna
 import numpy as np  # noqa: E402
 
 from costmap import load_grid  # noqa: E402
-from perception import load_vehicle  # noqa: E402
+from perception import TravStackError, load_vehicle  # noqa: E402
 from planner import (  # noqa: E402
     CellCosts,
     Footprint,
@@ -171,4 +171,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

@@ -16,12 +16,14 @@ import argparse
 import os
 import statistics
 import sys
+from pathlib import Path
 
 # bench/ holds scripts named like packages (bench/perception.py): keep them from shadowing the packages
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))]
 
 import numpy as np  # noqa: E402
 
+from perception import TravStackError  # noqa: E402
 from planner import PlanStatus, SpeedParams, plan, random_cost_grid  # noqa: E402
 
 VEHICLES = {"rover": 1.0, "tall": 1.0, "tractor": 3.0, "forklift": 3.0}  # name -> planning time, s
@@ -91,4 +93,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

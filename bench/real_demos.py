@@ -31,6 +31,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
+from perception import TravStackError  # noqa: E402
+
 MONOFORCE = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "monoforce"
 VIEW_M = 12.0  # half-width of the top-down views, m
 
@@ -405,4 +407,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

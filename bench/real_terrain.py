@@ -44,6 +44,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
+from perception import TravStackError  # noqa: E402
+
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 KITTI = DATA / "semantickitti"
 MONOFORCE = DATA / "monoforce"
@@ -558,4 +560,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

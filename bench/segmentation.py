@@ -30,7 +30,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from perception import CameraModel, Segmenter, project_labels  # noqa: E402
+from perception import CameraModel, Segmenter, TravStackError, project_labels  # noqa: E402
 from perception._segmentation import _softmax_max, upsampled_argmax  # noqa: E402
 from perception.training import (  # noqa: E402
     Sample,
@@ -163,4 +163,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")

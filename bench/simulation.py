@@ -27,6 +27,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
+from perception import TravStackError  # noqa: E402
 from scenarios import (  # noqa: E402
     LIDAR_PRESETS,
     build_world,
@@ -139,4 +140,7 @@ def _vegetation_cost(name: str, repeats: int) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        sys.exit(main())
+    except TravStackError as e:  # a bad name, file or value: the message names it, no traceback
+        sys.exit(f"{Path(__file__).name}: error: {e}")
