@@ -297,7 +297,7 @@ def bench_slope_methods(name: str, repeats: int, params: AnalysisParams) -> None
     from scipy.spatial import cKDTree
 
     from perception._fusion import unpack_keys, voxelise
-    from perception._slope import disc_offsets, local_pca
+    from perception._slope import PlaneTest, disc_offsets, local_pca
 
     pts = read_cloud(next((DATA / name / "clouds").glob("*.npz")))
     vox = voxelise(pts[np.isfinite(pts).all(axis=1)], params.voxel_m)
@@ -312,7 +312,7 @@ def bench_slope_methods(name: str, repeats: int, params: AnalysisParams) -> None
 
     def moments():
         local_pca(pix, k, xyz, pix, k, n_pix=n_pix, offsets=offsets, kz=params.slope_radius_px,
-                  min_neighbours=params.min_neighbours, min_spread_m=params.min_spread_m)  # fmt: skip
+                  plane=PlaneTest(params.min_neighbours, params.min_spread_m))  # fmt: skip
 
     def o3d_normals():
         pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(xyz))

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, fields
 
 from ._errors import ConfigError
-from ._slope import level_reach_px
+from ._slope import PlaneTest, level_reach_px
 
 __all__ = ["VOXEL_RANGE_M", "AnalysisParams"]
 
@@ -410,6 +410,17 @@ class AnalysisParams:
         farthest column that disc reads, at least 1; a grown disc is summed over blocks of ``f``
         columns (``_slope.adaptive_pca``)."""
         return level_reach_px(self.slope_radii_px)
+
+    @property
+    def plane_test(self) -> PlaneTest:
+        """The slope's plane tests (``min_neighbours``, ``min_spread_m``, ``plane_ratio_max``,
+        ``plane_aspect_min``) as ``_slope`` takes them."""
+        return PlaneTest(
+            min_neighbours=self.min_neighbours,
+            min_spread_m=self.min_spread_m,
+            max_plane_ratio=self.plane_ratio_max,
+            min_plane_aspect=self.plane_aspect_min,
+        )
 
     @property
     def slope_reach_px(self) -> int:

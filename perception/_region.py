@@ -305,10 +305,7 @@ def analyse_region(
             q_iz,
             radii_px=p.slope_radii_px,
             kz=p.slope_radius_px,
-            min_neighbours=p.min_neighbours,
-            min_spread_m=p.min_spread_m,
-            max_plane_ratio=p.plane_ratio_max,
-            min_plane_aspect=p.plane_aspect_min,
+            plane=p.plane_test,
         )
         slope_px[query], rough_px[query] = res.slope_deg, res.roughness
         decided = res.level >= 0

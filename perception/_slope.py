@@ -73,6 +73,34 @@ class SlopeResult:
     level: np.ndarray
 
 
+@dataclass(frozen=True)
+class PlaneTest:
+    """When a neighbourhood's PCA gives a slope: the paper's "two eigenvalues significantly higher
+    than the third" as four tests (``docs/method.md``, Section 4).
+
+    Attributes
+    ----------
+    min_neighbours : int
+        Fewer neighbours: no slope (NaN).
+    min_spread_m : float, m
+        Line-like neighbourhoods (middle eigenvalue below ``min_spread_m**2``) have no slope, except
+        lines steeper than 45 degrees (poles, trunks), whose slope is the line's inclination.
+    max_plane_ratio : float
+        Largest ``lam_min / lam_mid`` of a plane: a thicker neighbourhood (clutter, a ring plus a
+        few points above it) has no well-defined normal, so no slope. ``inf``: no test.
+    min_plane_aspect : float
+        Smallest ratio of the two eigenvalues of the neighbours' horizontal (x, y) covariance: the
+        ground is a height field, its neighbourhood covers two horizontal directions. A strip (one
+        ring and a few points of the next, or of grass beside or above it) is ill-conditioned: a
+        plane through the ring fits at any tilt. 0: no test.
+    """
+
+    min_neighbours: int
+    min_spread_m: float
+    max_plane_ratio: float = np.inf
+    min_plane_aspect: float = 0.0
+
+
 def disc_offsets(radius: float) -> np.ndarray:
     """Column offsets (d0, d1) with d0^2 + d1^2 <= radius^2 (radius in columns); (K, 2) int64."""
     r = int(np.floor(radius + 1e-9))
@@ -97,10 +125,7 @@ def local_pca(
     n_pix: int,
     offsets: np.ndarray,
     kz: int,
-    min_neighbours: int,
-    min_spread_m: float,
-    max_plane_ratio: float = np.inf,
-    min_plane_aspect: float = 0.0,
+    plane: PlaneTest,
 ) -> SlopeResult:
     """PCA slope of each query from the neighbour candidates ``e`` over one disc of columns.
 
@@ -120,19 +145,8 @@ def local_pca(
         Flat pixel offsets of the neighbourhood disc.
     kz : int
         Layers above and below the query's.
-    min_neighbours : int
-        Fewer neighbours: no slope (NaN).
-    min_spread_m : float, m
-        Line-like neighbourhoods (middle eigenvalue below ``min_spread_m**2``) have no slope, except
-        lines steeper than 45 degrees (poles, trunks), whose slope is the line's inclination.
-    max_plane_ratio : float
-        Largest ``lam_min / lam_mid`` of a plane: a thicker neighbourhood (clutter, a ring plus a
-        few points above it) has no well-defined normal, so no slope. ``inf``: no test.
-    min_plane_aspect : float
-        Smallest ratio of the two eigenvalues of the neighbours' horizontal (x, y) covariance: the
-        ground is a height field, its neighbourhood covers two horizontal directions. A strip (one
-        ring and a few points of the next, or of grass beside or above it) is ill-conditioned: a
-        plane through the ring fits at any tilt. 0: no test.
+    plane : PlaneTest
+        When the neighbourhood gives a slope.
 
     Returns
     -------
@@ -146,10 +160,7 @@ def local_pca(
     table = _MomentTable(e_pix, e_iz, _moments(e_xyz - ref), q_iz, n_pix=n_pix, kz=kz)
     res, _ = _pca_from_moments(
         table.sum(q_pix, q_iz, np.asarray(offsets)),
-        min_neighbours=min_neighbours,
-        min_spread_m=min_spread_m,
-        max_plane_ratio=max_plane_ratio,
-        min_plane_aspect=min_plane_aspect,
+        plane=plane,
     )
     return res
 
@@ -163,10 +174,7 @@ def adaptive_pca(
     *,
     radii_px: Sequence[float],
     kz: int,
-    min_neighbours: int,
-    min_spread_m: float,
-    max_plane_ratio: float,
-    min_plane_aspect: float = 0.0,
+    plane: PlaneTest,
     grow: np.ndarray | None = None,
 ) -> SlopeResult:
     """PCA slope over a disc that grows where it holds no plane.
@@ -193,8 +201,8 @@ def adaptive_pca(
         (the multiple is the block size).
     kz : int
         Layers above and below the query's, the same at every radius.
-    min_neighbours, min_spread_m, max_plane_ratio, min_plane_aspect
-        As :func:`local_pca`, at every radius.
+    plane : PlaneTest
+        When the neighbourhood gives a slope, at every radius.
     grow : (Q,) bool ndarray, optional
         Queries that may try the larger discs (default all); the others stop after the first.
 
@@ -211,10 +219,7 @@ def adaptive_pca(
         q_iz,
         radii_px=radii_px,
         kz=kz,
-        min_neighbours=min_neighbours,
-        min_spread_m=min_spread_m,
-        max_plane_ratio=max_plane_ratio,
-        min_plane_aspect=min_plane_aspect,
+        plane=plane,
         grow=grow,
     )
 
@@ -237,10 +242,7 @@ def adaptive_pca_from(
     *,
     radii_px: Sequence[float],
     kz: int,
-    min_neighbours: int,
-    min_spread_m: float,
-    max_plane_ratio: float,
-    min_plane_aspect: float = 0.0,
+    plane: PlaneTest,
     grow: np.ndarray | None = None,
 ) -> SlopeResult:
     """:func:`adaptive_pca` with the candidates asked for per disc: only those within the disc's
@@ -274,10 +276,7 @@ def adaptive_pca_from(
             s = _block_sums(e_ij, e_iz, mom, q_ij[todo], q_iz[todo], f=f, radius=r / f, kz=kz)
         res, decided = _pca_from_moments(
             s,
-            min_neighbours=min_neighbours,
-            min_spread_m=min_spread_m,
-            max_plane_ratio=max_plane_ratio,
-            min_plane_aspect=min_plane_aspect,
+            plane=plane,
         )
         keep = decided if lv else np.ones(len(todo), dtype=bool)  # the first radius sets every default
         slope[todo[keep]] = res.slope_deg[keep]
@@ -387,16 +386,14 @@ class _MomentTable:
 def _pca_from_moments(
     s: np.ndarray,
     *,
-    min_neighbours: int,
-    min_spread_m: float,
-    max_plane_ratio: float = np.inf,
-    min_plane_aspect: float = 0.0,
+    plane: PlaneTest,
 ) -> tuple[SlopeResult, np.ndarray]:
     """Slope and roughness from summed moments (Q, 10), and which queries they decide ((Q,) bool).
 
-    Decided: enough neighbours and either a plane (middle eigenvalue >= ``min_spread_m**2``,
-    a horizontal footprint whose narrow axis is at least ``min_plane_aspect`` of its wide one (in
-    variance), ``lam_min <= max_plane_ratio * lam_mid``) or a line steeper than 45 degrees.
+    Decided (``plane``): enough neighbours and either a plane (middle eigenvalue >=
+    ``min_spread_m**2``, a horizontal footprint whose narrow axis is at least ``min_plane_aspect`` of
+    its wide one (in variance), ``lam_min <= max_plane_ratio * lam_mid``) or a line steeper than 45
+    degrees.
     """
     n = np.rint(s[:, 0]).astype(np.int64)
     inv = 1.0 / np.maximum(s[:, 0], 1.0)
@@ -410,17 +407,18 @@ def _pca_from_moments(
     lam_max, lam_mid, lam_min = _eigenvalues(cxx, cxy, cxz, cyy, cyz, czz)
     normal_z = _eigenvector_z(cxx, cxy, cxz, cyy, cyz, czz, lam_min)
     slope = np.degrees(np.arccos(np.clip(np.abs(normal_z), 0.0, 1.0)))
-    enough = n >= min_neighbours
-    line = lam_mid < min_spread_m**2  # a line (one ring, a pole) has no plane ...
-    plane = enough & ~line
-    if min_plane_aspect > 0:  # ... nor a strip (a ring and a few points off it: the fit tilts about it)
+    t = plane
+    enough = n >= t.min_neighbours
+    line = lam_mid < t.min_spread_m**2  # a line (one ring, a pole) has no plane ...
+    is_plane = enough & ~line
+    if t.min_plane_aspect > 0:  # ... nor a strip (a ring and a few points off it: the fit tilts about it)
         half_tr, det = 0.5 * (cxx + cyy), cxx * cyy - cxy * cxy  # the horizontal (x, y) covariance
         root = np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
-        plane &= half_tr - root >= min_plane_aspect * (half_tr + root)
-    if np.isfinite(max_plane_ratio):  # ... nor a thick blob
-        plane &= lam_min <= max_plane_ratio * lam_mid
-    slope[~plane] = np.nan
-    steep = np.flatnonzero(line & enough & (lam_max >= min_spread_m**2))
+        is_plane &= half_tr - root >= t.min_plane_aspect * (half_tr + root)
+    if np.isfinite(t.max_plane_ratio):  # ... nor a thick blob
+        is_plane &= lam_min <= t.max_plane_ratio * lam_mid
+    slope[~is_plane] = np.nan
+    steep = np.flatnonzero(line & enough & (lam_max >= t.min_spread_m**2))
     if len(steep):  # ... but a steep line (pole, trunk, thin wall) is a vertical surface
         c = [v[steep] for v in (cxx, cxy, cxz, cyy, cyz, czz)]
         line_z = _eigenvector_z(*c, lam_max[steep])

@@ -10,7 +10,14 @@ from hypothesis import strategies as st
 
 from perception import AnalysisParams, TraversabilityAnalyser
 from perception._fusion import unpack_keys, voxelise
-from perception._slope import adaptive_pca, adaptive_pca_from, disc_offsets, level_reach_px, local_pca
+from perception._slope import (
+    PlaneTest,
+    adaptive_pca,
+    adaptive_pca_from,
+    disc_offsets,
+    level_reach_px,
+    local_pca,
+)
 
 
 def test_disc_offsets():
@@ -52,8 +59,7 @@ def test_summed_moments_equal_brute_force_pca(seed, radius):
         n_pix=shape[0] * shape[1],
         offsets=offs[:, 0] * shape[1] + offs[:, 1],
         kz=kz,
-        min_neighbours=3,
-        min_spread_m=0.0,
+        plane=PlaneTest(min_neighbours=3, min_spread_m=0.0),
     )
     for q in rng.choice(len(pix), 15, replace=False):
         n_q, slope, rough, w = _brute_force(vox.means, ijk, q, radius, kz)
@@ -193,7 +199,10 @@ def test_adaptive_pca_first_disc_is_local_pca_and_grow_is_respected():
     order = np.lexsort((k, j, i))
     i, j, k, xyz = i[order], j[order], k[order], vox.means[order]
     ij = np.stack([i, j], 1)
-    kw = {"kz": 2, "min_neighbours": 5, "min_spread_m": 0.03, "max_plane_ratio": 0.1, "min_plane_aspect": 0.1}
+    kw = {
+        "kz": 2,
+        "plane": PlaneTest(min_neighbours=5, min_spread_m=0.03, max_plane_ratio=0.1, min_plane_aspect=0.1),
+    }
     one = adaptive_pca(ij, k, xyz, ij, k, radii_px=(2.5,), **kw)
     pad = 4
     width = j.max() - j.min() + 1 + 2 * pad
@@ -249,7 +258,10 @@ def test_candidates_asked_per_disc_give_the_result_of_all_candidates():
     i, j, k, xyz = i[order], j[order], k[order], vox.means[order]
     ij = np.stack([i, j], 1)
     q = np.flatnonzero(xyz[:, 0] < 3)  # the queries: the rings
-    kw = {"kz": 2, "min_neighbours": 5, "min_spread_m": 0.03, "max_plane_ratio": 0.1, "min_plane_aspect": 0.1}
+    kw = {
+        "kz": 2,
+        "plane": PlaneTest(min_neighbours=5, min_spread_m=0.03, max_plane_ratio=0.1, min_plane_aspect=0.1),
+    }
     radii = (2.5, 10.0, 20.0)
     every = adaptive_pca(ij, k, xyz, ij[q], k[q], radii_px=radii, **kw)
     asked = []
