@@ -77,7 +77,7 @@ class _PixelRows:
         idx = np.flatnonzero(mask)
         p = pix[idx]
         new = p[1:] != p[:-1]
-        top, low = np.r_[new, True], np.r_[True, new]
+        top, low = (np.r_[new, True], np.r_[True, new]) if len(idx) else (new, new)  # no masked row: none
         self.top_at, self.top_pix = idx[top], p[top]
         self.low_at, self.low_pix = idx[low], p[low]
         self.rows, self.n_pix = rows, n_pix

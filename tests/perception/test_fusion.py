@@ -244,3 +244,21 @@ def test_incremental_updates_equal_a_full_reanalysis_with_their_evidence(boxes, 
             np.testing.assert_allclose(x, y, atol=1e-5, equal_nan=True, err_msg=name)
         else:
             np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+def test_pixel_rows_give_each_pixels_lowest_and_highest_masked_row():
+    """Rows in key order (bottom-up within a pixel): per pixel the first and the last masked row's
+    value, NaN where a pixel has none, also when no row is masked at all."""
+    from perception._region import _PixelRows
+
+    rows = np.array([10, 11, 12, 13, 14, 15])
+    pix = np.array([0, 0, 0, 2, 2, 3])
+    values = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    field = np.arange(20.0) * 10  # a store field, by database row
+    at = _PixelRows(rows, pix, np.array([True, False, True, False, True, False]), 4)
+    np.testing.assert_array_equal(at.lowest(values), [1.0, np.nan, 5.0, np.nan])
+    np.testing.assert_array_equal(at.highest(values), [3.0, np.nan, 5.0, np.nan])
+    np.testing.assert_array_equal(at.highest_of(field), [120.0, np.nan, 140.0, np.nan])
+    none = _PixelRows(rows, pix, np.zeros(6, dtype=bool), 4)
+    assert np.isnan(none.highest(values)).all() and np.isnan(none.lowest(values)).all()
+    assert np.isnan(none.highest_of(field)).all()
