@@ -396,13 +396,14 @@ class _SupportPoints:
         s, v, (i0, j0, b) = self.store, self.v, self.window
         wr = self.rows[wanted[self.pix]]  # key order
         synth = self.synth[wanted[self.synth]]  # pixel order, one per column
-        ri, rj, rk = unpack_keys(np.take(s.keys, wr))
+        keys = np.take(s.keys, wr)
+        ri, rj, rk = unpack_keys(keys)
         si, sj = np.divmod(synth, b)
         si += i0
         sj += j0
         sk = np.floor(self.sup[synth] / v).astype(np.int64)
         # merge the two sorted lists (a synthetic point after a measured one of its voxel)
-        at = np.searchsorted(np.take(s.keys, wr), pack_keys(np.column_stack([si, sj, sk])), side="right")
+        at = np.searchsorted(keys, pack_keys(np.column_stack([si, sj, sk])), side="right")
         at += np.arange(len(synth))
         is_synth = np.zeros(len(wr) + len(synth), dtype=bool)
         is_synth[at] = True

@@ -407,18 +407,17 @@ def _pca_from_moments(
     lam_max, lam_mid, lam_min = _eigenvalues(cxx, cxy, cxz, cyy, cyz, czz)
     normal_z = _eigenvector_z(cxx, cxy, cxz, cyy, cyz, czz, lam_min)
     slope = np.degrees(np.arccos(np.clip(np.abs(normal_z), 0.0, 1.0)))
-    t = plane
-    enough = n >= t.min_neighbours
-    line = lam_mid < t.min_spread_m**2  # a line (one ring, a pole) has no plane ...
+    enough = n >= plane.min_neighbours
+    line = lam_mid < plane.min_spread_m**2  # a line (one ring, a pole) has no plane ...
     is_plane = enough & ~line
-    if t.min_plane_aspect > 0:  # ... nor a strip (a ring and a few points off it: the fit tilts about it)
+    if plane.min_plane_aspect > 0:  # ... nor a strip (a ring and a few points off it: the fit tilts about it)
         half_tr, det = 0.5 * (cxx + cyy), cxx * cyy - cxy * cxy  # the horizontal (x, y) covariance
         root = np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
-        is_plane &= half_tr - root >= t.min_plane_aspect * (half_tr + root)
-    if np.isfinite(t.max_plane_ratio):  # ... nor a thick blob
-        is_plane &= lam_min <= t.max_plane_ratio * lam_mid
+        is_plane &= half_tr - root >= plane.min_plane_aspect * (half_tr + root)
+    if np.isfinite(plane.max_plane_ratio):  # ... nor a thick blob
+        is_plane &= lam_min <= plane.max_plane_ratio * lam_mid
     slope[~is_plane] = np.nan
-    steep = np.flatnonzero(line & enough & (lam_max >= t.min_spread_m**2))
+    steep = np.flatnonzero(line & enough & (lam_max >= plane.min_spread_m**2))
     if len(steep):  # ... but a steep line (pole, trunk, thin wall) is a vertical surface
         c = [v[steep] for v in (cxx, cxy, cxz, cyy, cyz, czz)]
         line_z = _eigenvector_z(*c, lam_max[steep])
