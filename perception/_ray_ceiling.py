@@ -41,7 +41,7 @@ class RayCeiling:
     ceiling : (A, B) float32 ndarray, m
         Lowest height at which a ray of the scan passed over the column on its way to a return in
         another column; +inf where none did.
-    sample_pix : (S,) int64 ndarray
+    sample_pix : (S,) int32 ndarray
         Flat pixel of every ray sample (one per column a ray crossed, one voxel edge apart).
     sample_z : (S,) float32 ndarray, m
         The ray's height there.
@@ -59,7 +59,7 @@ class RayCeiling:
     def none(cls) -> RayCeiling:
         """No evidence (no origin, no traceable return)."""
         return cls(
-            0, 0, np.full((0, 0), np.inf, dtype=np.float32), np.zeros(0, np.int64), np.zeros(0, np.float32)
+            0, 0, np.full((0, 0), np.inf, dtype=np.float32), np.zeros(0, np.int32), np.zeros(0, np.float32)
         )
 
     def _pix(self, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -158,10 +158,15 @@ def ray_ceiling(
     d, dh, p = d[take], dh[take], means[take]
     ui, uj, _ = unpack_keys(keys[take])
     k_max = int(np.floor(reach_m / voxel_m + 1e-9))
+    # The window: every sample lies within reach_m (k_max edges) of its return horizontally, so within
+    # k_max + 1 columns of the return's own column. Known before tracing, it lets each chunk write its
+    # samples' flat pixels while they are in the cache (int32: the window is at most ~2,100 columns wide).
+    i0, j0 = int(ui.min()) - k_max - 1, int(uj.min()) - k_max - 1
+    a, b = int(ui.max()) + k_max + 2 - i0, int(uj.max()) + k_max + 2 - j0
     # steps back from the return, at most to one voxel short of the sensor
     steps = np.arange(1, k_max + 1, dtype=np.float32) * np.float32(voxel_m)  # (K,)
     v32 = np.float32(voxel_m)
-    parts_i, parts_j, parts_z = [], [], []
+    parts_pix, parts_z = [], []
     # returns in chunks: the (returns, K) temporaries stay in the cache
     for s in range(0, len(dh), _RETURNS):
         e = slice(s, s + _RETURNS)
@@ -175,16 +180,16 @@ def ray_ceiling(
         # not the return's own column: only the first step back can stay in it (a column's diagonal is
         # 1.41 voxel edges, the second step lies 2 edges from the return)
         valid[:, 0] &= (ci[:, 0] != ui[e]) | (cj[:, 0] != uj[e])
+        ci -= np.int32(i0)
+        ci *= np.int32(b)
+        cj -= np.int32(j0)
+        ci += cj  # the flat pixel
         z = (pc[:, 2, None] - back * dc[:, 2, None]).astype(np.float32)
-        parts_i.append(ci[valid])
-        parts_j.append(cj[valid])
+        parts_pix.append(ci[valid])
         parts_z.append(z[valid])
-    ci, cj, z = np.concatenate(parts_i), np.concatenate(parts_j), np.concatenate(parts_z)
+    flat, z = np.concatenate(parts_pix), np.concatenate(parts_z)
     if len(z) == 0:
         return RayCeiling.none()
-    i0, j0 = int(ci.min()), int(cj.min())
-    a, b = int(ci.max()) - i0 + 1, int(cj.max()) - j0 + 1
-    flat = (ci - i0).astype(np.int64) * b + (cj - j0)
     ceiling = np.full(a * b, np.inf, dtype=np.float32)
     np.minimum.at(ceiling, flat, z)
     return RayCeiling(i0, j0, ceiling.reshape(a, b), flat, z, voxel_m)

@@ -176,6 +176,26 @@ def test_every_sample_lies_on_the_ray_inside_its_column(ox, oy, oz, px, py, pz, 
     assert not np.any((i == pi) & (j == pj))
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    rays=st.lists(st.tuples(_coord, _coord, st.floats(-0.3, 0.3)), min_size=1, max_size=8),
+    shift=st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3)),
+    reach=st.floats(0.1, 4.0),
+)
+def test_the_window_holds_every_sample_far_from_the_world_origin(rays, shift, reach):
+    """The window is fixed from the returns before tracing (each sample within reach of its return):
+    every sample's pixel lies inside it (a negative one would wrap silently), and the ceiling there
+    is at most the sample's height."""
+    dx, dy = shift
+    o = np.array([0.3 + dx, -0.2 + dy, 1.2])
+    c = _ceiling(np.array(rays) + np.array([dx, dy, 0.0]), o, reach_m=reach)
+    if c.ceiling.size == 0:
+        assert len(c.sample_z) == 0
+        return
+    assert c.sample_pix.min() >= 0 and c.sample_pix.max() < c.ceiling.size
+    assert np.all(c.ceiling.ravel()[c.sample_pix] <= c.sample_z)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     rays=st.lists(st.tuples(_coord, _coord, st.floats(-0.3, 0.3)), min_size=2, max_size=8),
