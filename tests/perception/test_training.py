@@ -101,6 +101,35 @@ def test_liteseg_shapes_weights_and_frozen_layers():
         LiteSegConfig(freeze_blocks=40).validate()
 
 
+def test_liteseg_encoders_tap_each_stride_and_lite0_describes_itself_as_before():
+    pytest.importorskip("efficientnet_lite_pytorch")
+    from perception.training import LiteSeg, LiteSegConfig
+    from perception.training._litenet import ENCODERS
+
+    # the shipped model's summary (and so its version hash) predates the encoder choice
+    assert LiteSegConfig().to_dict() == {
+        "arch": "efficientnet-lite0-fpn",
+        "decoder_channels": 64,
+        "freeze_blocks": 3,
+        "pretrained": True,
+        "dropout": 0.1,
+        "num_classes": 25,
+    }
+    for encoder in ENCODERS:
+        net = LiteSeg(LiteSegConfig(encoder=encoder, pretrained=False)).eval()
+        x, sizes = torch.zeros(1, 3, 64, 96), []
+        x = net.stem(x)
+        for i, block in enumerate(net.blocks):
+            x = block(x)
+            if i in net._taps:
+                sizes.append(x.shape[-1])
+        assert sizes == [24, 12, 6, 3], encoder  # strides 4, 8, 16, 32 of the 96-pixel width
+        # the frozen blocks end where stride 4 ends: the next block halves the image
+        assert net.config.frozen_blocks == net._taps[0] + 1
+    with pytest.raises(ConfigError, match="encoder"):
+        LiteSegConfig(encoder="resnet50").validate()
+
+
 def test_group_loss_is_cross_entropy_for_one_class_and_the_group_sum_otherwise():
     g = torch.Generator().manual_seed(0)
     logits = torch.randn(2, 25, 3, 4, generator=g)
