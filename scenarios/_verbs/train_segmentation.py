@@ -138,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         config = replace(config, epochs=args.epochs)
     if args.encoder is not None:
         config = replace(config, model=replace(config.model, encoder=args.encoder))
+    config.validate()  # a bad option ends here, before any frame is read or rendered
     n_val = (max(4, args.sim // 4) if args.sim else 0) if args.sim_val is None else args.sim_val
     n_cal = (max(4, args.sim // 8) if args.sim else 0) if args.sim_calib is None else args.sim_calib
     t0, c0 = time.perf_counter(), time.process_time()

@@ -379,5 +379,10 @@ cases(
             r"--sim and --sim-val must be >= 0|torch|train",
             lambda d: ["--rugd", str(mkdir(d / "rugd")), "--sim=-1", "-o", str(d / "m.onnx")],
         ),
+        (
+            "unknown-encoder",
+            r"encoder must be one of efficientnet-lite0.*got 'resnet50'|torch|train",
+            lambda d: ["--rugd", str(mkdir(d / "rugd")), "--encoder", "resnet50", "-o", str(d / "m.onnx")],
+        ),
     ],
 )
