@@ -57,7 +57,7 @@ class ScanReport:
     relabelled : int
         Database points whose class these images changed (T re-assessed).
     read_ms, segment_ms, label_ms : float
-        Reading (or simulating) the frame; the UNet alone; segmentation, projection and votes
+        Reading (or simulating) the frame; the segmentation network alone; segmentation, projection and votes
         together, ms.
     registration : Registration or None
         The pose refinement, when asked for and the database held points to match.

@@ -7,7 +7,7 @@ Entities (world frame, metres, z up):
 * ``world/camera/<name>`` -- each camera: its pose in the world (``Transform3D``, camera from world
   inverted), its ``Pinhole`` (K, resolution, RDF optical axes) and the rendered ``Image``, so the
   viewer places the picture in 3-D; with ``labels = "model"``, ``world/camera/<name>/segmentation``
-  the UNet's classes in RUGD colours.
+  the segmentation model's classes in RUGD colours.
 * ``world/terrain/traversability`` and ``world/terrain/class`` -- the final analysed cloud coloured
   by T (red 0 -> green 1, grey unknown, not a driving surface) and by RUGD class (static).
 * ``world/cost_grid`` -- the cost grid's values as an ``rr.GridMap``: the Nav2 profile's occupancy

@@ -2,7 +2,7 @@
 
 For one vehicle: the scenario's scans (and camera images) are simulated along its trajectory and
 fused one by one: ``TraversabilityAnalyser.update`` with the scan (world frame), then the camera
-labels (``labels = "model"``: the shipped UNet on the rendered images through
+labels (``labels = "model"``: the shipped segmentation model on the rendered images through
 :func:`perception.apply_camera_labels`; ``"truth"``: the simulator's per-point classes, a perfect
 segmentation for debugging; ``"none"``: geometry only), then ``CostmapBuilder.update`` on the rows
 that changed. The cost grid covers the world at ``RunParams.resolution_m``. Planning follows
@@ -66,7 +66,7 @@ _CLASSES = {"model": "camera", "truth": "truth", "none": "none"}
 
 #: What each label source is, as the verbs print it.
 LABEL_MEANING = {
-    "model": "the shipped UNet on the camera images",
+    "model": "the shipped segmentation model on the camera images",
     "truth": "the simulator's classes, a perfect segmentation",
     "none": "geometry only",
 }

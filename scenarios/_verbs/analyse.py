@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--extrinsics", metavar="TF.yaml",
         help="T_<parent>__<child> transforms (default: transformations.yaml beside the cameras/ folder)")
     add("--lidar-frame", metavar="F", help="the clouds' frame in the extrinsics (os_sensor)")
-    add("--model", metavar="MODEL.onnx", help="segmentation model (default: the shipped UNet)")
+    add("--model", metavar="MODEL.onnx", help="segmentation model (default: the shipped one)")
     add("--threads", type=int, default=2, help="onnxruntime threads (2)")
     add("--label-width", type=int, default=640, metavar="PX", help="shrink wider images before labelling (640; 0: no)")
     add("--image-tolerance", type=float, default=0.05, metavar="S", help="largest image-scan stamp difference, s")

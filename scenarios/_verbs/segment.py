@@ -15,7 +15,7 @@ trav segment frame.png --model my_unet.onnx --alpha 0.3 -o out/mask.png
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("image", help="input image (PNG, JPEG, ...)")
     p.add_argument(
-        "--model", default=None, metavar="MODEL.onnx", help="ONNX model (default: the shipped UNet)"
+        "--model", default=None, metavar="MODEL.onnx", help="ONNX model (default: the shipped one)"
     )
     p.add_argument("--threads", type=int, default=2, help="onnxruntime threads (default 2)")
     p.add_argument("--alpha", type=float, default=0.5, help="weight of the class colours in the overlay")

@@ -1,7 +1,7 @@
 """The regression suite: every built-in scenario's expectations, end to end (``trav run`` per vehicle).
 
 Cases run with the simulator's classes (``labels="truth"``, a perfect segmentation, as ``trav eval``
-does by default), so that a retrained UNet does not move them; the demo scenario also runs with the
+does by default), so that a retrained segmentation model does not move them; the demo scenario also runs with the
 shipped model. Scenarios marked ``slow`` in their file are ``@pytest.mark.slow``.
 
 :data:`KNOWN` marks expectations that fail because a lower layer is wrong (named in the reason and in

@@ -49,7 +49,7 @@ def test_demo_run_writes_every_output_and_meets_the_expectations(demo):
         assert (out / name).stat().st_size > 0, name
     assert demo.scenario == "small" and demo.vehicle == "rover" and demo.labels == "model"
     # the one known failure of the demo is the segmentation's (KNOWN in test_regression_suite.py):
-    # the UNet's classes let the rover plan faster than the true terrain allows
+    # the model's classes let the rover plan faster than the true terrain allows
     assert demo.plan.ok and {c.name for c in demo.checks if not c.ok} <= {"max_over_true_limit_mps"}, (
         demo.failures
     )
