@@ -162,18 +162,30 @@ def analyse_region(
     i0, i1 = int(ci.min()) - halo, int(ci.max()) + halo
     j0, j1 = int(cj.min()) - halo, int(cj.max()) + halo
     a, b = i1 - i0 + 1, j1 - j0 + 1
+    touched = np.zeros((a, b), dtype=bool)
+    touched[ci - i0, cj - j0] = True
+    near = _dilate(touched, halo).ravel()
+    rows = s.rows_in_rect(i0, i1, j0, j1)  # key order: by pixel, bottom-up within a pixel
+    wi, wj, _ = unpack_keys(s.keys[rows])
+    keep = near[(wi - i0) * b + (wj - j0)] & s.confirmed[rows] & ~s.cleared[rows]
+    rows, wi, wj = rows[keep], wi[keep], wj[keep]
+    # The images need only the box of those rows and the touched columns, and a margin: beyond it
+    # every pixel is unknown, as each filter's constant border is, except the edge stage's filled
+    # rim (hole_fill_px) and the gradient stencil round it (one more pixel). The halo's empty rim
+    # was up to 76 columns wide on each side of a first scan (bit for bit the same analysis).
+    margin = p.hole_fill_px + 1
+    i0 = max(i0, min(int(ci.min()), int(wi.min(initial=ci.min()))) - margin)
+    i1 = min(i1, max(int(ci.max()), int(wi.max(initial=ci.max()))) + margin)
+    j0 = max(j0, min(int(cj.min()), int(wj.min(initial=cj.min()))) - margin)
+    j1 = min(j1, max(int(cj.max()), int(wj.max(initial=cj.max()))) + margin)
+    a, b = i1 - i0 + 1, j1 - j0 + 1
     n_pix = a * b
     touched = np.zeros((a, b), dtype=bool)
     touched[ci - i0, cj - j0] = True
     dirty_img = np.zeros((a, b), dtype=bool)
     dirty_img[di - i0, dj - j0] = True
-    near = _dilate(touched, halo).ravel()
     maybe = _dilate(touched, sup_r).ravel()  # where layers and support may have changed
-    rows = s.rows_in_rect(i0, i1, j0, j1)  # key order: by pixel, bottom-up within a pixel
-    wi, wj, _ = unpack_keys(s.keys[rows])
     pix = (wi - i0) * b + (wj - j0)
-    keep = near[pix] & s.confirmed[rows] & ~s.cleared[rows]
-    rows, pix = rows[keep], pix[keep]
     z = s.xyz[rows, 2]
 
     # -- layers: Eq. 1 per column, then overhead-only columns (Section 2) ---------------------------

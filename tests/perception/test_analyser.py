@@ -230,3 +230,42 @@ def test_real_monoforce_scan_is_plausible(shared_data):
     lethal = np.mean(t_all[~np.isnan(t_all)] == 0)
     assert 0.05 < lethal < 0.6
     assert np.all((t_all[~np.isnan(t_all)] >= 0) & (t_all[~np.isnan(t_all)] <= 1))
+
+
+@pytest.mark.parametrize("source", ["steps at the edge", "tradr_2022"])
+def test_points_beyond_the_reach_of_a_scan_do_not_change_its_analysis(source, request):
+    """A scan's analysis does not depend on what lies farther away than any stencil reaches
+    (``AnalysisParams.zone_px``): with four far patches around it, the analysis window holds a wide
+    empty rim round the scan; alone, the window is cut to the scan's rows and a small margin. Steps
+    and edges at the scan's border are where a margin too small would show (with none, T differs by
+    up to 0.09 on tradr_2022)."""
+    if source == "tradr_2022":
+        data = request.getfixturevalue("shared_data")
+        scan = read_cloud(next((data / "monoforce" / "tradr_2022" / "clouds").glob("*.npz")))
+        scan = scan[np.isfinite(scan).all(axis=1) & scan.any(axis=1)]  # no return: NaN or all zeros
+    else:  # a plane whose two raised blocks run into its border
+        scan = surface(0, 3, 0, 3, lambda x, y: 0.2 * ((x > 2.6) | (y > 2.7)) + 0.1 * (x < 0.3))
+    lo, hi = scan.min(axis=0), scan.max(axis=0)
+    far = 2.0 * AnalysisParams().zone_px * AnalysisParams().voxel_m + 1.0
+    patches = [
+        surface(x, x + 0.5, y, y + 0.5, lo[2])
+        for x in (lo[0] - far, hi[0] + far)
+        for y in (lo[1] - far, hi[1] + far)
+    ]
+    alone = TraversabilityAnalyser("tall")
+    alone.update(scan, origin=np.zeros(3) if source == "tradr_2022" else None)
+    framed = TraversabilityAnalyser("tall")
+    framed.update(np.concatenate([scan, *patches]), origin=np.zeros(3) if source == "tradr_2022" else None)
+    a, b = alone.cloud, framed.cloud
+    order_a = np.lexsort(a.xyz.T)
+    in_scan = (b.xyz >= lo - 0.2).all(axis=1) & (b.xyz <= hi + 0.2).all(axis=1)
+    order_b = np.flatnonzero(in_scan)[np.lexsort(b.xyz[in_scan].T)]
+    assert len(order_a) == len(order_b) > 0
+    for name in FIELDS:
+        # the slope's moments are taken about a point of the candidates, which the far patches move:
+        # float fields agree to their rounding, every decision exactly
+        x, y = getattr(a, name)[order_a], getattr(b, name)[order_b]
+        if np.issubdtype(x.dtype, np.floating):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-6, err_msg=name)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=name)
