@@ -21,8 +21,8 @@ that measures it again tests it again when that scan brings new evidence near it
 decides which: :func:`confirm_scan`). Confirmation is never withdrawn.
 
 The counts are exact and vectorised: the scan's voxels in a column-slot table (per column one slot
-per layer, prefix sums of the point counts), columns found through a dense image of column ids (or
-a search in the sorted column pixels when few voxels are tested over a wide scan), so each (query,
+per layer, prefix sums of the point counts), columns found through a dense image of their packed
+entries (or a search in the sorted column pixels when few voxels are tested over a wide scan), so each (query,
 ball column) pair is a few gathers. A query sums its ball's columns nearest first and leaves as soon
 as it is confirmed (the sum only grows): dense surfaces cost a few columns, and only the voxels that
 stay unconfirmed pay for the whole ball.
@@ -270,8 +270,8 @@ class _ColumnTable:
     point counts over all slots; each column is packed into one int64 (its first slot minus its
     lowest layer, its lowest and highest layer, layers counted from ``pad`` below the scan's
     lowest). Columns are found by their pixel in the queries' bounding box plus ``pad`` (scan
-    columns outside it can reach no query's ball): through a dense image of column ids when the
-    box is small against the ``pairs`` to look up (a first scan), else by ``searchsorted`` in the
+    columns outside it can reach no query's ball): through a dense image of their packed entries
+    (one gather a pair) when the box is small against the ``pairs`` to look up (a first scan), else by ``searchsorted`` in the
     sorted column pixels (a few voxels re-tested over a wide scan). A missing column is an empty
     one, so a (query, ball column) pair is the same few gathers and clamps, without masks.
     """
@@ -316,21 +316,21 @@ class _ColumnTable:
         self.packed = np.r_[packed, empty]
         self.empty = len(first)
         self.column_pix = pix[first]
-        self.image = None
+        self.image = None  # per pixel of the box its column's packed entry (the empty one where none)
         if a * b <= _DENSE * pairs:
-            self.image = np.full(a * b, self.empty, dtype=np.int32)
-            self.image[self.column_pix] = np.arange(self.empty, dtype=np.int32)
+            self.image = np.full(a * b, self.packed[self.empty], dtype=np.int64)
+            self.image[self.column_pix] = packed
         self.q_pix = (qi - i0) * b + (qj - j0)
         self.q_k = qk - z0
         self.width = b
 
-    def _columns(self, pix: np.ndarray) -> np.ndarray:
-        """Column id (``empty`` where none) of each pixel in the box."""
+    def _packed_at(self, pix: np.ndarray) -> np.ndarray:
+        """Packed entry of the column (the empty one where none) of each pixel in the box."""
         if self.image is not None:
             return np.take(self.image, pix)
         pos = np.searchsorted(self.column_pix, pix)
         np.minimum(pos, self.empty - 1, out=pos)
-        return np.where(np.take(self.column_pix, pos) == pix, pos, self.empty)
+        return np.take(self.packed, np.where(np.take(self.column_pix, pos) == pix, pos, self.empty))
 
     def ball_points(self, local: np.ndarray, columns: np.ndarray, half: np.ndarray) -> np.ndarray:
         """Scan points of ``columns`` ((K, 2+) offsets) around queries ``local``, in layers within
@@ -345,7 +345,7 @@ class _ColumnTable:
         for c in range(0, len(columns), step):
             di, dj = columns[c : c + step, 0], columns[c : c + step, 1]
             kz = half[:, c : c + step]
-            info = np.take(self.packed, self._columns(q_pix + (di * self.width + dj)))
+            info = self._packed_at(q_pix + (di * self.width + dj))
             zmin = info >> _FIELD
             zmin &= _LOW
             zmax = info & _LOW
@@ -360,8 +360,9 @@ class _ColumnTable:
             off -= _LOW
             hi += off
             lo += off
-            total += np.take(self.prefix, hi).sum(axis=1)
-            total -= np.take(self.prefix, lo).sum(axis=1)
+            points = np.take(self.prefix, hi)
+            points -= np.take(self.prefix, lo)
+            total += points[:, 0] if points.shape[1] == 1 else points.sum(axis=1)
         return total
 
 
