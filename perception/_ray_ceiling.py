@@ -152,11 +152,11 @@ def ray_ceiling(
         return RayCeiling.none()
     d = means - origin
     dh = np.hypot(d[:, 0], d[:, 1])
-    take = (dh >= 2 * voxel_m) & (dh <= min(range_m, MAX_WINDOW_PX * voxel_m))
-    if not take.any():
+    take = np.flatnonzero((dh >= 2 * voxel_m) & (dh <= min(range_m, MAX_WINDOW_PX * voxel_m)))
+    if len(take) == 0:
         return RayCeiling.none()
-    d, dh, p = d[take], dh[take], means[take]
-    ui, uj, _ = unpack_keys(keys[take])
+    d, dh, p = np.take(d, take, axis=0), np.take(dh, take), np.take(means, take, axis=0)
+    ui, uj, _ = unpack_keys(np.take(keys, take))
     k_max = int(np.floor(reach_m / voxel_m + 1e-9))
     # The window: every sample lies within reach_m (k_max edges) of its return horizontally, so within
     # k_max + 1 columns of the return's own column. Known before tracing, it lets each chunk write its
