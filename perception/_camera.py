@@ -144,7 +144,7 @@ class CameraModel:
         front = depth > min_depth
         uv = np.full((len(pc), 2), np.nan)
         if np.any(front):
-            xn = pc[front, :2] / depth[front, None]
+            xn = np.compress(front, pc[:, :2], axis=0) / depth[front, None]
             xd = self._distort(xn)
             uv[front, 0] = self.K[0, 0] * xd[:, 0] + self.K[0, 1] * xd[:, 1] + self.K[0, 2]
             uv[front, 1] = self.K[1, 1] * xd[:, 1] + self.K[1, 2]

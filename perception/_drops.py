@@ -199,7 +199,7 @@ def scan_drops(
     # ground before it (a ray to a higher return of the column passes higher over it); a ray much
     # shallower than the limit proves little (a proof's gradient is at most the ray's, plus the
     # one-voxel tolerance at the rim)
-    p = means[sel]
+    p = np.take(means, sel, axis=0)
     dxy = p[:, :2] - origin[:2]
     dh = np.hypot(dxy[:, 0], dxy[:, 1])
     rise = origin[2] - p[:, 2]

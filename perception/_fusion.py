@@ -252,7 +252,7 @@ def fuse(store, scan: VoxelScan, change_threshold_m: float) -> FusionResult:
     n_before = store.n
     rows = store.lookup(scan.keys)
     absent = rows < 0
-    new = store.append(scan.keys[absent], scan.means[absent])
+    new = store.append(scan.keys[absent], np.compress(absent, scan.means, axis=0))
     rows[absent] = new
     present = np.flatnonzero(~absent)
     prow = rows[present]

@@ -356,6 +356,6 @@ def apply_camera_labels(
     rows, xyz = np.zeros(0, dtype=np.int64), np.zeros((0, 3))
     if near:
         rows, first = np.unique(np.concatenate([r for r, _ in near]), return_index=True)
-        xyz = np.concatenate([p for _, p in near])[first]
+        xyz = np.take(np.concatenate([p for _, p in near]), first, axis=0)
     votes = project_labels(xyz, cameras, segs, params=params)
     return np.asarray(analyser.add_class_votes(rows[votes.indices], votes.class_ids, votes.weights))  # type: ignore[attr-defined]

@@ -295,7 +295,7 @@ def ray_stage(
     hit[fu.index] = True
     ceil = ray_ceiling(
         vox.keys[trusted],
-        vox.means[trusted],
+        np.compress(trusted, vox.means, axis=0),
         origin,
         voxel_m=p.voxel_m,
         reach_m=p.ray_reach_m,

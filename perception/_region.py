@@ -425,6 +425,8 @@ class _SupportPoints:
         e_iz = np.empty(len(is_synth), dtype=np.int64)
         e_iz[measured], e_iz[at] = rk, sk
         e_xyz = np.empty((len(is_synth), 3))
-        e_xyz[measured] = np.take(s.xyz, wr, axis=0)
+        xyz = np.take(s.xyz, wr, axis=0)
+        for c in range(3):  # column by column: numpy scatters rows of an (N, 3) array slowly
+            e_xyz[measured, c] = xyz[:, c]
         e_xyz[at, 0], e_xyz[at, 1], e_xyz[at, 2] = (si + 0.5) * v, (sj + 0.5) * v, self.sup[synth]
         return e_ij, e_iz, e_xyz

@@ -273,7 +273,9 @@ def adaptive_pca_from(
             if ref is None:
                 ref = e_xyz[len(e_xyz) // 2]
             mom = _moments(e_xyz - ref)
-            s = _block_sums(e_ij, e_iz, mom, q_ij[todo], q_iz[todo], f=f, radius=r / f, kz=kz)
+            s = _block_sums(
+                e_ij, e_iz, mom, np.take(q_ij, todo, axis=0), q_iz[todo], f=f, radius=r / f, kz=kz
+            )
         res, decided = _pca_from_moments(
             s,
             plane=plane,
@@ -300,13 +302,16 @@ def _block_sums(e_ij, e_iz, mom, q_ij, q_iz, *, f: int, radius: float, kz: int) 
 
     Voxels no query's disc and layers reach are left out; a block's voxels of one layer are summed.
     """
-    eb, qb = np.floor_divide(e_ij, f), np.floor_divide(q_ij, f)
+    # block indices per axis (1-D: numpy reduces and gathers the rows of an (N, 2) array several
+    # times slower than a column)
+    ei, ej = np.floor_divide(e_ij[:, 0], f), np.floor_divide(e_ij[:, 1], f)
+    qi, qj = np.floor_divide(q_ij[:, 0], f), np.floor_divide(q_ij[:, 1], f)
     pad = int(np.floor(radius + 1e-9)) + 1
-    lo = np.minimum(eb.min(axis=0), qb.min(axis=0)) - pad
-    width = int(max(eb[:, 1].max(), qb[:, 1].max()) - lo[1] + 1 + pad)
-    height = int(max(eb[:, 0].max(), qb[:, 0].max()) - lo[0] + 1 + pad)
-    e_pix = (eb[:, 0] - lo[0]) * width + (eb[:, 1] - lo[1])
-    q_pix = (qb[:, 0] - lo[0]) * width + (qb[:, 1] - lo[1])
+    lo = (min(int(ei.min()), int(qi.min())) - pad, min(int(ej.min()), int(qj.min())) - pad)
+    width = int(max(ej.max(), qj.max()) - lo[1] + 1 + pad)
+    height = int(max(ei.max(), qi.max()) - lo[0] + 1 + pad)
+    e_pix = (ei - lo[0]) * width + (ej - lo[1])
+    q_pix = (qi - lo[0]) * width + (qj - lo[1])
     d = disc_offsets(radius)
     offsets = d[:, 0] * width + d[:, 1]
     if f > 1:
@@ -327,13 +332,13 @@ def _block_sums(e_ij, e_iz, mom, q_ij, q_iz, *, f: int, radius: float, kz: int) 
         sel = np.flatnonzero((e_iz >= z_lo.ravel()[e_pix] - kz) & (e_iz <= z_hi.ravel()[e_pix] + kz))
         if len(sel) == 0:
             return np.zeros((len(q_iz), 10))
-        e_pix, e_iz, mom = e_pix[sel], e_iz[sel], mom[sel]
+        e_pix, e_iz, mom = e_pix[sel], e_iz[sel], np.take(mom, sel, axis=0)
         # ... and the voxels of a block's layer summed, sorted by block then layer
         key = e_pix * (int(e_iz.max() - e_iz.min()) + 1) + (e_iz - e_iz.min())
         order = np.argsort(key, kind="stable")
         key = key[order]
         first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        mom = np.add.reduceat(mom[order], first, axis=0)
+        mom = np.add.reduceat(np.take(mom, order, axis=0), first, axis=0)
         e_pix, e_iz = e_pix[order][first], e_iz[order][first]
     return _MomentTable(e_pix, e_iz, mom, q_iz, n_pix=height * width, kz=kz).sum(q_pix, q_iz, offsets)
 

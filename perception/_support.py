@@ -413,7 +413,7 @@ def confirm_scan(
     query = np.flatnonzero((held & is_new) | again)
     if len(query) == 0:
         return _EMPTY, 0
-    d = vox.means[query] - origin
+    d = np.take(vox.means, query, axis=0) - origin
     rng = np.sqrt(np.einsum("ij,ij->i", d, d))
     radius = support_radius_px(
         rng,
