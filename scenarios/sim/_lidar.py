@@ -208,7 +208,7 @@ def simulate_scan(
     r[outlier] = spec.range_min_m + u[2, idx[outlier]] * np.maximum(t[outlier] - spec.range_min_m, 0.0)
     keep = (u[0, idx] >= spec.dropout_rate) & (r >= spec.range_min_m) & (r <= spec.range_max_m)
     idx, r, outlier = idx[keep], r[keep], outlier[keep]
-    pts = (origin + dirs[idx] * r[:, None]).astype(np.float32)
+    pts = (origin + np.take(dirs, idx, axis=0) * r[:, None]).astype(np.float32)
     labels = np.where(outlier, -1, hits.labels[idx]).astype(np.int16)
     ring = (idx // spec.horizontal_samples).astype(np.int16)
     return Scan(pts, labels, origin, pose, ring, float(stamp))
