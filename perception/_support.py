@@ -22,10 +22,10 @@ decides which: :func:`confirm_scan`). Confirmation is never withdrawn.
 
 The counts are exact and vectorised: the scan's voxels in a column-slot table (per column one slot
 per layer, prefix sums of the point counts), columns found through a dense image of their packed
-entries (or a search in the sorted column pixels when few voxels are tested over a wide scan), so each (query,
-ball column) pair is a few gathers. A query sums its ball's columns nearest first and leaves as soon
-as it is confirmed (the sum only grows): dense surfaces cost a few columns, and only the voxels that
-stay unconfirmed pay for the whole ball.
+entries (or a search in the sorted column pixels when few voxels are tested over a wide scan), so
+each (query, ball column) pair is a few gathers. A query sums its ball's columns nearest first and
+leaves as soon as it is confirmed (the sum only grows): dense surfaces cost a few columns, and only
+the voxels that stay unconfirmed pay for the whole ball.
 """
 
 from __future__ import annotations
@@ -271,9 +271,10 @@ class _ColumnTable:
     lowest layer, its lowest and highest layer, layers counted from ``pad`` below the scan's
     lowest). Columns are found by their pixel in the queries' bounding box plus ``pad`` (scan
     columns outside it can reach no query's ball): through a dense image of their packed entries
-    (one gather a pair) when the box is small against the ``pairs`` to look up (a first scan), else by ``searchsorted`` in the
-    sorted column pixels (a few voxels re-tested over a wide scan). A missing column is an empty
-    one, so a (query, ball column) pair is the same few gathers and clamps, without masks.
+    (one gather a pair) when the box is small against the ``pairs`` to look up (a first scan), else
+    by ``searchsorted`` in the sorted column pixels (a few voxels re-tested over a wide scan). A
+    missing column is an empty one, so a (query, ball column) pair is the same few gathers and
+    clamps, without masks.
     """
 
     def __init__(self, keys: np.ndarray, counts: np.ndarray, query: np.ndarray, pad: int, pairs: int) -> None:
