@@ -113,7 +113,8 @@ def check_suffixes(out: str | Path, stats_path: str | Path | None, map_path: str
 
 
 def segmenter_for(wanted: bool, model: str | Path | None, threads: int) -> object | None:
-    """The segmentation model (the shipped one unless ``model``) when images are to be labelled, loaded up front."""
+    """The segmentation model (the shipped one unless ``model``) when images are to be labelled,
+    loaded up front."""
     if not wanted and model is not None:
         raise InputError(f"model {model} was given but no camera images to segment")
     from ._segmentation import Segmenter  # onnxruntime is imported when one is made
@@ -122,7 +123,8 @@ def segmenter_for(wanted: bool, model: str | Path | None, threads: int) -> objec
 
 
 class _LazySegmenter:
-    """The segmentation model (the shipped one unless ``model``), loaded when the first image is segmented."""
+    """The segmentation model (the shipped one unless ``model``), loaded when the first image is
+    segmented."""
 
     def __init__(self, model: str | Path | None, threads: int) -> None:
         self.model, self.threads, self.inner = model, threads, None

@@ -143,7 +143,7 @@ class TraversabilityAnalyser:
         v = self.params.voxel_m
         lo, hi = np.floor((c[:2] - radius_m) / v), np.floor((c[:2] + radius_m) / v)
         rows = np.sort(self._store.rows_in_rect(lo[0], hi[0], lo[1], hi[1]))
-        xyz = np.take(self._store.xyz, rows, axis=0)  # (numpy gathers rows of (N, 3) faster by take)
+        xyz = np.take(self._store.xyz, rows, axis=0)  # faster than fancy indexing (DEVELOPERS.md)
         near = np.einsum("ij,ij->i", xyz - c, xyz - c) <= radius_m**2
         return rows[near], np.compress(near, xyz, axis=0)
 

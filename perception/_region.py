@@ -174,14 +174,14 @@ def analyse_region(
     # rim (hole_fill_px) and the gradient stencil round it (one more pixel). The halo's empty rim
     # was up to 76 columns wide on each side of a first scan (bit for bit the same analysis).
     margin = p.hole_fill_px + 1
+    hi0, hj0 = i0, j0  # the halo's window
     i0 = max(i0, min(int(ci.min()), int(wi.min(initial=ci.min()))) - margin)
     i1 = min(i1, max(int(ci.max()), int(wi.max(initial=ci.max()))) + margin)
     j0 = max(j0, min(int(cj.min()), int(wj.min(initial=cj.min()))) - margin)
     j1 = min(j1, max(int(cj.max()), int(wj.max(initial=cj.max()))) + margin)
     a, b = i1 - i0 + 1, j1 - j0 + 1
     n_pix = a * b
-    touched = np.zeros((a, b), dtype=bool)
-    touched[ci - i0, cj - j0] = True
+    touched = touched[i0 - hi0 : i1 - hi0 + 1, j0 - hj0 : j1 - hj0 + 1]
     dirty_img = np.zeros((a, b), dtype=bool)
     dirty_img[di - i0, dj - j0] = True
     maybe = _dilate(touched, sup_r).ravel()  # where layers and support may have changed

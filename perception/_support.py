@@ -363,6 +363,7 @@ class _ColumnTable:
             lo += off
             points = np.take(self.prefix, hi)
             points -= np.take(self.prefix, lo)
+            # one column a pass (many queries): a sum over a length-1 axis costs 100x the copy
             total += points[:, 0] if points.shape[1] == 1 else points.sum(axis=1)
         return total
 

@@ -364,8 +364,8 @@ def regress(
         Where the report goes.
     params : RunParams, optional
         Default ``RunParams(labels="truth")``: the simulator's classes (a perfect segmentation, as
-        ``trav eval`` uses by default), so that the expectations do not move with the segmentation model in use;
-        ``labels="model"`` checks the shipped model end to end.
+        ``trav eval`` uses by default), so that the expectations do not move with the segmentation
+        model in use; ``labels="model"`` checks the shipped model end to end.
     workers, backend, ray_address, progress
         See :func:`run_tasks`.
     cases_dir : path, optional

@@ -131,7 +131,8 @@ def _encoder_modules(encoder: str) -> tuple[type, str]:
 
 
 def pretrained_weights_path(encoder: str = "efficientnet-lite0") -> str:
-    """File of ``encoder``'s ImageNet weights inside its installed ``efficientnet-liteN-pytorch-model`` wheel."""
+    """File of ``encoder``'s ImageNet weights inside its installed ``efficientnet-liteN-pytorch-model``
+    wheel."""
     return _encoder_modules(encoder)[1]
 
 

@@ -7,7 +7,7 @@ import argparse
 from ._batch import add_batch_arguments, interrupted, tracking
 
 NAME = "regress"
-DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the segmentation model in use
+DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the model in use
 HELP = "run every scenario's expectations, write a JSON report, flag what got worse than a baseline"
 EXAMPLES = """
 trav regress --fast -o baselines/regress.json    (a baseline on a known-good state)

@@ -1,8 +1,8 @@
 """The regression suite: every built-in scenario's expectations, end to end (``trav run`` per vehicle).
 
 Cases run with the simulator's classes (``labels="truth"``, a perfect segmentation, as ``trav eval``
-does by default), so that a retrained segmentation model does not move them; the demo scenario also runs with the
-shipped model. Scenarios marked ``slow`` in their file are ``@pytest.mark.slow``.
+does by default), so that a retrained segmentation model does not move them; the demo scenario also
+runs with the shipped model. Scenarios marked ``slow`` in their file are ``@pytest.mark.slow``.
 
 :data:`KNOWN` marks expectations that fail because a lower layer is wrong (named in the reason and in
 docs/running.md). Such a case xfails while exactly those checks fail; any other failing check fails
