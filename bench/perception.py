@@ -205,9 +205,9 @@ def _bytes_per_voxel(ana: TraversabilityAnalyser) -> tuple[float, float, float]:
     and every array as allocated (the capacity grows by doubling)."""
     s, n = ana._store, max(len(ana), 1)
     state = sum(a.nbytes for a in s.rows().values())
-    index = s._sorted_keys.nbytes + s._sorted_rows.nbytes
+    index = s._index.nbytes
     votes = 0 if s.votes is None else s.votes.nbytes
-    allocated = sum(a.nbytes for a in vars(s).values() if isinstance(a, np.ndarray)) + votes
+    allocated = sum(a.nbytes for a in vars(s).values() if isinstance(a, np.ndarray)) + votes + index
     return state / n, (state + index) / n, allocated / n
 
 

@@ -1,9 +1,9 @@
 """The persistent database of the analysis: one row per voxel, append-only, with a sorted key index.
 
 Rows never move: a new voxel is appended, a changed one is rewritten in place, so other components
-can keep per-point state by index. Arrays grow by doubling (amortised O(1) per appended voxel). A
-sorted copy of the keys with the row of each (``np.insert`` of the new keys, a memmove) finds the
-rows of a scan's voxels, of a set of columns or of a rectangle of columns by ``searchsorted``.
+can keep per-point state by index. Arrays grow by doubling (amortised O(1) per appended voxel). The
+keys sorted with the row of each (:class:`perception._key_index.KeyIndex`) find the rows of a scan's
+voxels, of a set of columns or of a rectangle of columns by ``searchsorted``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from ._classes import NUM_CLASSES
 from ._cloud import FIELDS
 from ._errors import InputError
 from ._fusion import KEY_BITS, KEY_OFFSET
-from ._sets import spans
+from ._key_index import MAX_ROWS, KeyIndex
 from ._vote_table import VoteTable
 
 __all__ = ["VoxelStore"]
@@ -58,9 +58,6 @@ _ANALYSIS = {"solid": (np.bool_, False)}
 # Every internal per-row array with its dtype and initial value.
 _STATE = {**_FLAGS, **_DROPS, **_RAYS, **_FILL, **_ANALYSIS}
 _CAPACITY = 1 << 17
-# The key index keeps each key's row as int32 (4 B per voxel less than int64; rows handed out are int64).
-_ROW_DTYPE = np.int32
-_MAX_ROWS = np.iinfo(_ROW_DTYPE).max
 # The class votes in a saved store: this sparse table, or one dense array ``votes`` (stores saved
 # before the table).
 _SPARSE = ("vote_codes", "vote_weights")
@@ -91,8 +88,7 @@ class VoxelStore:
         for name, (dtype, init) in _STATE.items():
             setattr(self, name, np.full(capacity, init, dtype=dtype))
         self.votes: VoteTable | None = None  # made on first use
-        self._sorted_keys = np.zeros(0, dtype=np.int64)
-        self._sorted_rows = np.zeros(0, dtype=_ROW_DTYPE)
+        self._index = KeyIndex()
 
     # -- growth ---------------------------------------------------------------------------------
 
@@ -122,8 +118,8 @@ class VoxelStore:
         state, for :meth:`from_rows`."""
         out = {name: self.view(name).copy() for name in self.array_names()}
         if self.votes is not None:
-            out["vote_codes"] = self.votes.codes.copy()
-            out["vote_weights"] = self.votes.weights.copy()
+            out["vote_codes"] = self.votes.codes  # new arrays: the blocks concatenated
+            out["vote_weights"] = self.votes.weights
         return out
 
     @classmethod
@@ -164,11 +160,9 @@ class VoxelStore:
             dense = np.asarray(rows["votes"])
             _check_array(dense, np.zeros((0, NUM_CLASSES), dtype=np.float32), n, "votes", where)
             store.votes = VoteTable.from_dense(dense)
-        order = np.argsort(store.keys[:n], kind="stable")
-        sorted_keys = store.keys[:n][order]
-        if n > 1 and np.any(sorted_keys[1:] == sorted_keys[:-1]):
+        store._index = KeyIndex(store.keys[:n])
+        if store._index.has_duplicates():
             raise InputError(f"{where}: a voxel key appears twice")
-        store._sorted_keys, store._sorted_rows = sorted_keys, order.astype(_ROW_DTYPE)
         store.n = n
         return store
 
@@ -184,14 +178,12 @@ class VoxelStore:
         rows = np.arange(self.n, self.n + m, dtype=np.int64)
         if m == 0:
             return rows
-        if self.n + m > _MAX_ROWS:
-            raise InputError(f"the database would exceed {_MAX_ROWS} voxels")
+        if self.n + m > MAX_ROWS:
+            raise InputError(f"the database would exceed {MAX_ROWS} voxels")
         self._grow(self.n + m)
         self.keys[self.n : self.n + m] = keys
         self.xyz[self.n : self.n + m] = xyz
-        pos = np.searchsorted(self._sorted_keys, keys)
-        self._sorted_keys = np.insert(self._sorted_keys, pos, keys)
-        self._sorted_rows = np.insert(self._sorted_rows, pos, rows)
+        self._index.insert(keys, rows)
         self.n += m
         return rows
 
@@ -199,23 +191,12 @@ class VoxelStore:
 
     def lookup(self, keys: np.ndarray) -> np.ndarray:
         """Row of each key, -1 where absent; (M,) int64 -> (M,) int64."""
-        if self.n == 0:
-            return np.full(len(keys), -1, dtype=np.int64)
-        pos = np.searchsorted(self._sorted_keys, keys)
-        pos = np.minimum(pos, self.n - 1)
-        found = self._sorted_keys[pos] == keys
-        return np.where(found, self._sorted_rows[pos].astype(np.int64), -1)
-
-    def _ranges(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Rows of the keys in the union of the disjoint, ascending closed ranges ``[lo, hi]``."""
-        a = np.searchsorted(self._sorted_keys, lo, side="left")
-        b = np.searchsorted(self._sorted_keys, hi, side="right")
-        return self._sorted_rows[spans(a, b)].astype(np.int64)
+        return self._index.lookup(keys)
 
     def rows_in_columns(self, cols: np.ndarray) -> np.ndarray:
         """Rows of every voxel in the given (sorted, unique) column keys, in key order."""
         cols = np.asarray(cols, dtype=np.int64)
-        return self._ranges(cols << KEY_BITS, (cols << KEY_BITS) | _MASK)
+        return self._index.ranges(cols << KEY_BITS, (cols << KEY_BITS) | _MASK)
 
     def rows_in_rect(self, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
         """Rows of every voxel with column index ``i0 <= i <= i1``, ``j0 <= j <= j1``, in key order."""
@@ -224,7 +205,7 @@ class VoxelStore:
         i = np.arange(i0, i1 + 1, dtype=np.int64) + KEY_OFFSET
         lo = (i << (2 * KEY_BITS)) | ((j0 + KEY_OFFSET) << KEY_BITS)
         hi = (i << (2 * KEY_BITS)) | ((j1 + KEY_OFFSET) << KEY_BITS) | _MASK
-        return self._ranges(lo, hi)
+        return self._index.ranges(lo, hi)
 
     def view(self, name: str) -> np.ndarray:
         """The first ``n`` rows of a field (a view, not a copy)."""

@@ -72,8 +72,8 @@ def _same_state(a: TraversabilityAnalyser, b: TraversabilityAnalyser) -> None:
             assert set(ra) == set(rb), name
             for k in ra:
                 assert ra[k].dtype == rb[k].dtype and np.array_equal(ra[k], rb[k], equal_nan=True), k
-            assert np.array_equal(va._sorted_keys, vb._sorted_keys)
-            assert np.array_equal(va._sorted_rows, vb._sorted_rows)
+            for xa, xb in zip(va._index.sorted(), vb._index.sorted(), strict=True):
+                assert xa.dtype == xb.dtype and np.array_equal(xa, xb)
         elif isinstance(va, np.ndarray):
             assert va.dtype == vb.dtype and np.array_equal(va, vb, equal_nan=True), name
         else:

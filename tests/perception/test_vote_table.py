@@ -59,6 +59,85 @@ def test_the_table_gives_the_dense_arrays_sums_and_classes_bit_for_bit(ops):
         np.testing.assert_array_equal(table.top(shuffled), _dense_top(dense)[shuffled])
 
 
+def _universe(block_rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows at both ends of blocks far apart (blocks between them stay empty), and rows that never
+    get a vote: in a block with entries, in an empty block, past the last block."""
+    ids = np.unique([b * block_rows + o for b in (0, 1, 2, 5, 9) for o in (0, 1, block_rows - 1)])
+    never = np.r_[2, 3 * block_rows + 1, 4 * block_rows, ids[-1] + 1, 12 * block_rows, 40 * block_rows + 3]
+    return ids, np.setdiff1d(never, ids)
+
+
+_blocked_op = st.tuples(
+    st.sampled_from(["add", "add", "add", "clear"]),
+    st.lists(st.integers(0, 14), min_size=0, max_size=40),  # positions in _universe's ids
+    st.integers(0, 2**31 - 1),
+    st.booleans(),
+)
+
+
+@pytest.mark.parametrize("block_rows", [1, 4, 1 << 16])
+@settings(max_examples=100, deadline=None)
+@given(ops=st.lists(_blocked_op, min_size=1, max_size=8), query=st.lists(st.integers(0, 30), max_size=40))
+def test_a_blocked_table_gives_the_dense_arrays_entries_sums_and_classes_bit_for_bit(block_rows, ops, query):
+    ids, never = _universe(block_rows)
+    dense = np.zeros((len(ids), NUM_CLASSES), dtype=np.float32)
+    present = np.zeros(dense.shape, dtype=bool)  # the pairs that got a vote (a zero one too)
+    table = VoteTable(block_rows=block_rows)
+    every = np.r_[ids, never]
+    every_dense = np.zeros((len(every), NUM_CLASSES), dtype=np.float32)
+    for kind, at, seed, weighted in ops:
+        rng = np.random.default_rng(seed)
+        at = np.asarray(at, dtype=np.int64) % len(ids)
+        if kind == "clear":
+            at = np.unique(at)
+            dense[at], present[at] = 0.0, False
+            table.clear(ids[at])
+        else:
+            cls = rng.integers(0, 4, len(at))  # few classes: ties and repeats are common
+            w = rng.choice([0.0, 0.25, 0.5, 1.0, 0.1 + rng.random()], len(at)) if weighted else None
+            got = table.add(ids[at], cls, w)
+            assert got.dtype == np.int64
+            np.testing.assert_array_equal(got, ids[_dense_add(dense, at, cls, w)])
+            present[at, cls] = True
+        r, c = np.nonzero(present)
+        np.testing.assert_array_equal(table.codes, ids[r] * NUM_CLASSES + c)
+        np.testing.assert_array_equal(table.weights.view(np.uint32), dense[r, c].view(np.uint32))
+        assert len(table) == len(r)
+        every_dense[: len(ids)] = dense
+        order = np.random.default_rng(seed).permutation(len(every))
+        picks = [order, np.argsort(every), np.asarray(query, dtype=np.int64) % len(every)]
+        picks.append(np.flatnonzero(every < block_rows))
+        for pick in picks:  # any order, sorted, repeats, rows without votes, none, one block
+            np.testing.assert_array_equal(
+                table.dense(every[pick]).view(np.uint32), every_dense[pick].view(np.uint32)
+            )
+            np.testing.assert_array_equal(table.top(every[pick]), _dense_top(every_dense)[pick])
+
+
+def test_a_table_made_of_the_global_arrays_splits_them_into_blocks():
+    rng = np.random.default_rng(3)
+    t = VoteTable()
+    t.add(rng.integers(0, 200, 600), rng.integers(0, NUM_CLASSES, 600), rng.random(600))
+    for block_rows in (1, 4, 64, 1 << 16):
+        b = VoteTable(t.codes, t.weights, block_rows=block_rows)
+        np.testing.assert_array_equal(b.codes, t.codes)
+        np.testing.assert_array_equal(b.weights, t.weights)
+        assert len(b) == len(t) and b.nbytes == t.nbytes
+        rows = rng.permutation(260)
+        np.testing.assert_array_equal(b.top(rows), t.top(rows))
+        np.testing.assert_array_equal(b.dense(rows), t.dense(rows))
+    codes = t.codes
+    codes[:] = 0  # a new array: the table keeps its own
+    assert t.codes[-1] > 0
+
+
+def test_a_bad_block_size_or_a_negative_row_is_refused():
+    with pytest.raises(ValueError, match="power of two"):
+        VoteTable(block_rows=6)
+    with pytest.raises(InputError, match=">= 0"):
+        VoteTable(block_rows=4).add(np.array([3, -1]), np.array([0, 2]))
+
+
 def test_ties_go_to_the_lower_class_and_zero_weights_make_no_class():
     t = VoteTable()
     t.add(np.array([0, 0, 1, 2]), np.array([7, 3, 5, 9]), np.array([1.0, 1.0, 0.0, 2.0]))
