@@ -107,8 +107,7 @@ def refuted_by_class(
     rows, extra = rows[more], extra[more]
     d = s.drop_m[rows]
     gone = rows[np.isfinite(d) & (d - extra < params.drop_min_m)]
-    s.drop_m[gone] = np.nan
-    s.drop_col[gone] = -1
+    s.clear_drops(gone)
     return np.sort(gone)
 
 
@@ -317,7 +316,7 @@ def clear_refuted(
     that is still low (the face of the drop, the foot of a wall) confirms the drop, and it stays.
     """
     s = store
-    held = np.flatnonzero(np.isfinite(s.view("drop_m")))
+    held = s.drop_rows()
     if len(held) == 0 or (len(dirty) == 0 and len(changed) == 0):
         return np.zeros(0, dtype=np.int64)
     gone = np.isin(held, changed)
@@ -328,8 +327,7 @@ def clear_refuted(
             s, rims, s.drop_col[rims], min_drop_m=min_drop_m, gradient=gradient
         )
     cleared = held[gone]
-    s.drop_m[cleared] = np.nan
-    s.drop_col[cleared] = -1
+    s.clear_drops(cleared)
     return cleared
 
 
@@ -352,6 +350,7 @@ def record_drops(
     new = ~np.isfinite(s.drop_m[rows])
     s.drop_m[rows] = np.fmax(s.drop_m[rows], drop)
     s.drop_col[rows[new]] = dip[new]
+    s.note_drops(rows[new])
     return np.sort(rows[new])
 
 

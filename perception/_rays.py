@@ -207,9 +207,7 @@ def scan_misses(
     foot = ~hit[rows] & ~transparent & ~under & (z > low)
     if foot.any():
         up = s.lookup(s.keys[rows[foot]] + 1)
-        gone = np.zeros(s.n, dtype=bool)
-        gone[rows[miss]] = True
-        foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
+        foot[np.flatnonzero(foot)] = np.isin(up, rows[miss])  # the voxel above is missed (-1: none)
         miss |= foot
     # a ray below a hanging point (a table top, a branch) is no evidence it has gone; it goes
     # with what it is joined to (the body under a person's torso, the legs of a table)
@@ -259,13 +257,18 @@ def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> tuple[np.
     feet = feet[~s.cleared[feet] & ~s.synthetic[feet]]
     if len(feet) == 0:
         return feet, feet
-    at = np.full(s.n, -1, dtype=np.int64)
-    at[fu.index[~fu.moved]] = np.flatnonzero(~fu.moved)  # the scan's same voxels
-    seen = at[feet] >= 0
-    hit = feet[seen]
-    hit = hit[np.any(s.xyz[hit] != vox.means[at[hit]], axis=1)]
+    # each foot's voxel among the scan's same voxels, if there (a search, not a map of every row)
+    same = np.flatnonzero(~fu.moved)
+    order = np.argsort(fu.index[same])
+    srows = fu.index[same[order]]
+    k = np.minimum(np.searchsorted(srows, feet), max(len(srows) - 1, 0))
+    seen = srows[k] == feet if len(srows) else np.zeros(len(feet), dtype=bool)
+    at = same[order[k]] if len(srows) else k  # the scan voxel of each foot where seen
+    took = np.flatnonzero(seen)
+    took = took[np.any(s.xyz[feet[took]] != vox.means[at[took]], axis=1)]
+    hit = feet[took]
     if len(hit):
-        s.xyz[hit] = vox.means[at[hit]]
+        s.xyz[hit] = vox.means[at[took]]
         s.transparent[hit] = False
     # a foot this scan did not see holds only the object's point: it goes with it, and the next scan
     # that hits it measures it anew (a cleared voxel hit again takes that scan's mean)
@@ -291,8 +294,6 @@ def ray_stage(
     if p.ray_reach_m <= 0 or len(vox) == 0:
         return _EMPTY, _EMPTY, _EMPTY, _EMPTY
     trusted = s.confirmed[fu.index]
-    hit = np.zeros(s.n, dtype=bool)
-    hit[fu.index] = True
     ceil = ray_ceiling(
         vox.keys[trusted],
         np.compress(trusted, vox.means, axis=0),
@@ -306,9 +307,10 @@ def ray_stage(
         return _EMPTY, _EMPTY, _EMPTY, _EMPTY
     rows = s.rows_in_rect(ceil.i0, ceil.i0 + a - 1, ceil.j0, ceil.j0 + b - 1)
     rows = rows[s.surface[rows] & s.confirmed[rows] & ~s.cleared[rows] & ~s.synthetic[rows]]
-    newly, missed = scan_misses(
-        s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
-    )
+    with s.marked(fu.index) as hit:
+        newly, missed = scan_misses(
+            s, rows, hit, ceil, margin_m=p.ray_margin_m, gap_min_m=p.gap_min_m, voxel_m=p.voxel_m
+        )
     s.transparent[newly] = True
     cleared = remeasured = feet = _EMPTY
     if p.clear_misses > 0 and len(missed):

@@ -8,7 +8,8 @@ voxels, of a set of columns or of a rectangle of columns by ``searchsorted``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from ._cloud import FIELDS
 from ._errors import InputError
 from ._fusion import KEY_BITS, KEY_OFFSET
 from ._key_index import MAX_ROWS, KeyIndex
+from ._sets import union_sorted
 from ._vote_table import VoteTable
 
 __all__ = ["VoxelStore"]
@@ -89,6 +91,10 @@ class VoxelStore:
             setattr(self, name, np.full(capacity, init, dtype=dtype))
         self.votes: VoteTable | None = None  # made on first use
         self._index = KeyIndex()
+        # The rows whose ``drop_m`` is set, sorted (the drop rule's evidence, kept as it comes and
+        # goes), and an all-False mask that :meth:`marked` lends out: no pass over every row per scan.
+        self._drop_rows = np.zeros(0, dtype=np.int64)
+        self._mark = np.zeros(capacity, dtype=bool)
 
     # -- growth ---------------------------------------------------------------------------------
 
@@ -105,6 +111,7 @@ class VoxelStore:
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)
+        self._mark = np.zeros(cap, dtype=bool)
         self._cap = cap
 
     @staticmethod
@@ -163,6 +170,7 @@ class VoxelStore:
         store._index = KeyIndex(store.keys[:n])
         if store._index.has_duplicates():
             raise InputError(f"{where}: a voxel key appears twice")
+        store._drop_rows = np.flatnonzero(np.isfinite(store.drop_m[:n])).astype(np.int64)
         store.n = n
         return store
 
@@ -211,12 +219,44 @@ class VoxelStore:
         """The first ``n`` rows of a field (a view, not a copy)."""
         return getattr(self, name)[: self.n]
 
+    @contextmanager
+    def marked(self, rows: np.ndarray) -> Iterator[np.ndarray]:
+        """A (n,) bool mask, True at ``rows``, for the ``with`` block (not to be kept): one mask
+        lent out and reset on exit, so that a scan's membership test costs its rows, not a new
+        array over every row."""
+        mask = self._mark[: self.n]
+        mask[rows] = True
+        try:
+            yield mask
+        finally:
+            mask[rows] = False
+
+    # -- drop evidence (``_drops.py``) ------------------------------------------------------------
+
+    def drop_rows(self) -> np.ndarray:
+        """The rows holding drop evidence (``drop_m`` set), sorted (do not modify)."""
+        return self._drop_rows
+
+    def note_drops(self, rows: np.ndarray) -> None:
+        """Take note of evidence written to ``rows`` (any order; those whose ``drop_m`` is set)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        rows = rows[np.isfinite(self.drop_m[rows])]
+        if len(rows):
+            self._drop_rows = union_sorted(self._drop_rows, rows)
+
+    def clear_drops(self, rows: np.ndarray) -> None:
+        """Remove the drop evidence of ``rows``."""
+        self.drop_m[rows] = np.nan
+        self.drop_col[rows] = -1
+        held = self._drop_rows
+        if len(held):
+            self._drop_rows = held[np.isfinite(self.drop_m[held])]
+
     def clear_rows(self, rows: np.ndarray) -> None:
         """Take rows out of the analysis (cleared: gone, or synthetic ground that real data replaced)."""
         s = self
         s.cleared[rows] = True
-        s.drop_m[rows] = np.nan  # a rim that has gone proves nothing
-        s.drop_col[rows] = -1
+        s.clear_drops(rows)  # a rim that has gone proves nothing
         s.layer[rows] = 0  # UNCONFIRMED_LAYER (``_support.py``)
         s.surface[rows] = False
         for name in (

@@ -145,6 +145,8 @@ def test_a_filled_ditch_refutes_the_drop():
     left, _ = ana.drops()
     assert len(np.intersect1d(left, rows)) == 0
     assert np.all(ana.cloud.traversability[rows] > 0.5)
+    s = ana._store  # the rows the drop rule keeps as its evidence went
+    assert np.array_equal(s.drop_rows(), np.flatnonzero(np.isfinite(s.view("drop_m"))))
 
 
 def test_seeing_the_face_of_the_drop_keeps_it():

@@ -74,6 +74,8 @@ def _same_state(a: TraversabilityAnalyser, b: TraversabilityAnalyser) -> None:
                 assert ra[k].dtype == rb[k].dtype and np.array_equal(ra[k], rb[k], equal_nan=True), k
             for xa, xb in zip(va._index.sorted(), vb._index.sorted(), strict=True):
                 assert xa.dtype == xb.dtype and np.array_equal(xa, xb)
+            for st in (va, vb):  # the drop rule's rows, kept as evidence comes and goes, or rebuilt on load
+                assert np.array_equal(st.drop_rows(), np.flatnonzero(np.isfinite(st.view("drop_m"))))
         elif isinstance(va, np.ndarray):
             assert va.dtype == vb.dtype and np.array_equal(va, vb, equal_nan=True), name
         else:
@@ -108,6 +110,8 @@ def test_every_per_row_array_of_the_store_is_saved(tmp_path):
     _fuse(ana, SCANS[:2], classes=True)
     store = ana._store
     per_row = {k for k, v in vars(store).items() if isinstance(v, np.ndarray) and len(v) == store._cap}
+    assert not store._mark.any()  # the mask VoxelStore.marked lends out: scratch, all False between uses
+    per_row.discard("_mark")
     assert per_row == set(VoxelStore.array_names())
     ana.save(tmp_path / "map.npz")
     with np.load(tmp_path / "map.npz", allow_pickle=False) as z:
