@@ -207,7 +207,8 @@ def scan_misses(
     foot = ~hit[rows] & ~transparent & ~under & (z > low)
     if foot.any():
         up = s.lookup(s.keys[rows[foot]] + 1)
-        foot[np.flatnonzero(foot)] = np.isin(up, rows[miss])  # the voxel above is missed (-1: none)
+        with s.marked(rows[miss]) as gone:
+            foot[np.flatnonzero(foot)] = (up >= 0) & gone[np.maximum(up, 0)]
         miss |= foot
     # a ray below a hanging point (a table top, a branch) is no evidence it has gone; it goes
     # with what it is joined to (the body under a person's torso, the legs of a table)
@@ -257,13 +258,10 @@ def remeasure_feet(store: VoxelStore, fu, vox, cleared: np.ndarray) -> tuple[np.
     feet = feet[~s.cleared[feet] & ~s.synthetic[feet]]
     if len(feet) == 0:
         return feet, feet
-    # each foot's voxel among the scan's same voxels, if there (a search, not a map of every row)
-    same = np.flatnonzero(~fu.moved)
-    order = np.argsort(fu.index[same])
-    srows = fu.index[same[order]]
-    k = np.minimum(np.searchsorted(srows, feet), max(len(srows) - 1, 0))
-    seen = srows[k] == feet if len(srows) else np.zeros(len(feet), dtype=bool)
-    at = same[order[k]] if len(srows) else k  # the scan voxel of each foot where seen
+    # each foot's voxel in the scan, by key (the scan's keys are sorted), where fusion kept it
+    fkeys = s.keys[feet]
+    at = np.minimum(np.searchsorted(vox.keys, fkeys), len(vox) - 1)
+    seen = (vox.keys[at] == fkeys) & ~fu.moved[at]
     took = np.flatnonzero(seen)
     took = took[np.any(s.xyz[feet[took]] != vox.means[at[took]], axis=1)]
     hit = feet[took]

@@ -92,9 +92,10 @@ class VoxelStore:
         self.votes: VoteTable | None = None  # made on first use
         self._index = KeyIndex()
         # The rows whose ``drop_m`` is set, sorted (the drop rule's evidence, kept as it comes and
-        # goes), and an all-False mask that :meth:`marked` lends out: no pass over every row per scan.
+        # goes), and the all-False masks that :meth:`marked` lends out: no pass over every row per scan.
         self._drop_rows = np.zeros(0, dtype=np.int64)
-        self._mark = np.zeros(capacity, dtype=bool)
+        self._marks: list[np.ndarray] = []  # one per depth of nested ``marked`` blocks
+        self._lent = 0
 
     # -- growth ---------------------------------------------------------------------------------
 
@@ -111,7 +112,9 @@ class VoxelStore:
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)
-        self._mark = np.zeros(cap, dtype=bool)
+        if self._lent:  # a caller's bug: the lent masks would be the old size
+            raise RuntimeError("VoxelStore grew while a mask from marked() was lent out")
+        self._marks = []  # made again at the new size when next lent
         self._cap = cap
 
     @staticmethod
@@ -221,14 +224,18 @@ class VoxelStore:
 
     @contextmanager
     def marked(self, rows: np.ndarray) -> Iterator[np.ndarray]:
-        """A (n,) bool mask, True at ``rows``, for the ``with`` block (not to be kept): one mask
-        lent out and reset on exit, so that a scan's membership test costs its rows, not a new
-        array over every row."""
-        mask = self._mark[: self.n]
+        """A (n,) bool mask, True at ``rows``, for the ``with`` block (not to be kept; blocks may
+        nest): a mask kept all False is lent out and reset on exit, so that a scan's membership
+        test costs its rows, not a new array over every row."""
+        if self._lent == len(self._marks):
+            self._marks.append(np.zeros(self._cap, dtype=bool))
+        mask = self._marks[self._lent][: self.n]
         mask[rows] = True
+        self._lent += 1
         try:
             yield mask
         finally:
+            self._lent -= 1
             mask[rows] = False
 
     # -- drop evidence (``_drops.py``) ------------------------------------------------------------

@@ -110,8 +110,7 @@ def test_every_per_row_array_of_the_store_is_saved(tmp_path):
     _fuse(ana, SCANS[:2], classes=True)
     store = ana._store
     per_row = {k for k, v in vars(store).items() if isinstance(v, np.ndarray) and len(v) == store._cap}
-    assert not store._mark.any()  # the mask VoxelStore.marked lends out: scratch, all False between uses
-    per_row.discard("_mark")
+    assert not any(m.any() for m in store._marks)  # VoxelStore.marked's scratch: all False between uses
     assert per_row == set(VoxelStore.array_names())
     ana.save(tmp_path / "map.npz")
     with np.load(tmp_path / "map.npz", allow_pickle=False) as z:
