@@ -105,6 +105,8 @@ class VoxelStore:
             cap *= 2
         if cap == self._cap:
             return
+        if self._lent:  # a caller's bug: the lent masks would be the old size
+            raise RuntimeError("VoxelStore grew while a mask from marked() was lent out")
         inits = {**_INIT, **{k: init for k, (_, init) in _STATE.items()}}
         for name in self.array_names():
             old = getattr(self, name)
@@ -112,8 +114,6 @@ class VoxelStore:
             new = np.full((cap, *old.shape[1:]), init, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)
-        if self._lent:  # a caller's bug: the lent masks would be the old size
-            raise RuntimeError("VoxelStore grew while a mask from marked() was lent out")
         self._marks = []  # made again at the new size when next lent
         self._cap = cap
 
