@@ -78,6 +78,11 @@ class TrainConfig:
         Probability that the crop of a frame showing a rare target (one that fewer than
         ``repeat_threshold`` of its source's frames show) is placed around a random pixel of one of
         them (chosen uniformly), so that a small puddle or log is not cropped away.
+    ema_decay : float
+        0 (the default): the model after the last step is exported. In (0, 1): the exponential
+        moving average of the weights and batch-norm statistics over the steps (Polyak averaging;
+        0.998 averages about the last 500 of 2,000 steps) is exported instead. It does not change
+        the training itself, so the last step's weights are those of the same run without it.
     seed : int
     threads : int
         torch intra-op threads.
@@ -100,6 +105,7 @@ class TrainConfig:
     source_mix: tuple[tuple[str, float], ...] = (("ycor", 0.55), ("rugd", 0.2), ("sim", 0.25))
     repeat_threshold: float = 0.3
     rare_crop_prob: float = 0.5
+    ema_decay: float = 0.0
     seed: int = 0
     threads: int = 2
     mean: tuple[float, float, float] = IMAGENET_MEAN
@@ -137,12 +143,16 @@ class TrainConfig:
             raise ConfigError(f"TrainConfig.std must be positive, got {self.std}")
         if not 0 <= self.repeat_threshold <= 1:
             raise ConfigError(f"TrainConfig.repeat_threshold must be in [0, 1], got {self.repeat_threshold}")
+        if not 0 <= self.ema_decay < 1:
+            raise ConfigError(f"TrainConfig.ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.rare_crop_prob <= 1:
             raise ConfigError(f"TrainConfig.rare_crop_prob must be in [0, 1], got {self.rare_crop_prob}")
 
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)
         d["model"] = self.model.to_dict()
+        if not self.ema_decay:  # off: the summary (and so the model's bytes) as before the option
+            del d["ema_decay"]
         return d
 
 
@@ -360,6 +370,11 @@ def train_model(
     model = build_model(config.model)
     total = config.epochs * config.steps_per_epoch
     opt, sched = _optimiser(model, config, total)
+    ema = None
+    if config.ema_decay > 0:  # a copy averaged after each step; it draws no random number
+        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+        ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay), use_buffers=True)
     losses = np.zeros(config.epochs)
     t0, c0 = time.perf_counter(), time.process_time()
     for epoch in range(config.epochs):
@@ -393,11 +408,15 @@ def train_model(
             loss.backward()
             opt.step()
             sched.step()
+            if ema is not None:
+                ema.update_parameters(model)
             running += loss.detach().item()
         losses[epoch] = running / config.steps_per_epoch
         if progress is not None:
             progress(epoch + 1, losses[epoch], time.perf_counter() - t0)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if ema is not None:
+        model = ema.module
     model.eval()
     scores = {name: evaluate_torch(model, list(s), config) for name, s in (validation or {}).items() if s}
     return TrainResult(model, losses, scores, seconds, cpu)

@@ -59,6 +59,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="NAMES",
         help="comma-separated RUGD frame names to hold out (default: the rule of docs/segmentation.md)",
     )
+    p.add_argument(
+        "--ema",
+        type=float,
+        default=None,
+        metavar="DECAY",
+        help="export the moving average of the weights with this decay per step, e.g. 0.998 "
+        "(default: the last step's weights)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of training and of the renders (default 0)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--float32", action="store_true", help="ship float32 weights (default: int8 quantised)")
@@ -138,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
         config = replace(config, epochs=args.epochs)
     if args.encoder is not None:
         config = replace(config, model=replace(config.model, encoder=args.encoder))
+    if args.ema is not None:
+        config = replace(config, ema_decay=args.ema)
     config.validate()  # a bad option ends here, before any frame is read or rendered
     n_val = (max(4, args.sim // 4) if args.sim else 0) if args.sim_val is None else args.sim_val
     n_cal = (max(4, args.sim // 8) if args.sim else 0) if args.sim_calib is None else args.sim_calib

@@ -208,6 +208,22 @@ def test_training_is_reproducible():
     )
 
 
+def test_the_weight_average_leaves_the_training_as_it_was():
+    """With ``ema_decay`` the same steps are taken (the same loss curve) and the exported weights are
+    their moving average, not the last step's; off, the config's summary is as before the option."""
+    samples = _colour_samples(4)
+    last = train_model(samples, _tiny_config(epochs=2, steps_per_epoch=3))
+    avg = train_model(samples, _tiny_config(epochs=2, steps_per_epoch=3, ema_decay=0.5))
+    np.testing.assert_array_equal(avg.loss, last.loss)
+    pairs = list(zip(last.model.state_dict().items(), avg.model.state_dict().items(), strict=True))
+    assert all(ka == kb for (ka, _), (kb, _) in pairs)
+    assert any(not torch.equal(a, b) for (_, a), (_, b) in pairs if a.is_floating_point())
+    assert "ema_decay" not in _tiny_config().to_dict()
+    assert _tiny_config(ema_decay=0.9).to_dict()["ema_decay"] == 0.9
+    with pytest.raises(ConfigError, match="ema_decay"):
+        _tiny_config(ema_decay=1.0).validate()
+
+
 def test_training_learns_a_toy_task():
     samples = _colour_samples(6)
     cfg = _tiny_config(
