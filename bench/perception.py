@@ -19,6 +19,12 @@ noise) taken every ``--move-step`` m along the scenario's path in its static wor
 its sensor origin; reports the 1st and the 50th update, the database size and what the 50th update
 measured (new, same, changed voxels, analysed points).
 
+``--shifted SCAN``: issue 14's own moving case: one monoforce scan fused ``--shifted-scans`` (30)
+times, shifted ``--shift-step`` (2) m further along x each time, its origin with it; reports scans
+1, 10 and the last, their ratio, the points analysed, the map's size and the peak resident memory
+(medians over 3 rounds). The shifted copies put conflicting surfaces over the overlap, so this is
+not a static world (``--moving`` is).
+
 ``--camera-votes SCENARIO``: the class votes of the camera path (the segmentation network on the
 scenario's simulated images, all its frames fused): voted classes per voxel and the state per voxel.
 
@@ -27,7 +33,7 @@ lethal share (T = 0) of the assessed surface points with the stage off and on, a
 after the 50-scan jittered sequence (re-scans confirm what one scan could not).
 
 Usage: ``python bench/perception.py [--repeats 5] [--scans marv tradr tradr_2022] [--jitter 0.02] [--step 0]
-[--moving forest_trail] [--move-step 0.2] [--camera-votes forest_trail] [--real]``
+[--moving forest_trail] [--move-step 0.2] [--shifted marv] [--camera-votes forest_trail] [--real]``
 """
 
 from __future__ import annotations
@@ -197,6 +203,37 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
             f"{alone[-1].analysed} analysed, {ms:.1f} ms: in the sequence {mn['total'] / ms:.2f}x its time, "
             f"{st.analysed / max(alone[-1].analysed, 1):.2f}x its points"
         )
+
+
+def bench_shifted(name: str, step_m: float, n_scans: int, params: AnalysisParams) -> None:
+    """Issue 14's moving case: the scan shifted ``step_m`` along x per update, ``n_scans`` updates."""
+    import resource
+
+    pts = read_cloud(next((DATA / name / "clouds").glob("*.npz")))
+    TraversabilityAnalyser("tall", params).update(pts, origin=np.zeros(3))  # warm-up: first-call costs
+    rounds = []
+    for _ in range(3):
+        ana, rows = TraversabilityAnalyser("tall", params), []
+        for k in range(n_scans):
+            off = np.array([step_m * k, 0.0, 0.0])
+            st = ana.update(pts + off, origin=off).stats
+            rows.append((st.total_ms, st.new, st.analysed, len(ana), st.timings_ms.get("fuse", 0.0)))
+        rounds.append(rows)
+    med = np.median(np.asarray(rounds, dtype=np.float64), axis=0)  # (n_scans, 5)
+    print(f"shifted {name}: {n_scans} updates, {step_m:g} m apart along x (medians of 3 rounds)")
+    for k in sorted({0, min(9, n_scans - 1), n_scans - 1}):
+        t, new, an, size, fuse = med[k]
+        print(
+            f"  scan {k + 1:3d}: {t:7.1f} ms  new {new:7.0f}  analysed {an:8.0f}  map {size:9.0f}  fuse {fuse:5.1f} ms"
+        )
+    last, tenth = med[-1], med[min(9, n_scans - 1)]
+    tail = float(np.median(med[-10:, 0]))  # the last 10 scans: the merges of the key index fall on some
+    print(
+        f"  -> scan {n_scans} / scan 1 {last[0] / med[0, 0]:.2f} (target 1.3), the last 10 scans' median "
+        f"{tail:.1f} ms / scan 1 {tail / med[0, 0]:.2f}; scan {n_scans} / scan 10 {last[0] / tenth[0]:.2f} while "
+        f"the map grows {tenth[3] / 1e3:.0f} k -> {last[3] / 1e3:.0f} k voxels; peak resident memory "
+        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB"
+    )
 
 
 def _bytes_per_voxel(ana: TraversabilityAnalyser) -> tuple[float, float, float]:
@@ -374,6 +411,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--change-rates", action="store_true", help="also measure false change rates")
     ap.add_argument("--moving", metavar="SCENARIO", help="also a sensor moving through a simulated world")
     ap.add_argument("--move-step", type=float, default=0.2, help="distance between the moving scans, m (0.2)")
+    ap.add_argument("--shifted", metavar="SCAN", help="also a monoforce scan shifted along x per update")
+    ap.add_argument("--shift-step", type=float, default=2.0, help="shift per update of --shifted, m (2)")
+    ap.add_argument("--shifted-scans", type=int, default=30, help="updates of --shifted (30)")
     ap.add_argument("--real", action="store_true", help="also the robustness stage on every monoforce scan")
     ap.add_argument("--camera-votes", metavar="SCENARIO", help="also the vote table of the camera path")
     ap.add_argument("--no-scans", action="store_true", help="skip the issue-2 runs on --scans")
@@ -386,7 +426,9 @@ def main(argv: list[str] | None = None) -> None:
     retained = False if args.release_memory else retain_freed_memory()
     if args.repeats < 5:
         ap.error("--repeats must be >= 5")
-    for name in args.scans:
+    if args.shifted_scans < 2 or args.shift_step <= 0:
+        ap.error("--shifted-scans must be >= 2 and --shift-step > 0")
+    for name in [*args.scans, *([args.shifted] if args.shifted else [])]:
         if not any((DATA / name / "clouds").glob("*.npz")):
             ap.error(f"no monoforce scan {name!r}: {DATA / name / 'clouds'} holds no .npz cloud")
     params = AnalysisParams(voxel_m=0.1)
@@ -404,6 +446,8 @@ def main(argv: list[str] | None = None) -> None:
         bench_camera_votes(args.camera_votes, params)
     if args.moving:
         bench_moving(args.moving, args.repeats, args.move_step, args.sequence, params)
+    if args.shifted:
+        bench_shifted(args.shifted, args.shift_step, args.shifted_scans, params)
     for name in [] if args.no_scans else args.scans:
         bench_scan(name, args.repeats, args.step, args.jitter, args.sequence, params)
     print(f"load average {os.getloadavg()[0]:.2f}")
