@@ -54,3 +54,14 @@ def test_the_ab_benchmark_compares_with_a_revision(capsys):
     assert "tradr_2022 (131,072 points, same cloud: " in out  # True unless the tree changes the analysis
     with pytest.raises(SystemExit, match="no revision"):
         mod.main(["--against", "no-such-revision-here", "--scans", "tradr_2022"])
+
+
+def test_the_drive_and_rescan_benchmarks_run(capsys):
+    _bench("perception_drive").main(
+        ["--scenario", "small", "--step", "0.8", "--repeats", "3", "--blocks", "3"]
+    )
+    _bench("perception_rescan").main(
+        ["--scenarios", "small", "--poses", "2", "--rounds", "1", "--repeats", "3"]
+    )
+    out = capsys.readouterr().out
+    assert "small" in out and "load average" in out
