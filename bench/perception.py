@@ -42,7 +42,7 @@ import argparse
 import os
 import sys
 import time
-from itertools import pairwise
+from itertools import islice, pairwise
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would hide the package.
@@ -158,8 +158,7 @@ def bench_moving(name: str, repeats: int, step_m: float, n_seq: int, params: Ana
     way = np.asarray(tr.waypoints_m, dtype=np.float64)
     length = float(np.hypot(*np.diff(way, axis=0).T).sum())
     step_m = min(step_m, length / (n_seq - 1))
-    moved = replace(sc, passes=(replace(sc.passes[0], trajectory=replace(tr, spacing_m=step_m)),))
-    frames = list(iter_frames(moved, images=False))[:n_seq]
+    frames = list(islice(iter_frames(sc.first_pass(spacing_m=step_m), images=False), n_seq))
     print(f"moving sensor in {name}: {len(frames)} scans, {step_m:.2f} m apart "
           f"({np.mean([len(f) for f in frames]):.0f} points each), {sc.rig.lidar.name}")  # fmt: skip
     for label, p in (("stage on", params), ("stage off", replace(params, support_min_points=0))):

@@ -30,8 +30,7 @@ import subprocess
 import sys
 import tarfile
 import tempfile
-from dataclasses import replace
-from itertools import pairwise
+from itertools import islice, pairwise
 from pathlib import Path
 from types import ModuleType
 
@@ -125,10 +124,9 @@ def bench_drive(
     """A scenario drive fed to both packages in turn."""
     from scenarios import iter_frames, load_scenario
 
-    sc = load_scenario(scenario)
-    tr = sc.passes[0].trajectory
-    moved = replace(sc, passes=(replace(sc.passes[0], trajectory=replace(tr, spacing_m=step)),))
-    frames = [f for f in iter_frames(moved, images=False) if f.pass_index == 0][:limit]
+    frames = list(
+        islice(iter_frames(load_scenario(scenario).first_pass(spacing_m=step), images=False), limit)
+    )
     if len(frames) < blocks:
         raise SystemExit(
             f"perception_ab.py: {scenario} gives {len(frames)} scans, fewer than --blocks {blocks}"

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from dataclasses import replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -36,10 +35,7 @@ def _frames(name: str, step_m: float) -> list:
     """The scans of the scenario's first pass, one every ``step_m`` along its track."""
     from scenarios import iter_frames, load_scenario
 
-    sc = load_scenario(name)
-    tr = sc.passes[0].trajectory
-    moved = replace(sc, passes=(replace(sc.passes[0], trajectory=replace(tr, spacing_m=step_m)),))
-    return [fr for fr in iter_frames(moved, images=False) if fr.pass_index == 0]
+    return list(iter_frames(load_scenario(name).first_pass(spacing_m=step_m), images=False))
 
 
 def _drive(frames: list, vehicle: str) -> list[dict[str, float]]:

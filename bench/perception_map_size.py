@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from dataclasses import replace
+from itertools import islice
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would hide the package.
@@ -40,11 +40,7 @@ def _frames(name: str, step_m: float, n: int) -> list:
     """The first ``n`` scans of the scenario's first pass, one every ``step_m`` along its track."""
     from scenarios import iter_frames, load_scenario
 
-    sc = load_scenario(name)
-    tr = sc.passes[0].trajectory
-    moved = replace(sc, passes=(replace(sc.passes[0], trajectory=replace(tr, spacing_m=step_m)),))
-    frames = [fr for fr in iter_frames(moved, images=False) if fr.pass_index == 0]
-    return frames[:n]
+    return list(islice(iter_frames(load_scenario(name).first_pass(spacing_m=step_m), images=False), n))
 
 
 def far_ground(n: int, voxel_m: float) -> np.ndarray:

@@ -180,6 +180,28 @@ class Scenario:
                 return v
         return load_vehicle(name)
 
+    def first_pass(self, *, spacing_m: float | None = None) -> Scenario:
+        """This scenario with its first pass only (the base world), its scans every ``spacing_m`` m
+        along the waypoints (default: the trajectory's own spacing): a denser or sparser drive, as
+        the benchmarks of a moving sensor use.
+
+        Raises
+        ------
+        ConfigError
+            ``spacing_m`` not > 0, too many scans, or a first pass given as ``poses`` (no waypoints
+            to space).
+        """
+        tr = self.passes[0].trajectory
+        if spacing_m is not None:
+            if tr.waypoints_m is None:
+                raise ConfigError(f"scenario {self.name!r}: its first pass has poses, not waypoints to space")
+            if not spacing_m > 0:
+                raise ConfigError(f"spacing_m must be > 0, got {spacing_m}")
+            tr = replace(tr, spacing_m=float(spacing_m))
+            for key, why in tr._check():
+                raise ConfigError(f"scenario {self.name!r}: trajectory {key} {spacing_m:g} m {why}")
+        return replace(self, passes=(replace(self.passes[0], trajectory=tr),))
+
     def expectations_for(self, vehicle: str) -> Expectations:
         """``[expect]`` with the vehicle's overrides."""
         return replace(self.expect, **self.by_vehicle.get(vehicle, {}))

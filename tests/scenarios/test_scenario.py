@@ -144,3 +144,18 @@ def test_file_with_relative_vehicle(tmp_path):
     )
     sc = load_scenario(tmp_path / "s.toml")
     assert sc.vehicles[0].name == "mine" and sc.source == "scenario s.toml"
+
+
+def test_the_first_pass_alone_at_another_spacing():
+    from scenarios import load_scenario
+
+    sc = load_scenario("terrain_change")
+    assert len(sc.passes) > 1
+    dense = sc.first_pass(spacing_m=0.5)
+    assert len(dense.passes) == 1 and dense.passes[0].trajectory.spacing_m == 0.5
+    assert dense.passes[0].trajectory.waypoints_m == sc.passes[0].trajectory.waypoints_m
+    assert sc.first_pass().passes == sc.passes[:1]
+    with pytest.raises(ConfigError, match="spacing_m must be > 0"):
+        sc.first_pass(spacing_m=0.0)
+    with pytest.raises(ConfigError, match="spacing_m"):
+        sc.first_pass(spacing_m=1e-4)  # too many scans
