@@ -10,7 +10,9 @@ benchmarks. Per :class:`perception.io.Frame`, in order:
    (the rays of the drop rule and the ray evidence), the vehicle's base pose (its own returns, the ground it stands on),
    the scanning vehicle's footprint and, with ``classes="truth"``, the simulator's class per point;
 2. with ``classes="camera"``, label from the frame's camera images: segment them and vote their
-   classes onto the database (:func:`perception.apply_camera_labels`), which re-assesses T;
+   classes onto the database (:func:`perception.apply_camera_labels`), which re-assesses T; with
+   ``classes="masks"`` the same, from the images' true masks instead of a segmentation (a
+   simulator's: a perfect camera classifier, which still sees only what the cameras see);
 3. report what happened (:class:`ScanReport`): counts, timings, the images used.
 
 :func:`fuse_frames` yields ``(frame, report)`` after each scan, so that a caller adds its own step
@@ -33,11 +35,12 @@ from ._labels import ProjectionParams, apply_camera_labels
 from ._register import Registration, RegistrationParams, register_scan
 from ._results import ScanStats
 from ._scan_inputs import finite_rows
+from ._segmentation import Segmentation
 
 __all__ = ["CLASS_SOURCES", "ScanReport", "fuse_frames"]
 
 #: Where :func:`fuse_frames` takes the points' classes from.
-CLASS_SOURCES = ("camera", "truth", "none")
+CLASS_SOURCES = ("camera", "masks", "truth", "none")
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,29 @@ class _TimedSegmenter:
         return out
 
 
+class _MaskSegmenter:
+    """Segmentations read from the frame's true masks (``classes="masks"``): confidence 1, and no
+    class (-1) where the simulator knows none; each mask resized to its labelled image's size."""
+
+    def __init__(self, images: Sequence[pio.CameraImage]) -> None:
+        for ci in images:
+            if ci.mask is None:
+                raise InputError(
+                    f"{ci.source or 'camera image'}: classes 'masks' needs the true mask of every image"
+                )
+        self.masks = [ci.mask for ci in images]
+
+    def predict(self, images: Sequence[np.ndarray], **_: object) -> list[Segmentation]:
+        out = []
+        for mask, img in zip(self.masks, images, strict=True):
+            h, w = img.shape[:2]
+            if mask.shape != (h, w):
+                mask = cv2.resize(mask, (w, h), interpolation=cv2.INTER_NEAREST)
+            ids = np.asarray(mask, dtype=np.int16)
+            out.append(Segmentation(ids, np.ones(ids.shape, dtype=np.float32)))
+        return out
+
+
 def _label_inputs(images: Sequence[pio.CameraImage], width_px: int | None) -> tuple[list, list]:
     """Images and their cameras for labelling; wider than ``width_px``: shrunk, camera scaled."""
     out_images, out_cameras = [], []
@@ -167,9 +193,11 @@ def fuse_frames(
         The database the scans are fused into (new, or loaded from a saved map).
     frames : iterable of perception.io.Frame
         Scans in one world frame (z up, against gravity, for slopes to be true).
-    classes : {"camera", "truth", "none"}
+    classes : {"camera", "masks", "truth", "none"}
         ``camera``: the frames' camera images segmented by ``segmenter`` and voted onto the
-        points; ``truth``: each frame's ``class_ids`` (a simulator's, a perfect segmentation);
+        points; ``masks``: the images' true masks voted the same way (``CameraImage.mask``, a
+        simulator's; what a perfect camera classifier gives); ``truth``: each frame's
+        ``class_ids`` (a simulator's true class of every point, seen by a camera or not);
         ``none``: geometry only (images are ignored).
     segmenter : object with ``predict(images)``, optional
         Segments the camera images (:class:`perception.Segmenter` or one that wraps it); needed
@@ -197,7 +225,8 @@ def fuse_frames(
     ------
     InputError
         A frame in another world frame than the others (or the map), ``classes="truth"`` on a frame
-        without ``class_ids``, camera images without a segmenter, and whatever reading a frame or
+        without ``class_ids``, ``classes="masks"`` on an image without a mask, camera images without
+        a segmenter, and whatever reading a frame or
         :meth:`TraversabilityAnalyser.update` raises.
     """
     if classes not in CLASS_SOURCES:
@@ -251,6 +280,13 @@ def fuse_frames(
             changed = apply_camera_labels(analyser, imgs, cams, segmenter=timed, params=projection)
             relabelled, seg_ms = len(changed), timed.ms - before
             label_ms = (time.perf_counter() - t1) * 1e3
+            used = tuple(ci.source for ci in frame.images)
+        elif classes == "masks" and frame.images:
+            t1 = time.perf_counter()
+            imgs, cams = _label_inputs(frame.images, label_width_px)
+            truth = _MaskSegmenter(frame.images)
+            changed = apply_camera_labels(analyser, imgs, cams, segmenter=truth, params=projection)
+            relabelled, label_ms = len(changed), (time.perf_counter() - t1) * 1e3
             used = tuple(ci.source for ci in frame.images)
         report = ScanReport(
             frame.source,

@@ -3,8 +3,9 @@
 For one vehicle: the scenario's scans (and camera images) are simulated along its trajectory and
 fused one by one: ``TraversabilityAnalyser.update`` with the scan (world frame), then the camera
 labels (``labels = "model"``: the shipped segmentation model on the rendered images through
-:func:`perception.apply_camera_labels`; ``"truth"``: the simulator's per-point classes, a perfect
-segmentation for debugging; ``"none"``: geometry only), then ``CostmapBuilder.update`` on the rows
+:func:`perception.apply_camera_labels`; ``"masks"``: the rendered images' true masks through the
+same projection, a perfect camera classifier that sees only what the cameras see; ``"truth"``: the
+simulator's per-point classes, seen or not, for debugging; ``"none"``: geometry only), then ``CostmapBuilder.update`` on the rows
 that changed. The cost grid covers the world at ``RunParams.resolution_m``. Planning follows
 :mod:`._planning` (deterministic first-solution attempts, the grid optimum as a yardstick of the
 homotopy class, larger margins when the body rectangle hits the grid's own obstacles), then the
@@ -60,13 +61,14 @@ __all__ = [
 ]
 
 #: Where the camera classes come from (``--labels``).
-LABEL_SOURCES = ("model", "truth", "none")
+LABEL_SOURCES = ("model", "masks", "truth", "none")
 # ``--labels`` -> the classes of the scan loop (perception.fuse_frames)
-_CLASSES = {"model": "camera", "truth": "truth", "none": "none"}
+_CLASSES = {"model": "camera", "masks": "masks", "truth": "truth", "none": "none"}
 
 #: What each label source is, as the verbs print it.
 LABEL_MEANING = {
     "model": "the shipped segmentation model on the camera images",
+    "masks": "the camera images' true masks, a perfect camera classifier",
     "truth": "the simulator's classes, a perfect segmentation",
     "none": "geometry only",
 }
@@ -81,7 +83,7 @@ class RunParams:
 
     Attributes
     ----------
-    labels : {"model", "truth", "none"}
+    labels : {"model", "masks", "truth", "none"}
         Source of the ground classes (see the module text).
     resolution_m : float or None
         Cost grid cell, m; None: the ``[costmap]`` ``resolution_m`` (0.2 m by default).
@@ -261,7 +263,7 @@ def run_scenario(
         Also stream the recording to a spawned rerun viewer (needs ``out_dir``).
     progress : callable(stage, done, total), optional
     frames : sequence of Frame, optional
-        Frames simulated before (:func:`simulate_frames`; with images for ``labels = "model"``),
+        Frames simulated before (:func:`simulate_frames`; with images for ``labels`` ``"model"`` and ``"masks"``),
         to share them between vehicles.
 
     Returns
@@ -339,10 +341,11 @@ def _run(
     origin, shape = world_geometry(sc, cm.resolution_m)
     builder = CostmapBuilder(veh, cm, origin_xy_m=origin, shape=shape)
     segmenter = _KeepingSegmenter(_segmenter()) if p.labels == "model" else None
-    if segmenter is not None and frames and sc.rig.cameras and not frames[0].images:
-        raise InputError("run_scenario: labels 'model' needs frames simulated with images")
+    cameras = p.labels in ("model", "masks")
+    if cameras and frames and sc.rig.cameras and not frames[0].images:
+        raise InputError(f"run_scenario: labels {p.labels!r} needs frames simulated with images")
     total = len(frames) if frames is not None else sum(pose_count(ps.trajectory) for ps in sc.passes)
-    source = frames if frames is not None else iter_frames(sc, images=p.labels == "model")
+    source = frames if frames is not None else iter_frames(sc, images=cameras)
     points, poses = [], []
     n_images = 0
     t_sim = t_per = t_rec = 0.0

@@ -19,7 +19,7 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str)
     )
     parser.add_argument(
         "--labels",
-        choices=["model", "truth", "none"],
+        choices=["model", "masks", "truth", "none"],
         default=default_labels,
         help=f"ground classes ({default_labels})",
     )

@@ -22,7 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--vehicle", metavar="V", help="vehicle (default: the scenario's first)")
     parser.add_argument(
-        "--labels", choices=["model", "truth", "none"], default="model", help="ground classes (model)"
+        "--labels",
+        choices=["model", "masks", "truth", "none"],
+        default="model",
+        help="ground classes (model)",
     )
     parser.add_argument("--view", action="store_true", help="also stream the recording to a rerun viewer")
     parser.add_argument("--planner", default="rrtconnect", help="OMPL planner of each attempt (rrtconnect)")

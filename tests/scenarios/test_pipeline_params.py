@@ -3,6 +3,8 @@ scenario TOML, ``--params`` on run, eval, study and costmap."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -66,6 +68,38 @@ def test_the_loop_refuses_what_it_cannot_label():
         )
     (_, report), *_ = fuse_frames(ana, [fr], classes="none")  # the images are ignored
     assert report.images == () and report.stats.points_in == len(fr)
+
+
+def test_true_masks_label_only_what_the_cameras_see():
+    """``classes="masks"``: the images' true masks through the camera projection, a perfect camera
+    classifier; the truth's classes where a camera saw a point, no class where none did."""
+    frames = list(iter_frames("small", images=True))
+    seen, truth = TraversabilityAnalyser("rover"), TraversabilityAnalyser("rover")
+    reports = [r for _, r in fuse_frames(seen, frames, classes="masks", label_width_px=200)]  # masks resized
+    list(fuse_frames(truth, frames, classes="truth"))
+    assert all(r.images for r in reports) and sum(r.relabelled for r in reports) > 0
+    assert np.array_equal(seen.cloud.xyz, truth.cloud.xyz)  # classes do not change the geometry
+    mine, true = seen.cloud.class_id, truth.cloud.class_id
+    labelled = mine >= 0
+    assert 0.2 < labelled.mean() < 0.9  # the camera looks ahead; the scans see all around
+    assert (mine[labelled] == true[labelled]).mean() > 0.95  # boundaries and occlusion edges differ
+
+
+def test_masks_need_a_mask_on_every_image():
+    fr = next(iter_frames("small", images=True))
+    bare = replace(fr, images=tuple(replace(ci, mask=None) for ci in fr.images))
+    with pytest.raises(InputError, match="classes 'masks' needs the true mask"):
+        list(fuse_frames(TraversabilityAnalyser("rover"), [bare], classes="masks"))
+
+
+def test_every_label_source_is_a_choice_of_the_verbs():
+    from scenarios import LABEL_SOURCES
+    from scenarios.cli import build_parser
+
+    parser = build_parser()
+    for argv in (["run", "small"], ["study", "--scenarios", "small"], ["regress"]):
+        assert parser.parse_args([*argv, "--labels", "masks"]).labels == "masks"
+    assert LABEL_SOURCES == ("model", "masks", "truth", "none")
 
 
 def test_a_scenario_sets_the_analysis_and_the_cost_grid():
