@@ -272,21 +272,16 @@ def fuse_frames(
             footprint_m=footprint_m if footprint_m is not None else frame.footprint_m,
         )
         relabelled, seg_ms, label_ms, used = 0, 0.0, 0.0, ()
-        if classes == "camera" and frame.images:
-            if timed is None:
+        if classes in ("camera", "masks") and frame.images:
+            if classes == "camera" and timed is None:
                 raise InputError(f"{frame.source}: camera images to label but no segmenter")
-            before, t1 = timed.ms, time.perf_counter()
+            labeller = timed if classes == "camera" else _MaskSegmenter(frame.images)
+            before, t1 = (timed.ms if timed is not None else 0.0), time.perf_counter()
             imgs, cams = _label_inputs(frame.images, label_width_px)
-            changed = apply_camera_labels(analyser, imgs, cams, segmenter=timed, params=projection)
-            relabelled, seg_ms = len(changed), timed.ms - before
+            changed = apply_camera_labels(analyser, imgs, cams, segmenter=labeller, params=projection)
+            relabelled = len(changed)
+            seg_ms = timed.ms - before if labeller is timed else 0.0  # the network alone
             label_ms = (time.perf_counter() - t1) * 1e3
-            used = tuple(ci.source for ci in frame.images)
-        elif classes == "masks" and frame.images:
-            t1 = time.perf_counter()
-            imgs, cams = _label_inputs(frame.images, label_width_px)
-            truth = _MaskSegmenter(frame.images)
-            changed = apply_camera_labels(analyser, imgs, cams, segmenter=truth, params=projection)
-            relabelled, label_ms = len(changed), (time.perf_counter() - t1) * 1e3
             used = tuple(ci.source for ci in frame.images)
         report = ScanReport(
             frame.source,

@@ -69,7 +69,7 @@ _CLASSES = {"model": "camera", "masks": "masks", "truth": "truth", "none": "none
 LABEL_MEANING = {
     "model": "the shipped segmentation model on the camera images",
     "masks": "the camera images' true masks, a perfect camera classifier",
-    "truth": "the simulator's classes, a perfect segmentation",
+    "truth": "the simulator's class of every point, seen by a camera or not",
     "none": "geometry only",
 }
 
