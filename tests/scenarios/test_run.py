@@ -203,7 +203,7 @@ def test_cli_runs_a_vehicle_file_and_names_what_it_used(tmp_path, capsys):
         ]
     )
     out = capsys.readouterr().err
-    assert code == 0 and "trav run: small / mule, labels truth (the simulator's classes" in out
+    assert code == 0 and "trav run: small / mule, labels truth (the simulator's class of every point" in out
     m = json.loads((tmp_path / "m" / "metrics.json").read_text())
     assert m["vehicle"] == "mule" and m["plan"]["max_speed_mps"] <= 1.1 + 1e-6
     assert main(["run", "small", "--labels", "truth", "--attempts", "1", "-o", str(tmp_path / "d")]) == 0
