@@ -32,8 +32,12 @@ scenario's simulated images, all its frames fused): voted classes per voxel and 
 lethal share (T = 0) of the assessed surface points with the stage off and on, after one scan and
 after the 50-scan jittered sequence (re-scans confirm what one scan could not).
 
+``--params FILE.toml``: the ``[analysis]`` keys of a params file over the defaults (as
+``trav analyse --params``), e.g. ``noise_tolerance_m`` or ``change_threshold_m`` for every case above.
+
 Usage: ``python bench/perception.py [--repeats 5] [--scans marv tradr tradr_2022] [--jitter 0.02] [--step 0]
-[--moving forest_trail] [--move-step 0.2] [--shifted marv] [--camera-votes forest_trail] [--real]``
+[--moving forest_trail] [--move-step 0.2] [--shifted marv] [--camera-votes forest_trail] [--real]
+[--params FILE.toml]``
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
+from costmap import load_params  # noqa: E402
 from perception import (  # noqa: E402
     NUM_CLASSES,
     AnalysisParams,
@@ -417,6 +422,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--camera-votes", metavar="SCENARIO", help="also the vote table of the camera path")
     ap.add_argument("--no-scans", action="store_true", help="skip the issue-2 runs on --scans")
     ap.add_argument(
+        "--params", metavar="FILE.toml", help="[analysis] keys over the defaults (as trav analyse --params)"
+    )
+    ap.add_argument(
         "--release-memory",
         action="store_true",
         help="leave glibc's malloc thresholds as they are (the library's default; trav raises them)",
@@ -430,7 +438,7 @@ def main(argv: list[str] | None = None) -> None:
     for name in [*args.scans, *([args.shifted] if args.shifted else [])]:
         if not any((DATA / name / "clouds").glob("*.npz")):
             ap.error(f"no monoforce scan {name!r}: {DATA / name / 'clouds'} holds no .npz cloud")
-    params = AnalysisParams(voxel_m=0.1)
+    params = load_params(args.params).apply().analysis if args.params else AnalysisParams(voxel_m=0.1)
     print(
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; freed memory retained "
         f"(as trav does): {retained}; {params}"
