@@ -152,13 +152,56 @@ def _with_images(base: Iterable, matched: list, images: list[Path], cameras: lis
         yield replace(frame, images=tuple(shots)) if shots else frame
 
 
-def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None, placed: bool = True) -> Iterator:
-    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it),
-    and whether the sensor's position is known (``placed``)."""
+def recorded_sensor_pose(path: str | Path) -> np.ndarray | None:
+    """The sensor pose a world-frame scan file records, as ``trav simulate`` writes its scans.
+
+    An NPZ with a ``pose`` (4, 4) world_from_lidar member and an ``origin`` (3,) member equal to its
+    translation holds its points in the world frame and says where the sensor stood.
+
+    Returns
+    -------
+    (4, 4) float64 ndarray or None
+        The pose; None for any other file (or when the two members disagree).
+
+    Raises
+    ------
+    InputError
+        A recorded pose that is not rigid, naming the file.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".npz":
+        return None
+    names, _ = pio.read_npz(path, what="cloud", members=())
+    if "pose" not in names or "origin" not in names:
+        return None
+    _, arrays = pio.read_npz(path, what="cloud", members=["pose", "origin"], max_bytes=1024)
+    pose, origin = (
+        np.asarray(arrays["pose"], dtype=np.float64),
+        np.asarray(arrays["origin"], dtype=np.float64),
+    )
+    if pose.shape != (4, 4) or origin.shape != (3,) or not np.allclose(pose[:3, 3], origin, atol=1e-6):
+        return None
+    return pio.as_rigid(pose, f"cloud {path}: its recorded pose")
+
+
+def _placed(frames: Iterable, placed: bool) -> Iterator:
+    """The frames, each with its sensor's position: known (``placed``), recorded in its file
+    (:func:`recorded_sensor_pose`; the points stay as they are, already in the world frame) or
+    unknown (``origin_known`` False)."""
+    for frame in frames:
+        if placed:
+            yield frame
+            continue
+        pose = recorded_sensor_pose(frame.source)
+        yield replace(frame, origin_known=False) if pose is None else replace(frame, T_world_from_sensor=pose)
+
+
+def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None) -> Iterator:
+    """The frames with the pose of the vehicle's ground-contact frame (when the extrinsics know it)."""
     for frame in frames:
         if T_sensor_from_base is not None:
             frame = replace(frame, T_world_from_base=frame.T_world_from_sensor @ T_sensor_from_base)
-        yield frame if placed else replace(frame, origin_known=False)
+        yield frame
 
 
 def analyse_files(
@@ -279,7 +322,7 @@ def analyse_files(
     base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
     # world-frame clouds with nothing to place their sensor: its position is unknown
     placed = poses is not None or fixed is not None or sensor != "world"
-    framed = _with_base(_with_images(base, matched, imgs, cams), base_from, placed)
+    framed = _with_base(_with_images(_placed(base, placed), matched, imgs, cams), base_from)
     return analyse_frames(
         framed,
         veh,

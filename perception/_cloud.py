@@ -292,7 +292,9 @@ def _read_ply(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
     meta: dict[str, object] = {}
     with open(path, "rb") as fh:
         head = fh.read(4096)
-    for line in head.split(b"end_header")[0].decode("latin-1").splitlines():
+    for line in head.decode("latin-1").splitlines():
+        if line.strip() == "end_header":  # the header ends only there (a comment may mention it)
+            break
         if line.startswith("comment trav-stack "):
             for item in line.split()[2:]:
                 key, _, value = item.partition("=")

@@ -25,6 +25,7 @@ import numpy as np
 
 from .._camera import CameraModel
 from .._errors import InputError
+from ._points import require_file
 from ._tf import FrameGraph
 
 __all__ = [
@@ -49,8 +50,7 @@ DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
 def _load_yaml(path: Path, what: str) -> Any:
     import yaml
 
-    if not path.is_file():
-        raise InputError(f"{what} {path} does not exist")
+    require_file(path, what)
     try:
         return yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as exc:

@@ -1,4 +1,5 @@
-"""Point cloud files: PLY, PCD, LAS/LAZ, XYZ/TXT/PTS, NPY, NPZ (monoforce's structured clouds), KITTI .bin.
+"""Point cloud files: PLY, PCD, LAS/LAZ, XYZ/TXT/PTS, NPY, NPZ (monoforce's structured clouds), KITTI .bin
+(nuScenes' ``.pcd.bin``).
 
 :func:`read_cloud` returns the points, (N, 3) float64 in the file's frame; :func:`read_cloud_fields`
 returns them with every per-point field the format carries (intensity, ring, t, rgb, ...).
@@ -19,7 +20,7 @@ from .._limits import MAX_ARRAY_BYTES, MAX_POINTS, check_count
 from ._las import read_las_fields
 from ._npy import read_npy, read_npz
 from ._plypcd import read_pcd_fields, read_ply_fields
-from ._points import xyz_from_columns
+from ._points import require_file, xyz_from_columns
 
 __all__ = ["CLOUD_SUFFIXES", "read_cloud", "read_cloud_fields"]
 
@@ -38,6 +39,11 @@ CLOUD_SUFFIXES = (
     ".xyzn",
     ".xyzrgb",
 )
+
+#: A plain array with at most this many rows and more columns than that is a transposed cloud.
+_MAX_COLUMNS = 16
+#: Farthest coordinate of a ``.bin`` scan (sensor frame), m; beyond it the file is another layout.
+_BIN_REACH_M = 10_000.0
 
 #: Names of the extra columns of plain-text formats, after x y z.
 _TEXT_EXTRA = {".xyzn": "normal", ".xyzrgb": "rgb"}
@@ -78,7 +84,7 @@ def read_cloud_fields(path: str | Path) -> dict[str, np.ndarray]:
     dict of str to ndarray
         ``"xyz"``: (N, 3) float64, m, as :func:`read_cloud`; then each other field of the file by
         its own name and dtype, (N,) or (N, k): ``intensity``, ``ring``, ``t``, ``rgb``, ... For
-        KITTI ``.bin`` the fourth column is ``intensity``; for numeric tables with more than three
+        KITTI ``.bin`` the fourth column is ``intensity`` (nuScenes' ``.pcd.bin``: and the fifth ``ring``); for numeric tables with more than three
         columns the rest are ``extra`` (N, k - 3) (``normal``/``rgb`` for ``.xyzn``/``.xyzrgb``).
 
     Raises
@@ -87,8 +93,7 @@ def read_cloud_fields(path: str | Path) -> dict[str, np.ndarray]:
         As :func:`read_cloud`.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"cloud {path} does not exist")
+    require_file(path, "cloud")
     suffix = path.suffix.lower()
     if suffix not in CLOUD_SUFFIXES:
         raise InputError(
@@ -138,6 +143,11 @@ def _from_array(arr: np.ndarray, path: Path, extra: str = "extra") -> dict[str, 
         )
     if not _numeric(arr.dtype):
         raise InputError(f"cloud {path}: array must be integers or floats, got dtype {arr.dtype}")
+    if arr.shape[0] <= _MAX_COLUMNS < arr.shape[1]:
+        raise InputError(
+            f"cloud {path}: array of shape {arr.shape} looks transposed: a cloud is (N, 3) or (N, >3), "
+            f"a point per row with x, y, z first (save the array's transpose, arr.T)"
+        )
     check_count(len(arr), MAX_POINTS, "the number of points", f"cloud {path}")
     out = {"xyz": np.ascontiguousarray(arr[:, :3], dtype=np.float64)}
     if arr.shape[1] > 3:
@@ -163,14 +173,31 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
 
 
 def _read_kitti(path: Path) -> dict[str, np.ndarray]:
+    """KITTI's ``.bin`` (float32 x, y, z, intensity) or nuScenes' ``.pcd.bin`` (and the ring index)."""
     size = path.stat().st_size
-    if size % 16:
+    nuscenes = path.name.lower().endswith(".pcd.bin")
+    layout, columns = ("nuScenes .pcd.bin", 5) if nuscenes else ("KITTI .bin", 4)
+    width = 4 * columns
+    if size % width:
         raise InputError(
-            f"cloud {path}: KITTI .bin must hold float32 x 4 per point; {size} bytes is not a multiple of 16"
+            f"cloud {path}: {layout} must hold float32 x {columns} per point; {size} bytes is not a "
+            f"multiple of {width}"
         )
-    check_count(size // 16, MAX_POINTS, "the number of points", f"cloud {path}")
-    arr = np.fromfile(path, dtype="<f4").reshape(-1, 4)
-    return {"xyz": arr[:, :3].astype(np.float64), "intensity": arr[:, 3].copy()}
+    check_count(size // width, MAX_POINTS, "the number of points", f"cloud {path}")
+    arr = np.fromfile(path, dtype="<f4").reshape(-1, columns)
+    xyz = arr[:, :3].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        reach = float(np.nanmax(np.abs(xyz))) if len(xyz) and not np.isnan(xyz).all() else 0.0
+    if reach > _BIN_REACH_M:
+        # a scan in the sensor frame reaches a few hundred metres; this is another layout read as float32
+        raise InputError(
+            f"cloud {path}: coordinates up to {reach:.3g} m: not {layout}'s float32 x {columns} layout "
+            f"(x, y, z, intensity{', ring' if nuscenes else ''} in the sensor frame); convert it to PLY, PCD or NPY"
+        )
+    out = {"xyz": xyz, "intensity": arr[:, 3].copy()}
+    if nuscenes:
+        out["ring"] = arr[:, 4].copy()
+    return out
 
 
 def _read_text(path: Path, extra: str) -> dict[str, np.ndarray]:

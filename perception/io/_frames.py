@@ -22,7 +22,7 @@ from .._camera import CameraModel
 from .._errors import InputError
 from ._clouds import read_cloud_fields
 from ._images import check_image
-from ._points import _one_line
+from ._points import _one_line, require_file
 from ._poses import PoseTrack, read_pose_csv, stamp_from_path
 from ._tf import as_rigid, invert_rigid, transform_points
 
@@ -141,8 +141,7 @@ def read_image(path: str | Path) -> np.ndarray:
     import cv2
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"image {path} does not exist")
+    require_file(path, "image")
     check_image(path, where=f"image {path}")
     try:
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)

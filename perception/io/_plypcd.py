@@ -2,13 +2,18 @@
 
 Open3D silently returns empty or partial clouds from truncated or mislabelled files, so the
 header is parsed here: the format keyword, the fields (x, y, z present), the point count times the
-record size against the bytes that follow. Binary bodies are read as numpy structured arrays
-(one view, no loop per point); ASCII bodies with ``np.loadtxt``. Only the LZF decompression of
-PCD ``binary_compressed`` is left to Open3D, after the same checks.
+record size (binary) or the line count (ASCII) against the data that follows. Binary bodies are
+read as numpy structured arrays (one view, no loop per point); ASCII bodies with ``np.loadtxt``.
+PCD ``binary_compressed`` goes to Open3D's decoder only in the layouts it handles safely (unique
+names, COUNT 1, no padding, whole normals, no colour word: :func:`_open3d_decodes`); every other
+layout is decoded here (:mod:`._lzf`), since Open3D's crashes the process on them (a segfault on a
+repeated name or a lone ``normal_x``, a heap abort on ``_`` padding).
 """
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +21,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._limits import MAX_POINTS, check_count
+from ._lzf import lzf_decompress
 from ._points import xyz_from_columns
 
 __all__ = ["read_pcd_fields", "read_ply_fields"]
@@ -56,6 +62,21 @@ def _header_end(data: bytes, marker: bytes, path: Path, what: str) -> int:
     return nl + 1
 
 
+# The PLY header ends at a line that is exactly ``end_header`` (a comment may contain the words).
+_PLY_END = re.compile(rb"^end_header[ \t\r]*$", re.MULTILINE)
+
+
+def _ply_header_end(data: bytes, path: Path) -> int:
+    """Offset of the first byte after the PLY header's ``end_header`` line."""
+    m = _PLY_END.search(data)
+    if m is None:
+        raise _fail(path, "PLY header has no 'end_header' line (truncated or not PLY)")
+    nl = data.find(b"\n", m.end())
+    if nl < 0:
+        raise _fail(path, "PLY header ends without a newline after 'end_header'")
+    return nl + 1
+
+
 def _check_tail(path: Path, data: bytes, end: int, expected_end: int, what: str, *, exact: bool) -> None:
     have = len(data)
     if have < expected_end:
@@ -83,34 +104,77 @@ def _xyz_fields(
     return out
 
 
-def _ascii_table(lines: list[bytes], n: int, ncols: int, path: Path, what: str) -> np.ndarray:
-    body = [ln.decode("ascii", errors="replace") for ln in lines if ln.strip()][:n]
-    if len(body) < n:
-        raise _fail(path, f"truncated: header says {n} {what} but only {len(body)} lines of data follow")
+def _data_lines(body: bytes, *, comments: bool) -> list[bytes]:
+    """The non-blank lines of an ASCII body (and not ``#`` comment lines, if ``comments``)."""
+    return [ln for ln in body.splitlines() if ln.strip() and not (comments and ln.lstrip()[:1] == b"#")]
+
+
+def _ascii_table(
+    lines: list[bytes], n: int, ncols: int, path: Path, what: str, *, later: str = "", later_n: int = 0
+) -> tuple[np.ndarray, list[str]]:
+    """The first ``n`` data lines as an (n, ncols) float64 table, and those lines as text.
+
+    ``lines`` holds exactly what the header declares: ``n`` lines, then ``later_n`` lines of the
+    ``later`` elements (a PLY's faces); fewer is a truncated file, more a wrong count, refused (the
+    binary reader refuses the same surplus bytes).
+    """
+    if len(lines) < n:
+        raise _fail(path, f"truncated: header says {n} {what} but only {len(lines)} lines of data follow")
+    if len(lines) > n + later_n:
+        more = f" and {later_n} line{'s' * (later_n != 1)} of {later}" if later else ""
+        raise _fail(
+            path,
+            f"{len(lines)} lines of ASCII data follow but the header says {n} {what}{more} "
+            "(a wrong count in the header, or data appended?)",
+        )
+    body = [ln.decode("ascii", errors="replace") for ln in lines[:n]]
     if n == 0:
-        return np.zeros((0, ncols))
+        return np.zeros((0, ncols)), body
     try:
-        table = np.loadtxt(body, dtype=np.float64, ndmin=2)
+        table = np.loadtxt(body, dtype=np.float64, ndmin=2, comments=None)
     except ValueError as exc:
         raise _fail(path, f"ASCII data does not parse as numbers ({str(exc).splitlines()[0]})") from None
     if table.shape[1] != ncols:
         raise _fail(path, f"ASCII data has {table.shape[1]} columns but the header declares {ncols}")
-    return table
+    return table, body
 
 
-def _ascii_column(values: np.ndarray, code: str, path: Path, name: str) -> np.ndarray:
-    """An ASCII column cast to its declared type; integers that do not fit (300 as uchar) are refused."""
+_Exact = Callable[[], np.ndarray] | None
+
+
+def _ascii_column(
+    values: np.ndarray, code: str, path: Path, name: str, what: str = "property", exact: _Exact = None
+) -> np.ndarray:
+    """An ASCII column (N,) or block (N, k) cast to its declared type.
+
+    Integers that do not fit (300 or -1 as uchar) or are not whole are refused, never wrapped.
+    64-bit integers beyond 2**53 are not exact in the float64 table: ``exact()`` re-reads them as
+    integers (``np.loadtxt`` with the integer dtype refuses what does not fit).
+    """
     dtype = np.dtype(code)
-    if dtype.kind in "iu":
-        info = np.iinfo(dtype)
-        bad = ~((values >= info.min) & (values <= info.max) & (np.floor(values) == values))
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            raise _fail(
-                path,
-                f"property '{name}' is {dtype} ({info.min}..{info.max}, whole numbers) but point {k} holds "
-                f"{values[k]:g}",
-            )
+    if dtype.kind not in "iu":
+        return values.astype(dtype)
+    info = np.iinfo(dtype)
+    if dtype.itemsize == 8 and len(values) and np.nanmax(np.abs(values), initial=0) >= 2.0**53:
+        try:
+            if exact is not None:
+                return exact()
+        except ValueError:
+            pass
+        raise _fail(
+            path,
+            f"{what} '{name}' is {dtype} but holds values that are not whole numbers in "
+            f"{info.min}..{info.max} (beyond 2^53 they must be written as plain integers)",
+        )
+    bad = ~((values >= info.min) & (values <= info.max) & (np.floor(values) == values))
+    if bad.any():
+        flat = int(np.flatnonzero(bad)[0])
+        k = flat // (values.size // len(values))
+        raise _fail(
+            path,
+            f"{what} '{name}' is {dtype} ({info.min}..{info.max}, whole numbers) but point {k} holds "
+            f"{values.reshape(-1)[flat]:g}",
+        )
     return values.astype(dtype)
 
 
@@ -127,7 +191,7 @@ def read_ply_fields(path: Path) -> dict[str, np.ndarray]:
     data = path.read_bytes()
     if not data.startswith(b"ply"):
         raise _fail(path, "not a PLY file (no 'ply' magic)")
-    end = _header_end(data, b"end_header", path, "PLY")
+    end = _ply_header_end(data, path)
     fmt = None
     elements: list[_PlyElement] = []
     for lineno, raw in enumerate(data[:end].decode("ascii", errors="replace").splitlines()[1:-1], start=2):
@@ -164,10 +228,13 @@ def read_ply_fields(path: Path) -> dict[str, np.ndarray]:
     prop_names = [p for p, _ in vertex.props]
     if len(set(prop_names)) != len(prop_names):
         raise _fail(path, f"repeated vertex properties ({', '.join(prop_names)})")
-    if fmt == "ascii":
-        lines = data[end:].splitlines()
+    if fmt == "ascii":  # one line per element instance, list properties included
+        lines = _data_lines(data[end:], comments=False)
         skip = sum(e.count for e in elements[:iv])
-        table = _ascii_table(lines[skip:], vertex.count, len(vertex.props), path, "vertices")
+        rest = elements[iv + 1 :]
+        rest_names, n_rest = ", ".join(e.name for e in rest), sum(e.count for e in rest)
+        nv, nprop = vertex.count, len(vertex.props)
+        table, _ = _ascii_table(lines[skip:], nv, nprop, path, "vertices", later=rest_names, later_n=n_rest)
         cols = {p: _ascii_column(table[:, i], t, path, p) for i, (p, t) in enumerate(vertex.props)}
         return _xyz_fields(cols, path, prop_names)
     order = _PLY_FORMATS[fmt]
@@ -201,15 +268,26 @@ _PCD_TYPES = {
 _PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 
 
+@dataclass(frozen=True)
+class _PcdField:
+    name: str
+    code: str  # numpy type code, little-endian by the format
+    count: int  # elements per point
+    nbytes: int  # bytes per point: SIZE x COUNT
+
+
 def read_pcd_fields(path: Path) -> dict[str, np.ndarray]:
     """Fields of a PCD file (ascii, binary, binary_compressed): ``xyz`` (N, 3) float64 plus the rest.
 
-    In an organised cloud (``HEIGHT`` > 1) all-zero points are "no return" and become NaN.
+    In an organised cloud (``HEIGHT`` > 1) all-zero points are "no return" and become NaN. A field
+    named twice is read from its first place (``_`` padding is skipped); a ``COUNT`` k > 1 field is
+    (N, k).
     """
     data = path.read_bytes()
     end = _header_end(data, b"\nDATA", path, "PCD") if not data.startswith(b"DATA") else data.find(b"\n") + 1
     head: dict[str, list[str]] = {}
-    for raw in data[:end].decode("ascii", errors="replace").splitlines():
+    header_text = data[:end].decode("ascii", errors="replace")
+    for raw in header_text.splitlines():
         tok = raw.split()
         if not tok or tok[0].startswith("#"):
             continue
@@ -220,19 +298,19 @@ def read_pcd_fields(path: Path) -> dict[str, np.ndarray]:
     for key in ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT"):
         if key not in head:
             raise _fail(path, f"PCD header has no {key} line")
-    fields, fmt = head["FIELDS"], (head["DATA"] or [""])[0].lower()
+    fnames, fmt = head["FIELDS"], (head["DATA"] or [""])[0].lower()
     try:
         sizes = [int(v) for v in head["SIZE"]]
-        counts = [int(v) for v in head.get("COUNT", ["1"] * len(fields))]
+        counts = [int(v) for v in head.get("COUNT", ["1"] * len(fnames))]
         width, height = int(head["WIDTH"][0]), int(head["HEIGHT"][0])
         n = int(head["POINTS"][0]) if "POINTS" in head else width * height
     except (ValueError, IndexError):
         raise _fail(path, "PCD header SIZE/COUNT/WIDTH/HEIGHT/POINTS must be integers") from None
     types = [t.upper() for t in head["TYPE"]]
-    if not (len(fields) == len(sizes) == len(types) == len(counts)):
+    if not (len(fnames) == len(sizes) == len(types) == len(counts)):
         raise _fail(
             path,
-            f"PCD header declares {len(fields)} FIELDS but {len(sizes)} SIZE, {len(types)} TYPE "
+            f"PCD header declares {len(fnames)} FIELDS but {len(sizes)} SIZE, {len(types)} TYPE "
             f"and {len(counts)} COUNT entries",
         )
     if width < 0 or height < 0 or n < 0:
@@ -240,57 +318,166 @@ def read_pcd_fields(path: Path) -> dict[str, np.ndarray]:
     if n != width * height:
         raise _fail(path, f"PCD header POINTS {n} != WIDTH x HEIGHT = {width} x {height}")
     check_count(n, MAX_POINTS, "POINTS", f"cloud {path}")
-    for f, c in zip(fields, counts, strict=False):
+    for f, c in zip(fnames, counts, strict=False):
         if c < 1 or (f in ("x", "y", "z") and c != 1):
             raise _fail(path, f"PCD field '{f}' has COUNT {c}; it must be >= 1, and 1 for x, y and z")
-    bad = [f"{f}:{t}{s}" for f, t, s in zip(fields, types, sizes, strict=True) if (t, s) not in _PCD_TYPES]
+    bad = [f"{f}:{t}{s}" for f, t, s in zip(fnames, types, sizes, strict=True) if (t, s) not in _PCD_TYPES]
     if bad:
         raise _fail(path, f"PCD field type(s) not understood: {', '.join(bad)}")
     if fmt not in ("ascii", "binary", "binary_compressed"):
         raise _fail(path, f"unknown PCD DATA format {fmt!r} (ascii, binary, binary_compressed)")
+    fields = [
+        _PcdField(f, "<" + _PCD_TYPES[(t, s)], c, s * c)
+        for f, t, s, c in zip(fnames, types, sizes, counts, strict=True)
+    ]
     names, formats, offsets, off = [], [], [], 0
-    for f, t, s, c in zip(fields, types, sizes, counts, strict=True):
-        if f != "_" and f not in names:  # '_' pads in PCL
-            names.append(f)
-            formats.append(("<" + _PCD_TYPES[(t, s)], (c,)) if c > 1 else "<" + _PCD_TYPES[(t, s)])
+    for fd in fields:
+        if fd.name != "_" and fd.name not in names:  # '_' pads in PCL
+            names.append(fd.name)
+            formats.append((fd.code, (fd.count,)) if fd.count > 1 else fd.code)
             offsets.append(off)
-        off += s * c
+        off += fd.nbytes
     rec = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": off})
     if fmt == "ascii":
-        table = _ascii_table(data[end:].splitlines(), n, sum(counts), path, "points")
-        cols, start = {}, 0
-        for f, t, s, c in zip(fields, types, sizes, counts, strict=True):
-            block = table[:, start : start + c].astype(_PCD_TYPES[(t, s)])
-            start += c
-            if f != "_" and f not in cols:
-                cols[f] = block[:, 0] if c == 1 else block
+        cols = _pcd_ascii(path, data[end:], n, fields)
     elif fmt == "binary":
         _check_tail(path, data, end, end + n * rec.itemsize, f"{n} points x {rec.itemsize} bytes", exact=True)
         arr = np.frombuffer(data, dtype=rec, count=n, offset=end)
         cols = {f: np.array(arr[f]) for f in names}
     else:
-        cols = _pcd_compressed(path, data, end, n, rec)
+        cols = _pcd_compressed(path, data, end, n, fields, rec, header_text)
     return _xyz_fields(cols, path, names, organised=height > 1)
 
 
-def _pcd_compressed(path: Path, data: bytes, end: int, n: int, rec: np.dtype) -> dict[str, np.ndarray]:
+def _pcd_ascii(path: Path, body: bytes, n: int, fields: list[_PcdField]) -> dict[str, np.ndarray]:
+    """The fields of an ASCII PCD body: one line per point, COUNT numbers per field."""
+    ncols = sum(f.count for f in fields)
+    table, lines = _ascii_table(_data_lines(body, comments=True), n, ncols, path, "points")
+    cols: dict[str, np.ndarray] = {}
+    start = 0
+    for fd in fields:
+        cs = slice(start, start + fd.count)
+        start += fd.count
+        if fd.name == "_" or fd.name in cols:
+            continue
+        block = table[:, cs] if fd.count > 1 else table[:, cs.start]
+        if fd.name in ("rgb", "rgba") and fd.code == "<f4" and fd.count == 1 and _pcl_ascii_word(block):
+            cols[fd.name] = block.astype(np.uint32).view(np.float32)
+            continue
+
+        def exact(cs: slice = cs, fd: _PcdField = fd) -> np.ndarray:
+            out = np.loadtxt(lines, dtype=fd.code, usecols=range(cs.start, cs.stop), ndmin=2, comments=None)
+            return out if fd.count > 1 else out[:, 0]
+
+        cols[fd.name] = _ascii_column(block, fd.code, path, fd.name, "field", exact)
+    return cols
+
+
+def _pcl_ascii_word(values: np.ndarray) -> bool:
+    """A TYPE F ``rgb`` column as PCL's ASCII writer stores it: the packed word's uint32 decimal.
+
+    PCL writes the colour word as an integer (several opaque colours are NaN as floats). As a
+    float's decimal, a packed colour is tiny (< 1e-37 without alpha), NaN or negative, and a whole
+    number >= 1 only for some colours of alpha 63..79: so a column of whole numbers in [0, 2^32),
+    not all 0, is taken as the words.
+    """
+    whole = np.isfinite(values) & (values >= 0) & (values <= 0xFFFFFFFF) & (np.floor(values) == values)
+    return bool(len(values) and whole.all() and (values >= 1).any())
+
+
+# Field names Open3D's PCD reader maps onto its own attributes (or that collide with them).
+_OPEN3D_NAMES = {"positions", "normals", "colors", "rgb", "rgba"}
+# Header characters beyond what Open3D's tokeniser splits on (" \t\r\n") and prints.
+_NOT_OPEN3D_TEXT = re.compile(r"[^\x20-\x7e\t\r]")
+
+
+def _open3d_decodes(fields: list[_PcdField], header_text: str, unpacked: int) -> bool:
+    """Whether Open3D's binary_compressed reader gives this layout's fields exactly, without crashing.
+
+    Its reader (t/io/file_format/FilePCD.cpp) writes every field into the attribute of its name
+    with COUNT taken as 1: a repeated name, ``_`` padding, COUNT > 1, normal_x without normal_y and
+    normal_z, normals of another type than x (they get x's), a field named positions, normals or
+    colors corrupt its heap or segfault; the colour word loses its alpha byte. It parses the header
+    itself (case-sensitive keys and types, each line once and in order, a 1 KB line buffer, ASCII
+    whitespace) and offsets in a signed int. Anything else is decoded here.
+    """
+    names = [f.name for f in fields]
+    if len(set(names)) != len(names) or "_" in names or _OPEN3D_NAMES & set(names) or unpacked >= 2**31:
+        return False
+    if any(f.count != 1 for f in fields):
+        return False
+    by_name = {f.name: f.code for f in fields}
+    if not {"x", "y", "z"} <= set(by_name) or not by_name["x"] == by_name["y"] == by_name["z"]:
+        return False
+    normals = [by_name.get(f"normal_{a}") for a in "xyz"]
+    if any(normals) and normals != [by_name["x"]] * 3:
+        return False
+    head: dict[str, list[str]] = {}
+    for line in header_text.split("\n"):
+        if len(line) >= 1000 or _NOT_OPEN3D_TEXT.search(line):
+            return False
+        tok = line.split()
+        if tok and not tok[0].startswith("#"):
+            if tok[0] not in _PCD_KEYS or tok[0] in head:
+                return False
+            head[tok[0]] = tok[1:]
+    return (
+        list(head) == sorted(head, key=_PCD_KEYS.index)
+        and set(head["TYPE"]) <= {"F", "I", "U"}
+        and head["DATA"][:1] == ["binary_compressed"]
+    )
+
+
+def _pcd_compressed(
+    path: Path, data: bytes, end: int, n: int, fields: list[_PcdField], rec: np.dtype, header_text: str
+) -> dict[str, np.ndarray]:
+    """The fields of a binary_compressed body: LZF-packed, field by field (all x, then all y, ...).
+
+    PCL's writer stores no ``_`` padding (its reader gives ``_`` no block); other writers store
+    it: both sizes are accepted.
+    """
     if len(data) < end + 8:
         raise _fail(path, "truncated: binary_compressed data has no size header")
-    packed, unpacked = np.frombuffer(data, dtype="<u4", count=2, offset=end)
-    if int(unpacked) != n * rec.itemsize:
+    packed, unpacked = (int(v) for v in np.frombuffer(data, dtype="<u4", count=2, offset=end))
+    padded = n * sum(f.nbytes for f in fields)
+    unpadded = n * sum(f.nbytes for f in fields if f.name != "_")
+    if unpacked not in (padded, unpadded):
         raise _fail(
             path,
-            f"binary_compressed data unpacks to {int(unpacked)} bytes but the header needs "
-            f"{n} points x {rec.itemsize} bytes = {n * rec.itemsize}",
+            f"binary_compressed data unpacks to {unpacked} bytes but the header needs "
+            f"{n} points x {rec.itemsize} bytes = {padded}"
+            + (f" (or {unpadded} without the '_' padding)" if unpadded != padded else ""),
         )
-    _check_tail(path, data, end, end + 8 + int(packed), "compressed data", exact=True)
-    if int(unpacked) > 100 * int(packed) + 64:  # LZF packs at most 264 bytes into 3
-        raise _fail(
-            path,
-            f"binary_compressed data of {int(packed)} bytes cannot unpack to {int(unpacked)} (corrupt?)",
-        )
+    _check_tail(path, data, end, end + 8 + packed, "compressed data", exact=True)
+    if unpacked > 100 * packed + 64:  # LZF packs at most 264 bytes into 3
+        raise _fail(path, f"binary_compressed data of {packed} bytes cannot unpack to {unpacked} (corrupt?)")
     if n == 0:
         return {f: np.zeros((0, *rec[f].shape), rec[f].base) for f in rec.names}
+    if unpacked == padded and _open3d_decodes(fields, header_text, unpacked):
+        return _pcd_compressed_open3d(path, n, rec)
+    try:
+        raw = lzf_decompress(data[end + 8 : end + 8 + packed], unpacked)
+    except ValueError as exc:
+        raise _fail(path, f"binary_compressed data is corrupt: {exc}") from None
+    cols: dict[str, np.ndarray] = {}
+    off = 0
+    for fd in fields:
+        if fd.name == "_" and unpacked != padded:
+            continue
+        if fd.name != "_" and fd.name not in cols:
+            col = np.frombuffer(raw, dtype=fd.code, count=n * fd.count, offset=off)
+            col = col.astype(col.dtype.newbyteorder("="))
+            cols[fd.name] = col.reshape(n, fd.count) if fd.count > 1 else col
+        off += n * fd.nbytes
+    return cols
+
+
+def _pcd_compressed_open3d(path: Path, n: int, rec: np.dtype) -> dict[str, np.ndarray]:
+    """The header's fields, by their own names, dtypes and shapes, from Open3D's decoder.
+
+    Open3D renames and repacks: x/y/z -> ``positions`` (N, 3), normal_x/y/z -> ``normals`` (N, 3);
+    undone here, so that the file gives exactly the fields of its ``binary`` twin.
+    """
     import open3d as o3d
 
     pc = o3d.t.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
@@ -298,16 +485,6 @@ def _pcd_compressed(path: Path, data: bytes, end: int, n: int, rec: np.dtype) ->
     got = len(attrs.get("positions", ()))
     if got != n:
         raise _fail(path, f"binary_compressed data decodes to {got} points, header says {n} (corrupt?)")
-    return _pcd_fields_from_open3d(path, attrs, rec)
-
-
-def _pcd_fields_from_open3d(path: Path, attrs: dict[str, np.ndarray], rec: np.dtype) -> dict[str, np.ndarray]:
-    """The header's fields, by their own names, dtypes and counts, from Open3D's attributes.
-
-    Open3D renames and repacks: x/y/z -> ``positions``, normal_x/y/z -> ``normals`` (N, 3), the packed
-    ``rgb``/``rgba`` word -> ``colors`` (N, 3 or 4) uint8. Undone here, so that a ``binary_compressed``
-    file gives exactly the fields its ``binary`` twin gives.
-    """
     cols: dict[str, np.ndarray] = {}
     for key, arr in attrs.items():
         arr = arr.reshape(len(arr), -1)
@@ -315,25 +492,9 @@ def _pcd_fields_from_open3d(path: Path, attrs: dict[str, np.ndarray], rec: np.dt
             cols.update(x=arr[:, 0], y=arr[:, 1], z=arr[:, 2])
         elif key == "normals":
             cols.update(normal_x=arr[:, 0], normal_y=arr[:, 1], normal_z=arr[:, 2])
-        elif key == "colors":
-            c = arr.astype(np.uint32)  # PCL's packing: (a << 24) | (r << 16) | (g << 8) | b
-            word = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
-            cols["rgb"] = word
-            if c.shape[1] == 4:
-                cols["rgba"] = word | (c[:, 3] << 24)
         else:
-            cols[key] = arr[:, 0] if arr.shape[1] == 1 else arr
-    out: dict[str, np.ndarray] = {}
+            cols[key] = arr[:, 0]
     lost = [f for f in rec.names if f not in cols]
     if lost:
-        names = ", ".join(lost)
-        raise _fail(
-            path, f"binary_compressed field(s) {names} could not be decoded; save the cloud as binary PCD"
-        )
-    for f in rec.names:
-        dt, shape = rec[f].base.newbyteorder("="), rec[f].shape
-        col = cols[f]
-        if f in ("rgb", "rgba") and dt != col.dtype:  # a packed colour stored as float: the same bits
-            col = col.astype(np.uint32).view(np.float32) if dt.itemsize == 4 else col.astype(dt)
-        out[f] = np.ascontiguousarray(col, dtype=dt).reshape((len(col), *shape))
-    return out
+        raise _fail(path, f"binary_compressed field(s) {', '.join(lost)} missing from Open3D's decoding")
+    return {f: np.ascontiguousarray(cols[f], dtype=rec[f].base.newbyteorder("=")) for f in rec.names}

@@ -1,10 +1,27 @@
-"""Small helpers shared by the readers: coordinate columns to points, one-line error text."""
+"""Small helpers shared by the readers: coordinate columns to points, one-line error text, a file check."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-__all__ = ["xyz_from_columns"]
+from .._errors import InputError
+
+__all__ = ["require_file", "xyz_from_columns"]
+
+
+def require_file(path: Path, what: str) -> None:
+    """Raise :class:`InputError` ``"{what} {path} ..."`` unless ``path`` is a file.
+
+    A folder is named as one (a ROS 2 bag's folder, with its ``metadata.yaml``, as a bag), not
+    reported missing.
+    """
+    if path.is_dir():
+        hint = " (a ROS 2 bag: read it with --bag)" if (path / "metadata.yaml").is_file() else ""
+        raise InputError(f"{what} {path} is a folder, not a file{hint}")
+    if not path.is_file():
+        raise InputError(f"{what} {path} does not exist")
 
 
 def xyz_from_columns(x: np.ndarray, y: np.ndarray, z: np.ndarray, *, organised: bool) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .._errors import InputError
+from ._points import require_file
 from ._tf import as_rigid
 
 __all__ = ["PoseCoverageError", "PoseTrack", "parse_stamp", "read_pose_csv", "stamp_from_path"]
@@ -205,6 +206,36 @@ class PoseTrack:
         return out
 
 
+#: Stamps read as seconds beyond this many (the year 5138) are integers of a finer unit.
+_MAX_SECONDS = 10**11
+#: (upper bound of the integer as written, nanoseconds per unit): ms, us, ns epoch stamps.
+_FINER_UNITS = ((10**14, 10**6), (10**17, 10**3), (10**20, 1))
+
+
+def _stamps_in_ns(stamps_as_seconds: list[int], path: Path) -> list[int]:
+    """The stamps of a pose file in ns, told apart by magnitude: seconds, or integer ms, us or ns.
+
+    ``parse_stamp`` reads every stamp as seconds. An epoch stamp in seconds is below 10^11 (the year
+    5138), in milliseconds 10^12-10^14, in microseconds 10^15-10^17, in nanoseconds 10^18-10^20: a
+    file's largest stamp tells its unit, which then holds for every line.
+    """
+    largest = max(stamps_as_seconds)
+    if largest < _MAX_SECONDS * _NS:
+        return stamps_as_seconds
+    written = [t // _NS for t in stamps_as_seconds]  # the integers as written
+    if any(t % _NS for t in stamps_as_seconds):
+        raise InputError(
+            f"pose file {path}: stamps up to {largest // _NS} with decimals: not seconds since the epoch "
+            f"(write seconds, or integer milliseconds, microseconds or nanoseconds)"
+        )
+    for bound, ns_per_unit in _FINER_UNITS:
+        if max(written) < bound:
+            return [t * ns_per_unit for t in written]
+    raise InputError(
+        f"pose file {path}: stamp {max(written)} is too large for seconds, ms, us or ns since the epoch"
+    )
+
+
 def read_pose_csv(path: str | Path, *, frame_id: str = "world", child_frame: str = "lidar") -> PoseTrack:
     """Read a CSV of ``stamp, T00, T01, ..., T23`` (a 3 x 4 row-major pose per line).
 
@@ -212,7 +243,9 @@ def read_pose_csv(path: str | Path, *, frame_id: str = "world", child_frame: str
     ----------
     path : str or Path
         The file (as ``poses/lidar_poses.csv`` of monoforce); a header line is optional, spaces
-        after commas are allowed, stamps are seconds since the epoch.
+        after commas are allowed. Stamps are seconds (since the epoch or any other start), or
+        integer milliseconds, microseconds or nanoseconds since the epoch, told apart by their size
+        (an epoch stamp in seconds is below 10^11).
     frame_id, child_frame : str
         Names of the fixed frame and of the frame whose poses these are.
 
@@ -228,8 +261,7 @@ def read_pose_csv(path: str | Path, *, frame_id: str = "world", child_frame: str
         or repeated stamps.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"pose file {path} does not exist")
+    require_file(path, "pose file")
     stamps: list[int] = []
     rows: list[list[float]] = []
     for lineno, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
@@ -250,7 +282,7 @@ def read_pose_csv(path: str | Path, *, frame_id: str = "world", child_frame: str
     T = np.zeros((len(rows), 4, 4))
     T[:, :3, :] = np.asarray(rows).reshape(-1, 3, 4)
     T[:, 3, 3] = 1.0
-    stamps_arr = np.asarray(stamps, dtype=np.int64)
+    stamps_arr = np.asarray(_stamps_in_ns(stamps, path), dtype=np.int64)
     if len(np.unique(stamps_arr)) != len(stamps_arr):
         raise InputError(f"pose file {path}: repeated stamps")
     try:

@@ -4,9 +4,10 @@
 as a :class:`Frame` in the world frame, with the camera image nearest in time. Poses come from
 tf/tf_static (the chain world -> cloud frame composed and interpolated at the scan stamp) or from
 a pose topic (nav_msgs/Odometry, geometry_msgs PoseStamped, PoseWithCovarianceStamped or
-TransformStamped) joined to the cloud frame by tf_static. Tf and pose messages are read in a first
-pass (they are small); clouds and images stream in a second one, holding only the images within
-the matching tolerance of a pending scan.
+TransformStamped) joined to the cloud frame by tf_static; a cloud frame those poses do not reach
+is an error, never scans fused unmoved (:meth:`_Context.default_world`). Tf and pose messages are
+read in a first pass (they are small); clouds and images stream in a second one, holding only the
+images within the matching tolerance of a pending scan.
 """
 
 from __future__ import annotations
@@ -206,7 +207,12 @@ def iter_bag_frames(
     world_frame : str, optional
         The frame the points are given in. Default: the pose topic's frame, or with ``use_tf``
         the root of the tf tree holding the cloud's frame (``map`` or ``odom``); without poses
-        the cloud's own frame.
+        the cloud's own frame. With poses (``use_tf`` or ``pose_topic``) the default must be
+        reached from the cloud's frame through a moving transform (a tf track, the pose topic):
+        a cloud frame outside the transforms, or linked only to static ones, is refused rather
+        than fused unmoved. One exception: ``use_tf`` on a bag whose tf is all static and that
+        holds a single scan places it in the static tree's root (``base_link``). A given
+        ``world_frame`` is taken as asked, e.g. ``base_link`` for a robot that stood still.
     camera : CameraModel, optional
         Intrinsics when there is no CameraInfo topic; its ``T_cam_from_ref`` maps the cloud's
         (sensor) frame into the optical frame.
@@ -231,7 +237,9 @@ def iter_bag_frames(
     ------
     InputError
         A missing bag or topic (listing the topics it has), a topic of the wrong type, a cloud
-        without x/y/z, a scan the poses do not cover, frames the transforms do not connect.
+        without x/y/z, a scan the poses do not cover, frames the transforms do not connect, and
+        with poses but no ``world_frame``, a cloud frame no moving transform places (naming the
+        cloud frame, the frames the transforms hold and what to do).
     """
     if use_tf and pose_topic:
         raise InputError("give either pose_topic or use_tf, not both")
@@ -264,6 +272,9 @@ def iter_bag_frames(
             graph=graph,
             world_frame=world_frame,
             posed=use_tf or bool(pose_topic),
+            cloud_topic=cloud_topic,
+            pose_topic=pose_topic,
+            scans=sum(int(c.msgcount) for c in cloud_conns),
             intrinsics=intrinsics,
             from_info=bool(info_conns),
             skip_unposed=skip_unposed,
@@ -333,6 +344,9 @@ class _Context:
     graph: FrameGraph
     world_frame: str | None
     posed: bool
+    cloud_topic: str
+    pose_topic: str | None
+    scans: int  # cloud messages in the bag (its index)
     intrinsics: CameraModel | None
     from_info: bool
     skip_unposed: bool
@@ -346,7 +360,7 @@ class _Context:
         world = sensor
         T = np.eye(4)
         if self.posed:
-            world = self.world_frame or self.graph.root_of(sensor)
+            world = self.world_frame or self.default_world(sensor)
             try:
                 T = self.graph.lookup(world, sensor, stamp, **self.lookup_kw)
             except PoseCoverageError as exc:
@@ -364,6 +378,68 @@ class _Context:
         if best is not None and abs(best[0] - stamp) <= tol_ns and self.intrinsics is not None:
             frame_images = (self._image(best, world, sensor, T),)
         return Frame(index, stamp, transform_points(T, xyz), world, sensor, T, cloud, frame_images, source)
+
+    def default_world(self, sensor: str) -> str:
+        """The world frame of posed scans in frame ``sensor`` when none is given: the root of its tree.
+
+        That root is taken only when the chain from it down to ``sensor`` crosses a moving
+        transform (a tf track or the pose topic), or, with tf holding no moving transform at all,
+        when the bag holds one scan (it is placed by the static transforms alone). Anything else
+        would fuse every scan where it was taken, unmoved, although poses were asked for.
+
+        Raises
+        ------
+        InputError
+            Naming the cloud frame, the frames the transforms hold and what to do.
+        """
+        graph = self.graph
+        root = graph.root_of(sensor)
+        if sensor in graph.frames and any(
+            (parent, child) in graph.tracks for parent, child, _ in graph.path(root, sensor)
+        ):
+            return root
+        if self.pose_topic:
+            raise InputError(f"bag {self.path}: {self._pose_topic_problem(sensor)}")
+        if not graph.frames:
+            raise InputError(
+                f"bag {self.path}: --tf cannot place the clouds of {self.cloud_topic}: the bag has no tf or "
+                f"tf_static transforms; record /tf, give --pose-topic, or drop --tf to keep each scan in "
+                f"its frame {sensor!r}"
+            )
+        if sensor not in graph.frames:
+            raise InputError(
+                f"bag {self.path}: --tf cannot place the clouds of {self.cloud_topic}: their frame {sensor!r} "
+                f"is not in the bag's tf (frames: {', '.join(graph.frames)}); fix the clouds' frame_id, or "
+                f"link {sensor!r} into the tree (tf_static, or --extrinsics with T_<parent>__{sensor})"
+            )
+        if not graph.tracks:
+            if self.scans <= 1:
+                return root  # one scan: the static tree is the whole answer (as --world-frame root)
+            raise InputError(
+                f"bag {self.path}: --tf cannot place the {self.scans} clouds of {self.cloud_topic}: the bag's "
+                f"tf holds only static transforms (frames: {', '.join(graph.frames)}), so every scan would "
+                f"be fused unmoved in {root!r}; pass --world-frame {root} if the robot stood still, else "
+                f"record the robot's motion on /tf or give --pose-topic"
+            )
+        moving = ", ".join(f"{p} -> {c}" for p, c in graph.tracks)
+        raise InputError(
+            f"bag {self.path}: --tf cannot place the clouds of {self.cloud_topic}: no moving transform "
+            f"lies between their frame {sensor!r} and the root of its tree {root!r} (the moving ones, "
+            f"{moving}, are not linked to it); add the missing link to tf_static or --extrinsics "
+            f"(T_<parent>__{root}), or pass --world-frame {root} if the robot stood still"
+        )
+
+    def _pose_topic_problem(self, sensor: str) -> str:
+        """Why the pose topic's track does not reach the cloud frame ``sensor``."""
+        graph = self.graph
+        parent, child = next(iter(graph.tracks))  # the topic's one track (tf's moving ones are not read)
+        static = sorted({f for edge in graph.static for f in edge})
+        return (
+            f"--pose-topic {self.pose_topic} cannot place the clouds of {self.cloud_topic}: the poses are "
+            f"of {child!r} in {parent!r} and no static transform links {child!r} to their frame {sensor!r} "
+            f"(static frames: {', '.join(static) or 'none'}); add {child} -> {sensor} to tf_static or "
+            f"--extrinsics (T_{child}__{sensor}), or fix the clouds' frame_id"
+        )
 
     def _image(self, item: tuple[int, Any, str], world: str, sensor: str, T_ws: np.ndarray) -> CameraImage:
         stamp, msg, topic = item

@@ -532,3 +532,47 @@ def test_register_aligns_a_shifted_second_scan(tmp_path, capsys):
     assert "registration" not in json.loads(stats.read_text())[1]
     aligned, plain = load_analysed(out), load_analysed(tmp_path / "plain.npz")
     assert len(aligned) < len(plain)  # the shifted copy adds no second surface
+
+
+def test_world_frame_scans_that_record_their_pose_are_placed(tmp_path):
+    """Scans as ``trav simulate`` writes them (world-frame points, ``origin`` and ``pose``): their
+    rays start where the file says, as if the frames had been placed by poses."""
+    import perception.io as pio
+    from perception import analyse_files, analyse_frames
+
+    world = np.concatenate([surface(0, 6, 0, 4, 0.0), box(3.0, 3.6, 1.5, 2.1, 0.0, 0.5)])
+    paths, frames = [], []
+    for k, x in enumerate((0.5, 1.5)):
+        pose = np.eye(4)
+        pose[:3, 3] = (x, 2.0, 1.2)
+        path = tmp_path / f"{k:06d}_000000000.npz"
+        np.savez(path, xyz=world.astype(np.float32), origin=pose[:3, 3], pose=pose)
+        paths.append(path)
+        xyz = world.astype(np.float32).astype(np.float64)
+        frames.append(
+            pio.Frame(
+                index=k, stamp_ns=k * 10**9, points=xyz, frame_id="world", sensor_frame="world",
+                T_world_from_sensor=pose, source=str(path),
+            )
+        )  # fmt: skip
+    placed = analyse_files(paths, "rover", tmp_path / "files.npz", origin="none")
+    expected = analyse_frames(frames, "rover", tmp_path / "frames.npz", origin="none")
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(placed, name), getattr(expected, name), err_msg=name)
+    # the same scans without their pose: the origin is unknown, no ray is followed, another cloud
+    from perception._analyse_files import recorded_sensor_pose
+
+    bare = []
+    for k in range(2):
+        bare.append(tmp_path / "bare" / f"{k:06d}_000000000.npz")
+        bare[-1].parent.mkdir(exist_ok=True)
+        np.savez(bare[-1], xyz=world.astype(np.float32))
+    assert recorded_sensor_pose(bare[0]) is None
+    unplaced = analyse_files(bare, "rover", tmp_path / "bare.npz", origin="none")
+    assert not np.array_equal(unplaced.traversability, placed.traversability, equal_nan=True)
+    # a pose its origin contradicts is no recorded pose
+    bad = np.eye(4)
+    bad[:3, 3] = (1.0, 0.0, 0.0)
+    np.savez(tmp_path / "mismatch.npz", xyz=world.astype(np.float32), origin=np.zeros(3), pose=bad)
+    assert recorded_sensor_pose(tmp_path / "mismatch.npz") is None
+    assert recorded_sensor_pose(tmp_path / "x.ply") is None

@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from perception import InputError
-from perception.io import bag_topics, iter_bag_frames, read_bag_tf, transform_points
+from perception.io import FrameGraph, bag_topics, iter_bag_frames, read_bag_tf, transform_points
 
 S = 1_000_000_000
 T0 = 1_700_000_000 * S
@@ -49,36 +49,50 @@ def scan_stamps():
     return [T0 + S // 2 + k * S // 10 for k in range(12)]  # 10 Hz from 0.5 s to 1.6 s
 
 
-def _cloud_msg(ros, t):
+def _cloud_msg(ros, t, frame="os_sensor"):
     T_lidar_world = np.linalg.inv(base_pose(t) @ T_BASE_LIDAR)
     rec = np.zeros(len(WORLD), dtype=LAYOUT)
     p = transform_points(T_lidar_world, WORLD)
     rec["x"], rec["y"], rec["z"] = p.T
     rec["intensity"] = np.arange(len(WORLD))
     rec["ring"] = (t - T0) // (S // 10)  # the scan's number, to check the pairing
-    return ros.cloud(t, "os_sensor", rec)
+    return ros.cloud(t, frame, rec)
 
 
 def _image(k):
     return np.full((240, 320, 3), [k, 2 * k, 3 * k], np.uint8)
 
 
-def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compressed=False, tf_from=0.0):
+def scene(
+    ros,
+    *,
+    tf=True,
+    odom=False,
+    pose_stamped=False,
+    images=True,
+    compressed=False,
+    tf_from=0.0,
+    tf_static=True,
+    cloud_frame="os_sensor",
+    moving_child="base_link",
+):
+    """The bag's messages; ``cloud_frame`` and ``moving_child`` rename frames to break the chain."""
     msgs = []
     lat = S // 1000  # messages are recorded 1 ms after their stamp
-    msgs.append(
-        (
-            "/tf_static",
-            "tf2_msgs/msg/TFMessage",
-            T0,
-            ros.tf(
-                [
-                    ros.transform(T0, "base_link", "os_sensor", T_BASE_LIDAR),
-                    ros.transform(T0, "base_link", "camera_optical", T_BASE_CAM),
-                ]
-            ),
+    if tf_static:
+        msgs.append(
+            (
+                "/tf_static",
+                "tf2_msgs/msg/TFMessage",
+                T0,
+                ros.tf(
+                    [
+                        ros.transform(T0, "base_link", "os_sensor", T_BASE_LIDAR),
+                        ros.transform(T0, "base_link", "camera_optical", T_BASE_CAM),
+                    ]
+                ),
+            )
         )
-    )
     for k in range(41):  # poses at 20 Hz over 2 s
         t = T0 + k * S // 20
         if t < T0 + tf_from * S:
@@ -89,7 +103,7 @@ def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compress
                     "/tf",
                     "tf2_msgs/msg/TFMessage",
                     t + lat,
-                    ros.tf([ros.transform(t, "odom", "base_link", base_pose(t))]),
+                    ros.tf([ros.transform(t, "odom", moving_child, base_pose(t))]),
                 )
             )
         if odom:
@@ -98,7 +112,7 @@ def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compress
                     "/odom",
                     "nav_msgs/msg/Odometry",
                     t + lat,
-                    ros.odometry(t, "odom", "base_link", base_pose(t)),
+                    ros.odometry(t, "odom", moving_child, base_pose(t)),
                 )
             )
         if pose_stamped:
@@ -111,7 +125,7 @@ def scene(ros, *, tf=True, odom=False, pose_stamped=False, images=True, compress
                 )
             )
     for t in scan_stamps():
-        msgs.append(("/points", "sensor_msgs/msg/PointCloud2", t + 30 * lat, _cloud_msg(ros, t)))
+        msgs.append(("/points", "sensor_msgs/msg/PointCloud2", t + 30 * lat, _cloud_msg(ros, t, cloud_frame)))
     if images:
         for k in range(1, 25):  # 15 Hz, 0.01 s after a multiple of 1/15 s
             t = T0 + k * S // 15 + S // 100
@@ -207,6 +221,153 @@ def test_without_poses_points_stay_in_the_sensor_frame(request, tmp_path, storag
     # world_frame through tf_static only: the robot base
     based = next(iter(iter_bag_frames(bag, cloud_topic="/points", world_frame="base_link")))
     np.testing.assert_allclose(based.T_world_from_sensor, T_BASE_LIDAR, atol=1e-9)
+
+
+# Poses asked for, no world frame given: the cloud frame must be reached through a moving
+# transform, else every scan would be fused unmoved (a smeared map) without a word.
+
+FRAMES = "base_link, camera_optical, odom, os_sensor"  # the scene's tf
+
+
+def _one_scan(msgs):
+    """The messages with the first scan only."""
+    first = next(m for m in msgs if m[0] == "/points")
+    return [m for m in msgs if m[0] != "/points" or m is first]
+
+
+def _assert_world(frames, frame_id, n=12):
+    assert len(frames) == n and {f.frame_id for f in frames} == {frame_id}
+    for f in frames:
+        np.testing.assert_allclose(f.points, WORLD, atol=1e-4)
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_tf_refuses_a_cloud_frame_outside_the_tree(request, tmp_path, storage):
+    """tf holds odom -> base_link -> os_sensor but the clouds say 'lidar' (a renamed driver frame)."""
+    ros = _ros(request, storage)
+    msgs = scene(ros, cloud_frame="lidar", images=False)
+    bag = ros.write_bag(tmp_path / "b", storage, msgs)
+    with pytest.raises(
+        InputError,
+        match=rf"b(\.bag)?: --tf cannot place the clouds of /points: their frame 'lidar' is not in the "
+        rf"bag's tf \(frames: {FRAMES}\); fix the clouds' frame_id, or link 'lidar' into the tree "
+        r"\(tf_static, or --extrinsics with T_<parent>__lidar\)$",
+    ):
+        next(iter_bag_frames(bag, cloud_topic="/points", use_tf=True))
+    one = ros.write_bag(tmp_path / "one", storage, _one_scan(msgs))
+    with pytest.raises(InputError, match="their frame 'lidar' is not in the bag's tf"):
+        next(iter_bag_frames(one, cloud_topic="/points", use_tf=True))  # one scan: still a typo
+    # a world frame given: the lookup names the frames (as before)
+    with pytest.raises(InputError, match=rf"#0: unknown source frame 'lidar' \(frames: {FRAMES}\)"):
+        next(iter_bag_frames(bag, cloud_topic="/points", use_tf=True, world_frame="odom"))
+    # the fix the message names: 'lidar' linked into the tree (here by the extrinsics)
+    alias = FrameGraph(static={("os_sensor", "lidar"): np.eye(4)})
+    _assert_world(list(iter_bag_frames(bag, cloud_topic="/points", use_tf=True, extrinsics=alias)), "odom")
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_pose_topic_refuses_a_cloud_frame_it_does_not_reach(request, tmp_path, storage):
+    """Odometry of base_link in odom, but no tf_static from base_link to the clouds' frame."""
+    ros = _ros(request, storage)
+    bag = ros.write_bag(
+        tmp_path / "b", storage, scene(ros, tf=False, odom=True, tf_static=False, images=False)
+    )
+    with pytest.raises(
+        InputError,
+        match=r": --pose-topic /odom cannot place the clouds of /points: the poses are of 'base_link' in "
+        r"'odom' and no static transform links 'base_link' to their frame 'os_sensor' \(static frames: "
+        r"none\); add base_link -> os_sensor to tf_static or --extrinsics \(T_base_link__os_sensor\), "
+        r"or fix the clouds' frame_id$",
+    ):
+        next(iter_bag_frames(bag, cloud_topic="/points", pose_topic="/odom"))
+    # the extrinsic given instead of tf_static: the right points
+    ext = FrameGraph(static={("base_link", "os_sensor"): T_BASE_LIDAR})
+    _assert_world(
+        list(iter_bag_frames(bag, cloud_topic="/points", pose_topic="/odom", extrinsics=ext)), "odom"
+    )
+    # tf_static there, but the odometry's child is another frame
+    renamed = scene(ros, tf=False, odom=True, moving_child="base_footprint", images=False)
+    bag2 = ros.write_bag(tmp_path / "b2", storage, renamed)
+    with pytest.raises(
+        InputError,
+        match=r"the poses are of 'base_footprint' in 'odom' and no static transform links 'base_footprint' "
+        r"to their frame 'os_sensor' \(static frames: base_link, camera_optical, os_sensor\)",
+    ):
+        next(iter_bag_frames(bag2, cloud_topic="/points", pose_topic="/odom"))
+
+
+def test_tf_refuses_a_bag_without_tf(ros1, tmp_path):
+    bag = ros1.write_bag(tmp_path / "b", "ros1", scene(ros1, tf=False, tf_static=False, images=False))
+    with pytest.raises(
+        InputError,
+        match=r"b\.bag: --tf cannot place the clouds of /points: the bag has no tf or tf_static "
+        r"transforms; record /tf, give --pose-topic, or drop --tf to keep each scan in its frame 'os_sensor'$",
+    ):
+        next(iter_bag_frames(bag, cloud_topic="/points", use_tf=True))
+    assert next(iter_bag_frames(bag, cloud_topic="/points")).frame_id == "os_sensor"  # without --tf
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_tf_with_only_tf_static(request, tmp_path, storage):
+    """A static tree places one scan; many scans would be fused unmoved unless the user says so."""
+    ros = _ros(request, storage)
+    msgs = scene(ros, tf=False, images=False)
+    bag = ros.write_bag(tmp_path / "b", storage, msgs)
+    with pytest.raises(
+        InputError,
+        match=r": --tf cannot place the 12 clouds of /points: the bag's tf holds only static transforms "
+        r"\(frames: base_link, camera_optical, os_sensor\), so every scan would be fused unmoved in "
+        r"'base_link'; pass --world-frame base_link if the robot stood still, else record the robot's "
+        r"motion on /tf or give --pose-topic$",
+    ):
+        next(iter_bag_frames(bag, cloud_topic="/points", use_tf=True))
+    # the robot stood still, said so: every scan in base_link by the extrinsic
+    still = list(iter_bag_frames(bag, cloud_topic="/points", use_tf=True, world_frame="base_link"))
+    assert len(still) == 12 and {f.frame_id for f in still} == {"base_link"}
+    np.testing.assert_allclose(still[5].T_world_from_sensor, T_BASE_LIDAR, atol=1e-9)
+    # one scan: placed in the static tree's root, as world_frame="base_link" would
+    one = ros.write_bag(tmp_path / "one", storage, _one_scan(msgs))
+    (f,) = list(iter_bag_frames(one, cloud_topic="/points", use_tf=True))
+    assert f.frame_id == "base_link" and f.sensor_frame == "os_sensor"
+    np.testing.assert_allclose(f.T_world_from_sensor, T_BASE_LIDAR, atol=1e-9)
+
+
+def test_tf_refuses_a_moving_tree_not_linked_to_the_cloud(ros2, tmp_path):
+    """odom -> base_footprint moves, base_link -> os_sensor is static, nothing joins the two."""
+    bag = ros2.write_bag(tmp_path / "b", "mcap", scene(ros2, moving_child="base_footprint", images=False))
+    with pytest.raises(
+        InputError,
+        match=r": --tf cannot place the clouds of /points: no moving transform lies between their frame "
+        r"'os_sensor' and the root of its tree 'base_link' \(the moving ones, odom -> base_footprint, are "
+        r"not linked to it\); add the missing link to tf_static or --extrinsics \(T_<parent>__base_link\), "
+        r"or pass --world-frame base_link if the robot stood still$",
+    ):
+        next(iter_bag_frames(bag, cloud_topic="/points", use_tf=True))
+    link = FrameGraph(static={("base_footprint", "base_link"): np.eye(4)})
+    _assert_world(list(iter_bag_frames(bag, cloud_topic="/points", use_tf=True, extrinsics=link)), "odom")
+
+
+def test_cli_refuses_an_unreached_cloud_frame_in_one_line(ros1, tmp_path, capsys):
+    from scenarios.cli import main
+
+    bag = ros1.write_bag(tmp_path / "b", "ros1", scene(ros1, cloud_frame="lidar", images=False))
+    out = tmp_path / "o.npz"
+    args = [
+        "analyse",
+        "--bag",
+        str(bag),
+        "--cloud-topic",
+        "/points",
+        "--tf",
+        "--vehicle",
+        "rover",
+        "-o",
+        str(out),
+    ]
+    rc = main(args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("trav analyse: error: bag ") and "\n" not in err, err
+    assert f"their frame 'lidar' is not in the bag's tf (frames: {FRAMES})" in err and not out.exists()
 
 
 def test_topics_and_tf_graph(ros1, tmp_path):
