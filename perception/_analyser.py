@@ -99,8 +99,8 @@ class TraversabilityAnalyser:
     >>> res = ana.update(np.c_[xy, np.zeros(len(xy))])   # a flat 3 m x 3 m floor
     >>> res.stats.new, ana.update(np.c_[xy, np.zeros(len(xy))]).stats.analysed
     (900, 0)
-    >>> float(np.nanmin(ana.cloud.traversability))
-    1.0
+    >>> round(float(np.nanmin(ana.cloud.traversability)), 3)  # 1 - g: tall's g of unknown ground is 0.1
+    0.9
     """
 
     def __init__(self, vehicle: Vehicle | str, params: AnalysisParams | None = None) -> None:

@@ -66,6 +66,7 @@ class Tolerance:
         return (base - value) if self.better == "higher" else (value - base)
 
     def allowed(self, base: float) -> float:
+        """The change from ``base`` that still counts as no change: ``abs_tol + rel_tol |base|``."""
         return self.abs_tol + self.rel_tol * abs(base)
 
 
@@ -132,14 +133,17 @@ class RegressionReport:
 
     @property
     def regressions(self) -> tuple[dict[str, Any], ...]:
+        """The metrics worse than the baseline beyond their tolerance (empty without a baseline)."""
         return self.comparison.regressions
 
     @property
     def improvements(self) -> tuple[dict[str, Any], ...]:
+        """The metrics better than the baseline beyond their tolerance."""
         return self.comparison.improvements
 
     @property
     def known_failures(self) -> tuple[str, ...]:
+        """``"<case>: <check>"`` of the expectations that failed in the baseline too."""
         return self.comparison.known_failures
 
     @property
@@ -164,6 +168,7 @@ class RegressionReport:
         return not self.regressions and all(f in known for f in self.failing_checks)
 
     def to_dict(self) -> dict[str, Any]:
+        """The report as JSON-ready data (the ``regress.json`` format, version 2)."""
         c = self.comparison
         return {
             "format": REGRESS_FORMAT,

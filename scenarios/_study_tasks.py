@@ -114,6 +114,7 @@ class StudyTask:
 
     @property
     def vehicle_name(self) -> str:
+        """The vehicle's ``name`` (read from its TOML text)."""
         return str(tomllib.loads(self.vehicle_toml)["name"])
 
     @property

@@ -1,4 +1,5 @@
-"""Training the ground-type UNet (PyTorch; the optional extra ``train``).
+"""Training the ground-type segmentation network (LiteSeg by default, or a UNet; PyTorch, the
+optional extra ``train``).
 
 The only package that imports torch, and only when a name that needs it is used: importing
 ``perception.training`` (for the datasets, augmentation and scores, which are numpy) works
