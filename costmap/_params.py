@@ -8,12 +8,24 @@ from dataclasses import dataclass, fields, replace
 from enum import StrEnum
 from typing import Any
 
-from perception import ConfigError, Vehicle
+from perception import VEHICLE_LIMITS, ConfigError, Vehicle
 from perception._errors import value_text
 
 from ._grid import RESOLUTION_RANGE_M
 
 __all__ = ["Combine", "CostmapParams", "UnknownPolicy"]
+
+# Bounds of CostmapParams (docs/costmap.md, "Parameters"): no valid value overflows float32 or
+# makes a grid whose costs no longer tell ground apart.
+_MAX_MARGIN_CELLS = 500  # margins of 2 x 500 cells leave most of a grid's MAX_CELLS (4000^2) to the cloud
+_MAX_GROW_STEP_CELLS = 1024
+_COST_WEIGHT_RANGE = (0.01, 100.0)
+_COST_EXPONENT_RANGE = (0.1, 4.0)
+_MAX_UNKNOWN_COST_PER_M = 1e6  # what T = 1e-6, the dearest finite ground, costs by the default rule
+_MAX_INFLATION_RADIUS_M = 0.5 * VEHICLE_LIMITS["width"][1]  # half the widest vehicle: 15 m
+_MAX_DECAY_COST_PER_M = 100.0
+_MAX_DECAY_RATE_PER_M = 100.0  # beyond, the decay is gone within a cell or two: no gradient at all
+_DECAY_EXPONENT_MAX = 80.0  # rate * radius: 100 * e^80 = 5.5e36 < float32's 3.4e38
 
 
 class UnknownPolicy(StrEnum):
@@ -65,6 +77,9 @@ class CostmapParams:
         policy, unknown cells are obstacles too. Beyond the radius, for ``decay_radius_m`` more,
         ``decay_cost_per_m * exp(-decay_rate_per_m * (d - r))`` is added (Nav2's inflation decay);
         ``decay_radius_m = 0`` turns it off.
+
+    :meth:`validate` bounds every number (``docs/costmap.md``, "Parameters"), so that no valid value
+    overflows the float32 costs or makes a grid that no longer tells ground apart.
     """
 
     resolution_m: float = 0.2
@@ -112,35 +127,77 @@ class CostmapParams:
                 "must be a finite number",
             )
         lo, hi = RESOLUTION_RANGE_M
-        need(lo <= self.resolution_m <= hi, "resolution_m", f"must be in [{lo:g}, {hi:g}] m")
-        need(self.margin_m >= 0, "margin_m", "must be >= 0 m")
+        res = self.resolution_m
+        need(lo <= res <= hi, "resolution_m", f"must be in [{lo:g}, {hi:g}] m")
+        most = _MAX_MARGIN_CELLS * res
         need(
-            isinstance(self.grow_step_cells, int) and not isinstance(self.grow_step_cells, bool),
-            "grow_step_cells",
-            "must be an integer",
+            0 <= self.margin_m <= most,
+            "margin_m",
+            f"must be in [0, {_MAX_MARGIN_CELLS} cells] ([0, {most:g}] m)",
         )
-        need(self.grow_step_cells >= 1, "grow_step_cells", "must be >= 1")
+        need(
+            isinstance(self.grow_step_cells, int)
+            and not isinstance(self.grow_step_cells, bool)
+            and 1 <= self.grow_step_cells <= _MAX_GROW_STEP_CELLS,
+            "grow_step_cells",
+            f"must be an integer in [1, {_MAX_GROW_STEP_CELLS}]",
+        )
         need(0 <= self.lethal_traversability < 1, "lethal_traversability", "must be in [0, 1)")
-        need(self.cost_weight > 0, "cost_weight", "must be > 0 (cost must fall as T rises)")
-        need(self.cost_exponent > 0, "cost_exponent", "must be > 0")
+        (w_lo, w_hi), (p_lo, p_hi) = _COST_WEIGHT_RANGE, _COST_EXPONENT_RANGE
+        # the dearest finite cost, at T = 1e-6 (the rule's floor): 1 + 100 * (1e6**4 - 1) ~ 1e26 per m,
+        # far inside float32 (3.4e38) even summed over every cell of a grid; below the lower ends the
+        # costs barely rise above 1 (the grid no longer tells ground apart)
+        need(w_lo <= self.cost_weight <= w_hi, "cost_weight", f"must be in [{w_lo:g}, {w_hi:g}]")
+        need(p_lo <= self.cost_exponent <= p_hi, "cost_exponent", f"must be in [{p_lo:g}, {p_hi:g}]")
         need(
             isinstance(self.unknown_policy, UnknownPolicy),
             "unknown_policy",
             f"must be one of {', '.join(p.value for p in UnknownPolicy)}",
         )
-        need(self.unknown_cost_per_m >= 1, "unknown_cost_per_m", "must be >= 1 (the cheapest cell costs 1)")
+        need(
+            1 <= self.unknown_cost_per_m <= _MAX_UNKNOWN_COST_PER_M,
+            "unknown_cost_per_m",
+            f"must be in [1, {_MAX_UNKNOWN_COST_PER_M:g}] (the cheapest cell costs 1; dearer: use 'lethal')",
+        )
         need(0 <= self.fill_unseen_m <= 10, "fill_unseen_m", "must be in [0, 10] m")
         r = self.inflation_radius_m
         need(
             r is None
-            or (isinstance(r, (int, float)) and not isinstance(r, bool) and math.isfinite(r) and r >= 0),
+            or (
+                isinstance(r, (int, float))
+                and not isinstance(r, bool)
+                and math.isfinite(r)
+                and 0 <= r <= _MAX_INFLATION_RADIUS_M
+            ),
             "inflation_radius_m",
-            "must be None (half the vehicle width) or a number >= 0 m",
+            f"must be None (half the vehicle width) or in [0, {_MAX_INFLATION_RADIUS_M:g}] m "
+            "(half the widest vehicle)",
         )
         need(isinstance(self.inflate_unknown, bool), "inflate_unknown", "must be true or false")
-        need(self.decay_radius_m >= 0, "decay_radius_m", "must be >= 0 m")
-        need(self.decay_cost_per_m >= 0, "decay_cost_per_m", "must be >= 0")
-        need(self.decay_rate_per_m >= 0, "decay_rate_per_m", "must be >= 0 per m")
+        need(
+            0 <= self.decay_radius_m <= _MAX_INFLATION_RADIUS_M,
+            "decay_radius_m",
+            f"must be in [0, {_MAX_INFLATION_RADIUS_M:g}] m",
+        )
+        need(
+            0 <= self.decay_cost_per_m <= _MAX_DECAY_COST_PER_M,
+            "decay_cost_per_m",
+            f"must be in [0, {_MAX_DECAY_COST_PER_M:g}]",
+        )
+        # with the decay on, exp(-rate (d - r)) is evaluated on every cell, d = 0 at an obstacle: rate * r
+        # must stay within float32's exp (e^88), times the decay cost
+        reach = _MAX_INFLATION_RADIUS_M if r is None else float(r)
+        rate_max = _MAX_DECAY_RATE_PER_M
+        if reach > 0 and self.decay_radius_m > 0 and self.decay_cost_per_m > 0:
+            rate_max = min(rate_max, _DECAY_EXPONENT_MAX / reach)
+        need(
+            0 <= self.decay_rate_per_m <= rate_max,
+            "decay_rate_per_m",
+            f"must be in [0, {rate_max:g}] per m (at most {_MAX_DECAY_RATE_PER_M:g}; with the decay on, "
+            f"times the inflation radius ({'up to ' if r is None else ''}{reach:g} m) at most "
+            f"{_DECAY_EXPONENT_MAX:g}"
+            + (": give inflation_radius_m for a steeper decay)" if r is None else ")"),
+        )
         return self
 
     @classmethod

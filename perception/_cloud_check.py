@@ -65,11 +65,14 @@ def check_analysed_arrays(
                     raise InputError(
                         f"{where}: field '{name}' must be whole numbers, got {value_text(arr[bad].flat[0])}"
                     )
-            if dtype.kind == "b" and arr.dtype.kind != "b":
-                bad = (arr != 0) & (arr != 1)
+            if dtype.kind == "b":
+                # a stored bool is one byte, and numpy takes any byte (an NPZ made by hand): 2 is
+                # True to sum() but ~2 is True too, so only the bytes 0 and 1 are read as bool
+                raw = arr.view(np.uint8) if arr.dtype.kind == "b" else arr
+                bad = (raw != 0) & (raw != 1)
                 if bad.any():
                     raise InputError(
-                        f"{where}: field '{name}' must be 0 or 1, got {value_text(arr[bad].flat[0])}"
+                        f"{where}: field '{name}' must be 0 or 1, got {value_text(raw[bad].flat[0])}"
                     )
             if name == "xyz" and arr.size and not np.isfinite(arr).all():
                 raise InputError(f"{where}: field 'xyz' holds NaN or inf (an analysed cloud has none)")

@@ -10,13 +10,53 @@ import math
 from dataclasses import dataclass, fields
 
 from ._errors import ConfigError
+from ._ray_ceiling import MAX_WINDOW_PX
 from ._slope import PlaneTest, level_reach_px
+from ._vehicle import LIMITS
 
 __all__ = ["VOXEL_RANGE_M", "AnalysisParams"]
 
 #: Voxel edges the analysis takes, m: below 1 cm a scan's noise fills every voxel with one point;
 #: above 10 m (the cost grid's coarsest cell too) a voxel is bigger than any vehicle it is for.
 VOXEL_RANGE_M = (0.01, 10.0)
+
+#: Upper bounds of lengths in voxels of ``voxel_m``: field -> (0 allowed, most voxels); ``docs/method.md``
+#: ("Parameters") gives each one's reason. Neighbourhoods, stencils and fills of the max-height image
+#: size its windows (memory and time grow with their square): 32 voxels, as the slope discs; the
+#: ground fills 10 or 20, the body margin 10; heights read on the grid: 30, as a Canny threshold; traces
+#: back along a ray: 100; ranges from the sensor: the ray trace's window (``MAX_WINDOW_PX``, 1024).
+_VOXEL_BOUNDS: dict[str, tuple[bool, int]] = {
+    "slope_radius_m": (False, 32),
+    "slope_radius_far_m": (True, 32),
+    "overhead_radius_m": (True, 32),
+    "step_sample_m": (False, 32),
+    "hole_fill_m": (True, 32),
+    "rise_radius_m": (True, 32),
+    "peak_width_m": (True, 32),
+    "support_radius_max_m": (False, 32),
+    "support_density_max_m": (True, 32),
+    "support_density_cell_m": (False, 32),
+    "blind_fill_m": (True, 32),
+    "ground_fill_m": (True, 10),
+    "ground_low_m": (True, 10),
+    "ground_bound_m": (True, 20),
+    "body_margin_m": (True, 10),
+    "edge_high_m": (False, 30),
+    "edge_min_step_m": (True, 30),
+    "drop_min_m": (True, 30),
+    "drop_permeable_m": (True, 30),
+    "ray_margin_m": (True, 30),
+    "drop_window_m": (False, 100),
+    "drop_reach_m": (False, 100),
+    "ray_reach_m": (True, 100),
+    "support_near_m": (True, MAX_WINDOW_PX),
+    "drop_range_m": (True, MAX_WINDOW_PX),
+    "ray_range_m": (True, MAX_WINDOW_PX),
+}
+_GAP_MAX_M = LIMITS["height_max"][1]  # the tallest vehicle: a wider gap clears every one
+_PEAK_HEIGHT_MAX_M = LIMITS["vegetation_max_m"][1]  # the tuft height is capped by the vehicle's anyway
+_MAX_SUPPORT_POINTS = 1000  # the robustness stage asks for a few (3; 2-4 tuned): more holds back real ground
+_MAX_CLEAR_MISSES = 127  # the store's miss counter (int8) stops there: more would never clear
 
 
 @dataclass(frozen=True)
@@ -244,12 +284,12 @@ class AnalysisParams:
     blind_fill_m: float = 1.0
 
     def validate(self) -> AnalysisParams:
-        """Check every field; return ``self``.
+        """Check every field against its range (``docs/method.md``, "Parameters"); return ``self``.
 
         Raises
         ------
         ConfigError
-            Naming the field and its bad value.
+            Naming the field, its allowed range and its bad value.
         """
         for f in fields(self):
             v = getattr(self, f.name)
@@ -260,132 +300,83 @@ class AnalysisParams:
             raise ConfigError(
                 f"analysis parameter 'voxel_m' must be in [{lo:g}, {hi:g}] m, got {self.voxel_m:g}"
             )
-        positive = ("voxel_m", "change_threshold_m", "slope_radius_m", "gap_min_m", "step_sample_m")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"analysis parameter '{name}' must be > 0, got {getattr(self, name)!r}")
-        if not 0 <= self.noise_tolerance_m <= 0.5 * self.voxel_m:
-            raise ConfigError(
-                "analysis parameter 'noise_tolerance_m' must be in [0, voxel_m / 2] "
-                f"([0, {0.5 * self.voxel_m:g}] m), got {self.noise_tolerance_m!r}"
-            )
-        for name in (
-            "min_spread_m",
-            "edge_min_step_m",
-            "hole_fill_m",
-            "rise_radius_m",
-            "overhead_radius_m",
-            "support_radius_per_m",
-            "support_near_m",
-            "drop_range_m",
-            "drop_min_m",
-            "drop_permeable_m",
-            "ray_reach_m",
-            "ray_range_m",
-            "ray_margin_m",
-            "ground_fill_m",
-            "ground_low_m",
-            "ground_bound_m",
-            "body_margin_m",
-            "blind_fill_m",
-            "peak_width_m",
+        vox = self.voxel_m
+
+        def need(ok: bool, name: str, what: str) -> None:
+            if not ok:
+                raise ConfigError(f"analysis parameter '{name}' must be {what}, got {getattr(self, name)!r}")
+
+        def within(name: str, zero: bool, most_m: float, what: str) -> None:
+            """``name`` in [0, most_m] (``zero``) or (0, most_m], m; ``what`` says the range."""
+            v = getattr(self, name)
+            need((v >= 0 if zero else v > 0) and v <= most_m * (1 + 1e-9), name, what)
+
+        def count(name: str, least: int, most: int, note: str) -> None:
+            v = getattr(self, name)
+            need(isinstance(v, int) and least <= v <= most, name, f"an integer in [{least}, {most}] ({note})")
+
+        for name, (zero, most) in _VOXEL_BOUNDS.items():
+            low = "[0" if zero else "(0"
+            within(name, zero, most * vox, f"in {low}, {most} voxels] ({low}, {most * vox:g}] m)")
+        within(
+            "change_threshold_m",
+            False,
+            2 * vox,
+            f"in (0, 2 voxels] ((0, {2 * vox:g}] m; from the voxel's diagonal, sqrt(3) voxels, on no voxel "
+            "ever changes)",
+        )
+        need(
+            0 <= self.noise_tolerance_m <= 0.5 * vox,
+            "noise_tolerance_m",
+            f"in [0, voxel_m / 2] ([0, {0.5 * vox:g}] m)",
+        )
+        within("gap_min_m", False, _GAP_MAX_M, f"in (0, {_GAP_MAX_M:g}] m (the tallest vehicle's height_max)")
+        within(
             "peak_height_max_m",
-        ):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"analysis parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
-        if not 1 <= self.slope_radius_growth <= 32 * self.voxel_m / self.slope_radius_m:
-            raise ConfigError(
-                "analysis parameter 'slope_radius_growth' must be >= 1 and keep the largest slope radius "
-                f"within 32 voxels ({32 * self.voxel_m:g} m), got {self.slope_radius_growth!r}"
-            )
-        if not 0 <= self.slope_radius_far_m <= 32 * self.voxel_m:
-            raise ConfigError(
-                "analysis parameter 'slope_radius_far_m' must be in [0, 32 voxels] "
-                f"([0, {32 * self.voxel_m:g}] m), got {self.slope_radius_far_m!r}"
-            )
-        if not 0 <= self.plane_aspect_min <= 1:
-            raise ConfigError(
-                f"analysis parameter 'plane_aspect_min' must be in [0, 1] (0: no test), got {self.plane_aspect_min!r}"
-            )
-        if not self.plane_ratio_max > 0:
-            raise ConfigError(
-                f"analysis parameter 'plane_ratio_max' must be > 0 (1: no planarity test), got {self.plane_ratio_max!r}"
-            )
-        if not isinstance(self.min_neighbours, int) or self.min_neighbours < 3:
-            raise ConfigError(
-                f"analysis parameter 'min_neighbours' must be an integer >= 3, got {self.min_neighbours!r}"
-            )
-        if not 0 < self.edge_low_m <= self.edge_high_m:
-            raise ConfigError(
-                "analysis parameter 'edge_low_m' must be in (0, edge_high_m = "
-                f"{self.edge_high_m!r}], got {self.edge_low_m!r}"
-            )
-        if self.edge_high_m > 30 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'edge_high_m' must be <= 30 voxels ({30 * self.voxel_m:g} m), "
-                f"got {self.edge_high_m!r}"
-            )
-        if not isinstance(self.support_min_points, int) or self.support_min_points < 0:
-            raise ConfigError(
-                "analysis parameter 'support_min_points' must be an integer >= 0 (0: no robustness stage), "
-                f"got {self.support_min_points!r}"
-            )
-        if not 0 < self.support_radius_m <= self.support_radius_max_m:
-            raise ConfigError(
-                "analysis parameter 'support_radius_m' must be in (0, support_radius_max_m = "
-                f"{self.support_radius_max_m!r}], got {self.support_radius_m!r}"
-            )
-        if self.overhead_radius_m > 32 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'overhead_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
-                f"got {self.overhead_radius_m!r}"
-            )
-        if not 0 <= self.support_density_max_m <= 32 * self.voxel_m:
-            raise ConfigError(
-                "analysis parameter 'support_density_max_m' must be in [0, 32 voxels] "
-                f"([0, {32 * self.voxel_m:g}] m), got {self.support_density_max_m!r}"
-            )
-        if self.support_density_cell_m <= 0:
-            raise ConfigError(
-                f"analysis parameter 'support_density_cell_m' must be > 0, got {self.support_density_cell_m!r}"
-            )
-        if self.support_radius_max_m > 32 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'support_radius_max_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
-                f"got {self.support_radius_max_m!r}"
-            )
-        if not 0 < self.drop_slope_deg < 90:
-            raise ConfigError(
-                f"analysis parameter 'drop_slope_deg' must be in (0, 90) degrees, got {self.drop_slope_deg!r}"
-            )
-        for name in ("drop_window_m", "drop_reach_m"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"analysis parameter '{name}' must be > 0, got {getattr(self, name)!r}")
-        if self.drop_reach_m > 100 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'drop_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
-                f"got {self.drop_reach_m!r}"
-            )
-        if not isinstance(self.clear_misses, int) or self.clear_misses < 0:
-            raise ConfigError(
-                f"analysis parameter 'clear_misses' must be an integer >= 0 (0: never clear), got {self.clear_misses!r}"
-            )
-        if self.ray_reach_m > 100 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'ray_reach_m' must be <= 100 voxels ({100 * self.voxel_m:g} m), "
-                f"got {self.ray_reach_m!r}"
-            )
-        if self.rise_radius_m > 32 * self.voxel_m:
-            raise ConfigError(
-                f"analysis parameter 'rise_radius_m' must be <= 32 voxels ({32 * self.voxel_m:g} m), "
-                f"got {self.rise_radius_m!r}"
-            )
-        for name, most in (("ground_fill_m", 10), ("ground_low_m", 10), ("ground_bound_m", 20)):
-            if getattr(self, name) > most * self.voxel_m:
-                raise ConfigError(
-                    f"analysis parameter '{name}' must be <= {most} voxels ({most * self.voxel_m:g} m), "
-                    f"got {getattr(self, name)!r}"
-                )
+            True,
+            _PEAK_HEIGHT_MAX_M,
+            f"in [0, {_PEAK_HEIGHT_MAX_M:g}] m (the largest vegetation_max_m of a vehicle)",
+        )
+        within(
+            "support_radius_per_m",
+            True,
+            1.0,
+            "in [0, 1] m per m (a support ball at most as wide as its range from the sensor)",
+        )
+        need(
+            1 <= self.slope_radius_growth <= 32 * vox / self.slope_radius_m,
+            "slope_radius_growth",
+            f">= 1 and keep the largest slope radius within 32 voxels ({32 * vox:g} m)",
+        )
+        within(
+            "min_spread_m",
+            True,
+            self.slope_radius_m,
+            f"in [0, slope_radius_m] ([0, {self.slope_radius_m:g}] m: no neighbourhood of the first slope "
+            "disc spreads wider)",
+        )
+        need(0 <= self.plane_aspect_min <= 1, "plane_aspect_min", "in [0, 1] (0: no test)")
+        need(self.plane_ratio_max > 0, "plane_ratio_max", "> 0 (1: no planarity test)")
+        columns, layers = 2 * self.slope_reach_px + 1, 2 * self.slope_radius_px + 1
+        count(
+            "min_neighbours",
+            3,
+            columns * columns * layers,
+            f"at most the voxels the widest slope disc reads, {columns}^2 columns x {layers} layers",
+        )
+        need(
+            0 < self.edge_low_m <= self.edge_high_m,
+            "edge_low_m",
+            f"in (0, edge_high_m = {self.edge_high_m!r}]",
+        )
+        count("support_min_points", 0, _MAX_SUPPORT_POINTS, "0: no robustness stage")
+        need(
+            0 < self.support_radius_m <= self.support_radius_max_m,
+            "support_radius_m",
+            f"in (0, support_radius_max_m = {self.support_radius_max_m!r}]",
+        )
+        need(0 < self.drop_slope_deg < 90, "drop_slope_deg", "in (0, 90) degrees")
+        count("clear_misses", 0, _MAX_CLEAR_MISSES, "0: never clear; the miss counter stops there")
         return self
 
     # Derived sizes in voxels/pixels ------------------------------------------------------------

@@ -94,7 +94,7 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     T : (4, 4) float ndarray
         ``T_target_from_source``.
     points : (N, 3) float ndarray, m, source frame
-        NaN rows stay NaN.
+        Rows with a NaN or an inf stay non-finite (the readers' callers drop and count them), silently.
 
     Returns
     -------
@@ -107,7 +107,8 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
         raise InputError(f"transform must be 4 x 4, got shape {T.shape}")
     if p.ndim != 2 or p.shape[1] != 3:
         raise InputError(f"points must be (N, 3), got shape {p.shape}")
-    return p @ T[:3, :3].T + T[:3, 3]
+    with np.errstate(invalid="ignore", over="ignore"):  # an inf row (inf * 0: NaN) stays non-finite, silently
+        return p @ T[:3, :3].T + T[:3, 3]
 
 
 @dataclass(frozen=True)

@@ -441,3 +441,79 @@ def _vehicle_case(verb: str, argv: Callable[[Path, str], list[str]]) -> None:
 
 
 _vehicle_case("analyse", lambda d, v: [cloud(d), "--vehicle", v, "-o", str(d / "o.npz")])
+
+
+# ---- --params: every length and count bounded, the key and its range named (no hang, no overflow) ----
+
+BAD_PARAMS = [
+    # (id, the params file, the message after "p.toml: <table> parameter"): the first four ran for
+    # minutes at GBs of memory, ignoring SIGTERM, or failed to allocate "1.42 PiB" without naming the key
+    (
+        "hole-fill",
+        "[analysis]\nhole_fill_m = 200\n",
+        r"'hole_fill_m' must be in \[0, 32 voxels\] \(\[0, 3\.2\] m\)",
+    ),
+    ("hole-fill-1e6", "[analysis]\nhole_fill_m = 1e6\n", r"'hole_fill_m' must be in \[0, 32 voxels\]"),
+    ("peak-width", "[analysis]\npeak_width_m = 2000\n", r"'peak_width_m' must be in \[0, 32 voxels\]"),
+    ("step-sample", "[analysis]\nstep_sample_m = 2000\n", r"'step_sample_m' must be in \(0, 32 voxels\]"),
+    # 0 surface voxels, silently
+    (
+        "support-points",
+        "[analysis]\nsupport_min_points = 100000000000000000000\n",
+        r"'support_min_points' must be an integer in \[0, 1000\]",
+    ),
+    ("drop-range", "[analysis]\ndrop_range_m = 1e6\n", r"'drop_range_m' must be in \[0, 1024 voxels\]"),
+    ("clear-misses", "[analysis]\nclear_misses = 1000\n", r"'clear_misses' must be an integer in \[0, 127\]"),
+    (
+        "min-neighbours",
+        "[analysis]\nmin_neighbours = 1000000\n",
+        r"'min_neighbours' must be an integer in \[3, ",
+    ),
+    (
+        "change-threshold",
+        "[analysis]\nchange_threshold_m = 5\n",
+        r"'change_threshold_m' must be in \(0, 2 voxels\]",
+    ),
+    # every known cell's cost was inf ("overflow encountered in power"), exit 0
+    (
+        "cost-exponent",
+        "[costmap]\ncost_exponent = 1e9\n",
+        r"'cost_exponent' must be in \[0\.1, 4\], got 1e\+09",
+    ),
+    (
+        "cost-weight",
+        "[costmap]\ncost_weight = 1e300\n",
+        r"'cost_weight' must be in \[0\.01, 100\], got 1e\+300",
+    ),
+    # every cell lethal, "overflow encountered in exp"
+    (
+        "inflation",
+        "[costmap]\ninflation_radius_m = 50\n",
+        r"'inflation_radius_m' must be None \(half the vehicle width\) or in \[0, 15\] m",
+    ),
+    ("decay-rate", "[costmap]\ndecay_rate_per_m = 1e300\n", r"'decay_rate_per_m' must be in \[0, "),
+    (
+        "unknown-cost",
+        "[costmap]\nunknown_cost_per_m = 1e300\n",
+        r"'unknown_cost_per_m' must be in \[1, 1e\+06\]",
+    ),
+    ("margin", "[costmap]\nmargin_m = 1e6\n", r"'margin_m' must be in \[0, 500 cells\] \(\[0, 100\] m\)"),
+]
+
+
+def _params_case(verb: str, argv: Callable[[Path, str], list[str]], table: str) -> None:
+    """The ``[table]`` cases of :data:`BAD_PARAMS` through ``verb``; ``argv(folder, params_path)``."""
+    for id, text, match in BAD_PARAMS:
+        if text.startswith(f"[{table}]"):
+
+            def make(d: Path, text: str = text) -> list[str]:
+                return argv(d, write(d, "p.toml", text))
+
+            CASES.append(Case(f"{verb}-params-{id}", verb, make, rf"p\.toml: {table} parameter {match}"))
+
+
+_params_case(
+    "analyse",
+    lambda d, p: [cloud(d), "--vehicle", "rover", "-o", str(d / "o.npz"), "--params", p],
+    "analysis",
+)

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from corpus_analyse import _vehicle_case
+from corpus_analyse import _params_case, _vehicle_case
 from corpus_build import (
     LONG,
     POINTS,
@@ -99,6 +99,16 @@ cases(
             "surface-2",
             r"field 'surface' must be 0 or 1, got 2",
             costmap(_an(surface=np.full(900, 2, np.int32))),
+        ),
+        (  # a bool array whose bytes are 2 (an NPZ made by hand): True to sum(), and True under ~ too
+            "surface-bool-byte-2",
+            r"field 'surface' must be 0 or 1, got 2",
+            costmap(_an(surface=np.full(900, 2, np.uint8).view(np.bool_))),
+        ),
+        (
+            "updated-bool-byte-255",
+            r"field 'updated' must be 0 or 1, got 255",
+            costmap(_an(updated=np.full(900, 255, np.uint8).view(np.bool_))),
         ),
         (
             "voxel-huge",
@@ -281,6 +291,11 @@ cases(
 
 
 _vehicle_case("costmap", lambda d, v: [analysed(d), "--vehicle", v, "-o", str(d / "grid.npz")])
+_params_case(
+    "costmap",
+    lambda d, p: [analysed(d), "--vehicle", "rover", "-o", str(d / "grid.npz"), "--params", p],
+    "costmap",
+)
 
 
 # ---- trav plan ---------------------------------------------------------------------------------------

@@ -56,6 +56,21 @@ def test_a_params_file_sets_both_tables(tmp_path):
         ("[costmap]\ninflate_unknown = 1\n", "key 'costmap.inflate_unknown' must be true or false"),
         ("[costmap]\nresolution_m = 0\n", "'resolution_m' must be"),
         ("[analysis\n", "not valid TOML"),
+        # lengths and counts with no upper bound once ran for minutes at GBs of memory, overflowed, or
+        # emptied the analysis silently
+        (
+            "[analysis]\nhole_fill_m = 200\n",
+            r"'hole_fill_m' must be in \[0, 32 voxels\] \(\[0, 3\.2\] m\), got 200",
+        ),
+        ("[analysis]\npeak_width_m = 2000\n", r"'peak_width_m' must be in \[0, 32 voxels\]"),
+        ("[analysis]\nstep_sample_m = 2000\n", r"'step_sample_m' must be in \(0, 32 voxels\]"),
+        (
+            "[analysis]\nsupport_min_points = 100000000000\n",
+            r"'support_min_points' must be an integer in \[0, 1000\]",
+        ),
+        ("[costmap]\ncost_exponent = 1e9\n", r"'cost_exponent' must be in \[0\.1, 4\], got 1e\+09"),
+        ("[costmap]\ncost_weight = 1e300\n", r"'cost_weight' must be in \[0\.01, 100\], got 1e\+300"),
+        ("[costmap]\ninflation_radius_m = 50\n", r"'inflation_radius_m' must be None .* or in \[0, 15\] m"),
     ],
 )
 def test_a_bad_params_file_names_the_key(tmp_path, text, message):
@@ -80,5 +95,7 @@ def test_tables_lay_over_key_by_key_and_pickle():
     assert stack.costmap.margin_m == 0.5 and scenario.then(None) is scenario
     back = pickle.loads(pickle.dumps(tuned))  # a study sends them to its workers
     assert back == tuned and isinstance(back, ParamTables)
-    with pytest.raises(ConfigError, match=r"scenario s.toml: .*'change_threshold_m' must be > 0"):
+    with pytest.raises(
+        ConfigError, match=r"scenario s.toml: .*'change_threshold_m' must be in \(0, 2 voxels\]"
+    ):
         param_tables({"analysis": {"change_threshold_m": -1}}, source="scenario s.toml").apply()

@@ -169,6 +169,77 @@ def test_params_validation_names_the_field(field, value):
         CostmapParams(**{field: value}).validate()
 
 
+# every number of CostmapParams, its range at the default resolution (0.2 m) and how the message says it
+_RANGES = [
+    ("margin_m", 0.0, 100.0, r"\[0, 500 cells\] \(\[0, 100\] m\)"),
+    ("grow_step_cells", 1, 1024, r"an integer in \[1, 1024\]"),
+    ("cost_weight", 0.01, 100.0, r"\[0\.01, 100\]"),
+    ("cost_exponent", 0.1, 4.0, r"\[0\.1, 4\]"),
+    ("unknown_cost_per_m", 1.0, 1e6, r"\[1, 1e\+06\]"),
+    ("fill_unseen_m", 0.0, 10.0, r"\[0, 10\] m"),
+    ("inflation_radius_m", 0.0, 15.0, r"None \(half the vehicle width\) or in \[0, 15\] m"),
+    ("decay_radius_m", 0.0, 15.0, r"\[0, 15\] m"),
+    ("decay_cost_per_m", 0.0, 100.0, r"\[0, 100\]"),
+    ("decay_rate_per_m", 0.0, 80 / 15, r"\[0, 5\.33333\] per m .*give inflation_radius_m"),
+]
+
+
+@pytest.mark.parametrize(("field", "least", "most", "text"), _RANGES, ids=[r[0] for r in _RANGES])
+def test_params_bounds_name_the_key_and_the_range(field, least, most, text):
+    CostmapParams(**{field: least}).validate()
+    CostmapParams(**{field: most}).validate()
+    big = most + 1 if isinstance(most, int) else most * 1.01
+    small = least - 1 if isinstance(least, int) else least * 0.99 if least > 0 else -1e-3
+    for bad in (big, small, 10**9 if isinstance(most, int) else 1e300):
+        with pytest.raises(ConfigError, match=rf"^costmap parameter '{field}' must be .*{text}"):
+            CostmapParams(**{field: bad}).validate()
+
+
+def test_the_decay_rate_follows_the_inflation_radius():
+    # exp(-rate (d - r)) at an obstacle (d = 0) is e^(rate r): at most e^80 in float32
+    CostmapParams(inflation_radius_m=0.5, decay_rate_per_m=100.0).validate()
+    with pytest.raises(ConfigError, match=r"'decay_rate_per_m' must be in \[0, 40\] per m .*\(2 m\)"):
+        CostmapParams(inflation_radius_m=2.0, decay_rate_per_m=41.0).validate()
+    CostmapParams(decay_radius_m=0.0, decay_rate_per_m=100.0).validate()  # the decay off: any rate
+    with pytest.raises(ConfigError, match=r"'decay_rate_per_m' must be in \[0, 100\]"):
+        CostmapParams(inflation_radius_m=0.0, decay_rate_per_m=101.0).validate()
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"cost_weight": 100.0, "cost_exponent": 4.0},
+        {"cost_weight": 0.01, "cost_exponent": 0.1},
+        {
+            "inflation_radius_m": 15.0,
+            "decay_radius_m": 15.0,
+            "decay_cost_per_m": 100.0,
+            "decay_rate_per_m": 5.3,
+        },
+        {"inflation_radius_m": 0.0, "decay_cost_per_m": 100.0, "decay_rate_per_m": 100.0},
+        {"unknown_policy": "fixed", "unknown_cost_per_m": 1e6, "margin_m": 50.0, "grow_step_cells": 1024},
+    ],
+)
+def test_the_extreme_valid_params_give_finite_ordered_costs(changes):
+    """No overflow at the ends of the ranges (warnings are errors): the known cells' costs stay finite,
+    at least 1, and still fall as T rises."""
+    t = np.repeat(np.array([1e-7, 1e-6, 0.1, 0.5, 0.9, 1.0], np.float32), 40)
+    xyz = plane(0, 6, 0, 4)[: len(t)]
+    cloud = make_cloud(xyz, traversability=t)
+    params = CostmapParams(resolution_m=0.1, fill_unseen_m=0.0, **changes)
+    grid = build_costmap(cloud, "rover", params, origin_xy_m=(-1.0, -1.0), shape=(60, 80))
+    cost = grid.layers["cost"]
+    known = np.isfinite(grid.layers["traversability"])
+    assert known.any() and np.all(cost[known & np.isfinite(cost)] >= 1.0)
+    assert not np.isinf(cost[known & (grid.layers["lethal"] == 0)]).any()
+    c = traversability_cost(np.array([1e-6, 0.5, 0.99, 1.0], np.float32), **_rule(params))
+    assert np.isfinite(c).all() and c[0] > c[1] > c[2] > c[3] == 1.0
+
+
+def _rule(p: CostmapParams) -> dict[str, float]:
+    return {"weight": p.cost_weight, "exponent": p.cost_exponent}
+
+
 def test_params_from_mapping():
     p = CostmapParams.from_mapping({"resolution_m": 0.1, "unknown_policy": "lethal"}, source="scenario.toml")
     assert p.resolution_m == 0.1 and p.unknown_policy is UnknownPolicy.LETHAL

@@ -172,6 +172,87 @@ def test_params_validate_names_the_field(kw, key):
         TraversabilityAnalyser("tall", AnalysisParams(**kw))
 
 
+# every length and count of AnalysisParams and its largest value at voxel_m 0.1 (with the defaults
+# around it), and how the message states the range
+_UPPER = [
+    ("change_threshold_m", 0.2, r"\(0, 2 voxels\] \(\(0, 0\.2\] m; from the voxel's diagonal"),
+    ("noise_tolerance_m", 0.05, r"\[0, voxel_m / 2\] \(\[0, 0\.05\] m\)"),
+    ("slope_radius_m", 3.2, r"\(0, 32 voxels\] \(\(0, 3\.2\] m\)"),
+    ("slope_radius_far_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+    ("min_neighbours", 11045, r"an integer in \[3, 11045\] \(at most the voxels the widest slope disc"),
+    ("min_spread_m", 0.25, r"\[0, slope_radius_m\] \(\[0, 0\.25\] m"),
+    ("overhead_radius_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+    ("gap_min_m", 20.0, r"\(0, 20\] m \(the tallest vehicle's height_max\)"),
+    ("step_sample_m", 3.2, r"\(0, 32 voxels\] \(\(0, 3\.2\] m\)"),
+    ("edge_high_m", 3.0, r"\(0, 30 voxels\] \(\(0, 3\] m\)"),
+    ("edge_min_step_m", 3.0, r"\[0, 30 voxels\] \(\[0, 3\] m\)"),
+    ("hole_fill_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+    ("rise_radius_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+    ("support_min_points", 1000, r"an integer in \[0, 1000\] \(0: no robustness stage\)"),
+    ("support_radius_per_m", 1.0, r"\[0, 1\] m per m"),
+    ("support_radius_max_m", 3.2, r"\(0, 32 voxels\] \(\(0, 3\.2\] m\)"),
+    ("support_near_m", 102.4, r"\[0, 1024 voxels\] \(\[0, 102\.4\] m\)"),
+    ("support_density_max_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+    ("support_density_cell_m", 3.2, r"\(0, 32 voxels\] \(\(0, 3\.2\] m\)"),
+    ("drop_range_m", 102.4, r"\[0, 1024 voxels\] \(\[0, 102\.4\] m\)"),
+    ("drop_min_m", 3.0, r"\[0, 30 voxels\] \(\[0, 3\] m\)"),
+    ("drop_permeable_m", 3.0, r"\[0, 30 voxels\] \(\[0, 3\] m\)"),
+    ("drop_window_m", 10.0, r"\(0, 100 voxels\] \(\(0, 10\] m\)"),
+    ("drop_reach_m", 10.0, r"\(0, 100 voxels\] \(\(0, 10\] m\)"),
+    ("ray_reach_m", 10.0, r"\[0, 100 voxels\] \(\[0, 10\] m\)"),
+    ("ray_range_m", 102.4, r"\[0, 1024 voxels\] \(\[0, 102\.4\] m\)"),
+    ("ray_margin_m", 3.0, r"\[0, 30 voxels\] \(\[0, 3\] m\)"),
+    ("clear_misses", 127, r"an integer in \[0, 127\] \(0: never clear"),
+    ("ground_fill_m", 1.0, r"\[0, 10 voxels\] \(\[0, 1\] m\)"),
+    ("ground_low_m", 1.0, r"\[0, 10 voxels\] \(\[0, 1\] m\)"),
+    ("ground_bound_m", 2.0, r"\[0, 20 voxels\] \(\[0, 2\] m\)"),
+    ("peak_width_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+    ("peak_height_max_m", 20.0, r"\[0, 20\] m \(the largest vegetation_max_m"),
+    ("body_margin_m", 1.0, r"\[0, 10 voxels\] \(\[0, 1\] m\)"),
+    ("blind_fill_m", 3.2, r"\[0, 32 voxels\] \(\[0, 3\.2\] m\)"),
+]
+_UNBOUNDED = {"voxel_m", "slope_radius_growth", "plane_aspect_min", "plane_ratio_max", "edge_low_m"}
+_UNBOUNDED |= {"support_radius_m", "drop_slope_deg"}  # bounded by another field, or an angle
+
+
+def test_every_length_and_count_has_an_upper_bound():
+    from dataclasses import fields
+
+    names = {f.name for f in fields(AnalysisParams)}
+    assert {name for name, _, _ in _UPPER} | _UNBOUNDED == names
+
+
+@pytest.mark.parametrize(("name", "most", "range_text"), _UPPER, ids=[u[0] for u in _UPPER])
+def test_params_upper_bounds_name_the_key_and_the_range(name, most, range_text):
+    from dataclasses import replace
+
+    # a first slope disc of 32 voxels leaves no room for a grown one
+    base = AnalysisParams(slope_radius_growth=1.0) if name == "slope_radius_m" else AnalysisParams()
+    assert replace(base, **{name: most}).validate()  # the bound itself is valid
+    for bad in (most + 1 if isinstance(most, int) else most * 1.01, 10**20, 1e300):
+        if name in ("min_neighbours", "support_min_points", "clear_misses") and isinstance(bad, float):
+            continue
+        with pytest.raises(ConfigError, match=rf"^analysis parameter '{name}' must be .*{range_text}"):
+            replace(base, **{name: bad}).validate()
+
+
+def test_params_lower_bounds_state_the_range_too():
+    with pytest.raises(ConfigError, match=r"'ray_reach_m' must be in \[0, 100 voxels\] .*got -1"):
+        AnalysisParams(ray_reach_m=-1.0).validate()
+    with pytest.raises(ConfigError, match=r"'step_sample_m' must be in \(0, 32 voxels\] .*got 0"):
+        AnalysisParams(step_sample_m=0.0).validate()
+    with pytest.raises(ConfigError, match=r"'clear_misses' must be an integer in \[0, 127\]"):
+        AnalysisParams(clear_misses=-1).validate()
+    # the voxel-relative bounds scale with the voxel: the defaults stay valid from 0.1 m to 10 m
+    for voxel in (0.1, 0.2, 1.0, 10.0):
+        AnalysisParams(voxel_m=voxel).validate()
+    assert AnalysisParams(voxel_m=0.2, hole_fill_m=6.4).validate()
+    with pytest.raises(
+        ConfigError, match=r"'min_neighbours' must be an integer in \[3, 125\] .* 5\^2 columns x 5 layers"
+    ):
+        AnalysisParams(slope_radius_growth=1.0, slope_radius_far_m=0.0, min_neighbours=126).validate()
+
+
 def test_slope_radii_and_their_reach():
     # the grown disc (1 m) is summed over 4 x 4 column blocks within 2.5 blocks: it reads 2 * 4 + 3
     # columns along an axis; the far disc (2 m) over 8 x 8 blocks: 2 * 8 + 7; the first disc reads 2

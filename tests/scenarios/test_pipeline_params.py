@@ -122,7 +122,7 @@ def test_a_scenario_sets_the_analysis_and_the_cost_grid():
     [
         ("[analysis]\nvoxel = 0.1\n", "unknown key 'analysis.voxel'"),
         ("[analysis]\nclear_misses = 1.5\n", "key 'analysis.clear_misses' must be an integer"),
-        ("[analysis]\nray_reach_m = -1\n", "'ray_reach_m' must be >= 0"),
+        ("[analysis]\nray_reach_m = -1\n", r"'ray_reach_m' must be in \[0, 100 voxels\]"),
         ('[costmap]\nunknown_policy = "ok"\n', "key 'costmap.unknown_policy' must be one of"),
         ("[analysis]\nvoxel_m = 0.2\n[eval]\nvoxel_m = 0.1\n", "'analysis.voxel_m' .* 'eval.voxel_m'"),
     ],

@@ -93,6 +93,22 @@ def test_without_poses(tmp_path):
     assert h.stamp_ns == 0
 
 
+@pytest.mark.parametrize("posed", [False, True])
+def test_inf_rows_stay_non_finite_without_a_warning(tmp_path, posed):
+    """A text cloud with inf (and NaN) rows: through the transform (inf * 0 in the matmul) they stay
+    non-finite, and nothing warns (warnings are errors here); the finite rows are placed as usual."""
+    path = tmp_path / "scan.xyz"
+    path.write_text("1 2 3\ninf 0 0\n0 -inf 1\nnan 0 0\n4 5 6\n")
+    T = _pose(2) if posed else None
+    (f,) = iter_file_frames([path], T_world_from_sensor=T, world_frame="world")
+    finite = np.isfinite(f.points).all(axis=1)
+    assert finite.tolist() == [True, False, False, False, True]
+    want = np.array([[1.0, 2, 3], [4, 5, 6]])
+    np.testing.assert_allclose(f.points[finite], want if T is None else transform_points(T, want))
+    out = transform_points(_pose(1), np.array([[np.inf, 0, 0], [1.7e308, 1.7e308, 0]]))  # overflows to inf
+    assert not np.isfinite(out).all(axis=1).any()
+
+
 def test_file_frame_errors(tmp_path):
     clouds, images = _scene(tmp_path)
     poses = tmp_path / "poses.csv"
