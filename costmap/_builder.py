@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception import AnalysedCloud, InputError, Vehicle, load_vehicle
+from perception import AnalysedCloud, InputError, Vehicle, analysis_differences, load_vehicle
 
 from ._grid import LAYERS, MAX_CELLS, CostGrid, world_to_cell
 from ._params import CostmapParams
@@ -155,6 +155,13 @@ class CostmapBuilder:
             raise InputError(
                 f"the analysed cloud was made for vehicle '{cloud.vehicle}', not '{self.vehicle.name}'"
             )
+        if cloud.vehicle_params:
+            diff = analysis_differences(cloud.vehicle_params, self.vehicle)
+            if diff:
+                raise InputError(
+                    f"the analysed cloud was made for a vehicle '{cloud.vehicle}' with other limits than the "
+                    f"one given ({', '.join(diff)}); analyse the scans again for it"
+                )
         self._frame_id = cloud.frame_id
         self._local_origin = cloud.local_origin_m
         n = len(cloud)

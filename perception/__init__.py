@@ -70,8 +70,10 @@ __getattr__, __dir__ = lazy_exports(
         ),
         "._support": ("UNCONFIRMED_LAYER",),
         "._vehicle": (
+            "ANALYSIS_FIELDS",
             "DRIVES",
             "Vehicle",
+            "analysis_differences",
             "load_vehicle",
             "preset_names",
             "vehicle_from_mapping",
@@ -81,6 +83,7 @@ __getattr__, __dir__ = lazy_exports(
 )
 
 __all__ = [
+    "ANALYSIS_FIELDS",
     "CLASS_COLORS",
     "CLASS_NAMES",
     "CLASS_SOURCES",
@@ -121,6 +124,7 @@ __all__ = [
     "analyse_bag",
     "analyse_files",
     "analyse_frames",
+    "analysis_differences",
     "apply_camera_labels",
     "assess",
     "atomic_dir",

@@ -184,16 +184,15 @@ def recorded_sensor_pose(path: str | Path) -> np.ndarray | None:
     return pio.as_rigid(pose, f"cloud {path}: its recorded pose")
 
 
-def _placed(frames: Iterable, placed: bool) -> Iterator:
-    """The frames, each with its sensor's position: known (``placed``), recorded in its file
-    (:func:`recorded_sensor_pose`; the points stay as they are, already in the world frame) or
-    unknown (``origin_known`` False)."""
-    for frame in frames:
-        if placed:
-            yield frame
-            continue
-        pose = recorded_sensor_pose(frame.source)
-        yield replace(frame, origin_known=False) if pose is None else replace(frame, T_world_from_sensor=pose)
+def _placed(frames: Iterable, recorded: Sequence[np.ndarray | None], placed: bool) -> Iterator:
+    """The frames, each with its sensor's position: recorded in its file (:func:`recorded_sensor_pose`;
+    the points stay as they are, already in the world frame), known (``placed``: poses, a fixed
+    placement, the clouds' own sensor frame) or unknown (``origin_known`` False)."""
+    for frame, pose in zip(frames, recorded, strict=True):
+        if pose is not None:
+            yield replace(frame, T_world_from_sensor=pose, frame_id="world")
+        else:
+            yield frame if placed else replace(frame, origin_known=False)
 
 
 def _with_base(frames: Iterable, T_sensor_from_base: np.ndarray | None) -> Iterator:
@@ -302,6 +301,14 @@ def analyse_files(
     stamps = list(stamps_ns) if stamps_ns is not None else [_try_stamp(p) for p in paths]
     imgs = [Path(i) for i in images]
     matched = _match_images(paths, stamps, imgs, opts.image_tolerance_s) if imgs else [[]] * len(paths)
+    recorded = [recorded_sensor_pose(p) for p in paths]
+    if (poses is not None or world_frame is not None) and any(r is not None for r in recorded):
+        first = paths[next(k for k, r in enumerate(recorded) if r is not None)]
+        given = "--poses" if poses is not None else "--world-frame"
+        raise InputError(
+            f"cloud {first}: records its sensor's pose (world-frame points, as trav simulate writes its "
+            f"scans), so {given} would place it twice; give no {given} for such scans"
+        )
     fixed = None
     if poses is None and world_frame is not None:  # a fixed placement, e.g. the lidar in base_link
         if graph is None:
@@ -322,7 +329,7 @@ def analyse_files(
     base_from = graph.lookup(sensor, base_frame) if graph is not None and base_frame in graph.frames else None
     # world-frame clouds with nothing to place their sensor: its position is unknown
     placed = poses is not None or fixed is not None or sensor != "world"
-    framed = _with_base(_with_images(_placed(base, placed), matched, imgs, cams), base_from)
+    framed = _with_base(_with_images(_placed(base, recorded, placed), matched, imgs, cams), base_from)
     return analyse_frames(
         framed,
         veh,

@@ -127,6 +127,7 @@ class TraversabilityAnalyser:
             **{name: s.view(name).copy() for name in FIELDS},
             voxel_m=self.params.voxel_m,
             vehicle=self.vehicle.name,
+            vehicle_params=self.vehicle.analysis_params(),
         )
 
     def points_near(self, centre: np.ndarray, radius_m: float) -> np.ndarray:

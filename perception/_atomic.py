@@ -118,15 +118,27 @@ def _temp_name(target: Path, token: str, kind: str) -> Path:
 
 
 def _prepare(target: Path) -> None:
+    from ._errors import InputError
+
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
-        from ._errors import InputError
-
         raise InputError(
             f"output {target}: a part of its folder is a file, or a link that leads nowhere"
         ) from None
+    except OSError as exc:
+        raise InputError(f"output {target}: cannot make its folder ({exc.strerror or exc})") from None
     remove_stale(target.parent)
+
+
+def _touch(tmp: Path, target: Path) -> None:
+    """Create the empty temporary file of ``target``; an OS refusal names the target, not the temp."""
+    from ._errors import InputError
+
+    try:
+        tmp.touch(mode=0o600, exist_ok=False)
+    except OSError as exc:
+        raise InputError(f"output {target}: cannot be written there ({exc.strerror or exc})") from None
 
 
 def _umask() -> int:
@@ -173,7 +185,7 @@ def atomic_paths(*paths: str | os.PathLike[str]) -> Iterator[tuple[Path, ...]]:
         for t in targets:
             _prepare(t)
             tmp = _temp_name(t, token, "tmp")
-            tmp.touch(mode=0o600, exist_ok=False)
+            _touch(tmp, t)
             temps.append(tmp)
         yield tuple(temps)
         mode = 0o666 & ~_umask()  # a temporary file is 0600; the result gets what open() would give

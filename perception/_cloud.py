@@ -83,6 +83,9 @@ class AnalysedCloud:
         Voxel edge length of the database, m.
     vehicle : str
         Name of the vehicle the analysis was made for.
+    vehicle_params : str
+        That vehicle's fields the analysis reads (:meth:`perception.Vehicle.analysis_params`; empty
+        in clouds written before 2026-12-24): a cost grid is built only for a vehicle with the same.
     frame_id : str
         Frame of ``xyz`` (z must point up, against gravity).
     local_origin_m : (3,) float64 ndarray, m
@@ -107,6 +110,7 @@ class AnalysedCloud:
     ground_m: np.ndarray | None = None  # optional: NaN (not assessed) when omitted
     voxel_m: float = 0.1
     vehicle: str = ""
+    vehicle_params: str = ""
     frame_id: str = "world"
     local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
@@ -158,6 +162,7 @@ class AnalysedCloud:
             **{k: v[mask_or_index] for k, v in self.arrays().items()},
             voxel_m=self.voxel_m,
             vehicle=self.vehicle,
+            vehicle_params=self.vehicle_params,
             frame_id=self.frame_id,
             local_origin_m=self.local_origin_m,
         )
@@ -223,6 +228,8 @@ def _write_ply(path: Path, cloud: AnalysedCloud) -> None:
         f"comment trav-stack voxel_m={cloud.voxel_m} vehicle={cloud.vehicle} frame_id={cloud.frame_id} "
         f"local_origin_m={origin}\n"
     )
+    if cloud.vehicle_params:  # its own line: about 700 characters with the ground table
+        meta += f"comment trav-stack vehicle_params={cloud.vehicle_params}\n"
     path.write_bytes(data.replace(head, head + meta.encode(), 1))
 
 
@@ -291,7 +298,7 @@ def _read_ply(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
     arrays = _fill_optional({k: cols[k] for k in FIELDS if k in cols})
     meta: dict[str, object] = {}
     with open(path, "rb") as fh:
-        head = fh.read(4096)
+        head = fh.read(65536)
     for line in head.decode("latin-1").splitlines():
         if line.strip() == "end_header":  # the header ends only there (a comment may mention it)
             break
@@ -312,6 +319,6 @@ def _read_ply(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
                         raise InputError(
                             f"{path}: 'local_origin_m' in the header must be three numbers, got {value!r}"
                         ) from None
-                elif key in ("vehicle", "frame_id"):
+                elif key in ("vehicle", "vehicle_params", "frame_id"):
                     meta[key] = value
     return arrays, meta

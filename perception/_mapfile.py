@@ -204,7 +204,12 @@ def load_map(path: str | Path) -> LoadedMap:
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(f"{where}: not a map (unreadable NPZ: {exc})") from None
     if "format" not in members:
-        kind = "an analysed cloud (a snapshot, not a map)" if "traversability" in members else "not a map"
+        if "cost" in members and "resolution" in members:
+            kind = "a cost grid (trav costmap's output), not a map"
+        elif "traversability" in members:
+            kind = "an analysed cloud (a snapshot, not a map)"
+        else:
+            kind = "not a map"
         raise InputError(f"{where}: {kind}; maps are written by trav analyse --map")
     if str(members["format"]) != MAP_FORMAT:
         raise InputError(f"{where}: format {str(members['format'])!r} is not {MAP_FORMAT!r}")

@@ -361,10 +361,10 @@ def read_image(path: str | Path) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     from .io._images import check_image
+    from .io._points import require_file
 
     p = Path(path)
-    if not p.is_file():
-        raise InputError(f"image file not found: {p}")
+    require_file(p, "image")
     check_image(p, where=f"image {p}")  # its pixel count, before PIL decodes it
     try:
         with Image.open(p) as im:
@@ -409,6 +409,8 @@ def segment_file(
     if not 0 <= alpha <= 1:
         raise InputError(f"alpha must be in [0, 1], got {alpha}")
     rgb = read_image(image)
+    if rgb.shape[0] < 2 or rgb.shape[1] < 2:
+        raise InputError(f"image {image}: {rgb.shape[1]} x {rgb.shape[0]} pixels is too small to segment")
     seg = model if isinstance(model, Segmenter) else Segmenter(model, threads=threads)
     result = seg.predict(rgb)[0]
     over_path = out.with_name(f"{out.stem}_overlay.png")

@@ -34,7 +34,33 @@ import numpy as np
 from ._classes import CLASS_NAMES, NUM_CLASSES
 from ._errors import ConfigError, value_text
 
-__all__ = ["DRIVES", "LIMITS", "Vehicle", "load_vehicle", "preset_names", "vehicle_from_mapping"]
+__all__ = [
+    "ANALYSIS_FIELDS",
+    "DRIVES",
+    "LIMITS",
+    "Vehicle",
+    "analysis_differences",
+    "load_vehicle",
+    "preset_names",
+    "vehicle_from_mapping",
+]
+
+#: The vehicle's fields the traversability analysis reads (Eq. 1 and 2, vegetation, the body whose
+#: own returns a scan drops); the others (motion limits, clearance, drive) only the cost grid and the
+#: planner. An analysed cloud records these (:meth:`Vehicle.analysis_params`).
+ANALYSIS_FIELDS = (
+    "height_min",
+    "height_max",
+    "theta_max_deg",
+    "h_max",
+    "w_theta",
+    "w_h",
+    "ground",
+    "vegetation_max_m",
+    "w_vegetation",
+    "length",
+    "width",
+)
 
 #: Drive kinematics: ``diff`` (skid-steer/differential, turns on the spot), ``omni`` (holonomic),
 #: ``car`` (Ackermann; needs ``min_turning_radius`` > 0; ``reverse`` picks Reeds-Shepp over Dubins).
@@ -89,6 +115,21 @@ class Vehicle:
     def half_width(self) -> float:
         """Half the vehicle width, m (the lethal inflation radius of the cost grid)."""
         return 0.5 * self.width
+
+    def analysis_params(self) -> str:
+        """The fields the analysis reads (:data:`ANALYSIS_FIELDS`) as one line without spaces.
+
+        ``key=value`` items joined by ``;``, the ground table as ``ground.<class>=g`` in its order,
+        floats as ``repr`` (read back exactly): what an analysed cloud records of its vehicle, so
+        that a cost grid is never built from a cloud analysed for other limits.
+        """
+        items = []
+        for name in ANALYSIS_FIELDS:
+            if name == "ground":
+                items += [f"ground.{k}={float(g)!r}" for k, g in self.ground.items()]
+            else:
+                items.append(f"{name}={float(getattr(self, name))!r}")
+        return ";".join(items)
 
     def ground_factor_table(self) -> np.ndarray:
         """g per class as a lookup table.
@@ -305,3 +346,16 @@ def load_vehicle(spec: str | Path | Vehicle) -> Vehicle:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
     return vehicle_from_mapping(data, source=str(path))
+
+
+def analysis_differences(recorded: str, vehicle: Vehicle) -> list[str]:
+    """``key recorded -> vehicle's`` for each analysis field where ``vehicle`` differs from the
+    :meth:`Vehicle.analysis_params` line ``recorded`` (empty: the same analysis)."""
+    mine = dict(item.partition("=")[::2] for item in vehicle.analysis_params().split(";"))
+    theirs = dict(item.partition("=")[::2] for item in recorded.split(";") if item)
+    keys = [*theirs, *(k for k in mine if k not in theirs)]
+    return [
+        f"{k} {theirs.get(k, 'unset')} -> {mine.get(k, 'unset')}"
+        for k in keys
+        if theirs.get(k) != mine.get(k)
+    ]

@@ -63,8 +63,10 @@ def _open(path: str | Path) -> Iterator[Any]:
         raise InputError(f"bag {p} does not exist")
     if p.is_file() and p.suffix not in (".bag", ".db3", ".mcap"):
         raise InputError(f"bag {p}: not a ROS bag (.bag, .db3, .mcap or a ROS 2 bag folder)")
-    reader = AnyReader([p], default_typestore=get_typestore(Stores.LATEST))
+    if p.is_dir() and not (p / "metadata.yaml").is_file():
+        raise InputError(f"bag {p}: a folder without metadata.yaml is not a ROS 2 bag folder")
     try:
+        reader = AnyReader([p], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except (AnyReaderError, OSError, ValueError, KeyError, sqlite3.Error) as exc:
         raise InputError(f"bag {p}: cannot open ({type(exc).__name__}: {_one_line(exc)})") from None

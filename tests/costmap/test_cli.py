@@ -143,3 +143,33 @@ def test_costmap_verb_writes_the_nav2_profile_and_the_grid_map_bag(tmp_path):
     assert (tmp_path / "m_nav2_params.yaml").is_file()
     back = load_grid_map_bag(tmp_path / "bag", topic="/terrain")
     np.testing.assert_array_equal(back.cost, load_grid(tmp_path / "g.npz").cost)
+
+
+def test_a_cloud_analysed_for_other_limits_is_refused(tmp_path, capsys):
+    """An analysed cloud records the limits it was analysed for; a vehicle TOML that keeps the name
+    but changes them (h_max) gets no grid, one whose changes the analysis never reads (v_max) does."""
+    from dataclasses import replace
+
+    from perception import load_analysed, load_vehicle
+
+    rover = load_vehicle("rover")
+    for suffix in (".npz", ".ply"):
+        cloud = replace(
+            with_overhang(0, 6, 0, 6, z=1.5, region=(2, 4, 0, 6)),
+            vehicle="rover",
+            vehicle_params=rover.analysis_params(),
+        )
+        src = save_analysed(tmp_path / f"a{suffix}", cloud)
+        assert load_analysed(src).vehicle_params == rover.analysis_params()
+        steeper = tmp_path / "steeper.toml"
+        steeper.write_text(replace(rover, h_max=1.0).to_toml())
+        out = tmp_path / "g.npz"
+        assert main(["costmap", str(src), "--vehicle", str(steeper), "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "with other limits than the one given (h_max 0.12 -> 1.0)" in err and "\n" not in err
+        assert not out.exists()
+        faster = tmp_path / "faster.toml"
+        faster.write_text(replace(rover, v_max=3.0).to_toml())
+        assert main(["costmap", str(src), "--vehicle", str(faster), "-o", str(out)]) == 0
+        capsys.readouterr()
+        out.unlink()

@@ -180,3 +180,14 @@ def test_outputs_never_replace_inputs(tmp_path):
     with pytest.raises(InputError, match="given twice"):
         check_outputs([tmp_path / "a", tmp_path / "a"], [])
     check_outputs([tmp_path / "out.npz", None], [src, None])
+
+
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs /proc (a folder no file can be made in)")
+def test_an_os_refusal_names_the_output_not_its_temporary_file():
+    with pytest.raises(InputError, match=r"^output /proc/p\.json: cannot be written there \(") as info:
+        with atomic_paths("/proc/p.json"):
+            pass
+    assert ".trav-" not in str(info.value)
+    with pytest.raises(InputError, match=r"^output /proc/nosuch/p\.json: cannot make its folder"):
+        with atomic_paths("/proc/nosuch/p.json"):
+            pass

@@ -576,3 +576,19 @@ def test_world_frame_scans_that_record_their_pose_are_placed(tmp_path):
     np.savez(tmp_path / "mismatch.npz", xyz=world.astype(np.float32), origin=np.zeros(3), pose=bad)
     assert recorded_sensor_pose(tmp_path / "mismatch.npz") is None
     assert recorded_sensor_pose(tmp_path / "x.ply") is None
+
+
+def test_scans_that_record_their_pose_refuse_a_second_placement(tmp_path):
+    from perception import InputError, analyse_files
+
+    pose = np.eye(4)
+    pose[:3, 3] = (0.5, 2.0, 1.2)
+    path = tmp_path / "000000_000000000.npz"
+    np.savez(path, xyz=surface(0, 4, 0, 4, 0.0).astype(np.float32), origin=pose[:3, 3], pose=pose)
+    poses = tmp_path / "poses.csv"
+    poses.write_text(
+        "0," + ",".join(map(str, pose[:3].ravel())) + "\n1," + ",".join(map(str, pose[:3].ravel())) + "\n"
+    )
+    with pytest.raises(InputError, match=r"records its sensor's pose .* --poses would place it twice"):
+        analyse_files([path], "rover", tmp_path / "out.npz", poses=poses)
+    assert not (tmp_path / "out.npz").exists()

@@ -174,6 +174,9 @@ def test_not_a_map(tmp_path, saved):
     save_analysed(tmp_path / "cloud.npz", cloud)
     with pytest.raises(InputError, match="analysed cloud"):
         TraversabilityAnalyser.load(tmp_path / "cloud.npz")
+    np.savez(tmp_path / "grid.npz", cost=np.ones((2, 2)), resolution=0.1, traversability=np.ones((2, 2)))
+    with pytest.raises(InputError, match=r"a cost grid \(trav costmap's output\), not a map"):
+        TraversabilityAnalyser.load(tmp_path / "grid.npz")
     with pytest.raises(InputError, match=r"\.npz"):
         TraversabilityAnalyser.load(saved).save(tmp_path / "map.ply")
     with zipfile.ZipFile(saved) as zf:  # no pickled member anywhere

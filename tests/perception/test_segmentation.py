@@ -259,7 +259,7 @@ def test_segment_file_and_cli(tmp_path, shipped):
 
 def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["segment", str(tmp_path / "none.png"), "-o", str(tmp_path / "m.png")]) == 2
-    assert "image file not found" in capsys.readouterr().err
+    assert "none.png does not exist" in capsys.readouterr().err
     bad = _tiny(tmp_path / "bad.onnx", classes=7)
     assert main(["segment", str(IMAGE), "--model", str(bad), "-o", str(tmp_path / "m.png")]) == 2
     err = capsys.readouterr().err.strip()
@@ -330,3 +330,11 @@ def test_class_offsets_round_trip_and_bad_ones_name_the_key(tmp_path):
             ModelInfo.from_metadata(_info().to_metadata() | {"class_offsets": bad})
     with pytest.raises(ModelError, match="'class_offsets' is not JSON"):
         ModelInfo.from_metadata(_info().to_metadata() | {"class_offsets": "[1,"})
+
+
+def test_a_one_pixel_image_is_named(tmp_path, capsys):
+    cv2 = pytest.importorskip("cv2")
+    cv2.imwrite(str(tmp_path / "dot.png"), np.zeros((1, 1, 3), np.uint8))
+    assert main(["segment", str(tmp_path / "dot.png"), "-o", str(tmp_path / "m.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "dot.png: 1 x 1 pixels is too small to segment" in err and "\n" not in err

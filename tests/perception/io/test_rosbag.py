@@ -407,6 +407,11 @@ def test_bag_errors(ros2, tmp_path):
     assert [f.index for f in kept] == [4, 5, 6, 7, 8, 9, 10, 11]  # 0.9 s is within tolerance_s of 1.0 s
     with pytest.raises(InputError, match=r"bag .* does not exist"):
         list(iter_bag_frames(tmp_path / "none.bag", cloud_topic="/points"))
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(
+        InputError, match=r"folder: a folder without metadata\.yaml is not a ROS 2 bag folder"
+    ):
+        list(iter_bag_frames(tmp_path / "folder", cloud_topic="/points"))
     (tmp_path / "junk.bag").write_bytes(b"#ROSBAG V1.0\nnot really")
     with pytest.raises(InputError, match=r"junk\.bag: cannot open"):
         list(iter_bag_frames(tmp_path / "junk.bag", cloud_topic="/points"))
