@@ -26,6 +26,10 @@ __all__: list[str] = []
 #: Largest seed OMPL's random number generator takes here.
 MAX_SEED = 2**32 - 1
 
+#: Largest |yaw| of a start or goal, rad: 100 turns. Any finite angle could be wrapped, but far out a
+#: float has lost the angle's precision (at 1e16 rad its spacing is 2 rad; 1e300 holds no angle at all).
+MAX_YAW_RAD = 200 * math.pi
+
 #: Longest side of the vehicle's body in grid cells: the heading-binned body masks grow with its
 #: square (~2 s at 100 cells, ~1 min at 300 on a 1000 x 1000 grid); a coarser grid plans the same body.
 MAX_BODY_CELLS = 256
@@ -123,10 +127,12 @@ def _check_grid(grid: CostGrid, veh: Vehicle) -> None:
 
 def _pose(name: str, value: Any) -> np.ndarray:
     """(3,) x, y, yaw (m, m, rad; yaw NaN when not given) of ``value``; InputError unless it is 2 or 3
-    finite numbers."""
+    finite numbers with |yaw| <= :data:`MAX_YAW_RAD`."""
     p = np.asarray(value, dtype=np.float64).ravel()
     if p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)):
         raise InputError(f"{name} must be x, y or x, y, yaw (finite, m and rad), got {value!r}")
+    if len(p) == 3 and abs(p[2]) > MAX_YAW_RAD:
+        raise InputError(f"{name} yaw must be within +-{MAX_YAW_RAD:.1f} rad (100 turns), got {p[2]:g}")
     return np.append(p, np.nan) if len(p) == 2 else p
 
 

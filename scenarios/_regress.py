@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from perception import InputError, write_json_atomic
+from perception import InputError, atomic_outputs, write_json_atomic
 
 from ._pairs import PairStore, run_pairs
 from ._run import RunParams
@@ -44,6 +44,7 @@ __all__ = [
     "RegressionReport",
     "Tolerance",
     "cases_dir_for",
+    "check_cases_folder",
     "compare_reports",
     "regress",
 ]
@@ -163,9 +164,10 @@ class RegressionReport:
 
     @property
     def ok(self) -> bool:
-        """No regression and no failing expectation, except (with a baseline) those that failed there too."""
+        """At least one case, no regression and no failing expectation, except (with a baseline) those
+        that failed there too. No case at all is never a pass."""
         known = set(self.known_failures)
-        return not self.regressions and all(f in known for f in self.failing_checks)
+        return bool(self.cases) and not self.regressions and all(f in known for f in self.failing_checks)
 
     def to_dict(self) -> dict[str, Any]:
         """The report as JSON-ready data (the ``regress.json`` format, version 2)."""
@@ -379,11 +381,19 @@ def regress(
     resume : bool
         Take the cases already finished in ``cases_dir`` (same configuration) instead of running them.
     junit : path, optional
-        Also write the result as JUnit XML (:func:`write_junit`).
+        Also write the result as JUnit XML (:func:`write_junit`); it and ``out`` are written
+        together or not at all.
 
     Returns
     -------
     RegressionReport
+
+    Raises
+    ------
+    InputError
+        A bad baseline; scenarios named that ``include_slow=False`` would leave out (they are marked
+        slow); no case to run; ``resume`` with a cases folder that does not exist; a cases folder
+        that is a file.
     """
     from ._junit import write_junit
     from .sim._scenario import load_scenario
@@ -392,12 +402,24 @@ def regress(
     full = not scenarios
     names = list(scenarios) if scenarios else scenario_names()
     if not include_slow:
-        names = [n for n in names if not load_scenario(n).slow]
+        slow = [n for n in names if load_scenario(n).slow]
+        if slow and not full:  # named, then left out: a run of nothing, or of less than was asked
+            raise InputError(
+                f"regress: {', '.join(slow)} {'is' if len(slow) == 1 else 'are'} marked slow, and --fast "
+                "(include_slow=False) leaves out the slow scenarios: drop --fast to run "
+                f"{'it' if len(slow) == 1 else 'them'}, or leave {'it' if len(slow) == 1 else 'them'} "
+                "out of --scenarios"
+            )
+        names = [n for n in names if n not in slow]
     params = params or RunParams(labels="truth")
     tasks = study_tasks(names, None, params=params)
+    if not tasks:
+        raise InputError("regress: no case to run (zero cases are never a pass)")
     folder = Path(cases_dir) if cases_dir is not None else cases_dir_for(out) if out is not None else None
     if resume and folder is None:
         raise InputError("regress: resume needs a cases folder (cases_dir or out)")
+    if folder is not None:
+        check_cases_folder(folder, resume=resume)
     done = run_pairs(
         tasks,
         store=PairStore(folder) if folder is not None else None,
@@ -423,8 +445,19 @@ def regress(
         labels=params.labels,
         scenarios=tuple(names),
     )
-    if out is not None:
-        write_json_atomic(out, report.to_dict())
-    if junit is not None:
-        write_junit(junit, report)
+    with atomic_outputs() as stage:  # the report and its JUnit XML appear together, or neither
+        if out is not None:
+            write_json_atomic(stage(out), report.to_dict())
+        if junit is not None:
+            write_junit(stage(junit), report)
     return report
+
+
+def check_cases_folder(folder: str | Path, *, resume: bool) -> None:
+    """InputError unless ``folder`` can keep the finished cases: a folder, or nothing yet (unless
+    ``resume``: the cases to resume are in a folder that exists)."""
+    folder = Path(folder)
+    if resume and not folder.exists():
+        raise InputError(f"regress: nothing to resume in {folder}: the folder does not exist")
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"regress: the cases folder {folder} is a file")

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from perception import InputError, Vehicle, write_json_atomic
+from perception import InputError, Vehicle, atomic_outputs, write_json_atomic
 
 from ._pairs import PairStore, run_pairs
 from ._pool import BACKENDS, default_workers, run_tasks
@@ -29,9 +29,11 @@ from ._study_tasks import StudyTask, run_task, study_task, study_tasks, task_con
 
 __all__ = [
     "BACKENDS",
+    "STUDY_FILES",
     "STUDY_FORMAT",
     "StudyResult",
     "StudyTask",
+    "check_study_folder",
     "run_study",
     "run_task",
     "run_tasks",
@@ -41,6 +43,17 @@ __all__ = [
 
 #: ``format`` tag of results.json.
 STUDY_FORMAT = "trav-stack/study"
+
+#: What a study writes into its folder at the end (all together), besides ``pairs/`` and ``runs/``.
+STUDY_FILES = (
+    "results.csv",
+    "results.parquet",
+    "results.json",
+    "traversal_time.png",
+    "speed_by_terrain.png",
+    "speed_vs_t.png",
+    "sweep.png",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -138,6 +151,8 @@ def run_study(
         raise InputError("study: give at least one scenario")
     if (keep_runs or resume) and out_dir is None:
         raise InputError("study: keep_runs and resume need out_dir")
+    if out_dir is not None:
+        check_study_folder(out_dir, resume=resume)
     tasks = study_tasks(scenarios, vehicles, params=params, seeds=seeds, repeats=repeats, settings=settings)
     store = PairStore(pairs_dir(out_dir)) if out_dir is not None else None
     if keep_runs and store is not None:
@@ -159,26 +174,10 @@ def run_study(
     files: list[Path] = []
     if out_dir is not None:
         out = Path(out_dir)
-        files.append(write_csv(out / "results.csv", rows, columns))
-        parquet = write_parquet(out / "results.parquet", rows, columns)
-        files += [parquet] if parquet is not None else []
-        write_json_atomic(
-            out / "results.json",
-            {
-                "format": STUDY_FORMAT,
-                "version": 2,
-                "backend": backend,
-                "workers": workers,
-                "columns": list(columns),
-                "rows": list(rows),
-                "runs": [
-                    {"config": task_config(t), "metrics": r["metrics"]}
-                    for t, r in zip(tasks, done.results, strict=True)
-                ],
-            },
-        )
-        files.append(out / "results.json")
-        files += plot_study(done.results, rows, keys, out)
+        with atomic_outputs() as stage:  # the tables and plots appear together, or none of them
+            folder = stage(out / "results.json").parent
+            files += _write_results(folder, tasks, done.results, rows, columns, keys, backend, workers)
+        files = [out / f.name for f in files]
     return StudyResult(
         rows=rows,
         columns=columns,
@@ -190,3 +189,52 @@ def run_study(
         wall_s=wall,
         files=tuple(files),
     )
+
+
+def check_study_folder(out_dir: str | Path, *, resume: bool) -> None:
+    """InputError unless ``out_dir`` can take a study: a folder (or nothing yet, unless ``resume``:
+    a study to resume is a folder that exists) in which none of :data:`STUDY_FILES` is a folder."""
+    out = Path(out_dir)
+    if resume and not out.exists():
+        raise InputError(f"study {out}: nothing to resume, the folder does not exist")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"study folder {out} is a file")
+    for name in STUDY_FILES:
+        if (out / name).is_dir():
+            raise InputError(f"study output {out / name} is a folder; move it away or write elsewhere")
+    for name in ("pairs", "runs"):
+        if (out / name).exists() and not (out / name).is_dir():
+            raise InputError(f"study folder {out / name} is a file; move it away or write elsewhere")
+
+
+def _write_results(
+    out: Path,
+    tasks: Sequence[StudyTask],
+    results: Sequence[dict[str, Any]],
+    rows: tuple[dict[str, Any], ...],
+    columns: tuple[str, ...],
+    keys: list[str],
+    backend: str,
+    workers: int | None,
+) -> list[Path]:
+    """Write the table, results.json and the plots into ``out``; returns the files."""
+    files = [write_csv(out / "results.csv", rows, columns)]
+    parquet = write_parquet(out / "results.parquet", rows, columns)
+    files += [parquet] if parquet is not None else []
+    write_json_atomic(
+        out / "results.json",
+        {
+            "format": STUDY_FORMAT,
+            "version": 2,
+            "backend": backend,
+            "workers": workers,
+            "columns": list(columns),
+            "rows": list(rows),
+            "runs": [
+                {"config": task_config(t), "metrics": r["metrics"]}
+                for t, r in zip(tasks, results, strict=True)
+            ],
+        },
+    )
+    files.append(out / "results.json")
+    return files + list(plot_study(results, rows, keys, out))

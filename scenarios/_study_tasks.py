@@ -15,29 +15,40 @@ true terrain class it crossed (:func:`terrain_speeds`), each with the run's own 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
 import time
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from perception import ConfigError, InputError, Vehicle, load_vehicle, vehicle_from_mapping
+from perception import (
+    ConfigError,
+    InputError,
+    Vehicle,
+    atomic_outputs,
+    load_vehicle,
+    vehicle_from_mapping,
+)
 
 from ._by_terrain import ALL_TERRAIN, TERRAIN_FIELDS
 from ._run import RunParams, run_scenario
 from ._sweep import vehicle_variants
-from .sim._scenario import Scenario, load_scenario
+from .sim._scenario import MAX_SCENARIO_SEED, Scenario, load_scenario
 
 __all__ = [
     "RUN_COLUMNS",
     "StudyTask",
+    "check_plan_seeds",
     "run_task",
     "scenario_sha256",
+    "staged_folder",
     "study_task",
     "study_tasks",
     "task_config",
@@ -137,13 +148,18 @@ def study_task(
     sc = load_scenario(scenario)
     veh = vehicle if isinstance(vehicle, Vehicle) else sc.vehicle(vehicle)
     spec = str(scenario) if not isinstance(scenario, Scenario) else sc.name
+    params = (params or RunParams()).validate()
+    seed = sc.seed if seed is None else int(seed)
+    if seed < 0:
+        raise InputError(f"study: a scenario seed must be >= 0, got {seed}")
+    check_plan_seeds(sc, seed, params)
     return StudyTask(
         scenario=spec,
         scenario_sha256=scenario_sha256(sc),
-        seed=sc.seed if seed is None else int(seed),
+        seed=seed,
         vehicle_toml=veh.to_toml(),
         settings=tuple(settings),
-        params=(params or RunParams()).validate(),
+        params=params,
         out_dir=out_dir,
     )
 
@@ -199,7 +215,9 @@ def study_tasks(
     ConfigError
         An unknown scenario or vehicle, a bad setting (naming the key).
     InputError
-        Both ``seeds`` and ``repeats``, a negative seed, repeats < 1.
+        Both ``seeds`` and ``repeats``, a seed outside [0, :data:`MAX_SCENARIO_SEED`], repeats < 1,
+        or planning seeds beyond ``2^32 - 1`` (a run plans with ``attempts`` seeds from the scenario
+        seed + 1, or from ``params.seed``).
     """
     params = (params or RunParams()).validate()
     if seeds is not None and repeats is not None:
@@ -207,8 +225,11 @@ def study_tasks(
     if repeats is not None and not (isinstance(repeats, int) and repeats >= 1):
         raise InputError(f"study: repeats must be an integer >= 1, got {repeats!r}")
     for s in seeds or ():
-        if not (isinstance(s, int) and s >= 0):
-            raise InputError(f"study: a seed must be an integer >= 0, got {s!r}")
+        if isinstance(s, bool) or not (isinstance(s, int) and 0 <= s <= MAX_SCENARIO_SEED):
+            raise InputError(
+                f"study: a scenario seed must be an integer in [0, {MAX_SCENARIO_SEED}] (its first "
+                f"planning seed, the scenario seed + 1, must be at most {MAX_SCENARIO_SEED + 1}), got {s!r}"
+            )
     if seeds is not None and len(set(seeds)) != len(seeds):
         raise InputError(f"study: a seed is repeated in {list(seeds)}")
     tasks = []
@@ -223,6 +244,7 @@ def study_tasks(
         variants = [pair for v in chosen for pair in vehicle_variants(load_vehicle(v), settings)]
         run_seeds = list(seeds) if seeds is not None else [sc.seed + k for k in range(repeats or 1)]
         for seed in run_seeds:
+            check_plan_seeds(sc, seed, params)
             for veh, values in variants:
                 tasks.append(
                     StudyTask(
@@ -235,6 +257,39 @@ def study_tasks(
                     )
                 )
     return tasks
+
+
+@contextlib.contextmanager
+def staged_folder(out_dir: str | Path) -> Iterator[Path]:
+    """Yield a staging folder for the files of a run (:func:`run_scenario` ``out_dir``); when the
+    block ends without an exception they replace those of ``out_dir`` all together
+    (:func:`perception.atomic_outputs`), else none is moved and ``out_dir`` stays as it was."""
+    with atomic_outputs() as stage:
+        yield stage(Path(out_dir) / "metrics.json").parent
+
+
+def check_plan_seeds(sc: Scenario, seed: int, params: RunParams) -> None:
+    """InputError unless the run of ``sc`` with scenario seed ``seed`` plans with valid seeds: its
+    ``params.attempts`` planning seeds, from ``params.seed`` or else from the scenario seed + 1, all
+    at most ``2^32 - 1`` (a repeat past the scenario's own seed is named too)."""
+    top = MAX_SCENARIO_SEED + 1
+    if seed > MAX_SCENARIO_SEED:
+        raise InputError(
+            f"study: scenario {sc.name} seed {seed} (its seed {sc.seed} and the repeats after it) is "
+            f"above {MAX_SCENARIO_SEED}: its first planning seed, the scenario seed + 1, must be at most {top}"
+        )
+    first = params.seed if params.seed is not None else seed + 1
+    last = first + params.attempts - 1
+    if last > top:
+        whence = (
+            f"planning seed {params.seed}"
+            if params.seed is not None
+            else f"scenario {sc.name} seed {seed} (planning from seed + 1)"
+        )
+        raise InputError(
+            f"{whence}: {params.attempts} planning attempt(s) use the seeds {first} to {last}, above "
+            f"the largest planning seed {top}; give a smaller seed or fewer attempts (--attempts)"
+        )
 
 
 def _num(v: Any) -> Any:
@@ -251,7 +306,11 @@ def run_task(task: StudyTask) -> dict[str, Any]:
         sc = replace(sc, seed=task.seed)
     veh = task.vehicle
     own = any(v == veh for v in sc.vehicles)  # the scenario's own vehicle, unchanged
-    r = run_scenario(sc, vehicle=veh, out_dir=task.out_dir, params=task.params)
+    if task.out_dir is None:
+        r = run_scenario(sc, vehicle=veh, params=task.params)
+    else:
+        with staged_folder(task.out_dir) as folder:
+            r = run_scenario(sc, vehicle=veh, out_dir=folder, params=task.params)
     pm = r.metrics["plan"]
     keys = {"scenario": r.scenario, "scenario_sha256": task.scenario_sha256[:12], "vehicle": r.vehicle}
     keys.update({k: v for k, v in task.settings})

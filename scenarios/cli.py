@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
         mod.add_arguments(p)
         p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _parser=p)
     return parser
 
 
@@ -169,7 +169,9 @@ def _sweep_outputs(args: argparse.Namespace) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``trav`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # said by the verb's own parser: "trav plan: error: ...", not "trav: error: ..."
+        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     verb = f"trav {args.verb}"
     previous = None
     try:

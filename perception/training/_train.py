@@ -28,6 +28,9 @@ from ._metrics import SegmentationScores, confusion_matrix, scores_from_confusio
 from ._targets import COARSE_NAMES, NUM_TARGETS, coarse_of_target, group_matrix
 from ._unet import UNet, UNetConfig
 
+#: Largest training seed: torch's generator takes [0, 2^64 - 1] (numpy's any integer >= 0).
+MAX_SEED = 2**64 - 1
+
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "TrainConfig", "TrainResult", "build_model", "train_model"]
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -84,6 +87,7 @@ class TrainConfig:
         0.998 averages about the last 500 of 2,000 steps) is exported instead. It does not change
         the training itself, so the last step's weights are those of the same run without it.
     seed : int
+        In [0, :data:`MAX_SEED`] (torch's range).
     threads : int
         torch intra-op threads.
     mean, std : (3,) tuple of float
@@ -147,6 +151,9 @@ class TrainConfig:
             raise ConfigError(f"TrainConfig.ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.rare_crop_prob <= 1:
             raise ConfigError(f"TrainConfig.rare_crop_prob must be in [0, 1], got {self.rare_crop_prob}")
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+            raise ConfigError(f"TrainConfig.seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
 
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)

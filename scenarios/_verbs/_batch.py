@@ -1,12 +1,17 @@
-"""What ``trav study`` and ``trav regress`` share: how each run is made, and stopping cleanly."""
+"""What ``trav study`` and ``trav regress`` share: how each run is made, and stopping cleanly; and
+the progress bar of the verbs that run long (also ``trav simulate``, ``trav run``)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
+
+from ._checks import count
 
 
 def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str) -> None:
@@ -24,8 +29,34 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, default_labels: str)
         help=f"ground classes ({default_labels})",
     )
     parser.add_argument(
-        "--attempts", type=int, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
+        "--attempts", type=count, default=4, metavar="N", help="planning attempts per pair, best kept (4)"
     )
+
+
+def on_terminal(args: argparse.Namespace) -> bool:
+    """Whether a progress display goes to a terminal (stderr one, and not ``-q``). On a pipe or a
+    file there is none: rich's Progress ends there with an empty line (its ``stop`` prints one when
+    the console is not interactive), which would come before every summary and every error line."""
+    from .._console import err_console
+
+    return not getattr(args, "quiet", False) and err_console(args).is_interactive
+
+
+@contextlib.contextmanager
+def progress(args: argparse.Namespace, description: str) -> Iterator[Callable[[int, int], None]]:
+    """``progress(done, total)``: a progress bar on a terminal (``_console.progress_bar``), nothing
+    elsewhere (:func:`on_terminal`)."""
+    if not on_terminal(args):
+        yield _nothing
+        return
+    from .._console import progress_bar
+
+    with progress_bar(args, description) as bar:
+        yield bar
+
+
+def _nothing(*_: Any) -> None:
+    return None
 
 
 def tracking(progress: Callable[[int, int], None], done: list[int]) -> Callable[[int, int], None]:

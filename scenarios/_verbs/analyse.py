@@ -72,9 +72,11 @@ def run(args: argparse.Namespace) -> int:
     from perception.io import parse_stamp
 
     from .._console import say
+    from ._checks import check_places
 
     if not args.output:
         raise InputError("the -o/--output file is required (.npz or .ply)")
+    check_places([args.output, args.stats, args.map])
 
     wrong = [o for o in (_FILES_ONLY if args.bag else _BAG_ONLY) if getattr(args, o)]
     if wrong:

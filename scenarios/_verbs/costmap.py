@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._checks import ros2_topic
+
 NAME = "costmap"
 HELP = "rasterise an analysed cloud (NPZ/PLY from trav analyse) into a multi-layer cost grid"
 EXAMPLES = """
@@ -43,19 +45,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also a ROS 2 bag with one grid_map_msgs/GridMap holding every layer",
     )
     parser.add_argument(
-        "--grid-map-topic", default="/grid_map", metavar="TOPIC", help="its topic (/grid_map)"
+        "--grid-map-topic",
+        type=ros2_topic,
+        default="/grid_map",
+        metavar="TOPIC",
+        help="its topic, a fully qualified ROS 2 name (/grid_map)",
     )
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
+    from pathlib import Path
 
     import numpy as np
 
-    from costmap import StackParams, costmap_from_file, load_params
+    from costmap import StackParams, costmap_from_file, load_params, nav2_params_path
 
     from .._console import say
+    from ._checks import check_places
 
+    ros = Path(args.ros_map) if args.ros_map else None
+    ros_files = [ros, ros.with_suffix(".pgm"), nav2_params_path(ros)] if ros is not None else []
+    bag = args.grid_map if args.grid_map and not Path(args.grid_map).exists() else None  # else: a bag?
+    check_places([args.output, args.png, *ros_files], [bag])
     params = load_params(args.params).apply().costmap if args.params else StackParams().costmap
     flags = {"resolution_m": args.resolution, "unknown_policy": args.unknown}
     params = replace(params, **{k: v for k, v in flags.items() if v is not None})

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from scenarios import evaluate, load_scenario, print_report
 
     from .._console import err_console, say
+    from ._checks import check_places, check_suffix
 
     sc = load_scenario(args.scenario)
     lidar = sc.rig.lidar
@@ -56,7 +57,10 @@ def run(args: argparse.Namespace) -> int:
             )
         lidar = replace(lidar, range_noise_m=noise, outlier_rate=rate)
     out = args.output or f"{sc.name}.eval.json"
-    check_outputs([out], [args.scenario if Path(args.scenario).is_file() else None])
+    check_suffix("scores output", out, ".json")
+    inputs = [args.scenario, args.params, *(args.vehicle or [])]
+    check_outputs([out], [p for p in inputs if p is not None and Path(p).is_file()])
+    check_places([out])
     tables = load_params(args.params) if args.params else None
     report = evaluate(sc, vehicles=args.vehicle, lidar=lidar, classes=args.classes, params=tables)
     print_report(report, console=err_console(args))

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+
+from ._checks import check_places, check_suffix, plan_seed
 
 NAME = "plan"
 HELP = "plan a path over a cost grid (OMPL) with a terrain-aware speed profile (Ruckig) -> PLAN.json"
@@ -15,6 +18,10 @@ trav plan grid.npz --vehicle rover --start 1,5 --goal 11,5 -o plan.json --unknow
 #: plan()'s argument names in its messages -> this verb's options.
 _FLAGS = {"unknown_cost": "--unknown-cost", "tolerance_m": "--tolerance"}
 
+#: Largest |yaw| taken, rad: 100 turns (planner._validate.MAX_YAW_RAD). Any finite angle could be
+#: wrapped, but far out a float has lost the angle's precision (1e300 rad holds no angle at all).
+MAX_YAW_RAD = 200 * math.pi
+
 
 def _pose(text: str) -> tuple[float, ...]:
     try:
@@ -23,6 +30,10 @@ def _pose(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"expected X,Y or X,Y,YAW (m, m, rad), got {text!r}") from None
     if len(values) not in (2, 3):
         raise argparse.ArgumentTypeError(f"expected X,Y or X,Y,YAW (m, m, rad), got {text!r}")
+    if len(values) == 3 and not abs(values[2]) <= MAX_YAW_RAD:
+        raise argparse.ArgumentTypeError(
+            f"the yaw must be a finite angle within +-{MAX_YAW_RAD:.1f} rad (100 turns), got {values[2]:g}"
+        )
     return values
 
 
@@ -42,7 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--time", type=float, default=1.0, metavar="S", help="OMPL's most planning time, s (1.0)"
     )
     parser.add_argument("--planner", default="bitstar", help="OMPL planner (bitstar)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of OMPL's random numbers")
+    parser.add_argument(
+        "--seed", type=plan_seed, default=None, help="seed of OMPL's random numbers, 1 to 2^32 - 1"
+    )
     parser.add_argument(
         "--unknown-cost",
         type=float,
@@ -67,18 +80,17 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from costmap import load_grid
-    from perception import InputError, check_outputs, load_vehicle
+    from perception import InputError, atomic_outputs, check_outputs, load_vehicle
     from planner import plan, save_plan, save_plan_png
 
     from .._console import say
 
-    if not args.output.lower().endswith(".json"):
-        raise InputError(f"plan output {args.output}: use the .json suffix")
-    if args.png is not None and not args.png.lower().endswith(".png"):
-        raise InputError(f"--png {args.png}: use the .png suffix")
+    check_suffix("plan output", args.output, ".json")
+    check_suffix("--png", args.png, ".png")
     check_outputs(
         [args.output, args.png], [args.grid, args.vehicle if Path(args.vehicle).is_file() else None]
     )
+    check_places([args.output, args.png])
     grid = load_grid(args.grid)
     vehicle = load_vehicle(args.vehicle)
     try:
@@ -98,9 +110,10 @@ def run(args: argparse.Namespace) -> int:
         for name, flag in _FLAGS.items():
             text = text.replace(name, flag)
         raise InputError(text) from None
-    save_plan(args.output, result)
-    if args.png is not None:
-        save_plan_png(args.png, grid, result, vehicle=vehicle)
+    with atomic_outputs() as stage:  # the plan and its picture appear together, or neither
+        save_plan(stage(args.output), result)
+        if args.png is not None:
+            save_plan_png(stage(args.png), grid, result, vehicle=vehicle)
     for name, snap in result.statistics.get("snapped", {}).items():
         x, y = snap["used"]
         say(args, f"trav plan: {name} moved {snap['distance_m']:.2f} m to ({x:g}, {y:g}) (--tolerance)")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._batch import add_batch_arguments, interrupted, tracking
+from ._batch import add_batch_arguments, interrupted, progress, tracking
+from ._checks import count
 
 NAME = "regress"
 DEFAULT_LABELS = "truth"  # the simulator's classes: expectations independent of the model in use
@@ -30,8 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep the cases already finished in DIR (default folder of each case: REPORT.cases/)",
     )
     parser.add_argument("--scenarios", nargs="+", metavar="S", help="scenarios (default: all built-in ones)")
-    parser.add_argument("--fast", action="store_true", help="leave out the scenarios marked slow")
-    parser.add_argument("--workers", type=int, metavar="N", help="parallel cases (min(cases, CPUs))")
+    parser.add_argument(
+        "--fast",
+        action="store_true",
+        help="leave out the scenarios marked slow (with --scenarios: an error when one named is slow)",
+    )
+    parser.add_argument("--workers", type=count, metavar="N", help="parallel cases (min(cases, CPUs))")
     add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
 
 
@@ -40,18 +45,23 @@ def run(args: argparse.Namespace) -> int:
 
     from perception import check_outputs
     from scenarios import RunParams, regress
-    from scenarios._regress import cases_dir_for
+    from scenarios._regress import cases_dir_for, check_cases_folder
     from scenarios._run import LABEL_MEANING
 
-    from .._console import err_console, progress_bar, say
+    from .._console import err_console, say
+    from ._checks import check_places, check_suffix
 
-    check_outputs([args.output, *([args.junit] if args.junit else [])], [args.baseline])
+    check_suffix("report", args.output, ".json")
+    check_suffix("--junit", args.junit, ".xml")
+    cases_dir = args.resume or cases_dir_for(args.output)
+    check_outputs([args.output, args.junit], [args.baseline])
+    check_places([args.output, args.junit], [cases_dir])
+    check_cases_folder(cases_dir, resume=args.resume is not None)
     if args.baseline is not None:
         check_baseline(args.baseline)
-    cases_dir = args.resume or cases_dir_for(args.output)
     done = [0, 0]
     try:
-        with progress_bar(args, "regression cases") as bar:
+        with progress(args, "regression cases") as bar:
             report = regress(
                 args.scenarios,
                 baseline=args.baseline,

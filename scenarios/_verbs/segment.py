@@ -34,9 +34,12 @@ def run(args: argparse.Namespace) -> int:
     from perception import check_outputs, segment_file
 
     from .._console import say
+    from ._checks import check_places
 
     out = Path(args.output)
-    check_outputs([out, out.with_name(f"{out.stem}_overlay.png")], [args.image, args.model])
+    overlay = out.with_name(f"{out.stem}_overlay.png")
+    check_outputs([out, overlay], [args.image, args.model])
+    check_places([out, overlay])
     mask, over = segment_file(
         args.image, args.output, model=args.model, threads=args.threads, alpha=args.alpha
     )

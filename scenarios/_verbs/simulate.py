@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from scenarios import simulate
 
-    from .._console import progress_bar, say
+    from .._console import say
+    from ._batch import progress as progress_bar
 
     with progress_bar(args, "simulating") as progress:
         result = simulate(

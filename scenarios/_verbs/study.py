@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._batch import add_batch_arguments, interrupted, tracking
+from ._batch import add_batch_arguments, interrupted, progress, tracking
+from ._checks import count, scenario_seed
 
 NAME = "study"
 DEFAULT_LABELS = "model"
@@ -35,14 +36,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("-o", "--output", metavar="DIR", help="study folder (required unless --resume)")
     parser.add_argument(
-        "--resume", metavar="DIR", help="continue the study in DIR: runs already finished there are kept"
+        "--resume",
+        metavar="DIR",
+        help="continue the study in DIR (a folder that exists): runs already finished there are kept",
     )
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument(
-        "--seeds", nargs="+", type=int, metavar="N", help="scenario seeds (the scenario's own)"
+        "--seeds",
+        nargs="+",
+        type=scenario_seed,
+        metavar="N",
+        help="scenario seeds, 0 to 2^32 - 2 (the scenario's own)",
     )
     seeds.add_argument(
-        "--repeats", type=int, metavar="K", help="K seeds per scenario: its own and the K-1 following ones"
+        "--repeats", type=count, metavar="K", help="K seeds per scenario: its own and the K-1 following ones"
     )
     parser.add_argument(
         "--set",
@@ -51,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=V1,V2",
         help="sweep a vehicle key (repeatable; the runs cross every value), e.g. --set v_max=1,1.5,2",
     )
-    parser.add_argument("--workers", type=int, metavar="N", help="parallel runs (min(runs, CPUs))")
+    parser.add_argument("--workers", type=count, metavar="N", help="parallel runs (min(runs, CPUs))")
     add_batch_arguments(parser, default_labels=DEFAULT_LABELS)
     parser.add_argument("--runs", action="store_true", help="also keep every run's files in DIR/runs/")
     parser.add_argument(
@@ -60,19 +67,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from costmap import load_params
     from perception import InputError
     from scenarios import RunParams, run_study
-    from scenarios._study import pairs_dir
+    from scenarios._study import check_study_folder, pairs_dir
     from scenarios._sweep import parse_setting
 
-    from .._console import progress_bar, say
+    from .._console import say
+    from ._checks import check_places
 
     out = args.resume or args.output
     if out is None:
         raise InputError("give -o DIR (a new study) or --resume DIR (continue one)")
     if args.resume and args.output and args.output != args.resume:
         raise InputError(f"--resume {args.resume} writes to that folder; -o {args.output} differs")
+    if args.resume and not Path(args.resume).is_dir():
+        what = "is a file" if Path(args.resume).exists() else "does not exist"
+        raise InputError(
+            f"--resume {args.resume}: {what}, there is no study to continue (a new one: -o {args.resume})"
+        )
+    check_places(folders=[out])
+    check_study_folder(out, resume=args.resume is not None)
     scenarios = [n for s in args.scenarios for n in _names(s)]
     vehicles = [n for v in args.vehicles for n in _names(v)] if args.vehicles else None
     settings = dict(parse_setting(s) for s in args.set)
@@ -81,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     tables = load_params(args.params) if args.params else None
     done = [0, 0]
     try:
-        with progress_bar(args, "study runs") as bar:
+        with progress(args, "study runs") as bar:
             result = run_study(
                 scenarios,
                 vehicles,

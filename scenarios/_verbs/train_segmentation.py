@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._checks import train_seed
+
 NAME = "train-segmentation"
 HELP = "train the ground-type segmentation model (needs the train extra) and export it to ONNX"
 EXAMPLES = """
@@ -67,7 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="export the moving average of the weights with this decay per step, e.g. 0.998 "
         "(default: the last step's weights)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of training and of the renders (default 0)")
+    p.add_argument(
+        "--seed",
+        type=train_seed,
+        default=0,
+        help="seed of training and of the renders, 0 to 2^64 - 1 (default 0)",
+    )
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--float32", action="store_true", help="ship float32 weights (default: int8 quantised)")
     p.add_argument(
@@ -124,12 +131,17 @@ def run(args: argparse.Namespace) -> int:
     # core its partner needs (measured: 3-6x the CPU time per step at load 7). Set before torch loads.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-    from perception import InputError, TravStackError, check_outputs, write_json_atomic
+    from perception import InputError, TravStackError, atomic_outputs, check_outputs, write_json_atomic
 
     from .._console import say
+    from ._checks import check_places, check_suffix
 
+    # every argument is checked before anything is read, rendered or trained (that takes an hour)
+    check_suffix("model output", args.output, ".onnx")
+    check_suffix("--report", args.report, ".json")
     check_outputs([args.output, args.report], [args.rugd, args.ycor, args.cache])
-    from perception.training import train_segmentation_model
+    check_places([args.output, args.report], [args.cache])
+    from perception.training import rugd_holdout, rugd_names, train_segmentation_model, ycor_names
 
     try:
         from perception.training import TrainConfig
@@ -149,6 +161,25 @@ def run(args: argparse.Namespace) -> int:
     if args.ema is not None:
         config = replace(config, ema_decay=args.ema)
     config.validate()  # a bad option ends here, before any frame is read or rendered
+    if args.rugd is None and args.ycor is None and not args.sim:
+        raise InputError("nothing to train on: give --rugd DIR, --ycor DIR or --sim N")
+    hold_out = None if args.hold_out is None else [n for n in args.hold_out.split(",") if n]
+    if hold_out is not None and args.rugd is None:
+        raise InputError("--hold-out names RUGD frames to hold out for validation; it needs --rugd DIR")
+    if args.rugd is not None:
+        names = rugd_names(args.rugd)  # the folder's layout, checked before any render
+        held = rugd_holdout(names) if hold_out is None else hold_out
+        missing = [n for n in held if n not in names]
+        if missing:
+            raise InputError(f"--hold-out: frames not in {args.rugd}: {', '.join(missing)}")
+        if len(set(held)) >= len(names):
+            how = "--hold-out" if hold_out is not None else "the default rule (docs/segmentation.md)"
+            raise InputError(
+                f"{args.rugd}: every frame is held out for validation by {how}; nothing to train on "
+                "(give --hold-out with fewer frames)"
+            )
+    if args.ycor is not None:
+        ycor_names(args.ycor)
     n_val = (max(4, args.sim // 4) if args.sim else 0) if args.sim_val is None else args.sim_val
     n_cal = (max(4, args.sim // 8) if args.sim else 0) if args.sim_calib is None else args.sim_calib
     t0, c0 = time.perf_counter(), time.process_time()
@@ -164,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
             "sim_validation_seed": seed_val,
             "sim_calibration_seed": seed_cal,
         }
-    say(args, f"renders ready in {time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.2f}")
+        say(args, f"renders ready in {time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.2f}")
 
     def progress(epoch: int, loss: float, seconds: float) -> None:
         if not args.quiet:
@@ -175,26 +206,45 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
 
-    hold_out = None if args.hold_out is None else [n for n in args.hold_out.split(",") if n]
-    report = train_segmentation_model(
-        args.output,
-        rugd_dir=args.rugd,
-        ycor_dir=args.ycor,
-        sim_train=sim_train,
-        sim_validation=sim_val,
-        sim_calibration=sim_cal,
-        config=config,
-        rugd_validation=hold_out,
-        quantize=not args.float32,
-        target_accuracy=args.target_accuracy,
-        class_offsets=not args.no_offsets,
-        data_notes=notes,
-        progress=progress,
-    )
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    with atomic_outputs() as stage:  # the model and its report appear together, or neither
+        report = train_segmentation_model(
+            stage(args.output),
+            rugd_dir=args.rugd,
+            ycor_dir=args.ycor,
+            sim_train=sim_train,
+            sim_validation=sim_val,
+            sim_calibration=sim_cal,
+            config=config,
+            rugd_validation=hold_out,
+            quantize=not args.float32,
+            target_accuracy=args.target_accuracy,
+            class_offsets=not args.no_offsets,
+            data_notes=notes,
+            progress=progress,
+        )
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        size = report.path.stat().st_size
+        if args.report:
+            write_json_atomic(
+                stage(args.report),
+                {
+                    "model": str(args.output),
+                    "version": report.info.version,
+                    "training_seconds": report.seconds,
+                    "training_cpu_seconds": report.cpu_seconds,
+                    "command_seconds": wall,
+                    "command_cpu_seconds": cpu,
+                    "load_average_end": list(os.getloadavg()),
+                    "loss": report.loss,
+                    "calibration": report.calibration.to_dict() if report.calibration else None,
+                    "class_offsets": report.offsets.to_dict() if report.offsets else None,
+                    "scores": {k: v.to_dict() for k, v in report.scores.items()},
+                    "confidence": {k: v.to_dict() for k, v in report.confidence.items()},
+                },
+            )
     say(
         args,
-        f"wrote {report.path} ({report.path.stat().st_size / 1e6:.1f} MB, {report.parameters} parameters, "
+        f"wrote {args.output} ({size / 1e6:.1f} MB, {report.parameters} parameters, "
         f"version {report.info.version})\ntraining {report.seconds:.0f} s wall, {report.cpu_seconds:.0f} s CPU; "
         f"whole command {wall:.0f} s wall, {cpu:.0f} s CPU; load average {os.getloadavg()}",
     )
@@ -215,22 +265,4 @@ def run(args: argparse.Namespace) -> int:
     for name, c in report.confidence.items():
         kept = f"keeps {100 * c.coverage:.1f} % of the pixels, {100 * c.kept_accuracy:.1f} % right"
         say(args, f"{name}: {kept} (all pixels {100 * c.accuracy:.1f} %)")
-    if args.report:
-        write_json_atomic(
-            args.report,
-            {
-                "model": str(report.path),
-                "version": report.info.version,
-                "training_seconds": report.seconds,
-                "training_cpu_seconds": report.cpu_seconds,
-                "command_seconds": wall,
-                "command_cpu_seconds": cpu,
-                "load_average_end": list(os.getloadavg()),
-                "loss": report.loss,
-                "calibration": report.calibration.to_dict() if report.calibration else None,
-                "class_offsets": report.offsets.to_dict() if report.offsets else None,
-                "scores": {k: v.to_dict() for k, v in report.scores.items()},
-                "confidence": {k: v.to_dict() for k, v in report.confidence.items()},
-            },
-        )
     return 0

@@ -30,6 +30,8 @@ from ._truth import TruthParams
 from ._world import World, WorldSpec, build_world
 
 __all__ = [
+    "MAX_PLAN_YAW_DEG",
+    "MAX_SCENARIO_SEED",
     "EvalSpec",
     "Expectations",
     "PassSpec",
@@ -100,12 +102,26 @@ class PassSpec:
     gap_s: float = param(60.0, ge=0, doc="time between the end of the previous pass and this one, s")
 
 
+#: Largest |yaw| of ``[plan]`` start and goal, degrees: 100 turns (``planner._validate.MAX_YAW_RAD``).
+MAX_PLAN_YAW_DEG = 36000.0
+
+#: Largest scenario seed: the first planning seed is the scenario's seed + 1, and planning seeds go
+#: up to 2^32 - 1 (``planner._validate.MAX_SEED``).
+MAX_SCENARIO_SEED = 2**32 - 2
+
+
 @dataclass(frozen=True)
 class PlanSpec:
-    """Start and goal poses ``[x, y, yaw_deg]``, m and degrees."""
+    """Start and goal poses ``[x, y, yaw_deg]``, m and degrees (|yaw| <= 36000: 100 turns)."""
 
     start: tuple[float, ...] = param(length=3)
     goal: tuple[float, ...] = param(length=3)
+
+    def _check(self) -> list[tuple[str, str]]:
+        for name in ("start", "goal"):
+            if abs(getattr(self, name)[2]) > MAX_PLAN_YAW_DEG:
+                return [(name, f"must have a yaw within +-{MAX_PLAN_YAW_DEG:g} degrees (100 turns)")]
+        return []
 
 
 @dataclass(frozen=True)
@@ -124,9 +140,20 @@ class EvalSpec:
 class _Head:
     name: str = param()
     description: str = param("")
-    seed: int = param(0, ge=0)
+    seed: int = param(0, ge=0, doc="the world's, the sensors' and (plus 1) the first planning seed")
     vehicles: tuple[str, ...] = param(("rover",), min_length=1)
     slow: bool = param(False, doc="too long for the default test suite")
+
+    def _check(self) -> list[tuple[str, str]]:
+        if self.seed > MAX_SCENARIO_SEED:
+            return [
+                (
+                    "seed",
+                    f"must be at most {MAX_SCENARIO_SEED} (the first planning seed, the scenario seed "
+                    f"+ 1, must be at most {MAX_SCENARIO_SEED + 1})",
+                )
+            ]
+        return []
 
 
 @dataclass(frozen=True)

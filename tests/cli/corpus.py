@@ -5,7 +5,8 @@ Each :class:`Case` writes its inputs into a fresh folder and returns the command
 exactly one line on stderr that starts ``trav <verb>: error:`` and matches ``match``, nothing on
 stdout, and the folder exactly as it was (no output, no temporary file, earlier outputs untouched).
 The cases are in ``corpus_clouds.py`` (cloud formats), ``corpus_analyse.py`` (the rest of
-``trav analyse``, the vehicles), ``corpus_grids.py`` (costmap, plan) and ``corpus_verbs.py``.
+``trav analyse``, the vehicles), ``corpus_grids.py`` (costmap, plan), ``corpus_verbs.py`` and
+``corpus_outputs.py`` (outputs that cannot be written, arguments checked at parse time).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import corpus_analyse  # noqa: F401  (each module adds its cases to CASES)
 import corpus_clouds  # noqa: F401
 import corpus_grids  # noqa: F401
+import corpus_outputs  # noqa: F401
 import corpus_verbs  # noqa: F401
 from corpus_build import CASES, Case
 

@@ -29,7 +29,7 @@ def segment(make: Callable[[Path], str], out: str = "mask.png", *extra: str) -> 
 cases(
     "segment",
     [
-        ("missing", r"image file not found: .*none\.png", segment(lambda d: str(d / "none.png"))),
+        ("missing", r"image .*none\.png does not exist", segment(lambda d: str(d / "none.png"))),
         (
             "garbage",
             r"cannot read image .*img\.png",
@@ -42,7 +42,7 @@ cases(
             r"img\.png: 12000 x 12000 = 144,000,000 pixels, more than the limit",
             segment(make_file("img.png", lambda: png_header(12000, 12000))),
         ),
-        ("folder", r"image file not found", segment(lambda d: str(mkdir(d / "pics")))),
+        ("folder", r"image .*pics is a folder, not a file", segment(lambda d: str(mkdir(d / "pics")))),
         (
             "out-suffix",
             r"mask output must be a \.png file",

@@ -131,3 +131,23 @@ def test_controls_pass(tmp_path, monkeypatch, capsys):
         == 0
     )
     assert capsys.readouterr().err == ""
+
+
+def test_non_finite_rows_are_dropped_without_a_warning(tmp_path, monkeypatch, capsys):
+    """A text cloud with inf rows (once "warning: invalid value encountered in matmul") analyses like
+    one with NaN rows: the rows dropped and counted, the summary the only line on stderr."""
+    import json
+
+    import corpus_build as corpus
+
+    monkeypatch.chdir(tmp_path)
+    rows = "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in corpus.POINTS) + "inf 1 0\n1 -inf 0\nnan 0 0\n"
+    src = corpus.write(tmp_path, "scan.xyz", rows)
+    stats = tmp_path / "s.json"
+    assert (
+        run(["analyse", src, "--vehicle", "rover", "-o", str(tmp_path / "a.npz"), "--stats", str(stats)]) == 0
+    )
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1 and "warning" not in err, err
+    (scan,) = json.loads(stats.read_text())
+    assert scan["points_in"] == len(corpus.POINTS) + 3 and scan["points_dropped"] == 3
