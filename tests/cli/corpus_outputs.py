@@ -473,7 +473,9 @@ def _rugd(d: Path) -> str:
 
 def _torch(match: str) -> str:
     """``match``, or the missing extra's message where torch is not installed (checked after it)."""
-    return match if importlib.util.find_spec("torch") is not None else r"No module named 'torch'"
+    if importlib.util.find_spec("torch") is not None:
+        return match
+    return r"needs PyTorch: pip install 'trav-stack\[train\]'|No module named 'torch'"
 
 
 def _train(d: Path, *extra: str) -> list[str]:
