@@ -18,6 +18,7 @@ from corpus_build import (
     under_file,
     write,
 )
+from corpus_outputs import _torch
 
 # ---- trav segment ------------------------------------------------------------------------------------
 
@@ -376,12 +377,12 @@ cases(
         ),
         (
             "sim-negative",
-            r"--sim and --sim-val must be >= 0|torch|train",
+            _torch(r"--sim must be >= 0, got -1"),
             lambda d: ["--rugd", str(mkdir(d / "rugd")), "--sim=-1", "-o", str(d / "m.onnx")],
         ),
         (
             "unknown-encoder",
-            r"encoder must be one of efficientnet-lite0.*got 'resnet50'|torch|train",
+            _torch(r"encoder must be one of efficientnet-lite0.*got 'resnet50'"),
             lambda d: ["--rugd", str(mkdir(d / "rugd")), "--encoder", "resnet50", "-o", str(d / "m.onnx")],
         ),
     ],
