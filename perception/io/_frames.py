@@ -21,7 +21,7 @@ import numpy as np
 from .._camera import CameraModel
 from .._errors import InputError
 from ._clouds import read_cloud_fields
-from ._images import check_image
+from ._images import check_image, to_8bit
 from ._points import _one_line, require_file
 from ._poses import PoseTrack, read_pose_csv, stamp_from_path
 from ._tf import as_rigid, invert_rigid, transform_points
@@ -137,7 +137,7 @@ class Frame:
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """Read an image file (PNG, JPEG, ...) as (H, W, 3) uint8 RGB (16-bit files keep their top 8 bits)."""
+    """Read an image file (PNG, JPEG, ...) as (H, W, 3) uint8 RGB (16-bit files: :func:`to_8bit`)."""
     import cv2
 
     path = Path(path)
@@ -159,8 +159,7 @@ def read_image(path: str | Path) -> np.ndarray:
         )
     if img.ndim == 3 and img.shape[2] == 1:
         img = img[:, :, 0]
-    if img.dtype == np.uint16:
-        img = (img >> 8).astype(np.uint8)
+    img = to_8bit(img)
     if img.ndim == 2:
         return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
     return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB if img.shape[2] == 4 else cv2.COLOR_BGR2RGB)

@@ -1,4 +1,5 @@
-"""Image files and buffers checked before they are decoded: format, size and pixel count.
+"""Image files and buffers checked before they are decoded: format, size and pixel count; 16-bit
+pixels brought to 8 bits.
 
 Decoders allocate what the header promises: a 100 kB PNG can declare 50,000 x 50,000 pixels (7.5 GB
 of RGB). PIL raises ``DecompressionBombError`` past twice its own limit (and warns below that);
@@ -12,10 +13,35 @@ import io
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from .._errors import InputError
 from .._limits import MAX_IMAGE_PIXELS
 
-__all__ = ["check_image"]
+__all__ = ["check_image", "to_8bit"]
+
+
+def to_8bit(img: np.ndarray) -> np.ndarray:
+    """16-bit pixels as 8-bit ones, by the power of two that fits the image's highest value.
+
+    A camera that writes 10 or 12 bits into 16-bit pixels (mono16, 16UC1, 16-bit PNGs) uses the low
+    bits: keeping the top 8 of 16 would make its images nearly black (a 12-bit value is at most 15
+    there). So the shift is the bits the highest value needs, less 8: a full-range 16-bit image
+    keeps its top 8 bits, a 12-bit one its top 8 of 12. Every pixel of one image gets the same shift.
+
+    Parameters
+    ----------
+    img : ndarray, uint8 or uint16
+        Any shape; uint8 is returned as it is.
+
+    Returns
+    -------
+    ndarray, uint8
+    """
+    if img.dtype == np.uint8:
+        return img
+    shift = max(int(img.max(initial=0)).bit_length() - 8, 0)
+    return (img >> shift).astype(np.uint8)
 
 
 def check_image(source: str | Path | bytes, *, where: str) -> tuple[int, int] | None:

@@ -13,7 +13,7 @@ import numpy as np
 from .._camera import CameraModel
 from .._errors import InputError
 from ._calibration import camera_from_info
-from ._images import check_image
+from ._images import check_image, to_8bit
 from ._points import xyz_from_columns
 
 __all__ = [
@@ -136,7 +136,8 @@ def image_to_rgb(msg: Any, *, where: str = "Image") -> np.ndarray:
     Returns
     -------
     (H, W, 3) uint8 ndarray
-        RGB. Mono images are repeated over the channels; 16-bit images keep their top 8 bits.
+        RGB. Mono images are repeated over the channels; 16-bit images are brought to 8 bits by the
+        power of two that fits their highest value (:func:`perception.io._images.to_8bit`).
 
     Raises
     ------
@@ -160,7 +161,7 @@ def image_to_rgb(msg: Any, *, where: str = "Image") -> np.ndarray:
         raise InputError(f"{where}: {data.size} bytes for a {w} x {h} {msg.encoding} image with step {step}")
     img = np.lib.stride_tricks.as_strided(data, (h, row), (step, 1)).copy().view(dt).reshape(h, w, ch)
     if dt.itemsize == 2:
-        img = (img.astype(np.uint16) >> 8).astype(np.uint8)
+        img = to_8bit(img.astype(np.uint16))
     img = np.ascontiguousarray(img)
     if conv is None:
         return img

@@ -85,3 +85,15 @@ def test_pose_stamps_of_no_unit_are_refused_by_name(tmp_path):
         InputError, match=r"pose file .*big\.csv: stamp .* too large for seconds, ms, us or ns"
     ):
         read_pose_csv(tmp_path / "big.csv")
+
+
+def test_a_twelve_bit_png_is_not_black(tmp_path):
+    cv2 = pytest.importorskip("cv2")
+    from perception.io import read_image
+
+    grey = RNG.integers(0, 4096, (20, 30)).astype(np.uint16)
+    grey[0, 0] = 4095
+    cv2.imwrite(str(tmp_path / "g16.png"), grey)
+    rgb = read_image(tmp_path / "g16.png")
+    np.testing.assert_array_equal(rgb[..., 0], (grey >> 4).astype(np.uint8))
+    assert rgb.max() == 255

@@ -159,3 +159,21 @@ def test_camera_info(ros1, ros2, version):
         camera_info_to_camera(ros.camera_info(S, "c", np.zeros((3, 3)), [], 640, 480))
     with pytest.raises(InputError, match="needs 0 or 4 or 5 or 8 coefficients, got 3"):
         camera_info_to_camera(ros.camera_info(S, "c", K, [0.1, 0, 0], 640, 480))
+
+
+def test_twelve_bit_mono16_keeps_its_contrast(ros2):
+    """A 12-bit camera writes into the low bits of mono16: its top 8 of 12 bits are kept, not of 16."""
+    twelve = (RGB[..., 0].astype(np.uint16) << 4) | 0x9  # 0 .. 4089
+    out = image_to_rgb(ros2.image(S, "cam", np.ascontiguousarray(twelve.astype(">u2")), "mono16"))
+    np.testing.assert_array_equal(out[..., 0], RGB[..., 0])
+
+
+def test_to_8bit_shifts_by_the_highest_value():
+    from perception.io._images import to_8bit
+
+    assert to_8bit(np.array([0, 255], np.uint16)).tolist() == [0, 255]  # 8 bits: no shift
+    assert to_8bit(np.array([0, 4095], np.uint16)).tolist() == [0, 255]  # 12 bits: >> 4
+    assert to_8bit(np.array([256, 65535], np.uint16)).tolist() == [1, 255]  # 16 bits: >> 8
+    assert to_8bit(np.zeros((0,), np.uint16)).dtype == np.uint8
+    u8 = np.array([7], np.uint8)
+    assert to_8bit(u8) is u8
