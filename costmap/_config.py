@@ -179,8 +179,21 @@ def param_tables(data: Mapping[str, Any], *, source: str, prefix: str = "") -> P
     return ParamTables(**tables, source=source)
 
 
-def load_params(path: str | Path) -> ParamTables:
+def load_params(path: str | Path, *, over: ParamTables | None = None) -> ParamTables:
     """Read a params TOML (tables ``[analysis]`` and ``[costmap]``), checked key by key.
+
+    Parameters
+    ----------
+    path : path
+    over : ParamTables, optional
+        Keys that go over the file's (command-line flags such as ``trav analyse --voxel``), laid on
+        before the range check: bounds in voxels depend on ``voxel_m`` (``hole_fill_m = 5`` fits
+        0.2 m voxels, not 0.1 m ones).
+
+    Returns
+    -------
+    ParamTables
+        The file's keys with ``over``'s laid over them.
 
     Raises
     ------
@@ -198,6 +211,6 @@ def load_params(path: str | Path) -> ParamTables:
         raise ConfigError(f"{source}: cannot read ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
-    tables = param_tables(data, source=source)
+    tables = param_tables(data, source=source).then(over)
     tables.apply()  # values out of range are named now, not at the first use
     return tables

@@ -66,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from costmap import load_params
+    from costmap import ParamTables, load_params
     from perception import AnalyseOptions, InputError, RegistrationParams, analyse_bag, analyse_files
     from perception._origin import parse_origin
     from perception.io import parse_stamp
@@ -97,7 +97,10 @@ def run(args: argparse.Namespace) -> int:
         allow_empty=args.allow_empty,
         register=RegistrationParams() if args.register else None,
     )
-    params = load_params(args.params).apply().analysis if args.params else None
+    params = None
+    if args.params:  # checked at the voxel the analysis will use: --voxel goes over the file's voxel_m
+        voxel = ParamTables({"voxel_m": args.voxel}, source="--voxel") if args.voxel is not None else None
+        params = load_params(args.params, over=voxel).apply().analysis
     common = dict(
         extrinsics=args.extrinsics,
         world_frame=args.world_frame,

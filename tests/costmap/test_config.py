@@ -99,3 +99,15 @@ def test_tables_lay_over_key_by_key_and_pickle():
         ConfigError, match=r"scenario s.toml: .*'change_threshold_m' must be in \(0, 2 voxels\]"
     ):
         param_tables({"analysis": {"change_threshold_m": -1}}, source="scenario s.toml").apply()
+
+
+def test_keys_laid_over_a_file_before_its_range_check(tmp_path):
+    """``hole_fill_m = 5`` is 50 voxels at 0.1 m (refused) and 25 at 0.2 m (fine): the check reads the
+    voxel the keys laid over the file give, as ``trav analyse --params F --voxel 0.2`` does."""
+    path = tmp_path / "p.toml"
+    path.write_text("[analysis]\nhole_fill_m = 5\nvoxel_m = 0.1\n")
+    with pytest.raises(ConfigError, match=r"'hole_fill_m' must be in \[0, 32 voxels\]"):
+        load_params(path)
+    tables = load_params(path, over=ParamTables({"voxel_m": 0.2}, source="--voxel"))
+    params = tables.apply().analysis
+    assert params.voxel_m == 0.2 and params.hole_fill_m == 5.0

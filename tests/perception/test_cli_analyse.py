@@ -592,3 +592,16 @@ def test_scans_that_record_their_pose_refuse_a_second_placement(tmp_path):
     with pytest.raises(InputError, match=r"records its sensor's pose .* --poses would place it twice"):
         analyse_files([path], "rover", tmp_path / "out.npz", poses=poses)
     assert not (tmp_path / "out.npz").exists()
+
+
+def test_voxel_goes_over_the_params_file_before_its_check(tmp_path, scans, capsys):
+    params = tmp_path / "p.toml"
+    params.write_text("[analysis]\nhole_fill_m = 5\n")  # 50 voxels at 0.1 m, 25 at 0.2 m
+    out = tmp_path / "c.npz"
+    assert (
+        main(["analyse", str(scans[0]), "--vehicle", "rover", "--params", str(params), "-o", str(out)]) == 2
+    )
+    assert "'hole_fill_m' must be in [0, 32 voxels]" in capsys.readouterr().err
+    argv = ["analyse", str(scans[0]), "--vehicle", "rover", "--params", str(params), "--voxel", "0.2"]
+    assert main([*argv, "-o", str(out)]) == 0
+    assert load_analysed(out).voxel_m == 0.2
