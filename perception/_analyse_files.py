@@ -171,15 +171,19 @@ def recorded_sensor_pose(path: str | Path) -> np.ndarray | None:
     path = Path(path)
     if path.suffix.lower() != ".npz":
         return None
-    names, _ = pio.read_npz(path, what="cloud", members=())
-    if "pose" not in names or "origin" not in names:
+    _, arrays = pio.read_npz(path, what="cloud", members=["pose", "origin"])  # those present
+    if "pose" not in arrays or "origin" not in arrays:
         return None
-    _, arrays = pio.read_npz(path, what="cloud", members=["pose", "origin"], max_bytes=1024)
-    pose, origin = (
-        np.asarray(arrays["pose"], dtype=np.float64),
-        np.asarray(arrays["origin"], dtype=np.float64),
-    )
-    if pose.shape != (4, 4) or origin.shape != (3,) or not np.allclose(pose[:3, 3], origin, atol=1e-6):
+    pose, origin = arrays["pose"], arrays["origin"]
+    if (
+        pose.shape != (4, 4)
+        or origin.shape != (3,)
+        or pose.dtype.kind not in "iuf"
+        or origin.dtype.kind not in "iuf"
+    ):
+        return None  # another file's members of those names
+    pose, origin = pose.astype(np.float64), origin.astype(np.float64)
+    if not np.allclose(pose[:3, 3], origin, atol=1e-6):
         return None
     return pio.as_rigid(pose, f"cloud {path}: its recorded pose")
 
