@@ -31,6 +31,7 @@ __getattr__, __dir__ = lazy_exports(
         "._speed": ("SpeedLimits", "SpeedParams", "phi", "speed_limits"),
         "._synthetic": ("random_cost_grid",),
         "._traverse": ("CellCosts", "Traversal", "traverse"),
+        "._validate": ("check_planning_seeds",),
     },
 )
 
@@ -58,6 +59,7 @@ __all__ = [
     "SpeedProfile",
     "Traversal",
     "brake_distance",
+    "check_planning_seeds",
     "clear_caches",
     "footprint_masks",
     "grid_optimum",

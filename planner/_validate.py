@@ -26,6 +26,19 @@ __all__: list[str] = []
 #: Largest seed OMPL's random number generator takes here.
 MAX_SEED = 2**32 - 1
 
+
+def check_planning_seeds(first: int, attempts: int, *, what: str) -> None:
+    """InputError unless a run's planning seeds, ``first .. first + attempts - 1`` (one per attempt),
+    are all at most :data:`MAX_SEED`; ``what`` says where ``first`` came from, in the user's terms
+    (``--seed 4294967295``, ``scenario small seed 4294967294 (planning from seed + 1)``)."""
+    last = first + attempts - 1
+    if last > MAX_SEED:
+        raise InputError(
+            f"{what}: {attempts} planning attempt(s) use the seeds {first} to {last}, above the largest "
+            f"planning seed {MAX_SEED}; give a smaller seed or fewer attempts (--attempts)"
+        )
+
+
 #: Largest |yaw| of a start or goal, rad: 100 turns. Any finite angle could be wrapped, but far out a
 #: float has lost the angle's precision (at 1e16 rad its spacing is 2 rad; 1e300 holds no angle at all).
 MAX_YAW_RAD = 200 * math.pi

@@ -36,6 +36,7 @@ from perception import (
     load_vehicle,
     vehicle_from_mapping,
 )
+from planner import check_planning_seeds
 
 from ._by_terrain import ALL_TERRAIN, TERRAIN_FIELDS
 from ._run import RunParams, run_scenario
@@ -279,17 +280,12 @@ def check_plan_seeds(sc: Scenario, seed: int, params: RunParams) -> None:
             f"above {MAX_SCENARIO_SEED}: its first planning seed, the scenario seed + 1, must be at most {top}"
         )
     first = params.seed if params.seed is not None else seed + 1
-    last = first + params.attempts - 1
-    if last > top:
-        whence = (
-            f"planning seed {params.seed}"
-            if params.seed is not None
-            else f"scenario {sc.name} seed {seed} (planning from seed + 1)"
-        )
-        raise InputError(
-            f"{whence}: {params.attempts} planning attempt(s) use the seeds {first} to {last}, above "
-            f"the largest planning seed {top}; give a smaller seed or fewer attempts (--attempts)"
-        )
+    whence = (
+        f"planning seed {params.seed}"
+        if params.seed is not None
+        else f"scenario {sc.name} seed {seed} (planning from seed + 1)"
+    )
+    check_planning_seeds(first, params.attempts, what=whence)
 
 
 def _num(v: Any) -> Any:

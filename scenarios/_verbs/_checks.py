@@ -62,20 +62,6 @@ train_seed = int_in(0, MAX_TRAIN_SEED, "the training seed", " (torch's seed rang
 count = int_in(1, None, "the number")
 
 
-def plan_seeds_fit(first: int, attempts: int, what: str) -> None:
-    """InputError unless the planning seeds ``first .. first + attempts - 1`` are all valid; ``what``
-    says where ``first`` came from, in the user's terms (``--seed 4294967295``, ``scenario x.toml:
-    seed 4294967294, planning from seed + 1``)."""
-    last = first + attempts - 1
-    if last > MAX_PLAN_SEED:
-        from perception import InputError
-
-        raise InputError(
-            f"{what}: {attempts} planning attempt(s) use the seeds {first} to {last}, above the largest "
-            f"planning seed {MAX_PLAN_SEED}; give a smaller seed or fewer --attempts"
-        )
-
-
 _TOPIC_CHARS = re.compile(r"[A-Za-z0-9_/]*")
 
 

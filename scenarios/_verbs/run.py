@@ -71,24 +71,25 @@ def run(args: argparse.Namespace) -> int:
 
     from costmap import load_params
     from perception import check_outputs
+    from planner import check_planning_seeds
     from scenarios import RunParams, load_scenario, print_run_summary, run_scenario
     from scenarios._run import run_defaults_line
     from scenarios._study_tasks import staged_folder
 
     from .._console import err_console, say, stage_progress
     from ._batch import on_terminal
-    from ._checks import check_files_in, check_places, plan_seeds_fit, removed_if_failed
+    from ._checks import check_files_in, check_places, removed_if_failed
 
     sc = load_scenario(args.scenario)
     # the Vehicle itself, not its name: a vehicle TOML need not be a preset or one of the scenario's
     vehicle = sc.vehicle(args.vehicle)
     if args.seed is not None:
-        plan_seeds_fit(args.seed, args.attempts, f"--seed {args.seed}")
+        check_planning_seeds(args.seed, args.attempts, what=f"--seed {args.seed}")
     else:
-        plan_seeds_fit(
+        check_planning_seeds(
             sc.seed + 1,
             args.attempts,
-            f"{sc.source}: key 'scenario.seed' = {sc.seed} (planning from seed + 1)",
+            what=f"{sc.source}: key 'scenario.seed' = {sc.seed} (planning from seed + 1)",
         )
     out = args.output or f"build/run/{sc.name}_{vehicle.name}"
     inputs = [args.scenario, args.vehicle, args.params]
