@@ -3,7 +3,8 @@
 Run: ``python bench/io.py [--repeats 7]``. Prints medians over repeats, in ms.
 
 1. ``read_cloud`` of the 131,072-point monoforce marv scan (structured NPZ), and of the same points
-   written as binary PLY, binary / binary_compressed / ASCII PCD, LAZ and KITTI .bin.
+   written as binary PLY, binary / binary_compressed / ASCII PCD, LAZ and KITTI .bin, and as a
+   binary_compressed PCD with a colour word (decoded by ``perception/io/_lzf.py``, not Open3D).
 2. ``pointcloud2_to_fields`` of an Ouster-like PointCloud2 (128 x 1024, 48-byte points with padding).
 3. ``iter_bag_frames`` over a 10-scan mcap bag of those clouds with tf: ms per frame (deserialise,
    decode, pose lookup, transform).
@@ -57,6 +58,10 @@ def _files(tmp: Path, xyz: np.ndarray, intensity: np.ndarray) -> dict[str, Path]
     }.items():
         out[name] = tmp / f"{name}.{name[:3]}"
         o3d.t.io.write_point_cloud(str(out[name]), pc, **kw)
+    # with a colour word, a layout Open3D's decoder gets wrong (alpha): read by our own LZF decoder
+    pc.point.colors = o3d.core.Tensor(np.full((len(pts), 3), 0.5, np.float32))
+    out["pcd_compressed_rgb_lzf"] = tmp / "rgb.pcd"
+    o3d.t.io.write_point_cloud(str(out["pcd_compressed_rgb_lzf"]), pc, compressed=True)
     header = laspy.LasHeader(point_format=1, version="1.2")
     header.scales = np.array([0.001] * 3)
     las = laspy.LasData(header)

@@ -6,8 +6,8 @@ control byte below 32 starts a literal run of ``ctrl + 1`` bytes; any other is a
 copying ``(ctrl >> 5) + 2`` bytes (``7`` there: one more length byte follows) from
 ``((ctrl & 31) << 8) + next_byte + 1`` bytes back in the output, possibly overlapping what it writes.
 
-One Python step per token, each a slice copy: ~0.09 s per MB of output (a 131 072-point, 3 MB cloud
-in ~0.28 s).
+One Python step per token, each a slice copy: about 0.07 s per MB of output (``bench/io.py``: the
+marv scan's 91,900 returns with intensity and a colour word, 1.8 MB, in 131 ms of reading).
 """
 
 from __future__ import annotations
